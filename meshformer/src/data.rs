@@ -1,0 +1,332 @@
+//! MNIST in its IDX files (raw or gzipped, detected by magic bytes) and ordinary PNG/JPEG
+//! images brought into the same 28×28 form.
+
+use crate::error::Error;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+/// Largest data payload accepted from an IDX header (1 GiB); beyond it the header is
+/// refused before anything is allocated.
+pub const IDX_MAX_BYTES: u64 = 1 << 30;
+const IMAGES_MAGIC: u32 = 2051;
+const LABELS_MAGIC: u32 = 2049;
+
+/// A stack of grey images, values in [0, 1], row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Images {
+    /// Number of images.
+    pub count: usize,
+    /// Rows per image.
+    pub rows: usize,
+    /// Columns per image.
+    pub cols: usize,
+    /// `count × rows × cols` values.
+    pub data: Vec<f32>,
+}
+
+impl Images {
+    /// Image `i` as a row-major slice.
+    pub fn image(&self, i: usize) -> &[f32] {
+        let s = self.rows * self.cols;
+        &self.data[i * s..(i + 1) * s]
+    }
+    /// The first `n` images (or all).
+    pub fn take(&self, n: usize) -> Images {
+        let n = n.min(self.count);
+        Images {
+            count: n,
+            rows: self.rows,
+            cols: self.cols,
+            data: self.data[..n * self.rows * self.cols].to_vec(),
+        }
+    }
+}
+
+/// Which half of MNIST.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Split {
+    /// 60,000 training images.
+    Train,
+    /// 10,000 test images.
+    Test,
+}
+
+/// The image and label files of a split in an MNIST directory.
+pub fn mnist_paths(dir: &Path, split: Split) -> (PathBuf, PathBuf) {
+    let p = match split {
+        Split::Train => "train",
+        Split::Test => "t10k",
+    };
+    (
+        dir.join(format!("{p}-images-idx3-ubyte.gz")),
+        dir.join(format!("{p}-labels-idx1-ubyte.gz")),
+    )
+}
+
+/// Loads a split, checking that image and label counts agree.
+pub fn load_mnist(dir: &Path, split: Split) -> Result<(Images, Vec<u8>), Error> {
+    let (ip, lp) = mnist_paths(dir, split);
+    load_pair(&ip, &lp)
+}
+
+/// Loads an IDX image file and its label file, checking that the counts agree.
+pub fn load_pair(images: &Path, labels: &Path) -> Result<(Images, Vec<u8>), Error> {
+    let im = load_idx_images(images)?;
+    let lb = load_idx_labels(labels)?;
+    if im.count != lb.len() {
+        return Err(Error::CountMismatch {
+            images_path: images.to_path_buf(),
+            images: im.count,
+            labels_path: labels.to_path_buf(),
+            labels: lb.len(),
+        });
+    }
+    Ok((im, lb))
+}
+
+fn read_file(path: &Path) -> Result<Vec<u8>, Error> {
+    std::fs::read(path).map_err(|e| Error::io(path, e))
+}
+
+/// Parses an IDX file's bytes (gzipped or raw). Returns the dimensions and the payload.
+fn parse_idx(path: &Path, bytes: &[u8], magic: u32, kind: &'static str) -> Result<(Vec<usize>, Vec<u8>), Error> {
+    let gz = bytes.len() >= 2 && bytes[0] == 0x1f && bytes[1] == 0x8b;
+    let mut reader: Box<dyn Read + '_> = if gz {
+        Box::new(flate2::read::GzDecoder::new(bytes))
+    } else {
+        Box::new(bytes)
+    };
+    let io = |e: std::io::Error| Error::io(path, e);
+    let mut head = [0u8; 4];
+    let got = read_up_to(&mut reader, &mut head).map_err(io)?;
+    if got < 4 {
+        return Err(Error::IdxTruncated {
+            path: path.into(),
+            expected: 4,
+            got: got as u64,
+        });
+    }
+    let found = u32::from_be_bytes(head);
+    if found != magic {
+        return Err(Error::IdxBadMagic {
+            path: path.into(),
+            found,
+            expected: magic,
+            kind,
+        });
+    }
+    let ndims = (magic & 0xff) as usize;
+    let mut dims_raw = vec![0u8; 4 * ndims];
+    let got = read_up_to(&mut reader, &mut dims_raw).map_err(io)?;
+    if got < dims_raw.len() {
+        return Err(Error::IdxTruncated {
+            path: path.into(),
+            expected: (4 + dims_raw.len()) as u64,
+            got: (4 + got) as u64,
+        });
+    }
+    let dims: Vec<usize> = dims_raw
+        .chunks_exact(4)
+        .map(|c| u32::from_be_bytes([c[0], c[1], c[2], c[3]]) as usize)
+        .collect();
+    let claimed: u128 = dims.iter().map(|&d| d as u128).product();
+    if claimed > IDX_MAX_BYTES as u128 {
+        return Err(Error::IdxOversizedHeader {
+            path: path.into(),
+            claimed,
+            limit: IDX_MAX_BYTES,
+        });
+    }
+    let header = 4 + dims_raw.len() as u64;
+    // Read at most one byte more than promised: growth follows the data actually present.
+    let mut payload = Vec::new();
+    reader
+        .by_ref()
+        .take(claimed as u64 + 1)
+        .read_to_end(&mut payload)
+        .map_err(io)?;
+    if (payload.len() as u128) < claimed {
+        return Err(Error::IdxTruncated {
+            path: path.into(),
+            expected: header + claimed as u64,
+            got: header + payload.len() as u64,
+        });
+    }
+    if payload.len() as u128 > claimed {
+        return Err(Error::IdxTrailingData {
+            path: path.into(),
+            expected: header + claimed as u64,
+        });
+    }
+    Ok((dims, payload))
+}
+
+fn read_up_to(r: &mut dyn Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut n = 0;
+    while n < buf.len() {
+        match r.read(&mut buf[n..])? {
+            0 => break,
+            k => n += k,
+        }
+    }
+    Ok(n)
+}
+
+/// Parses IDX image bytes (magic 2051, u8 pixels) into [0, 1] floats.
+pub fn parse_idx_images(path: &Path, bytes: &[u8]) -> Result<Images, Error> {
+    let (dims, payload) = parse_idx(path, bytes, IMAGES_MAGIC, "images")?;
+    let (count, rows, cols) = (dims[0], dims[1], dims[2]);
+    if rows == 0 || cols == 0 {
+        return Err(Error::IdxDimensions {
+            path: path.into(),
+            detail: format!("images of {rows}x{cols} pixels"),
+        });
+    }
+    Ok(Images {
+        count,
+        rows,
+        cols,
+        data: payload.iter().map(|&b| b as f32 / 255.0).collect(),
+    })
+}
+
+/// Parses IDX label bytes (magic 2049).
+pub fn parse_idx_labels(path: &Path, bytes: &[u8]) -> Result<Vec<u8>, Error> {
+    let (_, payload) = parse_idx(path, bytes, LABELS_MAGIC, "labels")?;
+    Ok(payload)
+}
+
+/// Loads an IDX image file.
+pub fn load_idx_images(path: &Path) -> Result<Images, Error> {
+    parse_idx_images(path, &read_file(path)?)
+}
+
+/// Loads an IDX label file.
+pub fn load_idx_labels(path: &Path) -> Result<Vec<u8>, Error> {
+    parse_idx_labels(path, &read_file(path)?)
+}
+
+/// Area-averaging resize of a row-major grey image: each output pixel is the mean of the
+/// source area it covers (fractional overlaps weighted).
+pub fn area_resize(src: &[f32], sw: usize, sh: usize, dw: usize, dh: usize) -> Vec<f32> {
+    let (fx, fy) = (sw as f64 / dw as f64, sh as f64 / dh as f64);
+    let spans = |n: usize, f: f64, s: usize| -> Vec<Vec<(usize, f64)>> {
+        (0..n)
+            .map(|i| {
+                let (a, b) = (i as f64 * f, (i + 1) as f64 * f);
+                let mut v = Vec::new();
+                let mut k = a.floor() as usize;
+                while (k as f64) < b && k < s {
+                    let w = (b.min(k as f64 + 1.0) - a.max(k as f64)).max(0.0);
+                    if w > 0.0 {
+                        v.push((k, w));
+                    }
+                    k += 1;
+                }
+                v
+            })
+            .collect()
+    };
+    let (xs, ys) = (spans(dw, fx, sw), spans(dh, fy, sh));
+    let mut out = vec![0f32; dw * dh];
+    for (r, yr) in ys.iter().enumerate() {
+        for (c, xc) in xs.iter().enumerate() {
+            let (mut acc, mut wsum) = (0.0, 0.0);
+            for &(y, wy) in yr {
+                for &(x, wx) in xc {
+                    acc += src[y * sw + x] as f64 * wx * wy;
+                    wsum += wx * wy;
+                }
+            }
+            out[r * dw + c] = if wsum > 0.0 { (acc / wsum) as f32 } else { 0.0 };
+        }
+    }
+    out
+}
+
+/// Brings a grey image (row-major, values in [0, 1]) into MNIST's 28×28 form, the way MNIST
+/// was made: invert it if its border is mostly light (digits are light on dark); crop to
+/// the ink (values > 0.1 of the maximum); resize with area averaging so the longer side is
+/// 20 pixels, keeping the aspect ratio; paste into a 28×28 frame so that the centre of mass
+/// lands on the frame's centre (rounded to whole pixels). A blank image gives a blank frame.
+pub fn mnist_like(grey: &[f32], width: usize, height: usize) -> Vec<f32> {
+    let mut g = grey.to_vec();
+    let border: Vec<f32> = (0..height)
+        .flat_map(|r| (0..width).map(move |c| (r, c)))
+        .filter(|&(r, c)| r == 0 || c == 0 || r + 1 == height || c + 1 == width)
+        .map(|(r, c)| g[r * width + c])
+        .collect();
+    let border_mean = border.iter().sum::<f32>() / border.len().max(1) as f32;
+    if border_mean > 0.5 {
+        g.iter_mut().for_each(|v| *v = 1.0 - *v);
+    }
+    let max = g.iter().cloned().fold(0.0f32, f32::max);
+    let mut out = vec![0f32; 28 * 28];
+    if max <= 0.0 {
+        return out;
+    }
+    let (mut r0, mut r1, mut c0, mut c1) = (height, 0, width, 0);
+    for r in 0..height {
+        for c in 0..width {
+            if g[r * width + c] > 0.1 * max {
+                r0 = r0.min(r);
+                r1 = r1.max(r + 1);
+                c0 = c0.min(c);
+                c1 = c1.max(c + 1);
+            }
+        }
+    }
+    let (cw, ch) = (c1 - c0, r1 - r0);
+    let crop: Vec<f32> = (r0..r1)
+        .flat_map(|r| (c0..c1).map(move |c| (r, c)))
+        .map(|(r, c)| g[r * width + c])
+        .collect();
+    let s = 20.0 / cw.max(ch) as f64;
+    let (nw, nh) = (((cw as f64 * s).round() as usize).clamp(1, 20), ((ch as f64 * s).round() as usize).clamp(1, 20));
+    let small = area_resize(&crop, cw, ch, nw, nh);
+    let (mut m, mut mx, mut my) = (0.0f64, 0.0f64, 0.0f64);
+    for r in 0..nh {
+        for c in 0..nw {
+            let v = small[r * nw + c] as f64;
+            m += v;
+            mx += v * (c as f64 + 0.5);
+            my += v * (r as f64 + 0.5);
+        }
+    }
+    let (cx, cy) = if m > 0.0 { (mx / m, my / m) } else { (nw as f64 / 2.0, nh as f64 / 2.0) };
+    let ox = (14.0 - cx).round() as i64;
+    let oy = (14.0 - cy).round() as i64;
+    for r in 0..nh {
+        for c in 0..nw {
+            let (y, x) = (r as i64 + oy, c as i64 + ox);
+            if (0..28).contains(&y) && (0..28).contains(&x) {
+                out[y as usize * 28 + x as usize] = small[r * nw + c].clamp(0.0, 1.0);
+            }
+        }
+    }
+    out
+}
+
+/// Decodes a PNG or JPEG (grey or colour) and brings it into MNIST's form ([`mnist_like`]).
+pub fn load_picture(path: &Path) -> Result<Vec<f32>, Error> {
+    let bytes = read_file(path)?;
+    decode_picture(path, &bytes)
+}
+
+/// [`load_picture`] on bytes already read.
+pub fn decode_picture(path: &Path, bytes: &[u8]) -> Result<Vec<f32>, Error> {
+    let img = image::load_from_memory(bytes).map_err(|e| Error::Image {
+        path: path.into(),
+        detail: e.to_string(),
+    })?;
+    let luma = img.to_luma8();
+    let (w, h) = (luma.width() as usize, luma.height() as usize);
+    if w == 0 || h == 0 {
+        return Err(Error::Image {
+            path: path.into(),
+            detail: "empty image".into(),
+        });
+    }
+    let grey: Vec<f32> = luma.as_raw().iter().map(|&v| v as f32 / 255.0).collect();
+    Ok(mnist_like(&grey, w, h))
+}

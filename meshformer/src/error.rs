@@ -1,0 +1,118 @@
+//! The crate's typed error.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong in meshformer, each saying what and where.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// Reading or writing a file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// An IDX file ended before its header said it would.
+    #[error("{path}: truncated IDX file: header promises {expected} bytes, file has {got}")]
+    IdxTruncated {
+        /// The file.
+        path: PathBuf,
+        /// Bytes the header implies.
+        expected: u64,
+        /// Bytes present.
+        got: u64,
+    },
+    /// An IDX file has bytes after its data.
+    #[error("{path}: IDX file has trailing data after the {expected} bytes its header describes")]
+    IdxTrailingData {
+        /// The file.
+        path: PathBuf,
+        /// Bytes the header implies.
+        expected: u64,
+    },
+    /// Not an IDX file of the expected kind.
+    #[error("{path}: bad IDX magic {found:#010x}, expected {expected} ({kind})")]
+    IdxBadMagic {
+        /// The file.
+        path: PathBuf,
+        /// Magic number found.
+        found: u32,
+        /// Magic expected.
+        expected: u32,
+        /// "images" or "labels".
+        kind: &'static str,
+    },
+    /// Dimensions that make no sense (zero-sized images, say).
+    #[error("{path}: bad IDX dimensions: {detail}")]
+    IdxDimensions {
+        /// The file.
+        path: PathBuf,
+        /// What was wrong.
+        detail: String,
+    },
+    /// A header that claims more data than is plausible; refused before allocating.
+    #[error("{path}: IDX header claims {claimed} bytes of data, over the {limit}-byte limit")]
+    IdxOversizedHeader {
+        /// The file.
+        path: PathBuf,
+        /// Bytes claimed.
+        claimed: u128,
+        /// The limit.
+        limit: u64,
+    },
+    /// Images and labels disagree in count.
+    #[error("{images_path}: {images} images, but {labels_path}: {labels} labels")]
+    CountMismatch {
+        /// Images file.
+        images_path: PathBuf,
+        /// Image count.
+        images: usize,
+        /// Labels file.
+        labels_path: PathBuf,
+        /// Label count.
+        labels: usize,
+    },
+    /// An image file could not be decoded.
+    #[error("{path}: cannot read image: {detail}")]
+    Image {
+        /// The file.
+        path: PathBuf,
+        /// Decoder message.
+        detail: String,
+    },
+    /// A checkpoint or model file is missing pieces or corrupt.
+    #[error("{path}: bad checkpoint: {detail}")]
+    Checkpoint {
+        /// The file.
+        path: PathBuf,
+        /// What was wrong.
+        detail: String,
+    },
+    /// An input of the wrong size or kind.
+    #[error("invalid input: {0}")]
+    Invalid(String),
+    /// Training produced a non-finite loss or gradient.
+    #[error("non-finite {what} at step {step}; the last good checkpoint is kept")]
+    NonFinite {
+        /// Step number.
+        step: u64,
+        /// "loss" or "gradient".
+        what: &'static str,
+    },
+    /// From the rasterizer.
+    #[error(transparent)]
+    Raster(#[from] soft_raster::RasterError),
+    /// From the triangulation and scores.
+    #[error(transparent)]
+    Delaunay(#[from] soft_delaunay::DelaunayError),
+}
+
+impl Error {
+    pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.into(),
+            source,
+        }
+    }
+}

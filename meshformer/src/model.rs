@@ -1,0 +1,394 @@
+//! The mesh transformer (paper §3.3, Table 1): ViT encoder over 4×4 patches, a
+//! non-autoregressive decoder over a template of points, and the geometry head.
+
+use crate::geometry_head::{GeometryHead, GeometryHeadCache};
+use crate::layers::blocks::{DecoderBlock, DecoderBlockCache, EncoderBlock, EncoderBlockCache};
+use crate::layers::layer_norm::{LayerNorm, LayerNormCache};
+use crate::layers::linear::Linear;
+use crate::params::{Layout, mat};
+use crate::real::Real;
+use ndarray::{Array2, ArrayView2};
+use rand::{RngExt, SeedableRng, rngs::StdRng};
+use serde::{Deserialize, Serialize};
+
+/// Template of the decoder's query points and of the initial mesh.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Template {
+    /// n × n square grid over [-1, 1]².
+    Grid,
+    /// Odd rows offset by half a column spacing (x spacing 2/(n − ½)): keeps the initial
+    /// Delaunay faces away from the square grid's co-circular ties.
+    Hex,
+}
+
+/// Architecture and fixed (non-learned) settings of a model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelConfig {
+    /// Preset name.
+    pub name: String,
+    /// Input image side (28).
+    pub image: usize,
+    /// Patch side (4).
+    pub patch: usize,
+    /// Model width.
+    pub hidden: usize,
+    /// Attention heads.
+    pub heads: usize,
+    /// Encoder blocks.
+    pub enc_blocks: usize,
+    /// Encoder MLP width.
+    pub enc_mlp: usize,
+    /// Decoder blocks.
+    pub dec_blocks: usize,
+    /// Decoder MLP width.
+    pub dec_mlp: usize,
+    /// Template side (9 → 81 vertices).
+    pub grid: usize,
+    /// Template kind.
+    pub template: Template,
+    /// Fourier frequencies (features = 2 × this).
+    pub fourier_freqs: usize,
+    /// Standard deviation of the Fourier matrix B.
+    pub fourier_sigma: f64,
+    /// Seed of B.
+    pub fourier_seed: u64,
+    /// Hidden width of the S-MLP.
+    pub surf_hidden: usize,
+    /// Scale of the S-MLP output weight at init.
+    pub surf_w_scale: f64,
+    /// Bias of the S-MLP output at init (s_surf starts near 3× this).
+    pub surf_bias: f64,
+    /// κ in `atanh(κ·t)`.
+    pub vertex_kappa: f64,
+}
+
+impl ModelConfig {
+    /// The paper's architecture (hidden 256; 4 + 4 blocks, 4 heads; MLP 256 / 512).
+    pub fn paper() -> Self {
+        ModelConfig {
+            name: "paper".into(),
+            image: 28,
+            patch: 4,
+            hidden: 256,
+            heads: 4,
+            enc_blocks: 4,
+            enc_mlp: 256,
+            dec_blocks: 4,
+            dec_mlp: 512,
+            grid: 9,
+            template: Template::Hex,
+            fourier_freqs: 128,
+            fourier_sigma: 10.0,
+            fourier_seed: 0,
+            surf_hidden: 16,
+            surf_w_scale: 0.1,
+            surf_bias: -1.0,
+            vertex_kappa: 0.95,
+        }
+    }
+
+    /// The small preset (hidden 64; 2 + 2 blocks, 4 heads; MLP 128).
+    pub fn small() -> Self {
+        ModelConfig {
+            name: "small".into(),
+            hidden: 64,
+            enc_blocks: 2,
+            enc_mlp: 128,
+            dec_blocks: 2,
+            dec_mlp: 128,
+            ..Self::paper()
+        }
+    }
+
+    /// A tiny model for gradient checks (hidden 8, one block each, 3 × 3 template).
+    pub fn tiny() -> Self {
+        ModelConfig {
+            name: "tiny".into(),
+            hidden: 8,
+            heads: 2,
+            enc_blocks: 1,
+            enc_mlp: 8,
+            dec_blocks: 1,
+            dec_mlp: 8,
+            grid: 3,
+            fourier_freqs: 4,
+            fourier_sigma: 1.0,
+            surf_hidden: 4,
+            ..Self::paper()
+        }
+    }
+
+    /// A preset by name (`paper`, `small`, `tiny`).
+    pub fn preset(name: &str) -> Option<Self> {
+        match name {
+            "paper" => Some(Self::paper()),
+            "small" => Some(Self::small()),
+            "tiny" => Some(Self::tiny()),
+            _ => None,
+        }
+    }
+
+    /// Number of vertices.
+    pub fn vertices(&self) -> usize {
+        self.grid * self.grid
+    }
+
+    /// Template points, row-major (index = grid·row + col), as (x, y).
+    pub fn template_points(&self) -> Vec<[f64; 2]> {
+        let n = self.grid;
+        let step = 2.0 / (n as f64 - 1.0);
+        let mut out = Vec::with_capacity(n * n);
+        for r in 0..n {
+            for k in 0..n {
+                let y = -1.0 + r as f64 * step;
+                let x = match self.template {
+                    Template::Grid => -1.0 + k as f64 * step,
+                    Template::Hex => {
+                        let sx = 2.0 / (n as f64 - 0.5);
+                        -1.0 + sx * (k as f64 + 0.5 * (r % 2) as f64)
+                    }
+                };
+                out.push([x, y]);
+            }
+        }
+        out
+    }
+}
+
+/// The model's structure; parameters live in a separate flat buffer with [`Model::layout`].
+#[derive(Debug, Clone)]
+pub struct Model {
+    /// Configuration.
+    pub config: ModelConfig,
+    layout: Layout,
+    patch_embed: Linear,
+    pos: usize,
+    enc: Vec<EncoderBlock>,
+    enc_ln: LayerNorm,
+    query_embed: Linear,
+    dec: Vec<DecoderBlock>,
+    dec_ln: LayerNorm,
+    head: GeometryHead,
+    /// Fixed Fourier matrix B (2 × freqs), row-major.
+    pub fourier_b: Vec<f64>,
+    features: Array2<f64>,
+    vert_bias: Array2<f64>,
+}
+
+/// Everything the backward pass needs from one sample's forward pass.
+#[derive(Debug, Clone)]
+pub struct ForwardCache<T> {
+    patches: Array2<T>,
+    enc: Vec<EncoderBlockCache<T>>,
+    enc_ln: LayerNormCache<T>,
+    mem: Array2<T>,
+    dec: Vec<DecoderBlockCache<T>>,
+    dec_ln: LayerNormCache<T>,
+    /// The geometry head's cache.
+    pub head: GeometryHeadCache<T>,
+}
+
+impl<T> ForwardCache<T> {
+    /// Decoder block caches (for attention pictures).
+    pub fn decoder(&self) -> &[DecoderBlockCache<T>] {
+        &self.dec
+    }
+}
+
+/// Output of one sample: vertices (n × 2) in NDC and the surface matrix (n × n).
+#[derive(Debug, Clone)]
+pub struct MeshOutput<T> {
+    /// Vertices.
+    pub vertices: Array2<T>,
+    /// Surface matrix S (symmetric).
+    pub surface: Array2<T>,
+}
+
+impl Model {
+    /// Builds the structure of `config`, with B drawn from its seed.
+    pub fn new(config: ModelConfig) -> Self {
+        let mut rng = StdRng::seed_from_u64(config.fourier_seed);
+        let b: Vec<f64> = (0..2 * config.fourier_freqs)
+            .map(|_| normal(&mut rng) * config.fourier_sigma)
+            .collect();
+        Self::with_fourier(config, b)
+    }
+
+    /// Builds the structure of `config` with a given Fourier matrix (2 × freqs).
+    pub fn with_fourier(config: ModelConfig, fourier_b: Vec<f64>) -> Self {
+        let d = config.hidden;
+        let mut layout = Layout::default();
+        let tokens = (config.image / config.patch).pow(2);
+        let patch_embed = Linear::new(&mut layout, "encoder.patch_embed", config.patch * config.patch, d);
+        let pos = layout.add("encoder.pos", &[tokens, d]);
+        let enc = (0..config.enc_blocks)
+            .map(|i| EncoderBlock::new(&mut layout, &format!("encoder.blocks.{i}"), d, config.heads, config.enc_mlp))
+            .collect();
+        let enc_ln = LayerNorm::new(&mut layout, "encoder.ln", d);
+        let query_embed = Linear::new(&mut layout, "decoder.query_embed", 2 * config.fourier_freqs, d);
+        let dec = (0..config.dec_blocks)
+            .map(|i| DecoderBlock::new(&mut layout, &format!("decoder.blocks.{i}"), d, config.heads, config.dec_mlp))
+            .collect();
+        let dec_ln = LayerNorm::new(&mut layout, "decoder.ln", d);
+        let head = GeometryHead::new(&mut layout, "head", d, config.heads, config.surf_hidden);
+        let t = config.template_points();
+        let f = config.fourier_freqs;
+        let mut features = Array2::zeros((t.len(), 2 * f));
+        for (i, p) in t.iter().enumerate() {
+            for k in 0..f {
+                let proj = 2.0 * std::f64::consts::PI * (p[0] * fourier_b[k] + p[1] * fourier_b[f + k]);
+                features[[i, k]] = proj.sin();
+                features[[i, f + k]] = proj.cos();
+            }
+        }
+        let kappa = config.vertex_kappa;
+        let vert_bias = Array2::from_shape_fn((t.len(), 2), |(i, c)| (kappa * t[i][c]).atanh());
+        Model {
+            config,
+            layout,
+            patch_embed,
+            pos,
+            enc,
+            enc_ln,
+            query_embed,
+            dec,
+            dec_ln,
+            head,
+            fourier_b,
+            features,
+            vert_bias,
+        }
+    }
+
+    /// The parameter layout.
+    pub fn layout(&self) -> &Layout {
+        &self.layout
+    }
+
+    /// Number of learned parameters.
+    pub fn parameter_count(&self) -> usize {
+        self.layout.len()
+    }
+
+    /// Initial parameters: PyTorch's defaults (linear weights and biases U(±1/√fan_in), layer
+    /// norms γ = 1, β = 0, positional embedding N(0, 0.02²)), except the S-MLP output layer
+    /// (weight × `surf_w_scale`, bias = `surf_bias`) so every face starts invisible.
+    pub fn init<T: Real>(&self, seed: u64) -> Vec<T> {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let mut p = vec![T::zero(); self.layout.len()];
+        let specs = self.layout.specs();
+        for (si, s) in specs.iter().enumerate() {
+            let slot = &mut p[s.offset..s.offset + s.len()];
+            let last = s.name.rsplit('.').nth(1).unwrap_or("");
+            let is_norm = last.starts_with("ln");
+            if s.name == "encoder.pos" {
+                slot.iter_mut().for_each(|v| *v = T::of(0.02 * normal(&mut rng)));
+            } else if is_norm {
+                let val = if s.name.ends_with(".weight") { T::one() } else { T::zero() };
+                slot.fill(val);
+            } else {
+                // Linear: fan_in from the weight (the spec itself, or the one before a bias).
+                let w = if s.name.ends_with(".bias") { &specs[si - 1] } else { s };
+                let bound = 1.0 / (w.shape[1] as f64).sqrt();
+                slot.iter_mut()
+                    .for_each(|v| *v = T::of(rng.random_range(-bound..bound)));
+            }
+        }
+        let fc2 = &self.head.surf.fc2;
+        let (w, b) = (fc2.weight_offset(), fc2.bias_offset());
+        let scale = T::of(self.config.surf_w_scale);
+        p[w..w + fc2.din].iter_mut().for_each(|v| *v *= scale);
+        p[b] = T::of(self.config.surf_bias);
+        p
+    }
+
+    /// Splits a 28 × 28 image (row-major) into (tokens × patch²) rows.
+    fn patches<T: Real>(&self, image: &[f32]) -> Array2<T> {
+        let (side, ps) = (self.config.image, self.config.patch);
+        let per = side / ps;
+        Array2::from_shape_fn((per * per, ps * ps), |(t, k)| {
+            let (pr, pc) = (t / per, t % per);
+            let (i, j) = (k / ps, k % ps);
+            T::of(image[(pr * ps + i) * side + pc * ps + j] as f64)
+        })
+    }
+
+    /// Forward pass of one image (`image² ` values in [0, 1]).
+    pub fn forward<T: Real>(&self, p: &[T], image: &[f32]) -> (MeshOutput<T>, ForwardCache<T>) {
+        let patches = self.patches::<T>(image);
+        let mut x = self.patch_embed.forward(p, patches.view());
+        x += &mat(p, self.pos, x.nrows(), x.ncols());
+        let mut enc = Vec::with_capacity(self.enc.len());
+        for b in &self.enc {
+            let (y, c) = b.forward(p, x.view());
+            x = y;
+            enc.push(c);
+        }
+        let (mem, enc_ln) = self.enc_ln.forward(p, x.view());
+        let feats = self.features.mapv(T::of);
+        let mut q = self.query_embed.forward(p, feats.view());
+        let mut dec = Vec::with_capacity(self.dec.len());
+        for b in &self.dec {
+            let (y, c) = b.forward(p, q.view(), mem.view());
+            q = y;
+            dec.push(c);
+        }
+        let (yq, dec_ln) = self.dec_ln.forward(p, q.view());
+        let vb = self.vert_bias.mapv(T::of);
+        let (vertices, surface, head) = self.head.forward(p, yq.view(), vb.view());
+        (
+            MeshOutput { vertices, surface },
+            ForwardCache {
+                patches,
+                enc,
+                enc_ln,
+                mem,
+                dec,
+                dec_ln,
+                head,
+            },
+        )
+    }
+
+    /// Backward of one sample from `∂L/∂vertices` and `∂L/∂S`; adds into `grads`.
+    pub fn backward<T: Real>(
+        &self,
+        p: &[T],
+        grads: &mut [T],
+        c: &ForwardCache<T>,
+        dverts: ArrayView2<T>,
+        dsurface: ArrayView2<T>,
+    ) {
+        let dyq = self.head.backward(p, grads, &c.head, dverts, dsurface);
+        let mut dq = self.dec_ln.backward(p, grads, &c.dec_ln, dyq.view());
+        let mut dmem = Array2::zeros(c.mem.raw_dim());
+        for (b, bc) in self.dec.iter().zip(&c.dec).rev() {
+            dq = b.backward(p, grads, bc, dq.view(), &mut dmem);
+        }
+        let feats = self.features.mapv(T::of);
+        let _ = self.query_embed.backward(p, grads, feats.view(), dq.view());
+        let mut dx = self.enc_ln.backward(p, grads, &c.enc_ln, dmem.view());
+        for (b, bc) in self.enc.iter().zip(&c.enc).rev() {
+            dx = b.backward(p, grads, bc, dx.view());
+        }
+        let (rows, cols) = dx.dim();
+        for (gp, d) in grads[self.pos..self.pos + rows * cols].iter_mut().zip(dx.iter()) {
+            *gp += *d;
+        }
+        let _ = self.patch_embed.backward(p, grads, c.patches.view(), dx.view());
+    }
+
+    /// Template points as the model sees them (for pictures).
+    pub fn template(&self) -> Vec<[f64; 2]> {
+        self.config.template_points()
+    }
+}
+
+/// A standard normal draw (Box–Muller).
+pub(crate) fn normal(rng: &mut StdRng) -> f64 {
+    let u1: f64 = rng.random_range(f64::MIN_POSITIVE..1.0);
+    let u2: f64 = rng.random_range(0.0..1.0);
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+}
+

@@ -1,0 +1,76 @@
+//! Named parameters in one flat buffer: one [`Layout`] serves values, gradients and the
+//! optimiser's moments alike.
+
+use ndarray::{ArrayView2, ArrayViewMut2};
+
+/// One named tensor in a [`Layout`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ParamSpec {
+    /// Hierarchical name, e.g. `decoder.blocks.1.cross_attn.q.weight`.
+    pub name: String,
+    /// Shape (row-major).
+    pub shape: Vec<usize>,
+    /// Offset in the flat buffer.
+    pub offset: usize,
+}
+
+impl ParamSpec {
+    /// Number of elements.
+    pub fn len(&self) -> usize {
+        self.shape.iter().product()
+    }
+    /// Whether the tensor is empty.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// The layout of all parameters of a model.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Layout {
+    specs: Vec<ParamSpec>,
+    len: usize,
+}
+
+impl Layout {
+    /// Registers a tensor and returns its offset.
+    pub fn add(&mut self, name: impl Into<String>, shape: &[usize]) -> usize {
+        let offset = self.len;
+        let spec = ParamSpec {
+            name: name.into(),
+            shape: shape.to_vec(),
+            offset,
+        };
+        self.len += spec.len();
+        self.specs.push(spec);
+        offset
+    }
+    /// Total number of scalars.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+    /// Whether there are no parameters.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+    /// All tensors in registration order.
+    pub fn specs(&self) -> &[ParamSpec] {
+        &self.specs
+    }
+    /// The tensor called `name`.
+    pub fn get(&self, name: &str) -> Option<&ParamSpec> {
+        self.specs.iter().find(|s| s.name == name)
+    }
+}
+
+/// A (rows × cols) matrix view into a flat buffer.
+#[inline]
+pub(crate) fn mat<T>(buf: &[T], offset: usize, rows: usize, cols: usize) -> ArrayView2<'_, T> {
+    ArrayView2::from_shape((rows, cols), &buf[offset..offset + rows * cols]).expect("layout matches buffer")
+}
+
+/// A mutable (rows × cols) matrix view into a flat buffer.
+#[inline]
+pub(crate) fn mat_mut<T>(buf: &mut [T], offset: usize, rows: usize, cols: usize) -> ArrayViewMut2<'_, T> {
+    ArrayViewMut2::from_shape((rows, cols), &mut buf[offset..offset + rows * cols]).expect("layout matches buffer")
+}

@@ -1,0 +1,194 @@
+//! The loss path of one sample (paper §3.2): vertices → triangulation and face scores
+//! (soft-delaunay) → soft render (soft-raster) → 1 − soft IoU against the input upsampled to
+//! the render size; and its backward into the vertices and S.
+
+use crate::error::Error;
+use crate::model::{ForwardCache, MeshOutput, Model};
+use crate::real::Real;
+use ndarray::Array2;
+use serde::{Deserialize, Serialize};
+use soft_delaunay::{CandidateSet, FaceScores, ScoreOptions};
+use soft_raster::{DistanceMode, SoftOptions, SoftRaster, resample_bilinear, soft_iou_backward};
+
+/// Geometry settings of the loss.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LossConfig {
+    /// Render side (56).
+    pub render: usize,
+    /// Distance temperature γ_d of the rasterizer (Euclidean NDC units).
+    pub sigma: f64,
+    /// Culling threshold ε of the rasterizer.
+    pub epsilon: f64,
+    /// τ turning s_triag into a logit.
+    pub tau: f64,
+    /// Neighbourhood size K of the inclusion score.
+    pub k: usize,
+    /// Render the flipped-diagonal candidates too.
+    pub flips: bool,
+}
+
+impl Default for LossConfig {
+    /// The reference recipe: 56×56, γ_d = 1e-2, τ = 1e-2, K = 8, Delaunay faces only.
+    fn default() -> Self {
+        LossConfig {
+            render: 56,
+            sigma: 1e-2,
+            epsilon: 1e-4,
+            tau: 1e-2,
+            k: 8,
+            flips: false,
+        }
+    }
+}
+
+impl LossConfig {
+    /// The rasterizer options.
+    pub fn raster(&self) -> SoftOptions {
+        SoftOptions {
+            width: self.render,
+            height: self.render,
+            sigma: self.sigma,
+            distance: DistanceMode::Euclidean,
+            epsilon: self.epsilon,
+            max_faces_per_pixel: None,
+        }
+    }
+    /// The score options.
+    pub fn scores(&self) -> ScoreOptions {
+        ScoreOptions {
+            candidates: if self.flips {
+                CandidateSet::DelaunayAndFlips
+            } else {
+                CandidateSet::Delaunay
+            },
+            k: self.k,
+            tau: self.tau,
+        }
+    }
+}
+
+/// Reusable buffers of one worker.
+#[derive(Debug, Clone)]
+pub struct Workspace {
+    raster: SoftRaster,
+    scores: FaceScores,
+    points: Vec<[f64; 2]>,
+    surface: Vec<f64>,
+    d_image: Vec<f64>,
+    d_vr: Vec<[f64; 2]>,
+    d_vs: Vec<[f64; 2]>,
+    d_logits: Vec<f64>,
+    d_surface: Vec<f64>,
+}
+
+impl Workspace {
+    /// Buffers for the given loss configuration.
+    pub fn new(cfg: &LossConfig) -> Result<Self, Error> {
+        Ok(Workspace {
+            raster: SoftRaster::new(cfg.raster())?,
+            scores: FaceScores::default(),
+            points: Vec::new(),
+            surface: Vec::new(),
+            d_image: Vec::new(),
+            d_vr: Vec::new(),
+            d_vs: Vec::new(),
+            d_logits: Vec::new(),
+            d_surface: Vec::new(),
+        })
+    }
+
+    /// The soft render of the last sample.
+    pub fn render(&self) -> &[f64] {
+        self.raster.image()
+    }
+    /// Face scores of the last sample.
+    pub fn scores(&self) -> &FaceScores {
+        &self.scores
+    }
+}
+
+/// Per-sample statistics.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SampleStats {
+    /// Soft IoU.
+    pub iou: f64,
+    /// Delaunay faces with face score s > 0.
+    pub visible: usize,
+    /// Delaunay faces.
+    pub faces: usize,
+    /// (face, pixel) pairs the rasterizer kept.
+    pub pairs: usize,
+}
+
+/// The target of an image: the input upsampled (bilinear, half-pixel centres) to the render size.
+pub fn target_of(image: &[f32], side: usize, render: usize) -> Result<Vec<f64>, Error> {
+    let src: Vec<f64> = image.iter().map(|&v| v as f64).collect();
+    Ok(resample_bilinear(&src, side, side, render, render)?)
+}
+
+/// Loss forward of one sample given the model output: returns its stats; the render and
+/// scores stay in `ws` for [`loss_backward`].
+pub fn loss_forward<T: Real>(
+    out: &MeshOutput<T>,
+    target: &[f64],
+    cfg: &LossConfig,
+    ws: &mut Workspace,
+) -> Result<SampleStats, Error> {
+    ws.points.clear();
+    ws.points
+        .extend(out.vertices.rows().into_iter().map(|r| [r[0].f64(), r[1].f64()]));
+    ws.surface.clear();
+    ws.surface.extend(out.surface.iter().map(|v| v.f64()));
+    ws.scores.compute(&ws.points, &ws.surface, cfg.scores())?;
+    let faces = ws.scores.triangulation.faces().len();
+    ws.raster.forward(&ws.points, &ws.scores.triangles, &ws.scores.s)?;
+    let iou = soft_raster::soft_iou(ws.raster.image(), target)?;
+    let visible = ws.scores.s[..faces].iter().filter(|&&s| s > 0.0).count();
+    Ok(SampleStats {
+        iou,
+        visible,
+        faces,
+        pairs: ws.raster.pair_count(),
+    })
+}
+
+/// Backward of the loss `scale · IoU` (use `scale = −1/B` for `1 − mean IoU`): returns
+/// `∂L/∂vertices` (n × 2) and `∂L/∂S` (n × n).
+pub fn loss_backward<T: Real>(
+    target: &[f64],
+    scale: f64,
+    ws: &mut Workspace,
+) -> Result<(Array2<T>, Array2<T>), Error> {
+    let n = ws.points.len();
+    let npix = target.len();
+    ws.d_image.resize(npix, 0.0);
+    soft_iou_backward(ws.raster.image(), target, scale, &mut ws.d_image)?;
+    ws.d_vr.resize(n, [0.0; 2]);
+    ws.d_logits.resize(ws.scores.triangles.len(), 0.0);
+    ws.raster.backward(&ws.d_image, &mut ws.d_vr, &mut ws.d_logits)?;
+    ws.d_vs.resize(n, [0.0; 2]);
+    ws.d_surface.resize(n * n, 0.0);
+    ws.scores
+        .backward(&ws.points, &ws.d_logits, &mut ws.d_vs, &mut ws.d_surface)?;
+    let dv = Array2::from_shape_fn((n, 2), |(i, c)| T::of(ws.d_vr[i][c] + ws.d_vs[i][c]));
+    let ds = Array2::from_shape_fn((n, n), |(i, j)| T::of(ws.d_surface[i * n + j]));
+    Ok((dv, ds))
+}
+
+/// Forward, loss and backward of one sample; adds `scale·∂IoU/∂params` into `grads`.
+pub fn sample_step<T: Real>(
+    model: &Model,
+    params: &[T],
+    grads: &mut [T],
+    image: &[f32],
+    target: &[f64],
+    scale: f64,
+    cfg: &LossConfig,
+    ws: &mut Workspace,
+) -> Result<SampleStats, Error> {
+    let (out, cache): (MeshOutput<T>, ForwardCache<T>) = model.forward(params, image);
+    let stats = loss_forward(&out, target, cfg, ws)?;
+    let (dv, ds) = loss_backward::<T>(target, scale, ws)?;
+    model.backward(params, grads, &cache, dv.view(), ds.view());
+    Ok(stats)
+}

@@ -1,0 +1,61 @@
+//! Typed errors.
+
+/// What was wrong with a point set or a score call.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DelaunayError {
+    /// A coordinate is NaN or infinite.
+    #[error("point {index} has a non-finite coordinate ({x}, {y})")]
+    NonFinite {
+        /// Index of the point.
+        index: usize,
+        /// x coordinate.
+        x: f64,
+        /// y coordinate.
+        y: f64,
+    },
+    /// A coordinate is outside the supported range.
+    #[error(
+        "point {index} has coordinate {value}, outside the supported range (|v| <= {max:e}, and |v| >= {min:e} unless 0)"
+    )]
+    OutOfRange {
+        /// Index of the point.
+        index: usize,
+        /// The coordinate.
+        value: f64,
+        /// Largest supported magnitude.
+        max: f64,
+        /// Smallest supported non-zero magnitude.
+        min: f64,
+    },
+    /// A triangle refers to a point that does not exist.
+    #[error("triangle {triangle} refers to point {index}, but there are only {points} points")]
+    IndexOutOfRange {
+        /// Index of the triangle.
+        triangle: usize,
+        /// The point index it holds.
+        index: u32,
+        /// Number of points.
+        points: usize,
+    },
+    /// A buffer has the wrong length.
+    #[error("{what} has length {got}, expected {expected}")]
+    LengthMismatch {
+        /// Which argument.
+        what: &'static str,
+        /// Expected length.
+        expected: usize,
+        /// Actual length.
+        got: usize,
+    },
+    /// A score value or temperature is not usable.
+    #[error("{what} must be finite (and positive for temperatures), got {value}")]
+    InvalidValue {
+        /// Which argument.
+        what: &'static str,
+        /// The value.
+        value: f64,
+    },
+    /// K must be at least 1.
+    #[error("the neighbour count K must be at least 1")]
+    InvalidK,
+}

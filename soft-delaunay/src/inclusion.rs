@@ -1,0 +1,260 @@
+//! The Delaunay inclusion score `s_triag` (Rakotosaona et al. 2021, SPEC §1.5–1.6, paper
+//! eq. 1–4) and its closed-form backward (SPEC §1.8).
+//!
+//! For a triangle `t = (a, b, c)` with circumcentre `o`, and each corner `v ∈ t`, the
+//! reduced Voronoi cell of `v` is bounded by the bisectors between `v` and its `K` nearest
+//! neighbours *other than the triangle's two other corners*. The signed distance of `o` to
+//! the bisector with neighbour `l` (positive on `v`'s side) is
+//!
+//! ```text
+//! f(v, l) = (|o − p_l|² − |o − p_v|²) / (2 L),    L = |p_l − p_v|
+//! ```
+//!
+//! and `s_triag(t) = min_{v ∈ t} min_l f(v, l)`: a signed length, `> 0` iff no considered
+//! neighbour lies inside the circumcircle (with `K = n − 1`: iff `t` is Delaunay).
+//!
+//! **Neighbours.** For each corner, the first `K` of its nearest neighbours (by squared
+//! distance, ties to the lower index) that are not the triangle's other corners; with
+//! `K ≥ n − 3` this is every other point. Neighbours at distance exactly 0 (duplicates of
+//! the corner) are skipped. A triangle with no neighbour at all (3 points) scores `+∞`
+//! (its cell is unconstrained) with zero gradient.
+//!
+//! **Degenerate triangles.** If `|X| ≤ DEGENERATE_RELATIVE_AREA · l_max²`, with
+//! `X = (b − a) × (c − a)`, the circumcentre is unreliable: the score is
+//! [`DEGENERATE_SCORE`] (invisible for any temperature) and the gradient is zero, as in DST.
+//!
+//! # Backward
+//! The min is a subgradient: only the arg-min pair `(v, l)` receives gradient.
+//!
+//! ```text
+//! ∂f/∂o   = (p_v − p_l) / L
+//! ∂f/∂p_l = (p_l − o − f n) / L,    n = (p_l − p_v) / L      (o held fixed)
+//! ∂f/∂p_v = (o − p_v + f n) / L
+//! ∂o/∂a   = w_a (o − a)ᵀ,  w_a = J(b − c)/X   (and cyclically for b, c), J(x, y) = (−y, x)
+//! ```
+
+use crate::error::DelaunayError;
+use crate::triangulation::{validate_points, validate_triangles};
+use crate::{Point, Triangle};
+
+/// Score given to (near-)collinear triangles: far below zero, so invisible.
+pub const DEGENERATE_SCORE: f64 = -1e3;
+/// Relative area below which a triangle is treated as collinear.
+pub const DEGENERATE_RELATIVE_AREA: f64 = 1e-10;
+
+/// For each point, its `min(k, n − 1)` nearest other points, sorted by squared distance
+/// (ties to the lower index), flattened row by row.
+pub fn nearest_neighbours(points: &[Point], k: usize) -> Vec<u32> {
+    let n = points.len();
+    let kk = k.min(n.saturating_sub(1));
+    let mut out = Vec::with_capacity(n * kk);
+    let mut buf: Vec<(f64, u32)> = Vec::with_capacity(n);
+    for i in 0..n {
+        buf.clear();
+        for j in 0..n {
+            if j != i {
+                let dx = points[j][0] - points[i][0];
+                let dy = points[j][1] - points[i][1];
+                buf.push((dx * dx + dy * dy, j as u32));
+            }
+        }
+        let cmp = |a: &(f64, u32), b: &(f64, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+        if kk < buf.len() && kk > 0 {
+            buf.select_nth_unstable_by(kk - 1, cmp);
+        }
+        buf.truncate(kk);
+        buf.sort_unstable_by(cmp);
+        out.extend(buf.iter().map(|x| x.1));
+    }
+    out
+}
+
+/// Circumcentre of `(a, b, c)` and twice its signed area `X`, or `None` when degenerate.
+#[inline]
+pub fn circumcenter(a: Point, b: Point, c: Point) -> Option<(Point, f64)> {
+    let u = [b[0] - a[0], b[1] - a[1]];
+    let v = [c[0] - a[0], c[1] - a[1]];
+    let x = u[0] * v[1] - u[1] * v[0];
+    let uu = u[0] * u[0] + u[1] * u[1];
+    let vv = v[0] * v[0] + v[1] * v[1];
+    let ww = (u[0] - v[0]).powi(2) + (u[1] - v[1]).powi(2);
+    let lmax = uu.max(vv).max(ww);
+    if !(x.abs() > DEGENERATE_RELATIVE_AREA * lmax) {
+        return None;
+    }
+    let o = [
+        a[0] + (v[1] * uu - u[1] * vv) / (2.0 * x),
+        a[1] + (u[0] * vv - v[0] * uu) / (2.0 * x),
+    ];
+    Some((o, x))
+}
+
+/// Backward of [`circumcenter`]: given `∂L/∂o`, returns `∂L/∂a, ∂L/∂b, ∂L/∂c`.
+#[inline]
+pub fn circumcenter_backward(a: Point, b: Point, c: Point, o: Point, x: f64, g: Point) -> [Point; 3] {
+    let corner = |p: Point, q: Point, r: Point| -> Point {
+        // w_p = J(q − r)/X with (p, q, r) cyclic; ∂L/∂p = (o − p) (w_p · g).
+        let w = [-(q[1] - r[1]) / x, (q[0] - r[0]) / x];
+        let s = w[0] * g[0] + w[1] * g[1];
+        [(o[0] - p[0]) * s, (o[1] - p[1]) * s]
+    };
+    [corner(a, b, c), corner(b, c, a), corner(c, a, b)]
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum ArgMin {
+    /// Degenerate or unconstrained: no gradient.
+    None,
+    /// Corner index within the triangle and the neighbour's point index.
+    At { corner: u8, neighbour: u32 },
+}
+
+/// Inclusion scores of a list of triangles, with what the backward pass needs. Reuse one
+/// value across calls to keep its buffers.
+#[derive(Debug, Clone, Default)]
+pub struct InclusionScores {
+    scores: Vec<f64>,
+    arg: Vec<ArgMin>,
+    knn: Vec<u32>,
+    kk: usize,
+}
+
+impl InclusionScores {
+    /// Computes `s_triag` for every triangle with neighbourhoods of size `k`.
+    pub fn compute(&mut self, points: &[Point], triangles: &[Triangle], k: usize) -> Result<(), DelaunayError> {
+        if k == 0 {
+            return Err(DelaunayError::InvalidK);
+        }
+        validate_points(points)?;
+        validate_triangles(points.len(), triangles)?;
+        let n = points.len();
+        // Two spare neighbours, because the triangle's other corners are skipped.
+        let want = k.saturating_add(2);
+        self.knn = nearest_neighbours(points, want);
+        self.kk = want.min(n.saturating_sub(1));
+        self.scores.clear();
+        self.arg.clear();
+        for t in triangles {
+            let (s, a) = self.score_one(points, *t, k);
+            self.scores.push(s);
+            self.arg.push(a);
+        }
+        Ok(())
+    }
+
+    fn score_one(&self, points: &[Point], t: Triangle, k: usize) -> (f64, ArgMin) {
+        let [a, b, c] = t.map(|i| points[i as usize]);
+        let Some((o, _)) = circumcenter(a, b, c) else {
+            return (DEGENERATE_SCORE, ArgMin::None);
+        };
+        let mut best = f64::INFINITY;
+        let mut arg = ArgMin::None;
+        for corner in 0..3 {
+            let v = t[corner] as usize;
+            let pv = points[v];
+            let (x, y) = (t[(corner + 1) % 3], t[(corner + 2) % 3]);
+            let r2 = (o[0] - pv[0]).powi(2) + (o[1] - pv[1]).powi(2);
+            let mut used = 0;
+            for &l in &self.knn[v * self.kk..(v + 1) * self.kk] {
+                if used == k {
+                    break;
+                }
+                if l == x || l == y {
+                    continue;
+                }
+                let pl = points[l as usize];
+                let len = ((pl[0] - pv[0]).powi(2) + (pl[1] - pv[1]).powi(2)).sqrt();
+                if len == 0.0 {
+                    continue;
+                }
+                used += 1;
+                let f = ((o[0] - pl[0]).powi(2) + (o[1] - pl[1]).powi(2) - r2) / (2.0 * len);
+                if f < best {
+                    best = f;
+                    arg = ArgMin::At {
+                        corner: corner as u8,
+                        neighbour: l,
+                    };
+                }
+            }
+        }
+        (best, arg)
+    }
+
+    /// The scores, one per triangle, in the order given to [`InclusionScores::compute`].
+    pub fn scores(&self) -> &[f64] {
+        &self.scores
+    }
+
+    /// Backward of the last [`InclusionScores::compute`] (same `points` and `triangles`):
+    /// given `∂L/∂s_triag`, writes `∂L/∂points` (overwriting).
+    pub fn backward(
+        &self,
+        points: &[Point],
+        triangles: &[Triangle],
+        d_scores: &[f64],
+        d_points: &mut [Point],
+    ) -> Result<(), DelaunayError> {
+        check_len("triangles", self.scores.len(), triangles.len())?;
+        check_len("d_scores", self.scores.len(), d_scores.len())?;
+        check_len("d_points", points.len(), d_points.len())?;
+        validate_triangles(points.len(), triangles)?;
+        d_points.fill([0.0; 2]);
+        for (i, t) in triangles.iter().enumerate() {
+            let ArgMin::At { corner, neighbour } = self.arg[i] else {
+                continue;
+            };
+            let g = d_scores[i];
+            if g == 0.0 {
+                continue;
+            }
+            let [a, b, c] = t.map(|i| points[i as usize]);
+            let Some((o, x)) = circumcenter(a, b, c) else {
+                continue;
+            };
+            let v = t[corner as usize] as usize;
+            let l = neighbour as usize;
+            let (pv, pl) = (points[v], points[l]);
+            let len = ((pl[0] - pv[0]).powi(2) + (pl[1] - pv[1]).powi(2)).sqrt();
+            let n = [(pl[0] - pv[0]) / len, (pl[1] - pv[1]) / len];
+            let r2 = (o[0] - pv[0]).powi(2) + (o[1] - pv[1]).powi(2);
+            let f = ((o[0] - pl[0]).powi(2) + (o[1] - pl[1]).powi(2) - r2) / (2.0 * len);
+            let d_o = [g * (pv[0] - pl[0]) / len, g * (pv[1] - pl[1]) / len];
+            let d_l = [g * (pl[0] - o[0] - f * n[0]) / len, g * (pl[1] - o[1] - f * n[1]) / len];
+            let d_v = [g * (o[0] - pv[0] + f * n[0]) / len, g * (o[1] - pv[1] + f * n[1]) / len];
+            add(&mut d_points[l], d_l);
+            add(&mut d_points[v], d_v);
+            let dabc = circumcenter_backward(a, b, c, o, x, d_o);
+            for (j, d) in t.iter().zip(dabc) {
+                add(&mut d_points[*j as usize], d);
+            }
+        }
+        Ok(())
+    }
+}
+
+#[inline]
+fn add(p: &mut Point, d: Point) {
+    p[0] += d[0];
+    p[1] += d[1];
+}
+
+pub(crate) fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), DelaunayError> {
+    if expected == got {
+        Ok(())
+    } else {
+        Err(DelaunayError::LengthMismatch {
+            what,
+            expected,
+            got,
+        })
+    }
+}
+
+/// `s_triag` of every triangle, with neighbourhoods of size `k` (allocating; see
+/// [`InclusionScores`] to reuse buffers and for the backward pass).
+pub fn inclusion_scores(points: &[Point], triangles: &[Triangle], k: usize) -> Result<Vec<f64>, DelaunayError> {
+    let mut s = InclusionScores::default();
+    s.compute(points, triangles, k)?;
+    Ok(s.scores)
+}

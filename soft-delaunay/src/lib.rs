@@ -1,0 +1,69 @@
+//! # soft-delaunay
+//!
+//! Which triangles of a point set exist, and how close each is to being Delaunay, as a
+//! continuous score with closed-form gradients ("Learning 2D Triangular Meshes from Images
+//! with Transformers", §3.1, eq. 1–6; the inclusion score of Rakotosaona et al. 2021,
+//! *Differentiable Surface Triangulation*).
+//!
+//! - [`triangulate`]: the Delaunay triangulation (via `spade`), faces as CCW triples of input
+//!   indices, with a documented duplicate policy.
+//! - [`candidates`]: the triangles to score ([`CandidateSet`]).
+//! - [`InclusionScores`]: `s_triag`, the signed distance of each candidate's circumcentre
+//!   to its corners' reduced Voronoi cells, and its backward.
+//! - [`surface_scores`] / [`face_scores`]: `s_surf = S_jk + S_kl + S_lj` and
+//!   `s = min(s_triag/τ, s_surf)`, with backward.
+//! - [`FaceScores`]: the whole chain for one point set; [`score_batch`] for many in parallel.
+//!
+//! It does not render, learn, or know about images. Coordinates are `f64`; "CCW" means a
+//! positive `(b − a) × (c − a)` in the coordinates as given (with a y-down image convention
+//! that is clockwise on screen).
+//!
+//! ## Deviation from the paper
+//! The paper takes `s = min(s_triag, s_surf)`. Here `s_triag` is a length and `s_surf` a
+//! logit, so the face score divides `s_triag` by a temperature τ (SPEC §6.2; τ = 1e-2 in
+//! the reference implementation).
+//!
+//! ## Example
+//! ```
+//! use soft_delaunay::{FaceScores, ScoreOptions, CandidateSet};
+//!
+//! let points = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.1]];
+//! let n = points.len();
+//! let surface = vec![1.0; n * n]; // every edge votes "surface"
+//! let mut fs = FaceScores::default();
+//! let opts = ScoreOptions { candidates: CandidateSet::DelaunayAndFlips, k: 3, tau: 1e-2 };
+//! fs.compute(&points, &surface, opts)?;
+//! assert_eq!(fs.triangulation.faces().len(), 2);
+//! // Delaunay faces score > 0, the flipped pair < 0.
+//! assert_eq!(fs.s_triag.iter().filter(|&&s| s > 0.0).count(), 2);
+//!
+//! let d_s = vec![1.0; fs.triangles.len()];
+//! let (mut dp, mut ds) = (vec![[0.0; 2]; n], vec![0.0; n * n]);
+//! fs.backward(&points, &d_s, &mut dp, &mut ds)?;
+//! assert!(dp.iter().all(|g| g[0].is_finite() && g[1].is_finite()));
+//! # Ok::<(), soft_delaunay::DelaunayError>(())
+//! ```
+#![deny(missing_docs)]
+
+mod error;
+mod inclusion;
+mod scores;
+mod surface;
+mod triangulation;
+
+pub use error::DelaunayError;
+pub use inclusion::{
+    DEGENERATE_RELATIVE_AREA, DEGENERATE_SCORE, InclusionScores, circumcenter, circumcenter_backward,
+    inclusion_scores, nearest_neighbours,
+};
+pub use scores::{FaceScores, ScoreOptions, score_batch};
+pub use surface::{face_scores, face_scores_backward, surface_scores, surface_scores_backward};
+pub use triangulation::{
+    CandidateSet, MAX_COORDINATE, MIN_COORDINATE, Triangulation, candidates, ccw, triangulate,
+    validate_points,
+};
+
+/// A point, `[x, y]`.
+pub type Point = [f64; 2];
+/// A triangle as three point indices.
+pub type Triangle = [u32; 3];

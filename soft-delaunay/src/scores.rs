@@ -1,0 +1,109 @@
+//! The whole per-point-set chain: triangulation → candidates → `s_triag`, `s_surf` → face
+//! score `s`, with one backward pass into the points and the surface matrix.
+
+use crate::error::DelaunayError;
+use crate::inclusion::{InclusionScores, check_len};
+use crate::surface::{face_scores, face_scores_backward, surface_scores, surface_scores_backward};
+use crate::triangulation::{CandidateSet, Triangulation, candidates, triangulate};
+use crate::{Point, Triangle};
+
+/// Options of [`FaceScores::compute`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScoreOptions {
+    /// Which triangles are scored.
+    pub candidates: CandidateSet,
+    /// Neighbourhood size K of the reduced Voronoi cells.
+    pub k: usize,
+    /// Temperature τ turning `s_triag` (a length) into a logit.
+    pub tau: f64,
+}
+
+impl Default for ScoreOptions {
+    /// Delaunay + flipped diagonals, K = 8, τ = 1e-2.
+    fn default() -> Self {
+        ScoreOptions {
+            candidates: CandidateSet::DelaunayAndFlips,
+            k: 8,
+            tau: 1e-2,
+        }
+    }
+}
+
+/// All scores of one point set; reuse a value across calls to keep its buffers.
+#[derive(Debug, Clone, Default)]
+pub struct FaceScores {
+    /// The Delaunay triangulation of the points.
+    pub triangulation: Triangulation,
+    /// The scored candidate triangles (CCW).
+    pub triangles: Vec<Triangle>,
+    /// `s_triag` per candidate.
+    pub s_triag: Vec<f64>,
+    /// `s_surf` per candidate.
+    pub s_surf: Vec<f64>,
+    /// Face score `s = min(s_triag/τ, s_surf)` per candidate.
+    pub s: Vec<f64>,
+    inclusion: InclusionScores,
+    opts: Option<ScoreOptions>,
+    d_triag: Vec<f64>,
+    d_surf: Vec<f64>,
+}
+
+impl FaceScores {
+    /// Scores the candidates of `points` with the row-major `n × n` surface matrix `surface`.
+    pub fn compute(&mut self, points: &[Point], surface: &[f64], opts: ScoreOptions) -> Result<(), DelaunayError> {
+        let n = points.len();
+        check_len("surface matrix", n * n, surface.len())?;
+        self.opts = None;
+        self.triangulation = triangulate(points)?;
+        self.triangles = candidates(points, &self.triangulation, opts.candidates)?;
+        self.inclusion.compute(points, &self.triangles, opts.k)?;
+        self.s_triag.clear();
+        self.s_triag.extend_from_slice(self.inclusion.scores());
+        self.s_surf = surface_scores(surface, n, &self.triangles)?;
+        self.s = face_scores(&self.s_triag, &self.s_surf, opts.tau)?;
+        self.opts = Some(opts);
+        Ok(())
+    }
+
+    /// Backward of the last [`FaceScores::compute`] (same `points`): given `∂L/∂s`, writes
+    /// `∂L/∂points` and `∂L/∂surface` (both overwritten; the latter symmetric).
+    pub fn backward(
+        &mut self,
+        points: &[Point],
+        d_s: &[f64],
+        d_points: &mut [Point],
+        d_surface: &mut [f64],
+    ) -> Result<(), DelaunayError> {
+        let Some(opts) = self.opts else {
+            return Err(DelaunayError::LengthMismatch {
+                what: "scores (backward before compute)",
+                expected: 0,
+                got: 0,
+            });
+        };
+        let m = self.triangles.len();
+        check_len("d_s", m, d_s.len())?;
+        let n = points.len();
+        check_len("d_surface", n * n, d_surface.len())?;
+        self.d_triag.resize(m, 0.0);
+        self.d_surf.resize(m, 0.0);
+        face_scores_backward(&self.s_triag, &self.s_surf, opts.tau, d_s, &mut self.d_triag, &mut self.d_surf)?;
+        d_surface.fill(0.0);
+        surface_scores_backward(n, &self.triangles, &self.d_surf, d_surface)?;
+        self.inclusion.backward(points, &self.triangles, &self.d_triag, d_points)
+    }
+}
+
+/// [`FaceScores::compute`] over many point sets, one per rayon task. `out` is resized and
+/// its buffers reused; `sets[i] = (points, surface matrix)`.
+pub fn score_batch(
+    sets: &[(&[Point], &[f64])],
+    opts: ScoreOptions,
+    out: &mut Vec<FaceScores>,
+) -> Result<(), DelaunayError> {
+    use rayon::prelude::*;
+    out.resize_with(sets.len(), FaceScores::default);
+    out.par_iter_mut()
+        .zip(sets.par_iter())
+        .try_for_each(|(fs, (p, s))| fs.compute(p, s, opts))
+}

@@ -1,0 +1,238 @@
+//! Delaunay triangulation of a point set via `spade`, and the candidate triangle sets.
+
+use crate::error::DelaunayError;
+use crate::{Point, Triangle};
+use spade::{DelaunayTriangulation, HasPosition, Point2, Triangulation as _};
+
+/// Largest coordinate magnitude accepted, chosen so that the squared lengths and products
+/// used by the scores cannot overflow `f64`.
+pub const MAX_COORDINATE: f64 = 1e30;
+/// Smallest non-zero coordinate magnitude accepted (spade's exact predicates underflow
+/// below it).
+pub const MIN_COORDINATE: f64 = spade::MIN_ALLOWED_VALUE;
+
+/// Checks that every point is finite and inside the supported range.
+pub fn validate_points(points: &[Point]) -> Result<(), DelaunayError> {
+    for (index, p) in points.iter().enumerate() {
+        if !(p[0].is_finite() && p[1].is_finite()) {
+            return Err(DelaunayError::NonFinite {
+                index,
+                x: p[0],
+                y: p[1],
+            });
+        }
+        for &value in p {
+            let a = value.abs();
+            if a > MAX_COORDINATE || (a != 0.0 && a < MIN_COORDINATE) {
+                return Err(DelaunayError::OutOfRange {
+                    index,
+                    value,
+                    max: MAX_COORDINATE,
+                    min: MIN_COORDINATE,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+pub(crate) fn validate_triangles(n: usize, tris: &[Triangle]) -> Result<(), DelaunayError> {
+    for (triangle, t) in tris.iter().enumerate() {
+        if let Some(&index) = t.iter().find(|&&i| i as usize >= n) {
+            return Err(DelaunayError::IndexOutOfRange {
+                triangle,
+                index,
+                points: n,
+            });
+        }
+    }
+    Ok(())
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Vertex {
+    position: Point2<f64>,
+    index: u32,
+}
+
+impl HasPosition for Vertex {
+    type Scalar = f64;
+    fn position(&self) -> Point2<f64> {
+        self.position
+    }
+}
+
+/// The Delaunay triangulation of a point set.
+///
+/// Invariants: every face is a CCW triple (positive `(b − a) × (c − a)` in the coordinates as
+/// given) of *input* indices, and has an empty circumcircle. Exact duplicates are kept once:
+/// the lowest input index represents them, and [`Triangulation::representative`] maps every
+/// input index to its representative. Fewer than three distinct points, or all of them
+/// collinear, give an empty triangulation.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Triangulation {
+    faces: Vec<Triangle>,
+    representative: Vec<u32>,
+    /// For each interior edge: the two faces' opposite vertices and the edge (a, b).
+    interior_edges: Vec<[u32; 4]>,
+}
+
+impl Triangulation {
+    /// Delaunay faces, CCW, as input indices.
+    pub fn faces(&self) -> &[Triangle] {
+        &self.faces
+    }
+
+    /// `representative()[i]` is the input index that stands for point `i` (itself unless it
+    /// duplicates an earlier point exactly).
+    pub fn representative(&self) -> &[u32] {
+        &self.representative
+    }
+
+    /// Number of input points that duplicate an earlier one.
+    pub fn duplicate_count(&self) -> usize {
+        self.representative
+            .iter()
+            .enumerate()
+            .filter(|(i, r)| *i as u32 != **r)
+            .count()
+    }
+
+    /// Interior edges as `[a, b, c, d]`: edge `ab`, with `c` and `d` the opposite vertices of
+    /// its two faces.
+    pub fn interior_edges(&self) -> &[[u32; 4]] {
+        &self.interior_edges
+    }
+}
+
+/// Triangulates `points`. Errors only on non-finite or out-of-range coordinates.
+pub fn triangulate(points: &[Point]) -> Result<Triangulation, DelaunayError> {
+    validate_points(points)?;
+    if points.len() > u32::MAX as usize {
+        return Err(DelaunayError::LengthMismatch {
+            what: "points",
+            expected: u32::MAX as usize,
+            got: points.len(),
+        });
+    }
+    // Exact duplicates (with −0 == +0) are removed here so the mapping is explicit.
+    let key = |p: &Point| [p[0] + 0.0, p[1] + 0.0].map(f64::to_bits);
+    let mut order: Vec<u32> = (0..points.len() as u32).collect();
+    order.sort_by(|&a, &b| key(&points[a as usize]).cmp(&key(&points[b as usize])).then(a.cmp(&b)));
+    let mut representative: Vec<u32> = (0..points.len() as u32).collect();
+    for w in 1..order.len() {
+        let (prev, cur) = (order[w - 1], order[w]);
+        if key(&points[prev as usize]) == key(&points[cur as usize]) {
+            representative[cur as usize] = representative[prev as usize];
+        }
+    }
+    let vertices: Vec<Vertex> = (0..points.len())
+        .filter(|&i| representative[i] == i as u32)
+        .map(|i| Vertex {
+            position: Point2::new(points[i][0], points[i][1]),
+            index: i as u32,
+        })
+        .collect();
+    let mut out = Triangulation {
+        faces: Vec::new(),
+        representative,
+        interior_edges: Vec::new(),
+    };
+    if vertices.len() < 3 {
+        return Ok(out);
+    }
+    let dt = DelaunayTriangulation::<Vertex>::bulk_load_stable(vertices).map_err(|_| {
+        // Unreachable after validate_points; keep a typed error anyway.
+        DelaunayError::InvalidValue {
+            what: "point coordinates",
+            value: f64::NAN,
+        }
+    })?;
+    for f in dt.inner_faces() {
+        let [a, b, c] = f.vertices().map(|v| v.data().index);
+        out.faces.push(ccw(points, [a, b, c]));
+    }
+    for e in dt.undirected_edges() {
+        let d = e.as_directed();
+        if let (Some(c), Some(dd)) = (d.opposite_vertex(), d.rev().opposite_vertex()) {
+            let [a, b] = d.vertices().map(|v| v.data().index);
+            out.interior_edges
+                .push([a, b, c.data().index, dd.data().index]);
+        }
+    }
+    Ok(out)
+}
+
+/// Reorders a triangle to CCW (positive signed area); collinear triples are left as given.
+pub fn ccw(points: &[Point], t: Triangle) -> Triangle {
+    let [a, b, c] = t.map(|i| points[i as usize]);
+    let cross = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+    if cross < 0.0 { [t[0], t[2], t[1]] } else { t }
+}
+
+/// Which triangles get scored and rendered.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CandidateSet {
+    /// The Delaunay faces only.
+    Delaunay,
+    /// The Delaunay faces plus, for every interior edge, the two triangles of its flipped
+    /// diagonal: exactly the triangles that swap in when that edge flips, so a score that
+    /// renders candidates stays continuous through flips. The default.
+    #[default]
+    DelaunayAndFlips,
+    /// DST's set: for each vertex, every triangle it forms with a pair of its `k` nearest
+    /// neighbours (deduplicated). `k = n − 1` gives every triangle of the point set.
+    Dst {
+        /// Neighbour count K.
+        k: usize,
+    },
+}
+
+/// The candidate triangles of `set` (CCW, deduplicated). For `Dst`, `points` must be the
+/// same points that were triangulated.
+pub fn candidates(
+    points: &[Point],
+    tri: &Triangulation,
+    set: CandidateSet,
+) -> Result<Vec<Triangle>, DelaunayError> {
+    validate_points(points)?;
+    if tri.representative.len() != points.len() {
+        return Err(DelaunayError::LengthMismatch {
+            what: "points (for this triangulation)",
+            expected: tri.representative.len(),
+            got: points.len(),
+        });
+    }
+    Ok(match set {
+        CandidateSet::Delaunay => tri.faces.clone(),
+        CandidateSet::DelaunayAndFlips => {
+            let mut out = tri.faces.clone();
+            for &[a, b, c, d] in &tri.interior_edges {
+                out.push(ccw(points, [c, d, a]));
+                out.push(ccw(points, [d, c, b]));
+            }
+            out
+        }
+        CandidateSet::Dst { k } => {
+            if k == 0 {
+                return Err(DelaunayError::InvalidK);
+            }
+            let knn = crate::inclusion::nearest_neighbours(points, k);
+            let kk = knn.len() / points.len().max(1);
+            let mut out = Vec::new();
+            for i in 0..points.len() {
+                let nb = &knn[i * kk..(i + 1) * kk];
+                for x in 0..nb.len() {
+                    for y in x + 1..nb.len() {
+                        let mut t = [i as u32, nb[x], nb[y]];
+                        t.sort_unstable();
+                        out.push(t);
+                    }
+                }
+            }
+            out.sort_unstable();
+            out.dedup();
+            out.into_iter().map(|t| ccw(points, t)).collect()
+        }
+    })
+}

@@ -1,0 +1,114 @@
+//! The exact hard rasterizer used for evaluation (paper §4.3, pixel accuracy).
+//!
+//! A pixel is covered by a face iff its centre is inside the face. Orientation signs are
+//! exact (`robust::orient2d`), and a centre lying exactly on an edge or vertex is decided by
+//! a symbolic perturbation of the pixel centre by `(δ, δ²)`, `δ → 0⁺`: an edge `e` whose
+//! line passes through the centre counts it as inside iff `e_y < 0`, or `e_y = 0` and
+//! `e_x > 0`, for the face oriented positively. This is the usual top-left fill rule in
+//! this crate's y-down coordinates. Because the perturbed centre is one generic point,
+//! the rule is consistent across shared edges *and* shared vertices: a mesh that tiles a
+//! region covers every centre in it exactly once, with no gaps and no double counts.
+
+use crate::error::RasterError;
+use crate::{Face, Point, pixel_center, soft::pixel_range, validate_mesh, validate_size};
+
+#[inline]
+fn orient(a: Point, b: Point, c: Point) -> f64 {
+    robust::orient2d(
+        robust::Coord { x: a[0], y: a[1] },
+        robust::Coord { x: b[0], y: b[1] },
+        robust::Coord { x: c[0], y: c[1] },
+    )
+}
+
+/// Is `p` inside the positively oriented triangle `v` (with the tie rule above)?
+#[inline]
+fn covers(v: &[Point; 3], p: Point) -> bool {
+    for i in 0..3 {
+        let a = v[i];
+        let b = v[(i + 1) % 3];
+        let o = orient(a, b, p);
+        if o < 0.0 {
+            return false;
+        }
+        if o == 0.0 {
+            let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+            if !(ey < 0.0 || (ey == 0.0 && ex > 0.0)) {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+/// For each pixel (row-major, `height × width`), how many of the `visible` faces cover its
+/// centre. `visible = None` uses every face. Zero-area faces cover nothing.
+pub fn hard_coverage(
+    vertices: &[Point],
+    faces: &[Face],
+    visible: Option<&[bool]>,
+    width: usize,
+    height: usize,
+) -> Result<Vec<u32>, RasterError> {
+    validate_size(width, height)?;
+    validate_mesh(vertices, faces)?;
+    if let Some(vis) = visible
+        && vis.len() != faces.len()
+    {
+        return Err(RasterError::LengthMismatch {
+            what: "visible",
+            expected: faces.len(),
+            got: vis.len(),
+        });
+    }
+    let mut count = vec![0u32; width * height];
+    for (k, f) in faces.iter().enumerate() {
+        if visible.is_some_and(|v| !v[k]) {
+            continue;
+        }
+        let mut v = [
+            vertices[f[0] as usize],
+            vertices[f[1] as usize],
+            vertices[f[2] as usize],
+        ];
+        let o = orient(v[0], v[1], v[2]);
+        if o == 0.0 {
+            continue;
+        }
+        if o < 0.0 {
+            v.swap(1, 2);
+        }
+        let (c0, c1) = pixel_range(
+            v[0][0].min(v[1][0]).min(v[2][0]),
+            v[0][0].max(v[1][0]).max(v[2][0]),
+            width,
+        );
+        let (r0, r1) = pixel_range(
+            v[0][1].min(v[1][1]).min(v[2][1]),
+            v[0][1].max(v[1][1]).max(v[2][1]),
+            height,
+        );
+        for r in r0..r1 {
+            for c in c0..c1 {
+                if covers(&v, pixel_center(r, c, width, height)) {
+                    count[r * width + c] += 1;
+                }
+            }
+        }
+    }
+    Ok(count)
+}
+
+/// Binary mask of the pixels whose centre is inside at least one visible face.
+pub fn hard_mask(
+    vertices: &[Point],
+    faces: &[Face],
+    visible: Option<&[bool]>,
+    width: usize,
+    height: usize,
+) -> Result<Vec<bool>, RasterError> {
+    Ok(hard_coverage(vertices, faces, visible, width, height)?
+        .into_iter()
+        .map(|c| c > 0)
+        .collect())
+}

@@ -1,0 +1,142 @@
+//! Soft IoU loss (paper eq. 9, SoftRas' `iou_loss`) and bilinear resampling of targets.
+//!
+//! Per image `IoU = Σ P·T / (Σ (P + T − P·T) + 1e-6)`; the loss over a batch of `B` images is
+//! `1 − (1/B) Σ_b IoU_b` (the mean of per-image IoUs, not a pooled IoU). With `U` the
+//! smoothed union and `X` the intersection,
+//! `∂IoU/∂P_i = (T_i·U − X·(1 − T_i)) / U²`.
+
+use crate::error::RasterError;
+
+/// The smoothing term added to the union.
+pub const IOU_EPS: f64 = 1e-6;
+
+/// Soft IoU of a prediction and a target of the same size.
+pub fn soft_iou(pred: &[f64], target: &[f64]) -> Result<f64, RasterError> {
+    check(pred, target)?;
+    let (x, u) = inter_union(pred, target);
+    Ok(x / u)
+}
+
+fn inter_union(pred: &[f64], target: &[f64]) -> (f64, f64) {
+    let mut x = 0.0;
+    let mut u = 0.0;
+    for (&p, &t) in pred.iter().zip(target) {
+        x += p * t;
+        u += p + t - p * t;
+    }
+    (x, u + IOU_EPS)
+}
+
+fn check(pred: &[f64], target: &[f64]) -> Result<(), RasterError> {
+    if pred.len() != target.len() {
+        return Err(RasterError::LengthMismatch {
+            what: "target",
+            expected: pred.len(),
+            got: target.len(),
+        });
+    }
+    Ok(())
+}
+
+/// Soft IoU and its gradient: writes `scale · ∂IoU/∂pred` into `d_pred` and returns the IoU.
+/// For the batch loss `1 − mean IoU`, pass `scale = −1/B`.
+pub fn soft_iou_backward(
+    pred: &[f64],
+    target: &[f64],
+    scale: f64,
+    d_pred: &mut [f64],
+) -> Result<f64, RasterError> {
+    check(pred, target)?;
+    if d_pred.len() != pred.len() {
+        return Err(RasterError::LengthMismatch {
+            what: "d_pred",
+            expected: pred.len(),
+            got: d_pred.len(),
+        });
+    }
+    let (x, u) = inter_union(pred, target);
+    let inv_u2 = scale / (u * u);
+    for ((d, &t), _) in d_pred.iter_mut().zip(target).zip(pred) {
+        *d = (t * u - x * (1.0 - t)) * inv_u2;
+    }
+    Ok(x / u)
+}
+
+/// Bilinear resampling of a row-major `sh × sw` image to `dh × dw` with half-pixel centres
+/// (PyTorch's `interpolate(..., mode="bilinear", align_corners=False)`, including its clamp
+/// of negative source coordinates to the first pixel).
+pub fn resample_bilinear(
+    src: &[f64],
+    sw: usize,
+    sh: usize,
+    dw: usize,
+    dh: usize,
+) -> Result<Vec<f64>, RasterError> {
+    crate::validate_size(sw, sh)?;
+    crate::validate_size(dw, dh)?;
+    if src.len() != sw * sh {
+        return Err(RasterError::LengthMismatch {
+            what: "src",
+            expected: sw * sh,
+            got: src.len(),
+        });
+    }
+    let axis = |i: usize, s: usize, d: usize| -> (usize, usize, f64) {
+        let x = ((i as f64 + 0.5) * s as f64 / d as f64 - 0.5).max(0.0);
+        let i0 = (x.floor() as usize).min(s - 1);
+        let i1 = (i0 + 1).min(s - 1);
+        (i0, i1, x - i0 as f64)
+    };
+    let mut out = Vec::with_capacity(dw * dh);
+    for r in 0..dh {
+        let (r0, r1, fr) = axis(r, sh, dh);
+        for c in 0..dw {
+            let (c0, c1, fc) = axis(c, sw, dw);
+            let top = src[r0 * sw + c0] * (1.0 - fc) + src[r0 * sw + c1] * fc;
+            let bot = src[r1 * sw + c0] * (1.0 - fc) + src[r1 * sw + c1] * fc;
+            out.push(top * (1.0 - fr) + bot * fr);
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn iou_of_identical_masks_is_one() {
+        let m = [1.0, 0.0, 1.0, 1.0];
+        assert!((soft_iou(&m, &m).unwrap() - 1.0).abs() < 1e-6);
+        assert!(soft_iou(&[0.0, 1.0], &[1.0, 0.0]).unwrap().abs() < 1e-12);
+    }
+
+    #[test]
+    fn iou_gradient_matches_finite_differences() {
+        let p = [0.2, 0.7, 0.9, 0.1, 0.5];
+        let t = [0.0, 1.0, 0.8, 0.3, 1.0];
+        let mut d = [0.0; 5];
+        soft_iou_backward(&p, &t, 1.0, &mut d).unwrap();
+        for i in 0..5 {
+            let h = 1e-6;
+            let mut pp = p;
+            pp[i] += h;
+            let mut pm = p;
+            pm[i] -= h;
+            let fd = (soft_iou(&pp, &t).unwrap() - soft_iou(&pm, &t).unwrap()) / (2.0 * h);
+            assert!((fd - d[i]).abs() < 1e-8, "{i}: {fd} vs {}", d[i]);
+        }
+    }
+
+    #[test]
+    fn bilinear_upsampling_matches_pytorch_corners() {
+        // 2×2 → 4×4: PyTorch gives row 0 = [1, 1.25, 1.75, 2] for src [[1, 2], [3, 4]].
+        let out = resample_bilinear(&[1.0, 2.0, 3.0, 4.0], 2, 2, 4, 4).unwrap();
+        let row0 = &out[0..4];
+        for (a, b) in row0.iter().zip([1.0, 1.25, 1.75, 2.0]) {
+            assert!((a - b).abs() < 1e-12, "{row0:?}");
+        }
+        assert!((out[15] - 4.0).abs() < 1e-12);
+        assert!(resample_bilinear(&[1.0], 2, 2, 4, 4).is_err());
+    }
+}

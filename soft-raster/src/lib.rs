@@ -1,0 +1,101 @@
+//! # soft-raster
+//!
+//! Differentiable soft silhouette rasterization of 2D triangle meshes with per-face gates
+//! (SoftRas / PyTorch3D `sigmoid_alpha_blend`, as used in "Learning 2D Triangular Meshes from
+//! Images with Transformers", eq. 7–9), with a hand-derived backward pass, a soft IoU loss,
+//! an exact hard rasterizer for evaluation, and PNG pictures of meshes.
+//!
+//! It knows triangles, pixels and gradients; it does not know where the triangles come from
+//! (no triangulation, no learning). Plain data in, plain data out: vertices are `[f64; 2]`,
+//! faces are `[u32; 3]`, images are row-major `f64` slices.
+//!
+//! ## Conventions
+//! Normalised device coordinates: x right, y down, the image covers `[-1, 1]²`. Pixel
+//! (row `r`, column `c`) of an `H × W` image has its centre at
+//! `(−1 + (2c + 1)/W, −1 + (2r + 1)/H)`. Faces may have either orientation. Unlike
+//! PyTorch3D, neither axis is flipped and no z is involved; the per-pixel face limit keeps
+//! the largest α, not the nearest z.
+//!
+//! ## Example
+//! ```
+//! use soft_raster::{SoftOptions, SoftRaster, soft_iou_backward};
+//!
+//! let vertices = [[-0.5, -0.5], [0.5, -0.5], [0.0, 0.5]];
+//! let faces = [[0, 1, 2]];
+//! let logits = [4.0]; // gate sigmoid(4) ≈ 0.98
+//! let mut raster = SoftRaster::new(SoftOptions { width: 16, height: 16, ..Default::default() })?;
+//! let image = raster.forward(&vertices, &faces, &logits)?.to_vec();
+//! assert!(image[8 * 16 + 8] > 0.9 && image[0] < 1e-3);
+//!
+//! // Gradient of the loss 1 − IoU against an empty-but-one-pixel target.
+//! let mut target = vec![0.0; 256];
+//! target[8 * 16 + 8] = 1.0;
+//! let mut d_image = vec![0.0; 256];
+//! let iou = soft_iou_backward(&image, &target, -1.0, &mut d_image)?;
+//! let (mut dv, mut dl) = (vec![[0.0; 2]; 3], vec![0.0; 1]);
+//! raster.backward(&d_image, &mut dv, &mut dl)?;
+//! assert!(iou < 0.1 && dl[0] < 0.0 || dl[0] > 0.0);
+//! # Ok::<(), soft_raster::RasterError>(())
+//! ```
+#![deny(missing_docs)]
+
+mod distance;
+mod error;
+mod hard;
+mod iou;
+mod picture;
+mod soft;
+
+pub use error::RasterError;
+pub use hard::{hard_coverage, hard_mask};
+pub use iou::{IOU_EPS, resample_bilinear, soft_iou, soft_iou_backward};
+pub use picture::{Rgba, Style, draw_mesh};
+pub use soft::{
+    DistanceMode, MeshGrad, SoftMesh, SoftOptions, SoftRaster, backward_batch, forward_batch,
+    sigmoid,
+};
+
+/// A point in normalised device coordinates, `[x, y]`.
+pub type Point = [f64; 2];
+/// A triangle as three vertex indices.
+pub type Face = [u32; 3];
+
+/// Centre of pixel (`row`, `col`) of a `height × width` image in NDC.
+#[inline]
+pub fn pixel_center(row: usize, col: usize, width: usize, height: usize) -> Point {
+    [
+        -1.0 + (2 * col + 1) as f64 / width as f64,
+        -1.0 + (2 * row + 1) as f64 / height as f64,
+    ]
+}
+
+pub(crate) fn validate_size(width: usize, height: usize) -> Result<(), RasterError> {
+    if width == 0 || height == 0 || width > 65536 || height > 65536 {
+        return Err(RasterError::InvalidImageSize { width, height });
+    }
+    Ok(())
+}
+
+pub(crate) fn validate_mesh(vertices: &[Point], faces: &[Face]) -> Result<(), RasterError> {
+    if let Some((index, v)) = vertices
+        .iter()
+        .enumerate()
+        .find(|(_, v)| !(v[0].is_finite() && v[1].is_finite()))
+    {
+        return Err(RasterError::NonFiniteVertex {
+            index,
+            x: v[0],
+            y: v[1],
+        });
+    }
+    for (face, f) in faces.iter().enumerate() {
+        if let Some(&vertex) = f.iter().find(|&&i| i as usize >= vertices.len()) {
+            return Err(RasterError::FaceIndexOutOfRange {
+                face,
+                vertex,
+                vertices: vertices.len(),
+            });
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,164 @@
+//! Pictures of meshes (filled faces and wireframe, optionally over a grey image) as RGBA
+//! buffers and PNG files, drawn with tiny-skia.
+
+use crate::error::RasterError;
+use crate::{Face, Point, validate_mesh};
+use tiny_skia::{Color, FillRule, Paint, PathBuilder, Pixmap, Stroke, Transform};
+
+/// A plain RGBA8 picture (not premultiplied), row-major.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Rgba {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// `width × height × 4` bytes.
+    pub data: Vec<u8>,
+}
+
+impl Rgba {
+    /// Encodes the picture as PNG.
+    pub fn to_png(&self) -> Result<Vec<u8>, RasterError> {
+        let pm = self.pixmap()?;
+        pm.encode_png()
+            .map_err(|e| RasterError::Picture(e.to_string()))
+    }
+
+    fn pixmap(&self) -> Result<Pixmap, RasterError> {
+        let mut pm = Pixmap::new(self.width, self.height)
+            .ok_or_else(|| RasterError::Picture("empty picture".into()))?;
+        if self.data.len() != pm.data().len() {
+            return Err(RasterError::LengthMismatch {
+                what: "rgba data",
+                expected: pm.data().len(),
+                got: self.data.len(),
+            });
+        }
+        for (dst, src) in pm.pixels_mut().iter_mut().zip(self.data.chunks_exact(4)) {
+            *dst = tiny_skia::ColorU8::from_rgba(src[0], src[1], src[2], src[3]).premultiply();
+        }
+        Ok(pm)
+    }
+
+    fn from_pixmap(pm: &Pixmap) -> Rgba {
+        let mut data = Vec::with_capacity(pm.data().len());
+        for p in pm.pixels() {
+            let c = p.demultiply();
+            data.extend_from_slice(&[c.red(), c.green(), c.blue(), c.alpha()]);
+        }
+        Rgba {
+            width: pm.width(),
+            height: pm.height(),
+            data,
+        }
+    }
+
+    /// A grey picture of a row-major image with values in [0, 1] (0 black), scaled by
+    /// nearest neighbour to `scale` pixels per image pixel.
+    pub fn from_grey(pixels: &[f64], width: usize, height: usize, scale: u32) -> Rgba {
+        let (w, h) = (width as u32 * scale, height as u32 * scale);
+        let mut data = Vec::with_capacity((w * h * 4) as usize);
+        for y in 0..h {
+            for x in 0..w {
+                let i = (y / scale) as usize * width + (x / scale) as usize;
+                let v = (pixels.get(i).copied().unwrap_or(0.0).clamp(0.0, 1.0) * 255.0).round() as u8;
+                data.extend_from_slice(&[v, v, v, 255]);
+            }
+        }
+        Rgba {
+            width: w,
+            height: h,
+            data,
+        }
+    }
+}
+
+/// Colours and sizes of a mesh picture.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Style {
+    /// Fill of visible faces (RGBA).
+    pub fill: [u8; 4],
+    /// Wireframe of visible faces.
+    pub edge: [u8; 4],
+    /// Wireframe of hidden faces; `None` does not draw them.
+    pub hidden_edge: Option<[u8; 4]>,
+    /// Line width in picture pixels.
+    pub line_width: f32,
+}
+
+impl Default for Style {
+    fn default() -> Self {
+        Style {
+            fill: [230, 90, 40, 150],
+            edge: [255, 230, 80, 255],
+            hidden_edge: Some([90, 140, 255, 110]),
+            line_width: 1.0,
+        }
+    }
+}
+
+fn paint(c: [u8; 4]) -> Paint<'static> {
+    let mut p = Paint::default();
+    p.set_color(Color::from_rgba8(c[0], c[1], c[2], c[3]));
+    p.anti_alias = true;
+    p
+}
+
+/// Draws a mesh over `base` (a background picture whose extent is the NDC square
+/// [-1, 1]², x right, y down). `visible = None` draws every face as visible.
+pub fn draw_mesh(
+    base: &Rgba,
+    vertices: &[Point],
+    faces: &[Face],
+    visible: Option<&[bool]>,
+    style: &Style,
+) -> Result<Rgba, RasterError> {
+    validate_mesh(vertices, faces)?;
+    if let Some(v) = visible
+        && v.len() != faces.len()
+    {
+        return Err(RasterError::LengthMismatch {
+            what: "visible",
+            expected: faces.len(),
+            got: v.len(),
+        });
+    }
+    let mut pm = base.pixmap()?;
+    let (sx, sy) = (pm.width() as f32 / 2.0, pm.height() as f32 / 2.0);
+    let to_px = |p: Point| ((p[0] as f32 + 1.0) * sx, (p[1] as f32 + 1.0) * sy);
+    let stroke = Stroke {
+        width: style.line_width,
+        ..Stroke::default()
+    };
+    let path_of = |f: &Face| {
+        let mut pb = PathBuilder::new();
+        let (x, y) = to_px(vertices[f[0] as usize]);
+        pb.move_to(x, y);
+        for &i in &f[1..] {
+            let (x, y) = to_px(vertices[i as usize]);
+            pb.line_to(x, y);
+        }
+        pb.close();
+        pb.finish()
+    };
+    let is_visible = |k: usize| visible.is_none_or(|v| v[k]);
+    // Hidden wireframe first, so visible faces draw over it.
+    if let Some(hc) = style.hidden_edge {
+        for (k, f) in faces.iter().enumerate() {
+            if !is_visible(k)
+                && let Some(path) = path_of(f)
+            {
+                pm.stroke_path(&path, &paint(hc), &stroke, Transform::identity(), None);
+            }
+        }
+    }
+    for (k, f) in faces.iter().enumerate() {
+        if is_visible(k)
+            && let Some(path) = path_of(f)
+        {
+            pm.fill_path(&path, &paint(style.fill), FillRule::Winding, Transform::identity(), None);
+            pm.stroke_path(&path, &paint(style.edge), &stroke, Transform::identity(), None);
+        }
+    }
+    Ok(Rgba::from_pixmap(&pm))
+}
