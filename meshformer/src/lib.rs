@@ -17,8 +17,10 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod checkpoint;
 pub mod data;
 pub mod error;
+pub mod eval;
 pub mod geometry_head;
 pub mod layers;
 pub mod model;
@@ -26,5 +28,6 @@ pub mod optim;
 pub mod params;
 pub mod pipeline;
 pub mod real;
+pub mod train;
 
 pub use error::Error;

@@ -19,6 +19,11 @@
 //! the corner) are skipped. A triangle with no neighbour at all (3 points) scores `+∞`
 //! (its cell is unconstrained) with zero gradient.
 //!
+//! With `K < n − 3` the score only sees the corners' neighbourhoods: a non-Delaunay
+//! triangle whose offending point is outside all three corners' K nearest neighbours can
+//! score > 0 (e.g. a long flipped diagonal with small K). Use `K = n − 1` where exactness
+//! matters.
+//!
 //! **Degenerate triangles.** If `|X| ≤ DEGENERATE_RELATIVE_AREA · l_max²`, with
 //! `X = (b − a) × (c − a)`, the circumcentre is unreliable: the score is
 //! [`DEGENERATE_SCORE`] (invisible for any temperature) and the gradient is zero, as in DST.

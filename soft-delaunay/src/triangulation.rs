@@ -163,6 +163,17 @@ pub fn triangulate(points: &[Point]) -> Result<Triangulation, DelaunayError> {
     Ok(out)
 }
 
+fn orient_sign(a: Point, b: Point, c: Point) -> f64 {
+    let v = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+    if v > 0.0 {
+        1.0
+    } else if v < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
 /// Reorders a triangle to CCW (positive signed area); collinear triples are left as given.
 pub fn ccw(points: &[Point], t: Triangle) -> Triangle {
     let [a, b, c] = t.map(|i| points[i as usize]);
@@ -175,8 +186,8 @@ pub fn ccw(points: &[Point], t: Triangle) -> Triangle {
 pub enum CandidateSet {
     /// The Delaunay faces only.
     Delaunay,
-    /// The Delaunay faces plus, for every interior edge, the two triangles of its flipped
-    /// diagonal: exactly the triangles that swap in when that edge flips, so a score that
+    /// The Delaunay faces plus, for every interior edge whose quadrilateral is convex, the
+    /// two triangles of its flipped diagonal: exactly the triangles that swap in when that edge flips, so a score that
     /// renders candidates stays continuous through flips. The default.
     #[default]
     DelaunayAndFlips,
@@ -208,8 +219,13 @@ pub fn candidates(
         CandidateSet::DelaunayAndFlips => {
             let mut out = tri.faces.clone();
             for &[a, b, c, d] in &tri.interior_edges {
-                out.push(ccw(points, [c, d, a]));
-                out.push(ccw(points, [d, c, b]));
+                // Only a convex quadrilateral can flip (its diagonals cross); a concave one's
+                // "flipped" triangles overlap and may even be existing faces.
+                let side = |p: u32| orient_sign(points[c as usize], points[d as usize], points[p as usize]);
+                if side(a) * side(b) < 0.0 {
+                    out.push(ccw(points, [c, d, a]));
+                    out.push(ccw(points, [d, c, b]));
+                }
             }
             out
         }

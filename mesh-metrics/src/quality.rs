@@ -1,0 +1,127 @@
+//! Triangle quality: Knupp's shape metric and the Verdict family (Knupp 2003; the Verdict
+//! library's `V_TriMetric.cpp`). Each function documents its formula, its range and its
+//! value for an equilateral triangle. Notation: edge lengths `l0, l1, l2`, area `A` (unsigned
+//! unless stated), `Σl² = l0² + l1² + l2²`.
+//!
+//! Degenerate triangles (zero area or a zero-length edge) never give NaN: metrics that grow
+//! with badness return `+∞`, metrics that shrink return 0 (angles: min 0°, max 180°).
+
+use crate::Tri;
+
+const SQRT3: f64 = 1.732_050_807_568_877_2;
+
+fn lengths(t: &Tri) -> [f64; 3] {
+    let l = |a: [f64; 2], b: [f64; 2]| ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+    [l(t[1], t[2]), l(t[2], t[0]), l(t[0], t[1])]
+}
+
+/// Signed area, positive for counter-clockwise (in the coordinates as given).
+pub fn signed_area(t: Tri) -> f64 {
+    0.5 * ((t[1][0] - t[0][0]) * (t[2][1] - t[0][1]) - (t[1][1] - t[0][1]) * (t[2][0] - t[0][0]))
+}
+
+/// Unsigned area.
+pub fn area(t: Tri) -> f64 {
+    signed_area(t).abs()
+}
+
+/// Knupp's shape metric `f = 4√3·A/Σl²` (the inverse of the condition number), for either
+/// orientation. Range [0, 1]: 1 for equilateral, 0 for degenerate.
+pub fn knupp_shape(t: Tri) -> f64 {
+    let l = lengths(&t);
+    let s: f64 = l.iter().map(|x| x * x).sum();
+    if s > 0.0 { (4.0 * SQRT3 * area(t) / s).clamp(0.0, 1.0) } else { 0.0 }
+}
+
+/// Knupp's shape with the *signed* area of the triangle as listed: `max(0, 4√3·A_s/Σl²)`, so
+/// a face listed clockwise (inverted, in a CCW mesh) scores 0. Range [0, 1].
+pub fn knupp_shape_signed(t: Tri) -> f64 {
+    let l = lengths(&t);
+    let s: f64 = l.iter().map(|x| x * x).sum();
+    if s > 0.0 { (4.0 * SQRT3 * signed_area(t) / s).clamp(0.0, 1.0) } else { 0.0 }
+}
+
+/// Aspect ratio `l_max·(l0 + l1 + l2)/(4√3·A)`. Range [1, ∞): 1 for equilateral.
+pub fn aspect_ratio(t: Tri) -> f64 {
+    let l = lengths(&t);
+    let a = area(t);
+    let lmax = l[0].max(l[1]).max(l[2]);
+    if a > 0.0 { lmax * (l[0] + l[1] + l[2]) / (4.0 * SQRT3 * a) } else { f64::INFINITY }
+}
+
+/// Aspect Frobenius (condition number) `Σl²/(4√3·A)`. Range [1, ∞): 1 for equilateral.
+pub fn aspect_frobenius(t: Tri) -> f64 {
+    let l = lengths(&t);
+    let a = area(t);
+    if a > 0.0 { l.iter().map(|x| x * x).sum::<f64>() / (4.0 * SQRT3 * a) } else { f64::INFINITY }
+}
+
+/// Radius ratio `R/(2r) = l0·l1·l2·(l0 + l1 + l2)/(16A²)`. Range [1, ∞): 1 for equilateral.
+pub fn radius_ratio(t: Tri) -> f64 {
+    let l = lengths(&t);
+    let a = area(t);
+    if a > 0.0 { l[0] * l[1] * l[2] * (l[0] + l[1] + l[2]) / (16.0 * a * a) } else { f64::INFINITY }
+}
+
+/// Edge ratio `l_max/l_min`. Range [1, ∞): 1 for equilateral.
+pub fn edge_ratio(t: Tri) -> f64 {
+    let l = lengths(&t);
+    let (lo, hi) = (l[0].min(l[1]).min(l[2]), l[0].max(l[1]).max(l[2]));
+    if lo > 0.0 { hi / lo } else { f64::INFINITY }
+}
+
+/// The three interior angles in degrees (corner 0, 1, 2), or `None` with a zero-length edge.
+pub fn angles(t: Tri) -> Option<[f64; 3]> {
+    let l = lengths(&t);
+    if l.iter().any(|&x| x == 0.0) {
+        return None;
+    }
+    let ang = |p: [f64; 2], q: [f64; 2], r: [f64; 2]| {
+        let (u, v) = ([q[0] - p[0], q[1] - p[1]], [r[0] - p[0], r[1] - p[1]]);
+        (u[0] * v[1] - u[1] * v[0]).abs().atan2(u[0] * v[0] + u[1] * v[1]).to_degrees()
+    };
+    Some([ang(t[0], t[1], t[2]), ang(t[1], t[2], t[0]), ang(t[2], t[0], t[1])])
+}
+
+/// Minimum angle in degrees. Range [0, 60]: 60 for equilateral; 0 when degenerate.
+pub fn min_angle(t: Tri) -> f64 {
+    angles(t).map_or(0.0, |a| a[0].min(a[1]).min(a[2]))
+}
+
+/// Maximum angle in degrees. Range [60, 180]: 60 for equilateral; 180 when degenerate.
+pub fn max_angle(t: Tri) -> f64 {
+    angles(t).map_or(180.0, |a| a[0].max(a[1]).max(a[2]))
+}
+
+/// Scaled Jacobian `(2/√3)·2A/max(l_i l_j)` = `(2/√3)·sin(θ_min)`. Range [0, 1]: 1 for
+/// equilateral, 0 when degenerate (orientation-free, as current Verdict).
+pub fn scaled_jacobian(t: Tri) -> f64 {
+    let l = lengths(&t);
+    let m = (l[0] * l[1]).max(l[1] * l[2]).max(l[2] * l[0]);
+    if m > 0.0 { (2.0 / SQRT3 * 2.0 * area(t) / m).clamp(0.0, 1.0) } else { 0.0 }
+}
+
+/// Equiangle skew `max((θ_max − 60)/120, (60 − θ_min)/60)`. Range [0, 1]: 0 for equilateral,
+/// 1 when degenerate.
+pub fn equiangle_skew(t: Tri) -> f64 {
+    let (lo, hi) = (min_angle(t), max_angle(t));
+    ((hi - 60.0) / 120.0).max((60.0 - lo) / 60.0).clamp(0.0, 1.0)
+}
+
+/// Relative size squared `min(τ², 1/τ²)`, `τ = A/Ā` against a reference (mean) area `Ā`.
+/// Range [0, 1]: 1 when the triangle has the reference area (any shape); 0 when degenerate.
+pub fn relative_size_squared(t: Tri, mean_area: f64) -> f64 {
+    let a = area(t);
+    if a > 0.0 && mean_area > 0.0 && mean_area.is_finite() {
+        let tau = a / mean_area;
+        (tau * tau).min(1.0 / (tau * tau))
+    } else {
+        0.0
+    }
+}
+
+/// Shape and size: `knupp_shape × relative_size_squared`. Range [0, 1]: 1 for an equilateral
+/// triangle of the reference area.
+pub fn shape_and_size(t: Tri, mean_area: f64) -> f64 {
+    knupp_shape(t) * relative_size_squared(t, mean_area)
+}

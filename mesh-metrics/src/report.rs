@@ -1,0 +1,42 @@
+//! Everything about one mesh in one value.
+
+use crate::quality::{aspect_ratio, area, min_angle, radius_ratio, scaled_jacobian};
+use crate::{MeshTopology, MetricsError, Point, Summary, knupp_shape, mesh_topology};
+
+/// Quality and topology of one mesh (serialisable with the `serde` feature).
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+pub struct MeshReport {
+    /// Topology.
+    pub topology: MeshTopology,
+    /// Total area of the faces.
+    pub area: f64,
+    /// Knupp shape per face, summarised (`None` for an empty mesh).
+    pub shape: Option<Summary>,
+    /// Aspect ratio, summarised.
+    pub aspect_ratio: Option<Summary>,
+    /// Radius ratio, summarised.
+    pub radius_ratio: Option<Summary>,
+    /// Minimum angle (degrees), summarised.
+    pub min_angle: Option<Summary>,
+    /// Scaled Jacobian, summarised.
+    pub scaled_jacobian: Option<Summary>,
+}
+
+impl MeshReport {
+    /// The report of `faces` over `vertices`.
+    pub fn new(vertices: &[Point], faces: &[[u32; 3]]) -> Result<Self, MetricsError> {
+        let topology = mesh_topology(vertices.len(), faces)?;
+        let tris: Vec<[Point; 3]> = faces.iter().map(|f| f.map(|i| vertices[i as usize])).collect();
+        let over = |m: fn([Point; 3]) -> f64| Summary::of(&tris.iter().map(|&t| m(t)).collect::<Vec<_>>());
+        Ok(MeshReport {
+            topology,
+            area: tris.iter().map(|&t| area(t)).sum(),
+            shape: over(knupp_shape),
+            aspect_ratio: over(aspect_ratio),
+            radius_ratio: over(radius_ratio),
+            min_angle: over(min_angle),
+            scaled_jacobian: over(scaled_jacobian),
+        })
+    }
+}

@@ -1,0 +1,222 @@
+//! Topology of triangle meshes and of binary images, so a caller can ask whether a mesh has
+//! the topology of the shape it was made from (same components, same holes).
+//!
+//! **Mesh.** Only vertices used by a face count. Edges are unordered vertex pairs. Faces are
+//! connected when they share a *vertex* (the analogue of 8-connectivity in images, so two
+//! triangles touching at a corner are one component). The Euler characteristic is
+//! `χ = V − E + F`; for a planar mesh without overlapping faces each component contributes
+//! `1 − holes`, so `holes = components − χ`. Boundary loops are the connected components of
+//! the graph of boundary edges (edges with one face).
+//!
+//! **Image.** Foreground components are 8-connected; background components are
+//! 4-connected (the pairing that makes the digital Jordan theorem hold); holes are the
+//! background components that do not touch the image border.
+
+use crate::MetricsError;
+use std::collections::HashMap;
+
+/// Topology of a triangle mesh.
+#[derive(Debug, Clone, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct MeshTopology {
+    /// Vertices used by at least one face.
+    pub vertices: usize,
+    /// Faces.
+    pub faces: usize,
+    /// Distinct edges.
+    pub edges: usize,
+    /// Edges with exactly one face.
+    pub boundary_edges: usize,
+    /// Edges with more than two faces.
+    pub non_manifold_edges: usize,
+    /// Vertices whose faces form more than one edge-connected fan ("bowties").
+    pub non_manifold_vertices: usize,
+    /// Connected components (faces sharing a vertex).
+    pub components: usize,
+    /// Loops of boundary edges.
+    pub boundary_loops: usize,
+    /// Holes, `components − χ` (planar meshes).
+    pub holes: i64,
+    /// `V − E + F`.
+    pub euler_characteristic: i64,
+}
+
+struct Dsu(Vec<usize>);
+
+impl Dsu {
+    fn new(n: usize) -> Self {
+        Dsu((0..n).collect())
+    }
+    fn find(&mut self, mut x: usize) -> usize {
+        while self.0[x] != x {
+            self.0[x] = self.0[self.0[x]];
+            x = self.0[x];
+        }
+        x
+    }
+    fn union(&mut self, a: usize, b: usize) {
+        let (a, b) = (self.find(a), self.find(b));
+        if a != b {
+            self.0[a.max(b)] = a.min(b);
+        }
+    }
+}
+
+/// Topology of `faces` over `n_vertices` vertices. Degenerate faces (a repeated index) are
+/// counted as faces but contribute only their distinct edges.
+pub fn mesh_topology(n_vertices: usize, faces: &[[u32; 3]]) -> Result<MeshTopology, MetricsError> {
+    for (face, f) in faces.iter().enumerate() {
+        if let Some(&vertex) = f.iter().find(|&&v| v as usize >= n_vertices) {
+            return Err(MetricsError::IndexOutOfRange {
+                face,
+                vertex,
+                vertices: n_vertices,
+            });
+        }
+    }
+    let mut edge_faces: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
+    let mut used = vec![false; n_vertices];
+    let mut dsu = Dsu::new(n_vertices);
+    for (k, f) in faces.iter().enumerate() {
+        for i in 0..3 {
+            used[f[i] as usize] = true;
+            let (a, b) = (f[i], f[(i + 1) % 3]);
+            if a != b {
+                edge_faces.entry((a.min(b), a.max(b))).or_default().push(k);
+            }
+            dsu.union(f[0] as usize, f[i] as usize);
+        }
+    }
+    let vertices = used.iter().filter(|&&u| u).count();
+    let mut roots: Vec<usize> = (0..n_vertices).filter(|&v| used[v]).map(|v| dsu.find(v)).collect();
+    roots.sort_unstable();
+    roots.dedup();
+    let components = roots.len();
+    let edges = edge_faces.len();
+    let boundary: Vec<(u32, u32)> = edge_faces.iter().filter(|(_, f)| f.len() == 1).map(|(e, _)| *e).collect();
+    let non_manifold_edges = edge_faces.values().filter(|f| f.len() > 2).count();
+    // Boundary loops: components of the boundary-edge graph.
+    let mut bd = Dsu::new(n_vertices);
+    let mut on_boundary = vec![false; n_vertices];
+    for &(a, b) in &boundary {
+        bd.union(a as usize, b as usize);
+        on_boundary[a as usize] = true;
+        on_boundary[b as usize] = true;
+    }
+    let mut broots: Vec<usize> = (0..n_vertices).filter(|&v| on_boundary[v]).map(|v| bd.find(v)).collect();
+    broots.sort_unstable();
+    broots.dedup();
+    // Bowties: per vertex, fans of incident faces joined through edges at that vertex.
+    let mut incident: Vec<Vec<usize>> = vec![Vec::new(); n_vertices];
+    for (k, f) in faces.iter().enumerate() {
+        let mut seen = [u32::MAX; 3];
+        for (i, &v) in f.iter().enumerate() {
+            if !seen.contains(&v) {
+                incident[v as usize].push(k);
+                seen[i] = v;
+            }
+        }
+    }
+    let mut non_manifold_vertices = 0;
+    for (v, inc) in incident.iter().enumerate() {
+        if inc.len() < 2 {
+            continue;
+        }
+        let mut fan = Dsu::new(inc.len());
+        for x in 0..inc.len() {
+            for y in x + 1..inc.len() {
+                let (fx, fy) = (faces[inc[x]], faces[inc[y]]);
+                let shares_edge = fx.iter().any(|&a| a as usize != v && fy.contains(&a));
+                if shares_edge {
+                    fan.union(x, y);
+                }
+            }
+        }
+        let mut r: Vec<usize> = (0..inc.len()).map(|i| fan.find(i)).collect();
+        r.sort_unstable();
+        r.dedup();
+        if r.len() > 1 {
+            non_manifold_vertices += 1;
+        }
+    }
+    let euler = vertices as i64 - edges as i64 + faces.len() as i64;
+    Ok(MeshTopology {
+        vertices,
+        faces: faces.len(),
+        edges,
+        boundary_edges: boundary.len(),
+        non_manifold_edges,
+        non_manifold_vertices,
+        components,
+        boundary_loops: broots.len(),
+        holes: components as i64 - euler,
+        euler_characteristic: euler,
+    })
+}
+
+/// Topology of a binary image.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct ImageTopology {
+    /// 8-connected foreground components.
+    pub components: usize,
+    /// 4-connected background components not touching the border.
+    pub holes: i64,
+}
+
+/// Components and holes of a row-major `height × width` mask.
+pub fn binary_image_topology(mask: &[bool], width: usize, height: usize) -> Result<ImageTopology, MetricsError> {
+    if mask.len() != width * height {
+        return Err(MetricsError::LengthMismatch {
+            what: "mask",
+            expected: width * height,
+            got: mask.len(),
+        });
+    }
+    let mut label = vec![false; mask.len()];
+    let mut stack = Vec::new();
+    let mut count = |fg: bool, eight: bool, label: &mut Vec<bool>| -> (usize, usize) {
+        let (mut comps, mut interior) = (0, 0);
+        for start in 0..mask.len() {
+            if mask[start] != fg || label[start] {
+                continue;
+            }
+            comps += 1;
+            let mut touches = false;
+            label[start] = true;
+            stack.push(start);
+            while let Some(p) = stack.pop() {
+                let (r, c) = ((p / width) as i64, (p % width) as i64);
+                if r == 0 || c == 0 || r + 1 == height as i64 || c + 1 == width as i64 {
+                    touches = true;
+                }
+                for dr in -1..=1i64 {
+                    for dc in -1..=1i64 {
+                        if (dr == 0 && dc == 0) || (!eight && dr != 0 && dc != 0) {
+                            continue;
+                        }
+                        let (nr, nc) = (r + dr, c + dc);
+                        if nr < 0 || nc < 0 || nr >= height as i64 || nc >= width as i64 {
+                            continue;
+                        }
+                        let q = nr as usize * width + nc as usize;
+                        if mask[q] == fg && !label[q] {
+                            label[q] = true;
+                            stack.push(q);
+                        }
+                    }
+                }
+            }
+            if !touches {
+                interior += 1;
+            }
+        }
+        (comps, interior)
+    };
+    let (components, _) = count(true, true, &mut label);
+    let (_, holes) = count(false, false, &mut label);
+    Ok(ImageTopology {
+        components,
+        holes: holes as i64,
+    })
+}

@@ -1,0 +1,234 @@
+//! Known values for every metric, invariances, and topology of known meshes and images.
+
+use mesh_metrics::quality::*;
+use mesh_metrics::*;
+use proptest::prelude::*;
+
+const H: f64 = 0.866_025_403_784_438_6; // √3/2
+
+fn equilateral() -> Tri {
+    [[0.0, 0.0], [1.0, 0.0], [0.5, H]]
+}
+fn right_isosceles() -> Tri {
+    [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]
+}
+fn needle() -> Tri {
+    [[0.0, 0.0], [1.0, 0.0], [1.0, 0.01]]
+}
+fn cap() -> Tri {
+    [[0.0, 0.0], [1.0, 0.0], [0.5, 0.01]]
+}
+fn flat() -> Tri {
+    [[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]]
+}
+
+fn close(a: f64, b: f64, tol: f64) -> bool {
+    (a - b).abs() <= tol * (1.0 + b.abs())
+}
+
+#[test]
+fn equilateral_values() {
+    let t = equilateral();
+    for (name, v, want) in [
+        ("shape", knupp_shape(t), 1.0),
+        ("shape signed", knupp_shape_signed(t), 1.0),
+        ("aspect ratio", aspect_ratio(t), 1.0),
+        ("aspect frobenius", aspect_frobenius(t), 1.0),
+        ("radius ratio", radius_ratio(t), 1.0),
+        ("edge ratio", edge_ratio(t), 1.0),
+        ("min angle", min_angle(t), 60.0),
+        ("max angle", max_angle(t), 60.0),
+        ("scaled jacobian", scaled_jacobian(t), 1.0),
+        ("equiangle skew", equiangle_skew(t), 0.0),
+        ("relative size", relative_size_squared(t, area(t)), 1.0),
+        ("shape and size", shape_and_size(t, area(t)), 1.0),
+    ] {
+        assert!(close(v, want, 1e-12), "{name}: {v} vs {want}");
+    }
+}
+
+#[test]
+fn right_isosceles_values() {
+    let t = right_isosceles();
+    // Σl² = 1 + 1 + 2 = 4, A = 1/2: shape = 4√3·0.5/4 = √3/2.
+    assert!(close(knupp_shape(t), H, 1e-12));
+    assert!(close(aspect_frobenius(t), 1.0 / H, 1e-12));
+    // l_max·perimeter/(4√3 A) = √2(2 + √2)/(2√3)
+    let s2 = 2f64.sqrt();
+    assert!(close(aspect_ratio(t), s2 * (2.0 + s2) / (2.0 * 3f64.sqrt()), 1e-12));
+    // R = √2/2, r = (2 − √2)/2: R/(2r) = √2/(2(2 − √2))
+    assert!(close(radius_ratio(t), s2 / (2.0 * (2.0 - s2)), 1e-12));
+    assert!(close(edge_ratio(t), s2, 1e-12));
+    assert!(close(min_angle(t), 45.0, 1e-12));
+    assert!(close(max_angle(t), 90.0, 1e-12));
+    assert!(close(scaled_jacobian(t), 2.0 / 3f64.sqrt() * (45f64).to_radians().sin(), 1e-12));
+    assert!(close(equiangle_skew(t), 0.25, 1e-12));
+    assert!(close(relative_size_squared(t, 0.25), 0.25, 1e-12));
+}
+
+#[test]
+fn needle_and_cap_are_bad_in_their_own_ways() {
+    let (n, c) = (needle(), cap());
+    // Needle: one tiny edge → huge edge ratio; cap: no tiny edge but a ~180° angle.
+    assert!(edge_ratio(n) > 90.0 && edge_ratio(c) < 2.1);
+    assert!(max_angle(c) > 177.0 && max_angle(n) < 91.0);
+    assert!(min_angle(n) < 0.6 && min_angle(c) < 1.2);
+    for t in [n, c] {
+        assert!(knupp_shape(t) < 0.03 && knupp_shape(t) > 0.0);
+        assert!(aspect_ratio(t) > 30.0 && radius_ratio(t) > 20.0);
+        assert!(scaled_jacobian(t) < 0.03);
+        assert!(equiangle_skew(t) > 0.95);
+    }
+}
+
+#[test]
+fn zero_area_values_are_documented_never_nan() {
+    let t = flat();
+    assert_eq!(knupp_shape(t), 0.0);
+    assert_eq!(knupp_shape_signed(t), 0.0);
+    assert_eq!(aspect_ratio(t), f64::INFINITY);
+    assert_eq!(aspect_frobenius(t), f64::INFINITY);
+    assert_eq!(radius_ratio(t), f64::INFINITY);
+    assert_eq!(scaled_jacobian(t), 0.0);
+    assert_eq!(relative_size_squared(t, 1.0), 0.0);
+    assert!(close(max_angle(t), 180.0, 1e-12) && min_angle(t) == 0.0);
+    let point = [[1.0, 1.0]; 3];
+    assert_eq!(edge_ratio(point), f64::INFINITY);
+    assert_eq!(min_angle(point), 0.0);
+    assert_eq!(max_angle(point), 180.0);
+    assert_eq!(equiangle_skew(point), 1.0);
+    // Inverted (clockwise) faces score 0 with the signed shape.
+    let cw = [[0.0, 0.0], [0.5, H], [1.0, 0.0]];
+    assert_eq!(knupp_shape_signed(cw), 0.0);
+    assert!(close(knupp_shape(cw), 1.0, 1e-12));
+}
+
+fn all_metrics(t: Tri) -> Vec<f64> {
+    vec![
+        knupp_shape(t),
+        aspect_ratio(t),
+        aspect_frobenius(t),
+        radius_ratio(t),
+        edge_ratio(t),
+        min_angle(t),
+        max_angle(t),
+        scaled_jacobian(t),
+        equiangle_skew(t),
+    ]
+}
+
+proptest! {
+    #[test]
+    fn shape_metrics_are_similarity_and_relabelling_invariant(
+        p in prop::collection::vec((-1.0f64..1.0, -1.0f64..1.0), 3),
+        dx in -5.0f64..5.0, dy in -5.0f64..5.0, angle in 0.0f64..6.3, scale in 0.01f64..100.0,
+    ) {
+        let t: Tri = [[p[0].0, p[0].1], [p[1].0, p[1].1], [p[2].0, p[2].1]];
+        prop_assume!(area(t) > 1e-3);
+        let (c, s) = (angle.cos(), angle.sin());
+        let moved: Tri = t.map(|q| [scale * (c * q[0] - s * q[1]) + dx, scale * (s * q[0] + c * q[1]) + dy]);
+        let relabelled: Tri = [t[2], t[0], t[1]];
+        let base = all_metrics(t);
+        for other in [all_metrics(moved), all_metrics(relabelled)] {
+            for (a, b) in base.iter().zip(&other) {
+                prop_assert!(close(*a, *b, 1e-7), "{a} vs {b}");
+            }
+        }
+        prop_assert!((0.0..=1.0).contains(&knupp_shape(t)));
+        prop_assert!(aspect_ratio(t) >= 1.0 - 1e-12 && radius_ratio(t) >= 1.0 - 1e-12);
+    }
+}
+
+#[test]
+fn summaries() {
+    let s = Summary::of(&[3.0, 1.0, 2.0, 4.0, f64::NAN]).unwrap();
+    assert_eq!((s.count, s.min, s.max, s.mean, s.median), (4, 1.0, 4.0, 2.5, 2.5));
+    assert!(close(s.quantile(0.25), 1.75, 1e-12));
+    assert_eq!(s.fraction_below(2.5), 0.5);
+    assert_eq!(s.histogram(4, 0.0, 4.0), vec![0, 1, 1, 2]);
+    assert!(Summary::of(&[]).is_none());
+}
+
+#[test]
+fn agreement() {
+    let p = [true, true, false, false];
+    let t = [true, false, true, false];
+    let a = image_agreement(&p, &t).unwrap();
+    assert_eq!((a.true_positive, a.false_positive, a.false_negative, a.true_negative), (1, 1, 1, 1));
+    assert_eq!((a.pixel_accuracy, a.precision, a.recall, a.f1), (0.5, 0.5, 0.5, 0.5));
+    assert!(close(a.iou, 1.0 / 3.0, 1e-12));
+    assert_eq!(image_agreement(&[false; 3], &[false; 3]).unwrap().iou, 1.0);
+    assert!(image_agreement(&p, &t[..3]).is_err());
+    assert_eq!(threshold(&[0.2f32, 0.5, 0.9], 0.5), vec![false, true, true]);
+}
+
+/// An n×n grid of vertices; faces of the unit squares whose cell passes `keep`.
+fn grid_mesh(n: usize, keep: impl Fn(usize, usize) -> bool) -> (usize, Vec<[u32; 3]>) {
+    let id = |r: usize, c: usize| (r * n + c) as u32;
+    let mut f = Vec::new();
+    for r in 0..n - 1 {
+        for c in 0..n - 1 {
+            if keep(r, c) {
+                f.push([id(r, c), id(r, c + 1), id(r + 1, c + 1)]);
+                f.push([id(r, c), id(r + 1, c + 1), id(r + 1, c)]);
+            }
+        }
+    }
+    (n * n, f)
+}
+
+#[test]
+fn topology_of_known_meshes() {
+    let (n, disc) = grid_mesh(4, |_, _| true);
+    let t = mesh_topology(n, &disc).unwrap();
+    assert_eq!((t.components, t.holes, t.euler_characteristic, t.boundary_loops), (1, 0, 1, 1));
+    assert_eq!((t.boundary_edges, t.non_manifold_edges, t.non_manifold_vertices), (12, 0, 0));
+    let (n, annulus) = grid_mesh(4, |r, c| !(r == 1 && c == 1));
+    let t = mesh_topology(n, &annulus).unwrap();
+    assert_eq!((t.components, t.holes, t.euler_characteristic, t.boundary_loops), (1, 1, 0, 2));
+    let (n, two) = grid_mesh(5, |_, c| c != 2 && c != 1 || c == 0);
+    let t = mesh_topology(n, &two).unwrap();
+    assert_eq!((t.components, t.holes), (2, 0));
+    // Bowtie: two triangles sharing only vertex 2.
+    let bow = [[0, 1, 2], [2, 3, 4]];
+    let t = mesh_topology(5, &bow).unwrap();
+    assert_eq!((t.components, t.holes, t.non_manifold_vertices, t.euler_characteristic), (1, 0, 1, 1));
+    // Three faces on one edge.
+    let fin = [[0, 1, 2], [0, 1, 3], [0, 1, 4]];
+    assert_eq!(mesh_topology(5, &fin).unwrap().non_manifold_edges, 1);
+    let empty = mesh_topology(3, &[]).unwrap();
+    assert_eq!((empty.components, empty.holes), (0, 0));
+    assert!(mesh_topology(2, &[[0, 1, 2]]).is_err());
+}
+
+fn parse(img: &[&str]) -> (Vec<bool>, usize, usize) {
+    let w = img[0].len();
+    (img.iter().flat_map(|r| r.chars().map(|c| c == '#')).collect(), w, img.len())
+}
+
+#[test]
+fn topology_of_known_images() {
+    let zero = ["........", "..####..", ".#....#.", ".#....#.", ".#....#.", "..####..", "........"];
+    let eight = ["........", "..###...", "..#.#...", "..###...", "..#.#...", "..###...", "........"];
+    let one = ["........", "...#....", "...#....", "....#...", "....#...", "........"];
+    for (img, comps, holes) in [(&zero[..], 1, 1), (&eight[..], 1, 2), (&one[..], 1, 0)] {
+        let (m, w, h) = parse(img);
+        let t = binary_image_topology(&m, w, h).unwrap();
+        assert_eq!((t.components, t.holes), (comps, holes), "{img:?}");
+    }
+    // The diagonal step in "1" is one component under 8-connectivity; a diagonal gap in a
+    // ring does not open its hole under 4-connected background.
+    assert!(binary_image_topology(&[true; 3], 2, 2).is_err());
+}
+
+#[cfg(feature = "serde")]
+#[test]
+fn report_serialises() {
+    let (n, disc) = grid_mesh(3, |_, _| true);
+    let v: Vec<Point> = (0..n).map(|i| [(i % 3) as f64, (i / 3) as f64]).collect();
+    let r = MeshReport::new(&v, &disc).unwrap();
+    assert_eq!(r.topology.faces, 8);
+    assert!(close(r.area, 4.0, 1e-12));
+    let json = serde_json::to_string(&r).unwrap();
+    assert!(json.contains("\"holes\":0"));
+}

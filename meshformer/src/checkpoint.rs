@@ -1,0 +1,197 @@
+//! Checkpoints and model files: safetensors holding the parameters (and, for training
+//! checkpoints, the AdamW moments), with the JSON description stored both inside the file's
+//! metadata (what loading trusts, so tensors and description can never disagree) and in a
+//! `.json` sidecar beside it for people. Every file is written to a temporary file, fsynced
+//! and renamed over the old one, so a crash leaves either the old or the new file.
+
+use crate::error::Error;
+use crate::model::{Model, ModelConfig};
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Key of the JSON description in the safetensors metadata.
+const META_KEY: &str = "meshformer";
+const FOURIER_KEY: &str = "buffers.fourier_b";
+
+/// What a checkpoint holds besides tensors.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CheckpointMeta {
+    /// Architecture.
+    pub model: ModelConfig,
+    /// Training state (absent in a shipped model file).
+    pub train: Option<serde_json::Value>,
+}
+
+/// A loaded checkpoint.
+#[derive(Debug, Clone)]
+pub struct Checkpoint {
+    /// Description.
+    pub meta: CheckpointMeta,
+    /// The model structure (with its stored Fourier matrix).
+    pub model: Model,
+    /// Parameters in layout order.
+    pub params: Vec<f32>,
+    /// AdamW first and second moments, if saved.
+    pub moments: Option<(Vec<f32>, Vec<f32>)>,
+}
+
+fn bytes_of(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+/// Writes `bytes` to `path` atomically: temp file in the same directory, fsync, rename,
+/// fsync of the directory.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
+    let tmp: PathBuf = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        drop(f);
+        std::fs::rename(&tmp, path)?;
+        if let Ok(d) = std::fs::File::open(dir) {
+            let _ = d.sync_all();
+        }
+        Ok(())
+    })();
+    result.map_err(|e: std::io::Error| {
+        let _ = std::fs::remove_file(&tmp);
+        Error::io(path, e)
+    })
+}
+
+/// Saves parameters (and optionally AdamW moments) with their description.
+pub fn save(
+    path: &Path,
+    model: &Model,
+    params: &[f32],
+    moments: Option<(&[f32], &[f32])>,
+    train: Option<serde_json::Value>,
+) -> Result<(), Error> {
+    let meta = CheckpointMeta {
+        model: model.config.clone(),
+        train,
+    };
+    let json = serde_json::to_string_pretty(&meta).map_err(|e| Error::Invalid(e.to_string()))?;
+    let mut owned: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
+    for s in model.layout().specs() {
+        owned.push((s.name.clone(), s.shape.clone(), bytes_of(&params[s.offset..s.offset + s.len()])));
+        if let Some((m, v)) = moments {
+            owned.push((format!("adam.m.{}", s.name), s.shape.clone(), bytes_of(&m[s.offset..s.offset + s.len()])));
+            owned.push((format!("adam.v.{}", s.name), s.shape.clone(), bytes_of(&v[s.offset..s.offset + s.len()])));
+        }
+    }
+    let fb: Vec<f32> = model.fourier_b.iter().map(|&x| x as f32).collect();
+    owned.push((FOURIER_KEY.into(), vec![2, model.config.fourier_freqs], bytes_of(&fb)));
+    let views: Vec<(String, TensorView<'_>)> = owned
+        .iter()
+        .map(|(n, s, b)| {
+            TensorView::new(Dtype::F32, s.clone(), b)
+                .map(|t| (n.clone(), t))
+                .map_err(|e| Error::Invalid(e.to_string()))
+        })
+        .collect::<Result<_, _>>()?;
+    let mut md = HashMap::new();
+    md.insert(META_KEY.to_string(), json.clone());
+    let bytes = safetensors::tensor::serialize(views, Some(md)).map_err(|e| Error::Checkpoint {
+        path: path.into(),
+        detail: e.to_string(),
+    })?;
+    write_atomic(path, &bytes)?;
+    write_atomic(&path.with_extension("json"), json.as_bytes())
+}
+
+/// Loads a checkpoint or model file, checking every tensor against the described layout.
+pub fn load(path: &Path) -> Result<Checkpoint, Error> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    parse(path, &bytes)
+}
+
+/// [`load`] on bytes already read.
+pub fn parse(path: &Path, bytes: &[u8]) -> Result<Checkpoint, Error> {
+    let bad = |detail: String| Error::Checkpoint {
+        path: path.into(),
+        detail,
+    };
+    let (_, md) = SafeTensors::read_metadata(bytes).map_err(|e| bad(format!("not a safetensors file ({e})")))?;
+    let json = md
+        .metadata()
+        .as_ref()
+        .and_then(|m| m.get(META_KEY))
+        .ok_or_else(|| bad("no meshformer description in the metadata".into()))?;
+    let meta: CheckpointMeta = serde_json::from_str(json).map_err(|e| bad(format!("bad description: {e}")))?;
+    validate_config(&meta.model).map_err(&bad)?;
+    let st = SafeTensors::deserialize(bytes).map_err(|e| bad(e.to_string()))?;
+    let read = |name: &str, shape: &[usize]| -> Result<Vec<f32>, Error> {
+        let t = st.tensor(name).map_err(|_| bad(format!("missing tensor {name}")))?;
+        if t.dtype() != Dtype::F32 || t.shape() != shape {
+            return Err(bad(format!(
+                "tensor {name} is {:?} {:?}, expected F32 {shape:?}",
+                t.dtype(),
+                t.shape()
+            )));
+        }
+        let v: Vec<f32> = t
+            .data()
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            return Err(bad(format!("tensor {name} has a non-finite value at {i}")));
+        }
+        Ok(v)
+    };
+    let fb = read(FOURIER_KEY, &[2, meta.model.fourier_freqs])?;
+    let model = Model::with_fourier(meta.model.clone(), fb.iter().map(|&x| x as f64).collect());
+    let n = model.parameter_count();
+    let mut params = vec![0f32; n];
+    let has_moments = st.tensor(&format!("adam.m.{}", model.layout().specs()[0].name)).is_ok();
+    let (mut m, mut v) = if has_moments { (vec![0f32; n], vec![0f32; n]) } else { (Vec::new(), Vec::new()) };
+    for s in model.layout().specs() {
+        params[s.offset..s.offset + s.len()].copy_from_slice(&read(&s.name, &s.shape)?);
+        if has_moments {
+            m[s.offset..s.offset + s.len()].copy_from_slice(&read(&format!("adam.m.{}", s.name), &s.shape)?);
+            v[s.offset..s.offset + s.len()].copy_from_slice(&read(&format!("adam.v.{}", s.name), &s.shape)?);
+        }
+    }
+    Ok(Checkpoint {
+        meta,
+        model,
+        params,
+        moments: has_moments.then_some((m, v)),
+    })
+}
+
+/// Rejects architectures that cannot be built (so a corrupt description is an error, not a
+/// panic or a huge allocation).
+pub fn validate_config(c: &ModelConfig) -> Result<(), String> {
+    let ok = c.image == 28
+        && c.patch > 0
+        && c.image % c.patch == 0
+        && (1..=4096).contains(&c.hidden)
+        && (1..=64).contains(&c.heads)
+        && c.hidden % c.heads == 0
+        && c.enc_blocks <= 64
+        && c.dec_blocks <= 64
+        && (1..=16384).contains(&c.enc_mlp)
+        && (1..=16384).contains(&c.dec_mlp)
+        && (2..=64).contains(&c.grid)
+        && (1..=16384).contains(&c.fourier_freqs)
+        && (1..=4096).contains(&c.surf_hidden)
+        && c.vertex_kappa > 0.0
+        && c.vertex_kappa < 1.0
+        && c.fourier_sigma.is_finite()
+        && c.surf_bias.is_finite()
+        && c.surf_w_scale.is_finite();
+    if ok {
+        Ok(())
+    } else {
+        Err(format!("unsupported architecture {c:?}"))
+    }
+}

@@ -1,0 +1,34 @@
+//! Subcommands. Each is a thin consumer of the library API.
+
+pub mod bench;
+pub mod eval;
+pub mod gallery;
+pub mod mesh;
+pub mod train;
+
+use meshformer::Error;
+use meshformer::model::{Model, ModelConfig};
+use std::path::PathBuf;
+
+/// The shipped model, used when `--model` is not given.
+pub const DEFAULT_MODEL: &str = "models/meshformer-small.safetensors";
+
+/// The vendored MNIST directory.
+pub fn default_data() -> PathBuf {
+    PathBuf::from("data/mnist")
+}
+
+/// Loads a model file (shipped model by default).
+pub fn load_model(path: Option<&PathBuf>) -> Result<(Model, Vec<f32>), Error> {
+    let p = path.cloned().unwrap_or_else(|| PathBuf::from(DEFAULT_MODEL));
+    let ck = meshformer::checkpoint::load(&p)?;
+    Ok((ck.model, ck.params))
+}
+
+pub fn params() -> Result<(), Error> {
+    for c in [ModelConfig::paper(), ModelConfig::small()] {
+        let m = Model::new(c.clone());
+        println!("{:<6} {:>10} parameters", c.name, m.parameter_count());
+    }
+    Ok(())
+}

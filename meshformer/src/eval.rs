@@ -1,0 +1,168 @@
+//! Inference and evaluation the way the paper does it (§4): the final mesh is the Delaunay
+//! faces of the predicted vertices with `s_surf > 0` (eq. 3–4), hard-rasterized at the
+//! 28×28 pixel centres and compared with the input ≥ 0.5.
+
+use crate::data::Images;
+use crate::error::Error;
+use crate::model::Model;
+use mesh_metrics::{
+    Summary, binary_image_topology, image_agreement, knupp_shape, mesh_topology, threshold,
+};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use soft_delaunay::{surface_scores, triangulate};
+use soft_raster::{hard_mask, resample_bilinear};
+
+/// A predicted mesh.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PredictedMesh {
+    /// Vertices in NDC (x right, y down, image = [-1, 1]²).
+    pub vertices: Vec<[f64; 2]>,
+    /// Visible faces: Delaunay faces with s_surf > 0, CCW.
+    pub faces: Vec<[u32; 3]>,
+    /// Every Delaunay face.
+    pub all_faces: Vec<[u32; 3]>,
+    /// s_surf of every Delaunay face.
+    pub s_surf: Vec<f64>,
+    /// The surface matrix, row-major n × n.
+    pub surface: Vec<f64>,
+}
+
+/// Predicts the mesh of one image.
+pub fn predict(model: &Model, params: &[f32], image: &[f32]) -> Result<PredictedMesh, Error> {
+    let (out, _) = model.forward(params, image);
+    let vertices: Vec<[f64; 2]> = out.vertices.rows().into_iter().map(|r| [r[0] as f64, r[1] as f64]).collect();
+    let surface: Vec<f64> = out.surface.iter().map(|&v| v as f64).collect();
+    mesh_from(vertices, surface)
+}
+
+/// The final mesh of given vertices and surface matrix.
+pub fn mesh_from(vertices: Vec<[f64; 2]>, surface: Vec<f64>) -> Result<PredictedMesh, Error> {
+    let tri = triangulate(&vertices)?;
+    let all_faces = tri.faces().to_vec();
+    let s_surf = surface_scores(&surface, vertices.len(), &all_faces)?;
+    let faces = all_faces
+        .iter()
+        .zip(&s_surf)
+        .filter(|(_, s)| **s > 0.0)
+        .map(|(f, _)| *f)
+        .collect();
+    Ok(PredictedMesh {
+        vertices,
+        faces,
+        all_faces,
+        s_surf,
+        surface,
+    })
+}
+
+/// Per-image evaluation.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ImageEval {
+    /// Pixel accuracy at 28×28.
+    pub accuracy: f64,
+    /// Pixel accuracy at 56×56 against the upsampled input.
+    pub accuracy_56: f64,
+    /// Intersection and union (28×28), for pooled IoU.
+    pub inter: usize,
+    /// Union.
+    pub union: usize,
+    /// IoU of this image (1 when both masks are empty).
+    pub iou: f64,
+    /// Visible faces.
+    pub triangles: usize,
+    /// Mesh components and holes equal the thresholded input's.
+    pub genus_match: bool,
+}
+
+/// Evaluates one predicted mesh against its input; `shapes` receives the f_shape of every
+/// visible face.
+pub fn evaluate_mesh(mesh: &PredictedMesh, image: &[f32], shapes: &mut Vec<f64>) -> Result<ImageEval, Error> {
+    let gt: Vec<bool> = threshold(image, 0.5);
+    let pred = hard_mask(&mesh.vertices, &mesh.faces, None, 28, 28)?;
+    let a = image_agreement(&pred, &gt).map_err(|e| Error::Invalid(e.to_string()))?;
+    let up = resample_bilinear(&image.iter().map(|&v| v as f64).collect::<Vec<_>>(), 28, 28, 56, 56)?;
+    let gt56: Vec<bool> = threshold(&up, 0.5);
+    let pred56 = hard_mask(&mesh.vertices, &mesh.faces, None, 56, 56)?;
+    let a56 = image_agreement(&pred56, &gt56).map_err(|e| Error::Invalid(e.to_string()))?;
+    for f in &mesh.faces {
+        shapes.push(knupp_shape(f.map(|i| mesh.vertices[i as usize])));
+    }
+    let mt = mesh_topology(mesh.vertices.len(), &mesh.faces).map_err(|e| Error::Invalid(e.to_string()))?;
+    let it = binary_image_topology(&gt, 28, 28).map_err(|e| Error::Invalid(e.to_string()))?;
+    Ok(ImageEval {
+        accuracy: a.pixel_accuracy,
+        accuracy_56: a56.pixel_accuracy,
+        inter: a.true_positive,
+        union: a.true_positive + a.false_positive + a.false_negative,
+        iou: a.iou,
+        triangles: mesh.faces.len(),
+        genus_match: mt.components == it.components && mt.holes == it.holes,
+    })
+}
+
+/// Aggregate evaluation, the `meshformer eval --json` object.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalReport {
+    /// Images evaluated.
+    pub images: usize,
+    /// Mean pixel accuracy at 28×28.
+    pub pixel_accuracy: f64,
+    /// Mean pixel accuracy at 56×56 against the upsampled input.
+    pub pixel_accuracy_56: f64,
+    /// Pooled IoU (intersection and union summed over all images).
+    pub iou: f64,
+    /// Mean per-image IoU.
+    pub iou_mean: f64,
+    /// Median Knupp f_shape over all visible faces of all images.
+    pub f_shape_median: f64,
+    /// Mean f_shape.
+    pub f_shape_mean: f64,
+    /// Mean visible faces per image.
+    pub triangles_mean: f64,
+    /// Fraction of images whose mesh has the input's components and holes.
+    pub genus_match: f64,
+    /// Wall time.
+    pub seconds: f64,
+    /// The f_shape values (not serialised; for the histogram).
+    #[serde(skip)]
+    pub shapes: Vec<f64>,
+}
+
+/// Evaluates a model on images, in parallel over images.
+pub fn evaluate(model: &Model, params: &[f32], images: &Images) -> Result<EvalReport, Error> {
+    if images.rows != 28 || images.cols != 28 {
+        return Err(Error::Invalid(format!(
+            "evaluation needs 28x28 images, got {}x{}",
+            images.rows, images.cols
+        )));
+    }
+    let t0 = std::time::Instant::now();
+    let per: Vec<(ImageEval, Vec<f64>)> = (0..images.count)
+        .into_par_iter()
+        .map(|i| {
+            let img = images.image(i);
+            let mesh = predict(model, params, img)?;
+            let mut shapes = Vec::new();
+            let e = evaluate_mesh(&mesh, img, &mut shapes)?;
+            Ok((e, shapes))
+        })
+        .collect::<Result<_, Error>>()?;
+    let n = per.len().max(1) as f64;
+    let shapes: Vec<f64> = per.iter().flat_map(|(_, s)| s.iter().copied()).collect();
+    let summary = Summary::of(&shapes);
+    let (inter, union) = per.iter().fold((0, 0), |a, (e, _)| (a.0 + e.inter, a.1 + e.union));
+    Ok(EvalReport {
+        images: per.len(),
+        pixel_accuracy: per.iter().map(|(e, _)| e.accuracy).sum::<f64>() / n,
+        pixel_accuracy_56: per.iter().map(|(e, _)| e.accuracy_56).sum::<f64>() / n,
+        iou: if union > 0 { inter as f64 / union as f64 } else { 1.0 },
+        iou_mean: per.iter().map(|(e, _)| e.iou).sum::<f64>() / n,
+        f_shape_median: summary.as_ref().map_or(0.0, |s| s.median),
+        f_shape_mean: summary.as_ref().map_or(0.0, |s| s.mean),
+        triangles_mean: per.iter().map(|(e, _)| e.triangles as f64).sum::<f64>() / n,
+        genus_match: per.iter().filter(|(e, _)| e.genus_match).count() as f64 / n,
+        seconds: t0.elapsed().as_secs_f64(),
+        shapes,
+    })
+}

@@ -1,0 +1,218 @@
+//! Triangulation invariants, inclusion-score properties, gradients against finite
+//! differences, ties, and degenerate or bad input.
+
+use proptest::prelude::*;
+use soft_delaunay::*;
+
+fn points_strategy(n: std::ops::Range<usize>) -> impl Strategy<Value = Vec<Point>> {
+    prop::collection::vec((-1.0f64..1.0, -1.0f64..1.0), n).prop_map(|v| v.into_iter().map(|(x, y)| [x, y]).collect())
+}
+
+fn incircle(a: Point, b: Point, c: Point, d: Point) -> f64 {
+    let p = |q: Point| robust::Coord { x: q[0], y: q[1] };
+    robust::incircle(p(a), p(b), p(c), p(d))
+}
+
+fn orient(a: Point, b: Point, c: Point) -> f64 {
+    let p = |q: Point| robust::Coord { x: q[0], y: q[1] };
+    robust::orient2d(p(a), p(b), p(c))
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    #[test]
+    fn delaunay_faces_are_ccw_with_empty_circumcircles(pts in points_strategy(3..40)) {
+        let t = triangulate(&pts).unwrap();
+        for f in t.faces() {
+            let [a, b, c] = f.map(|i| pts[i as usize]);
+            prop_assert!(orient(a, b, c) > 0.0, "face {f:?} not CCW");
+            for (i, p) in pts.iter().enumerate() {
+                if f.contains(&(i as u32)) || t.representative()[i] != i as u32 {
+                    continue;
+                }
+                prop_assert!(incircle(a, b, c, *p) <= 0.0, "point {i} inside the circumcircle of {f:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn with_full_neighbourhoods_positive_score_means_delaunay(pts in points_strategy(4..14)) {
+        let n = pts.len();
+        let t = triangulate(&pts).unwrap();
+        let all = candidates(&pts, &t, CandidateSet::Dst { k: n - 1 }).unwrap();
+        prop_assert_eq!(all.len(), n * (n - 1) * (n - 2) / 6);
+        let s = inclusion_scores(&pts, &all, n - 1).unwrap();
+        let mut delaunay: Vec<[u32; 3]> = t.faces().iter().map(|f| { let mut f = *f; f.sort(); f }).collect();
+        delaunay.sort();
+        let mut positive: Vec<[u32; 3]> = all.iter().zip(&s).filter(|(_, s)| **s > 0.0).map(|(f, _)| { let mut f = *f; f.sort(); f }).collect();
+        positive.sort();
+        prop_assert_eq!(positive, delaunay);
+    }
+
+    #[test]
+    fn flipped_diagonals_score_at_most_zero(pts in points_strategy(4..40)) {
+        // With full neighbourhoods (with truncated ones, the point that invalidates a
+        // flipped triangle may be outside every corner's K nearest, see the crate docs).
+        let k = pts.len() - 1;
+        let t = triangulate(&pts).unwrap();
+        let c = candidates(&pts, &t, CandidateSet::DelaunayAndFlips).unwrap();
+        let s = inclusion_scores(&pts, &c, k).unwrap();
+        let m = t.faces().len();
+        prop_assert!(c.len() <= m + 2 * t.interior_edges().len());
+        for (i, v) in s[m..].iter().enumerate() {
+            prop_assert!(*v <= 0.0, "flipped candidate {i} scores {v}");
+        }
+    }
+
+    #[test]
+    fn circumcentre_jacobians_sum_to_identity(pts in points_strategy(3..4), g in (-1.0f64..1.0, -1.0f64..1.0)) {
+        let (a, b, c) = (pts[0], pts[1], pts[2]);
+        if let Some((o, x)) = circumcenter(a, b, c) {
+            let d = circumcenter_backward(a, b, c, o, x, [g.0, g.1]);
+            let sum = [d[0][0] + d[1][0] + d[2][0], d[0][1] + d[1][1] + d[2][1]];
+            let scale = 1.0 + d.iter().map(|v| v[0].abs() + v[1].abs()).sum::<f64>();
+            prop_assert!((sum[0] - g.0).abs() < 1e-9 * scale && (sum[1] - g.1).abs() < 1e-9 * scale);
+        }
+    }
+
+    #[test]
+    fn inclusion_backward_matches_finite_differences(pts in points_strategy(6..16), k in 2usize..10) {
+        let t = triangulate(&pts).unwrap();
+        let tris = candidates(&pts, &t, CandidateSet::DelaunayAndFlips).unwrap();
+        let w: Vec<f64> = (0..tris.len()).map(|i| ((i * 31 % 7) as f64) / 7.0 - 0.3).collect();
+        let f = |p: &[Point]| -> f64 { inclusion_scores(p, &tris, k).unwrap().iter().zip(&w).map(|(s, w)| s * w).sum() };
+        let mut sc = InclusionScores::default();
+        sc.compute(&pts, &tris, k).unwrap();
+        let mut d = vec![[0.0; 2]; pts.len()];
+        sc.backward(&pts, &tris, &w, &mut d).unwrap();
+        let h = 1e-7;
+        for i in 0..pts.len() {
+            for c in 0..2 {
+                let (mut pp, mut pm) = (pts.clone(), pts.clone());
+                pp[i][c] += h;
+                pm[i][c] -= h;
+                let fd = (f(&pp) - f(&pm)) / (2.0 * h);
+                // Skip kinks: an arg-min switch inside ±h (rare) makes the one-sided slopes differ.
+                let (f0, fp) = (f(&pts), f(&pp));
+                let one_sided = (fp - f0) / h;
+                prop_assume!((one_sided - fd).abs() < 1e-3 * (1.0 + fd.abs()));
+                prop_assert!((fd - d[i][c]).abs() < 1e-4 * (1.0 + fd.abs()), "point {i}.{c}: {} vs {fd}", d[i][c]);
+            }
+        }
+    }
+
+    #[test]
+    fn face_score_chain_matches_finite_differences(pts in points_strategy(6..14), seed in 0u64..1000) {
+        let n = pts.len();
+        let smat: Vec<f64> = (0..n * n).map(|i| {
+            let (r, c) = (i / n, i % n);
+            let (a, b) = (r.min(c) as u64, r.max(c) as u64);
+            (((a * 7919 + b * 104729 + seed) % 1000) as f64 / 1000.0 - 0.5) * 0.02
+        }).collect();
+        let opts = ScoreOptions { candidates: CandidateSet::Delaunay, k: 6, tau: 1e-2 };
+        let mut fs = FaceScores::default();
+        fs.compute(&pts, &smat, opts).unwrap();
+        let tris = fs.triangles.clone();
+        let w: Vec<f64> = (0..tris.len()).map(|i| ((i * 13 % 5) as f64) / 5.0 - 0.4).collect();
+        let value = |p: &[Point], s: &[f64]| -> f64 {
+            let st = inclusion_scores(p, &tris, opts.k).unwrap();
+            let ss = surface_scores(s, n, &tris).unwrap();
+            face_scores(&st, &ss, opts.tau).unwrap().iter().zip(&w).map(|(a, b)| a * b).sum()
+        };
+        let (mut dp, mut ds) = (vec![[0.0; 2]; n], vec![0.0; n * n]);
+        fs.backward(&pts, &w, &mut dp, &mut ds).unwrap();
+        for i in 0..n * n {
+            prop_assert!((ds[i] - ds[(i % n) * n + i / n]).abs() < 1e-15, "dS not symmetric");
+        }
+        let h = 1e-7;
+        for e in [(0usize, 1usize), (1, 2), (n - 1, 0)] {
+            let idx = e.0 * n + e.1;
+            let (mut sp, mut sm) = (smat.clone(), smat.clone());
+            sp[idx] += h;
+            sm[idx] -= h;
+            let fd = (value(&pts, &sp) - value(&pts, &sm)) / (2.0 * h);
+            prop_assume!(((value(&pts, &sp) - value(&pts, &smat)) / h - fd).abs() < 1e-3);
+            prop_assert!((fd - ds[idx]).abs() < 1e-5 * (1.0 + fd.abs()), "dS[{idx}]: {} vs {fd}", ds[idx]);
+        }
+        for i in 0..n {
+            for c in 0..2 {
+                let (mut pp, mut pm) = (pts.clone(), pts.clone());
+                pp[i][c] += h;
+                pm[i][c] -= h;
+                let fd = (value(&pp, &smat) - value(&pm, &smat)) / (2.0 * h);
+                prop_assume!(((value(&pp, &smat) - value(&pts, &smat)) / h - fd).abs() < 1e-3 * (1.0 + fd.abs()));
+                prop_assert!((fd - dp[i][c]).abs() < 1e-4 * (1.0 + fd.abs()), "point {i}.{c}: {} vs {fd}", dp[i][c]);
+            }
+        }
+    }
+}
+
+#[test]
+fn ties_give_a_valid_subgradient() {
+    // s_triag/τ == s_surf exactly: the subgradient is one of the two one-sided gradients.
+    let st = [0.02, -0.01];
+    let ss = [2.0, -1.0];
+    let (mut dt, mut du) = ([0.0; 2], [0.0; 2]);
+    face_scores_backward(&st, &ss, 1e-2, &[1.0, 1.0], &mut dt, &mut du).unwrap();
+    for i in 0..2 {
+        assert!(dt[i].is_finite() && du[i].is_finite());
+        assert!((dt[i] == 100.0 && du[i] == 0.0) || (dt[i] == 0.0 && du[i] == 1.0));
+    }
+    // Co-circular points (a square): both diagonals tie at s_triag = 0; no NaN anywhere.
+    let sq = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+    let mut fs = FaceScores::default();
+    fs.compute(&sq, &[0.5; 16], ScoreOptions::default()).unwrap();
+    assert!(fs.s_triag.iter().all(|s| s.abs() < 1e-12));
+    let (mut dp, mut ds) = (vec![[0.0; 2]; 4], vec![0.0; 16]);
+    fs.backward(&sq, &vec![1.0; fs.triangles.len()], &mut dp, &mut ds).unwrap();
+    assert!(dp.iter().flatten().chain(ds.iter()).all(|v| v.is_finite()));
+}
+
+#[test]
+fn degenerate_point_sets() {
+    for n in 0..3 {
+        let pts: Vec<Point> = (0..n).map(|i| [i as f64, 0.5]).collect();
+        let t = triangulate(&pts).unwrap();
+        assert!(t.faces().is_empty());
+    }
+    let line: Vec<Point> = (0..10).map(|i| [i as f64 * 0.1, i as f64 * 0.2]).collect();
+    assert!(triangulate(&line).unwrap().faces().is_empty());
+    // Duplicates are kept once, the first index represents them.
+    let dup = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 0.0], [-0.0, 0.0]];
+    let t = triangulate(&dup).unwrap();
+    assert_eq!(t.representative(), &[0, 1, 2, 1, 0]);
+    assert_eq!(t.duplicate_count(), 2);
+    assert_eq!(t.faces().len(), 1);
+    // Scores of triangles with a repeated point are the degenerate sentinel, no NaN.
+    let s = inclusion_scores(&dup, &[[0, 1, 3], [0, 1, 2]], 4).unwrap();
+    assert_eq!(s[0], DEGENERATE_SCORE);
+    assert!(s[1].is_finite() || s[1] == f64::INFINITY);
+    // Huge but valid coordinates work; out-of-range ones are typed errors naming the point.
+    let big = [[0.0, 0.0], [1e29, 0.0], [0.0, 1e29], [1e29, 1e29 + 1e25]];
+    assert_eq!(triangulate(&big).unwrap().faces().len(), 2);
+    assert!(matches!(
+        triangulate(&[[0.0, 0.0], [1e31, 0.0], [0.0, 1.0]]),
+        Err(DelaunayError::OutOfRange { index: 1, .. })
+    ));
+    assert!(matches!(
+        triangulate(&[[0.0, 0.0], [1.0, f64::NAN], [0.0, 1.0]]),
+        Err(DelaunayError::NonFinite { index: 1, .. })
+    ));
+    assert!(matches!(triangulate(&[[1e-300, 0.0]]), Err(DelaunayError::OutOfRange { index: 0, .. })));
+    assert!(matches!(inclusion_scores(&dup, &[[0, 1, 9]], 3), Err(DelaunayError::IndexOutOfRange { .. })));
+    assert!(matches!(inclusion_scores(&dup, &[[0, 1, 2]], 0), Err(DelaunayError::InvalidK)));
+    assert!(matches!(face_scores(&[1.0], &[1.0], 0.0), Err(DelaunayError::InvalidValue { .. })));
+}
+
+#[test]
+fn batch_matches_single() {
+    let a: Vec<Point> = (0..20).map(|i| [((i * 37) % 11) as f64 / 11.0, ((i * 17) % 13) as f64 / 13.0]).collect();
+    let b: Vec<Point> = a.iter().map(|p| [p[1], -p[0]]).collect();
+    let s = vec![0.1; 400];
+    let mut out = Vec::new();
+    score_batch(&[(&a, &s), (&b, &s)], ScoreOptions::default(), &mut out).unwrap();
+    let mut one = FaceScores::default();
+    one.compute(&b, &s, ScoreOptions::default()).unwrap();
+    assert_eq!(out[1].s, one.s);
+}

@@ -1,0 +1,158 @@
+//! Forward behaviour: culling bound, shift equivariance, the per-pixel face limit, the hard
+//! rasterizer's tie rule, and bad input.
+
+use soft_raster::{DistanceMode, RasterError, SoftOptions, SoftRaster, hard_coverage, hard_mask, pixel_center};
+
+fn opts(w: usize, h: usize, eps: f64) -> SoftOptions {
+    SoftOptions {
+        width: w,
+        height: h,
+        sigma: 0.03,
+        distance: DistanceMode::Euclidean,
+        epsilon: eps,
+        max_faces_per_pixel: None,
+    }
+}
+
+fn random_mesh(seed: u64, n: usize) -> (Vec<[f64; 2]>, Vec<[u32; 3]>, Vec<f64>) {
+    let mut s = seed;
+    let mut next = || {
+        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    };
+    let v: Vec<[f64; 2]> = (0..3 * n).map(|_| [next(), next()]).collect();
+    let f: Vec<[u32; 3]> = (0..n as u32).map(|k| [3 * k, 3 * k + 1, 3 * k + 2]).collect();
+    let l: Vec<f64> = (0..n).map(|_| 4.0 * next()).collect();
+    (v, f, l)
+}
+
+#[test]
+fn culled_and_unculled_images_agree_within_the_documented_bound() {
+    for seed in 0..5 {
+        let (v, f, l) = random_mesh(seed, 12);
+        let eps = 1e-4;
+        let mut full = SoftRaster::new(opts(32, 32, 0.0)).unwrap();
+        let a = full.forward(&v, &f, &l).unwrap().to_vec();
+        let mut culled = SoftRaster::new(opts(32, 32, eps)).unwrap();
+        let b = culled.forward(&v, &f, &l).unwrap().to_vec();
+        assert!(culled.pair_count() < full.pair_count());
+        let bound = f.len() as f64 * eps;
+        let worst = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        assert!(worst <= bound, "seed {seed}: {worst} > {bound}");
+        assert!(worst > 0.0, "culling dropped nothing: the comparison is vacuous");
+    }
+}
+
+#[test]
+fn shifting_vertices_by_one_pixel_shifts_the_image_by_one_pixel() {
+    let (w, h) = (20, 16);
+    let v = vec![[-0.5, -0.4], [0.3, -0.2], [-0.1, 0.5]];
+    let f = [[0, 1, 2]];
+    let mut r = SoftRaster::new(opts(w, h, 0.0)).unwrap();
+    let a = r.forward(&v, &f, &[1.0]).unwrap().to_vec();
+    let (dx, dy) = (2.0 / w as f64, 2.0 / h as f64);
+    let shifted: Vec<[f64; 2]> = v.iter().map(|p| [p[0] + dx, p[1] + dy]).collect();
+    let b = r.forward(&shifted, &f, &[1.0]).unwrap().to_vec();
+    for row in 1..h {
+        for col in 1..w {
+            let (x, y) = (a[(row - 1) * w + col - 1], b[row * w + col]);
+            assert!((x - y).abs() < 1e-9, "({row},{col}): {x} vs {y}");
+        }
+    }
+}
+
+#[test]
+fn face_limit_keeps_the_largest_alpha() {
+    let v = [[-0.9, -0.9], [0.9, -0.9], [0.0, 0.9]];
+    let f = [[0, 1, 2], [0, 1, 2]];
+    let mut o = opts(8, 8, 0.0);
+    o.max_faces_per_pixel = Some(1);
+    let mut r = SoftRaster::new(o).unwrap();
+    let one = r.forward(&v, &f, &[2.0, -1.0]).unwrap().to_vec();
+    let mut single = SoftRaster::new(opts(8, 8, 0.0)).unwrap();
+    let best = single.forward(&v, &f[..1], &[2.0]).unwrap().to_vec();
+    assert_eq!(one, best);
+}
+
+#[test]
+fn hard_raster_golden_square() {
+    // [-0.5, 0.5]² as two triangles on 8×8: centres at ±0.125, ±0.375 are inside: 16 pixels.
+    let v = [[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]];
+    let cov = hard_coverage(&v, &[[0, 1, 2], [0, 2, 3]], None, 8, 8).unwrap();
+    assert_eq!(cov.iter().sum::<u32>(), 16);
+    assert!(cov.iter().all(|&c| c <= 1));
+    // A triangle: half the square, centres on the diagonal are owned by one side only.
+    let tri = hard_mask(&v, &[[0, 1, 2]], None, 8, 8).unwrap();
+    let other = hard_mask(&v, &[[0, 2, 3]], None, 8, 8).unwrap();
+    assert_eq!(tri.iter().filter(|&&b| b).count() + other.iter().filter(|&&b| b).count(), 16);
+}
+
+#[test]
+fn shared_edge_tiling_covers_every_pixel_once() {
+    // A 4×4 grid of squares, each split along a diagonal chosen by parity, vertices exactly
+    // on pixel centres (so centres lie on edges and vertices).
+    let (w, h) = (16, 16);
+    let c = |i: usize| pixel_center(0, 1 + 4 * i - 1, w, h)[0].max(-1.0);
+    let xs: Vec<f64> = (0..5).map(|i| if i == 0 { -1.0 } else { c(i) }).collect();
+    let xs: Vec<f64> = xs.iter().map(|x| *x).collect();
+    let mut v = Vec::new();
+    for r in 0..5 {
+        for q in 0..5 {
+            v.push([xs[q], xs[r]]);
+        }
+    }
+    let id = |r: usize, q: usize| (r * 5 + q) as u32;
+    let mut f = Vec::new();
+    for r in 0..4 {
+        for q in 0..4 {
+            let (a, b, cc, d) = (id(r, q), id(r, q + 1), id(r + 1, q + 1), id(r + 1, q));
+            if (r + q) % 2 == 0 {
+                f.push([a, b, cc]);
+                f.push([a, cc, d]);
+            } else {
+                f.push([a, b, d]);
+                f.push([b, cc, d]);
+            }
+        }
+    }
+    let cov = hard_coverage(&v, &f, None, w, h).unwrap();
+    let (lo, hi) = (xs[0], xs[4]);
+    for row in 0..h {
+        for col in 0..w {
+            let p = pixel_center(row, col, w, h);
+            let k = cov[row * w + col];
+            assert!(k <= 1, "pixel ({row},{col}) counted {k} times");
+            if p[0] > lo && p[0] < hi && p[1] > lo && p[1] < hi {
+                assert_eq!(k, 1, "interior pixel ({row},{col}) at {p:?} not covered");
+            }
+        }
+    }
+}
+
+#[test]
+fn bad_input_gets_typed_errors() {
+    let mut r = SoftRaster::new(opts(8, 8, 0.0)).unwrap();
+    let v = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+    assert!(matches!(
+        r.forward(&[[f64::NAN, 0.0], [1.0, 0.0], [0.0, 1.0]], &[[0, 1, 2]], &[0.0]),
+        Err(RasterError::NonFiniteVertex { index: 0, .. })
+    ));
+    assert!(matches!(r.forward(&v, &[[0, 1, 2]], &[f64::INFINITY]), Err(RasterError::NonFiniteLogit { index: 0, .. })));
+    assert!(matches!(
+        r.forward(&v, &[[0, 1, 7]], &[0.0]),
+        Err(RasterError::FaceIndexOutOfRange { face: 0, vertex: 7, vertices: 3 })
+    ));
+    assert!(matches!(r.forward(&v, &[[0, 1, 2]], &[]), Err(RasterError::LengthMismatch { .. })));
+    assert!(matches!(SoftRaster::new(opts(0, 8, 0.0)), Err(RasterError::InvalidImageSize { .. })));
+    let mut o = opts(8, 8, 0.0);
+    o.sigma = 0.0;
+    assert!(matches!(SoftRaster::new(o), Err(RasterError::InvalidSigma(_))));
+    o.sigma = 0.1;
+    o.epsilon = 1.0;
+    assert!(matches!(SoftRaster::new(o), Err(RasterError::InvalidEpsilon(_))));
+    let mut fresh = SoftRaster::new(opts(8, 8, 0.0)).unwrap();
+    assert!(matches!(fresh.backward(&[0.0; 64], &mut [[0.0; 2]; 3], &mut [0.0]), Err(RasterError::NoForward)));
+    assert!(hard_mask(&v, &[[0, 1, 2]], None, 0, 4).is_err());
+    // Empty meshes are fine: an empty image.
+    assert!(r.forward(&[], &[], &[]).unwrap().iter().all(|&x| x == 0.0));
+}
