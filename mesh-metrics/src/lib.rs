@@ -37,7 +37,7 @@ mod summary;
 mod topology;
 
 pub use agreement::{Agreement, image_agreement, threshold};
-pub use quality::{knupp_shape, knupp_shape_signed};
+pub use quality::{knupp_shape, knupp_shape_grad, knupp_shape_signed};
 pub use report::MeshReport;
 pub use summary::Summary;
 pub use topology::{ImageTopology, MeshTopology, binary_image_topology, mesh_topology};

@@ -125,3 +125,48 @@ pub fn relative_size_squared(t: Tri, mean_area: f64) -> f64 {
 pub fn shape_and_size(t: Tri, mean_area: f64) -> f64 {
     knupp_shape(t) * relative_size_squared(t, mean_area)
 }
+
+/// Knupp's shape (orientation-free, as [`knupp_shape`]) and its gradient with respect to the
+/// three corners, for use as a differentiable quality term. With `2A = (b − a) × (c − a)` and
+/// `S = Σl²`, `f = 4√3·|A|/S` and
+///
+/// ```text
+/// ∂f/∂p = 4√3 · (sign(A)·∂A/∂p · S − |A| · ∂S/∂p) / S²
+/// ∂(2A)/∂a = (b_y − c_y, c_x − b_x)   (and cyclically for b, c)
+/// ∂S/∂a    = 2(2a − b − c)
+/// ```
+///
+/// A degenerate triangle (S = 0) returns `(0, 0)`; a zero-area one with distinct corners has
+/// the one-sided gradient of |A| taken as 0.
+pub fn knupp_shape_grad(t: Tri) -> (f64, [[f64; 2]; 3]) {
+    let [a, b, c] = t;
+    let s = (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (b[0] - c[0]).powi(2) + (b[1] - c[1]).powi(2)
+        + (c[0] - a[0]).powi(2)
+        + (c[1] - a[1]).powi(2);
+    if s <= 0.0 {
+        return (0.0, [[0.0; 2]; 3]);
+    }
+    let a2 = signed_area(t) * 2.0;
+    let sign = if a2 > 0.0 {
+        1.0
+    } else if a2 < 0.0 {
+        -1.0
+    } else {
+        0.0
+    };
+    let k = 4.0 * SQRT3;
+    let f = k * 0.5 * a2.abs() / s;
+    let d2a = [[b[1] - c[1], c[0] - b[0]], [c[1] - a[1], a[0] - c[0]], [a[1] - b[1], b[0] - a[0]]];
+    let ds = [
+        [2.0 * (2.0 * a[0] - b[0] - c[0]), 2.0 * (2.0 * a[1] - b[1] - c[1])],
+        [2.0 * (2.0 * b[0] - c[0] - a[0]), 2.0 * (2.0 * b[1] - c[1] - a[1])],
+        [2.0 * (2.0 * c[0] - a[0] - b[0]), 2.0 * (2.0 * c[1] - a[1] - b[1])],
+    ];
+    let mut g = [[0.0; 2]; 3];
+    for i in 0..3 {
+        for d in 0..2 {
+            g[i][d] = k * (sign * 0.5 * d2a[i][d] * s - 0.5 * a2.abs() * ds[i][d]) / (s * s);
+        }
+    }
+    (f, g)
+}

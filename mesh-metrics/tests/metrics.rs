@@ -232,3 +232,34 @@ fn report_serialises() {
     let json = serde_json::to_string(&r).unwrap();
     assert!(json.contains("\"holes\":0"));
 }
+
+proptest! {
+    #[test]
+    fn knupp_shape_gradient_matches_finite_differences(p in prop::collection::vec((-1.0f64..1.0, -1.0f64..1.0), 3)) {
+        let t: Tri = [[p[0].0, p[0].1], [p[1].0, p[1].1], [p[2].0, p[2].1]];
+        prop_assume!(area(t) > 1e-4);
+        let (f, g) = knupp_shape_grad(t);
+        prop_assert!((f - knupp_shape(t)).abs() < 1e-12);
+        let h = 1e-7;
+        for i in 0..3 {
+            for d in 0..2 {
+                let (mut tp, mut tm) = (t, t);
+                tp[i][d] += h;
+                tm[i][d] -= h;
+                let fd = (knupp_shape(tp) - knupp_shape(tm)) / (2.0 * h);
+                prop_assert!((fd - g[i][d]).abs() < 1e-5 * (1.0 + fd.abs()), "{i}.{d}: {} vs {fd}", g[i][d]);
+            }
+        }
+    }
+}
+
+#[test]
+fn knupp_shape_gradient_of_nasty_triangles_is_finite() {
+    for t in [flat(), needle(), cap(), [[0.5, 0.5]; 3], equilateral()] {
+        let (f, g) = knupp_shape_grad(t);
+        assert!(f.is_finite() && g.iter().flatten().all(|v| v.is_finite()), "{t:?}");
+    }
+    // At the equilateral optimum the gradient vanishes.
+    let (_, g) = knupp_shape_grad(equilateral());
+    assert!(g.iter().flatten().all(|v| v.abs() < 1e-12));
+}

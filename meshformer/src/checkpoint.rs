@@ -87,12 +87,13 @@ pub fn save(
             owned.push((format!("adam.v.{}", s.name), s.shape.clone(), bytes_of(&v[s.offset..s.offset + s.len()])));
         }
     }
-    let fb: Vec<f32> = model.fourier_b.iter().map(|&x| x as f32).collect();
-    owned.push((FOURIER_KEY.into(), vec![2, model.config.fourier_freqs], bytes_of(&fb)));
+    let fb: Vec<u8> = model.fourier_b.iter().flat_map(|x| x.to_le_bytes()).collect();
+    owned.push((FOURIER_KEY.into(), vec![2, model.config.fourier_freqs], fb));
     let views: Vec<(String, TensorView<'_>)> = owned
         .iter()
         .map(|(n, s, b)| {
-            TensorView::new(Dtype::F32, s.clone(), b)
+            let dtype = if n == FOURIER_KEY { Dtype::F64 } else { Dtype::F32 };
+            TensorView::new(dtype, s.clone(), b)
                 .map(|t| (n.clone(), t))
                 .map_err(|e| Error::Invalid(e.to_string()))
         })
@@ -147,8 +148,23 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<Checkpoint, Error> {
         }
         Ok(v)
     };
-    let fb = read(FOURIER_KEY, &[2, meta.model.fourier_freqs])?;
-    let model = Model::with_fourier(meta.model.clone(), fb.iter().map(|&x| x as f64).collect());
+    let fb = {
+        let shape = [2, meta.model.fourier_freqs];
+        let t = st.tensor(FOURIER_KEY).map_err(|_| bad(format!("missing tensor {FOURIER_KEY}")))?;
+        if t.dtype() != Dtype::F64 || t.shape() != shape {
+            return Err(bad(format!("tensor {FOURIER_KEY} is {:?} {:?}, expected F64 {shape:?}", t.dtype(), t.shape())));
+        }
+        let v: Vec<f64> = t
+            .data()
+            .chunks_exact(8)
+            .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
+            .collect();
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(bad(format!("tensor {FOURIER_KEY} has a non-finite value")));
+        }
+        v
+    };
+    let model = Model::with_fourier(meta.model.clone(), fb);
     let n = model.parameter_count();
     let mut params = vec![0f32; n];
     let has_moments = st.tensor(&format!("adam.m.{}", model.layout().specs()[0].name)).is_ok();

@@ -21,6 +21,7 @@ pub mod checkpoint;
 pub mod data;
 pub mod error;
 pub mod eval;
+pub mod export;
 pub mod geometry_head;
 pub mod layers;
 pub mod model;
@@ -28,6 +29,7 @@ pub mod optim;
 pub mod params;
 pub mod pipeline;
 pub mod real;
+pub mod refine;
 pub mod train;
 
 pub use error::Error;

@@ -25,6 +25,9 @@ pub struct LossConfig {
     pub k: usize,
     /// Render the flipped-diagonal candidates too.
     pub flips: bool,
+    /// Weight λ of the mesh-quality term `λ·mean_{Delaunay faces}(1 − f_shape)` (0: off).
+    #[serde(default)]
+    pub quality: f64,
 }
 
 impl Default for LossConfig {
@@ -37,6 +40,7 @@ impl Default for LossConfig {
             tau: 1e-2,
             k: 8,
             flips: false,
+            quality: 0.0,
         }
     }
 }
@@ -118,6 +122,8 @@ pub struct SampleStats {
     pub faces: usize,
     /// (face, pixel) pairs the rasterizer kept.
     pub pairs: usize,
+    /// Mean Knupp shape of the Delaunay faces.
+    pub shape: f64,
 }
 
 /// The target of an image: the input upsampled (bilinear, half-pixel centres) to the render size.
@@ -144,19 +150,30 @@ pub fn loss_forward<T: Real>(
     ws.raster.forward(&ws.points, &ws.scores.triangles, &ws.scores.s)?;
     let iou = soft_raster::soft_iou(ws.raster.image(), target)?;
     let visible = ws.scores.s[..faces].iter().filter(|&&s| s > 0.0).count();
+    let shape = ws
+        .scores
+        .triangulation
+        .faces()
+        .iter()
+        .map(|f| mesh_metrics::knupp_shape(f.map(|i| ws.points[i as usize])))
+        .sum::<f64>()
+        / faces.max(1) as f64;
     Ok(SampleStats {
         iou,
         visible,
         faces,
         pairs: ws.raster.pair_count(),
+        shape,
     })
 }
 
-/// Backward of the loss `scale · IoU` (use `scale = −1/B` for `1 − mean IoU`): returns
-/// `∂L/∂vertices` (n × 2) and `∂L/∂S` (n × n).
+/// Backward of the loss `scale · (IoU − λ·mean(1 − f_shape))` (use `scale = −1/B` for the
+/// batch loss `1 − mean IoU + λ·mean quality penalty`): returns `∂L/∂vertices` (n × 2) and
+/// `∂L/∂S` (n × n).
 pub fn loss_backward<T: Real>(
     target: &[f64],
     scale: f64,
+    cfg: &LossConfig,
     ws: &mut Workspace,
 ) -> Result<(Array2<T>, Array2<T>), Error> {
     let n = ws.points.len();
@@ -170,6 +187,18 @@ pub fn loss_backward<T: Real>(
     ws.d_surface.resize(n * n, 0.0);
     ws.scores
         .backward(&ws.points, &ws.d_logits, &mut ws.d_vs, &mut ws.d_surface)?;
+    if cfg.quality > 0.0 {
+        // L_q = λ·mean(1 − f) ⇒ ∂L_q/∂p = −λ/m · ∂f/∂p, times the batch factor −scale.
+        let faces = ws.scores.triangulation.faces();
+        let w = scale * cfg.quality / faces.len().max(1) as f64;
+        for f in faces {
+            let (_, g) = mesh_metrics::knupp_shape_grad(f.map(|i| ws.points[i as usize]));
+            for (c, &i) in f.iter().enumerate() {
+                ws.d_vs[i as usize][0] += w * g[c][0];
+                ws.d_vs[i as usize][1] += w * g[c][1];
+            }
+        }
+    }
     let dv = Array2::from_shape_fn((n, 2), |(i, c)| T::of(ws.d_vr[i][c] + ws.d_vs[i][c]));
     let ds = Array2::from_shape_fn((n, n), |(i, j)| T::of(ws.d_surface[i * n + j]));
     Ok((dv, ds))
@@ -188,7 +217,7 @@ pub fn sample_step<T: Real>(
 ) -> Result<SampleStats, Error> {
     let (out, cache): (MeshOutput<T>, ForwardCache<T>) = model.forward(params, image);
     let stats = loss_forward(&out, target, cfg, ws)?;
-    let (dv, ds) = loss_backward::<T>(target, scale, ws)?;
+    let (dv, ds) = loss_backward::<T>(target, scale, cfg, ws)?;
     model.backward(params, grads, &cache, dv.view(), ds.view());
     Ok(stats)
 }

@@ -97,6 +97,8 @@ pub struct StepStats {
     pub grad_norm: f64,
     /// Face–pixel pairs rasterized.
     pub pairs: usize,
+    /// Mean Knupp shape of the Delaunay faces.
+    pub shape: f64,
 }
 
 struct Worker {
@@ -276,6 +278,7 @@ impl Trainer {
             lr,
             grad_norm,
             pairs: stats.iter().map(|s| s.pairs).sum(),
+            shape: stats.iter().map(|s| s.shape).sum::<f64>() / b as f64,
         })
     }
 

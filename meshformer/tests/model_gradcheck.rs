@@ -18,7 +18,8 @@ fn digit_like_image() -> Vec<f32> {
 
 fn loss(model: &Model, p: &[f64], image: &[f32], target: &[f64], cfg: &LossConfig, ws: &mut Workspace) -> f64 {
     let (out, _) = model.forward(p, image);
-    1.0 - loss_forward(&out, target, cfg, ws).unwrap().iou
+    let s = loss_forward(&out, target, cfg, ws).unwrap();
+    1.0 - s.iou + cfg.quality * (1.0 - s.shape)
 }
 
 #[test]
@@ -33,8 +34,11 @@ fn every_parameter_tensor_matches_finite_differences() {
         *p *= 1.0 + 0.3 * ((i * 7919 % 13) as f64 / 13.0);
     }
     let image = digit_like_image();
+    // Flipped candidates and the quality term on, so every gradient path is exercised.
     let cfg = LossConfig {
         epsilon: 0.0,
+        flips: true,
+        quality: 0.3,
         ..LossConfig::default()
     };
     let target = target_of(&image, 28, cfg.render).unwrap();

@@ -1,11 +1,118 @@
-//! `meshformer bench --json`.
+//! `meshformer bench --json`: training-step time at batch 32 and inference throughput at
+//! batch 256 for each preset, plus peak resident memory.
 
 use clap::Args;
 use meshformer::Error;
+use meshformer::data::{Split, load_mnist};
+use meshformer::eval::predict;
+use meshformer::model::{Model, ModelConfig};
+use meshformer::train::{TrainConfig, Trainer};
+use rayon::prelude::*;
+use serde_json::json;
+use std::time::Instant;
 
 #[derive(Args, Debug)]
-pub struct BenchArgs {}
+pub struct BenchArgs {
+    /// Presets to time.
+    #[arg(long, default_value = "small,paper", value_delimiter = ',')]
+    presets: Vec<String>,
+    /// Timed repetitions (the median is reported).
+    #[arg(long, default_value_t = 5)]
+    reps: usize,
+    /// Worker threads.
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// Training batch.
+    #[arg(long, default_value_t = 32)]
+    train_batch: usize,
+    /// Inference batch.
+    #[arg(long, default_value_t = 256)]
+    infer_batch: usize,
+    /// Print one JSON object (otherwise a table).
+    #[arg(long)]
+    json: bool,
+    /// MNIST directory.
+    #[arg(long, default_value = "data/mnist")]
+    data: std::path::PathBuf,
+}
 
-pub fn run(_a: BenchArgs) -> Result<(), Error> {
-    Err(Error::Invalid("bench: not yet available".into()))
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Peak resident set size of this process (Linux `VmHWM`), in bytes.
+fn peak_rss() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+pub fn run(a: BenchArgs) -> Result<(), Error> {
+    let (images, _) = load_mnist(&a.data, Split::Test)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.threads)
+        .build()
+        .map_err(|e| Error::Invalid(e.to_string()))?;
+    let mut out = serde_json::Map::new();
+    for name in &a.presets {
+        let cfg = ModelConfig::preset(name).ok_or_else(|| Error::Invalid(format!("unknown preset {name:?}")))?;
+        let mut tc = TrainConfig::recipe(cfg.clone());
+        tc.batch = a.train_batch;
+        tc.threads = a.threads;
+        tc.train_n = 0;
+        let mut trainer = Trainer::new(tc)?;
+        trainer.step(&images)?; // warm-up
+        let mut times = Vec::new();
+        for _ in 0..a.reps.max(1) {
+            let t0 = Instant::now();
+            trainer.step(&images)?;
+            times.push(t0.elapsed().as_secs_f64());
+        }
+        let train_step_s = median(times);
+        let model = Model::new(cfg);
+        let params = model.init::<f32>(0);
+        let batch = images.take(a.infer_batch);
+        let infer = |_: ()| -> Result<f64, Error> {
+            let t0 = Instant::now();
+            pool.install(|| {
+                (0..batch.count).into_par_iter().try_for_each(|i| {
+                    let m = predict(&model, &params, batch.image(i))?;
+                    soft_raster::hard_mask(&m.vertices, &m.faces, None, 28, 28)?;
+                    Ok::<(), Error>(())
+                })
+            })?;
+            Ok(t0.elapsed().as_secs_f64())
+        };
+        infer(())?;
+        let mut it = Vec::new();
+        for _ in 0..a.reps.max(1) {
+            it.push(infer(())?);
+        }
+        let infer_s = median(it);
+        out.insert(
+            name.clone(),
+            json!({"train_step_s": train_step_s, "train_batch": a.train_batch,
+                   "infer_samples_per_s": batch.count as f64 / infer_s, "infer_batch": batch.count,
+                   "parameters": model.parameter_count()}),
+        );
+        if !a.json {
+            eprintln!(
+                "{name:<6} train step (batch {}) {:.4} s   inference (batch {}) {:.0} samples/s",
+                a.train_batch,
+                train_step_s,
+                batch.count,
+                batch.count as f64 / infer_s
+            );
+        }
+    }
+    out.insert("peak_rss_bytes".into(), json!(peak_rss()));
+    out.insert("threads".into(), json!(a.threads));
+    if a.json {
+        println!("{}", serde_json::Value::Object(out));
+    } else {
+        eprintln!("peak RSS {:.1} MB", peak_rss().unwrap_or(0) as f64 / 1e6);
+    }
+    Ok(())
 }

@@ -96,6 +96,9 @@ pub struct TrainArgs {
     /// Also render the flipped-diagonal candidates.
     #[arg(long)]
     flips: bool,
+    /// Weight of the mesh-quality term λ·mean(1 − f_shape) over the Delaunay faces.
+    #[arg(long, default_value_t = 0.0)]
+    quality: f64,
     /// Clip the gradient's global norm (0: off).
     #[arg(long, default_value_t = 0.0)]
     clip: f64,
@@ -153,6 +156,7 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
         cfg.loss.sigma = a.sigma;
         cfg.loss.k = a.k;
         cfg.loss.flips = a.flips;
+        cfg.loss.quality = a.quality;
         let _ = std::fs::remove_file(dir.log());
         Trainer::new(cfg)?
     };
@@ -183,9 +187,9 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
         append_jsonl(
             &dir.log(),
             &json!({"step": s.step, "loss": s.loss, "visible": s.visible, "faces": s.faces, "lr": s.lr,
-                    "grad_norm": s.grad_norm, "pairs": s.pairs, "seconds": secs}),
+                    "grad_norm": s.grad_norm, "pairs": s.pairs, "shape": s.shape, "seconds": secs}),
         )?;
-        let msg = format!("loss {:.4} iou {:.3} vis {:.1} {:.0} samples/s", s.loss, r, s.visible, rate);
+        let msg = format!("loss {:.4} iou {:.3} vis {:.1} shape {:.2} {:.0} samples/s", s.loss, r, s.visible, s.shape, rate);
         pb.set_position(s.step);
         pb.set_message(msg.clone());
         if !tty && (s.step % a.log_every == 0 || s.step == 1) {

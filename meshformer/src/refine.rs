@@ -1,0 +1,96 @@
+//! Test-time refinement: a few Adam steps on one image's predicted vertices and surface
+//! matrix through the same differentiable loss, starting from the model's answer.
+//!
+//! Parametrisation (as in the reference): vertices `v = tanh(o)` with `o` initialised to
+//! `atanh(v₀)`, so they stay inside the image; `S = (P + Pᵀ)/2` with `P` initialised to `S₀`.
+//! Backward: `∂L/∂o = ∂L/∂v ⊙ (1 − v²)`, `∂L/∂P = (∂L/∂S + ∂L/∂Sᵀ)/2`.
+
+use crate::error::Error;
+use crate::eval::{PredictedMesh, mesh_from};
+use crate::model::MeshOutput;
+use crate::pipeline::{LossConfig, Workspace, loss_backward, loss_forward, target_of};
+use ndarray::Array2;
+
+/// Refinement settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RefineConfig {
+    /// Adam steps.
+    pub steps: usize,
+    /// Learning rate of the vertex pre-activations.
+    pub lr_vertices: f64,
+    /// Learning rate of S.
+    pub lr_surface: f64,
+}
+
+impl Default for RefineConfig {
+    /// 50 steps, lr 1e-2 (vertices) and 5e-2 (S): the reference's best setting.
+    fn default() -> Self {
+        RefineConfig {
+            steps: 50,
+            lr_vertices: 1e-2,
+            lr_surface: 5e-2,
+        }
+    }
+}
+
+struct Adam {
+    m: Vec<f64>,
+    v: Vec<f64>,
+    t: i32,
+}
+
+impl Adam {
+    fn new(n: usize) -> Self {
+        Adam {
+            m: vec![0.0; n],
+            v: vec![0.0; n],
+            t: 0,
+        }
+    }
+    fn step(&mut self, x: &mut [f64], g: &[f64], lr: f64) {
+        self.t += 1;
+        let (b1, b2, eps): (f64, f64, f64) = (0.9, 0.999, 1e-8);
+        let (c1, c2) = (1.0 - b1.powi(self.t), 1.0 - b2.powi(self.t));
+        for i in 0..x.len() {
+            self.m[i] = b1 * self.m[i] + (1.0 - b1) * g[i];
+            self.v[i] = b2 * self.v[i] + (1.0 - b2) * g[i] * g[i];
+            x[i] -= lr * (self.m[i] / c1) / ((self.v[i] / c2).sqrt() + eps);
+        }
+    }
+}
+
+/// Refines a predicted mesh against its input image (`28 × 28`, values in [0, 1]).
+pub fn refine(mesh: &PredictedMesh, image: &[f32], loss: &LossConfig, cfg: RefineConfig) -> Result<PredictedMesh, Error> {
+    let n = mesh.vertices.len();
+    let target = target_of(image, 28, loss.render)?;
+    let mut ws = Workspace::new(loss)?;
+    let limit = 1.0 - 1e-6;
+    let mut o: Vec<f64> = mesh
+        .vertices
+        .iter()
+        .flat_map(|p| p.map(|x| x.clamp(-limit, limit).atanh()))
+        .collect();
+    let mut p = mesh.surface.clone();
+    let (mut adam_o, mut adam_p) = (Adam::new(2 * n), Adam::new(n * n));
+    let (mut go, mut gp) = (vec![0.0; 2 * n], vec![0.0; n * n]);
+    for _ in 0..cfg.steps {
+        let v = Array2::from_shape_fn((n, 2), |(i, c)| o[2 * i + c].tanh());
+        let s = Array2::from_shape_fn((n, n), |(i, j)| 0.5 * (p[i * n + j] + p[j * n + i]));
+        let out = MeshOutput { vertices: v.clone(), surface: s };
+        loss_forward(&out, &target, loss, &mut ws)?;
+        let (dv, ds) = loss_backward::<f64>(&target, -1.0, loss, &mut ws)?;
+        for i in 0..n {
+            for c in 0..2 {
+                go[2 * i + c] = dv[[i, c]] * (1.0 - v[[i, c]] * v[[i, c]]);
+            }
+            for j in 0..n {
+                gp[i * n + j] = 0.5 * (ds[[i, j]] + ds[[j, i]]);
+            }
+        }
+        adam_o.step(&mut o, &go, cfg.lr_vertices);
+        adam_p.step(&mut p, &gp, cfg.lr_surface);
+    }
+    let vertices = (0..n).map(|i| [o[2 * i].tanh(), o[2 * i + 1].tanh()]).collect();
+    let surface = (0..n * n).map(|k| 0.5 * (p[k] + p[(k % n) * n + k / n])).collect();
+    mesh_from(vertices, surface)
+}

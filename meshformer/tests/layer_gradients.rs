@@ -1,0 +1,178 @@
+//! Every layer's backward against central finite differences in f64, over random shapes and
+//! values: parameters and inputs, with L = Σ w ⊙ y for a fixed dense weight w.
+
+use meshformer::geometry_head::GeometryHead;
+use meshformer::layers::attention::Attention;
+use meshformer::layers::blocks::{DecoderBlock, EncoderBlock};
+use meshformer::layers::gelu::{gelu_backward, gelu_forward};
+use meshformer::layers::layer_norm::LayerNorm;
+use meshformer::layers::linear::Linear;
+use meshformer::layers::mlp::Mlp;
+use meshformer::params::Layout;
+use ndarray::Array2;
+use proptest::prelude::*;
+
+fn values(n: usize, seed: u64, scale: f64) -> Vec<f64> {
+    let mut s = seed.wrapping_add(0x9E3779B97F4A7C15);
+    (0..n)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            ((s >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0) * scale
+        })
+        .collect()
+}
+
+fn mat(r: usize, c: usize, seed: u64) -> Array2<f64> {
+    Array2::from_shape_vec((r, c), values(r * c, seed, 1.0)).unwrap()
+}
+
+fn weighted(y: &Array2<f64>, w: &Array2<f64>) -> f64 {
+    (y * w).sum()
+}
+
+/// Checks ∂L/∂params and ∂L/∂inputs of `fwd` against `bwd` (which must return the gradient
+/// of every input, given ∂L/∂y and accumulating parameter gradients).
+fn check(
+    params: &[f64],
+    inputs: &[Array2<f64>],
+    fwd: &dyn Fn(&[f64], &[Array2<f64>]) -> Array2<f64>,
+    bwd: &dyn Fn(&[f64], &mut [f64], &[Array2<f64>], &Array2<f64>) -> Vec<Array2<f64>>,
+) -> Result<(), TestCaseError> {
+    let y = fwd(params, inputs);
+    let w = mat(y.nrows(), y.ncols(), 99);
+    let mut g = vec![0.0; params.len()];
+    let dx = bwd(params, &mut g, inputs, &w);
+    let h = 1e-6;
+    let tol = |fd: f64| 1e-5 * (1.0 + fd.abs());
+    let stride = (params.len() / 40).max(1);
+    for i in (0..params.len()).step_by(stride) {
+        let (mut pp, mut pm) = (params.to_vec(), params.to_vec());
+        pp[i] += h;
+        pm[i] -= h;
+        let fd = (weighted(&fwd(&pp, inputs), &w) - weighted(&fwd(&pm, inputs), &w)) / (2.0 * h);
+        prop_assert!((fd - g[i]).abs() < tol(fd), "param {i}: {} vs {fd}", g[i]);
+    }
+    for (k, x) in inputs.iter().enumerate() {
+        let stride = (x.len() / 30).max(1);
+        for j in (0..x.len()).step_by(stride) {
+            let (mut ip, mut im) = (inputs.to_vec(), inputs.to_vec());
+            ip[k].as_slice_mut().unwrap()[j] += h;
+            im[k].as_slice_mut().unwrap()[j] -= h;
+            let fd = (weighted(&fwd(params, &ip), &w) - weighted(&fwd(params, &im), &w)) / (2.0 * h);
+            let a = dx[k].as_slice().unwrap()[j];
+            prop_assert!((fd - a).abs() < tol(fd), "input {k}[{j}]: {a} vs {fd}");
+        }
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(12))]
+
+    #[test]
+    fn linear(n in 1usize..6, din in 1usize..7, dout in 1usize..7, seed in 0u64..1000) {
+        let mut l = Layout::default();
+        let lin = Linear::new(&mut l, "lin", din, dout);
+        let p = values(l.len(), seed, 0.7);
+        check(&p, &[mat(n, din, seed + 1)],
+            &|p, x| lin.forward(p, x[0].view()),
+            &|p, g, x, dy| vec![lin.backward(p, g, x[0].view(), dy.view())])?;
+    }
+
+    #[test]
+    fn layer_norm(n in 1usize..6, d in 2usize..9, seed in 0u64..1000) {
+        let mut l = Layout::default();
+        let ln = LayerNorm::new(&mut l, "ln", d);
+        let p = values(l.len(), seed, 1.0);
+        check(&p, &[mat(n, d, seed + 1)],
+            &|p, x| ln.forward(p, x[0].view()).0,
+            &|p, g, x, dy| { let (_, c) = ln.forward(p, x[0].view()); vec![ln.backward(p, g, &c, dy.view())] })?;
+    }
+
+    #[test]
+    fn gelu(n in 1usize..6, d in 1usize..9, seed in 0u64..1000) {
+        check(&[], &[mat(n, d, seed).mapv(|v| v * 3.0)],
+            &|_, x| gelu_forward(x[0].view()),
+            &|_, _, x, dy| vec![gelu_backward(x[0].view(), dy.view())])?;
+    }
+
+    #[test]
+    fn mlp(n in 1usize..5, din in 1usize..6, hid in 1usize..8, dout in 1usize..6, seed in 0u64..1000) {
+        let mut l = Layout::default();
+        let m = Mlp::new(&mut l, "mlp", din, hid, dout);
+        let p = values(l.len(), seed, 0.8);
+        check(&p, &[mat(n, din, seed + 1)],
+            &|p, x| m.forward(p, x[0].view()).0,
+            &|p, g, x, dy| { let (_, c) = m.forward(p, x[0].view()); vec![m.backward(p, g, &c, dy.view())] })?;
+    }
+
+    #[test]
+    fn attention_cross(n in 1usize..5, m in 1usize..6, heads in 1usize..3, dk in 1usize..4, seed in 0u64..1000) {
+        let d = heads * dk;
+        let mut l = Layout::default();
+        let a = Attention::new(&mut l, "attn", d, heads);
+        let p = values(l.len(), seed, 0.8);
+        check(&p, &[mat(n, d, seed + 1), mat(m, d, seed + 2)],
+            &|p, x| a.forward(p, x[0].view(), x[1].view()).0,
+            &|p, g, x, dy| { let (_, c) = a.forward(p, x[0].view(), x[1].view()); let (dx, dm) = a.backward(p, g, &c, dy.view()); vec![dx, dm] })?;
+    }
+
+    #[test]
+    fn attention_self(n in 1usize..6, heads in 1usize..3, dk in 1usize..4, seed in 0u64..1000) {
+        let d = heads * dk;
+        let mut l = Layout::default();
+        let a = Attention::new(&mut l, "attn", d, heads);
+        let p = values(l.len(), seed, 0.8);
+        check(&p, &[mat(n, d, seed + 1)],
+            &|p, x| a.forward(p, x[0].view(), x[0].view()).0,
+            &|p, g, x, dy| { let (_, c) = a.forward(p, x[0].view(), x[0].view()); let (dx, dm) = a.backward(p, g, &c, dy.view()); vec![dx + dm] })?;
+    }
+
+    #[test]
+    fn encoder_block(n in 1usize..5, heads in 1usize..3, dk in 1usize..4, hid in 1usize..6, seed in 0u64..1000) {
+        let d = heads * dk;
+        let mut l = Layout::default();
+        let b = EncoderBlock::new(&mut l, "enc", d, heads, hid);
+        let p = values(l.len(), seed, 0.8);
+        check(&p, &[mat(n, d, seed + 1)],
+            &|p, x| b.forward(p, x[0].view()).0,
+            &|p, g, x, dy| { let (_, c) = b.forward(p, x[0].view()); vec![b.backward(p, g, &c, dy.view())] })?;
+    }
+
+    #[test]
+    fn decoder_block(n in 1usize..5, m in 1usize..5, heads in 1usize..3, dk in 1usize..4, hid in 1usize..6, seed in 0u64..1000) {
+        let d = heads * dk;
+        let mut l = Layout::default();
+        let b = DecoderBlock::new(&mut l, "dec", d, heads, hid);
+        let p = values(l.len(), seed, 0.8);
+        check(&p, &[mat(n, d, seed + 1), mat(m, d, seed + 2)],
+            &|p, x| b.forward(p, x[0].view(), x[1].view()).0,
+            &|p, g, x, dy| {
+                let (_, c) = b.forward(p, x[0].view(), x[1].view());
+                let mut dm = Array2::zeros(x[1].raw_dim());
+                let dx = b.backward(p, g, &c, dy.view(), &mut dm);
+                vec![dx, dm]
+            })?;
+    }
+
+    #[test]
+    fn geometry_head(n in 2usize..6, heads in 1usize..3, dk in 1usize..4, hid in 1usize..5, seed in 0u64..1000) {
+        // Both outputs at once: y = [vertices | S] (n × (2 + n)).
+        let d = heads * dk;
+        let mut l = Layout::default();
+        let h = GeometryHead::new(&mut l, "head", d, heads, hid);
+        let p = values(l.len(), seed, 0.8);
+        let bias = mat(n, 2, seed + 3).mapv(|v| v * 0.5);
+        let joined = |v: Array2<f64>, s: Array2<f64>| ndarray::concatenate(ndarray::Axis(1), &[v.view(), s.view()]).unwrap();
+        check(&p, &[mat(n, d, seed + 1)],
+            &|p, x| { let (v, s, _) = h.forward(p, x[0].view(), bias.view()); joined(v, s) },
+            &|p, g, x, dy| {
+                let (_, _, c) = h.forward(p, x[0].view(), bias.view());
+                let dv = dy.slice(ndarray::s![.., 0..2]).to_owned();
+                let ds = dy.slice(ndarray::s![.., 2..]).to_owned();
+                vec![h.backward(p, g, &c, dv.view(), ds.view())]
+            })?;
+    }
+}
