@@ -61,6 +61,10 @@ pub fn image_agreement(pred: &[bool], truth: &[bool]) -> Result<Agreement, Metri
         iou: ratio(tp, tp + fp + fneg),
         precision,
         recall,
-        f1: if precision + recall > 0.0 { 2.0 * precision * recall / (precision + recall) } else { 0.0 },
+        f1: if precision + recall > 0.0 {
+            2.0 * precision * recall / (precision + recall)
+        } else {
+            0.0
+        },
     })
 }

@@ -30,7 +30,11 @@ pub fn area(t: Tri) -> f64 {
 pub fn knupp_shape(t: Tri) -> f64 {
     let l = lengths(&t);
     let s: f64 = l.iter().map(|x| x * x).sum();
-    if s > 0.0 { (4.0 * SQRT3 * area(t) / s).clamp(0.0, 1.0) } else { 0.0 }
+    if s > 0.0 {
+        (4.0 * SQRT3 * area(t) / s).clamp(0.0, 1.0)
+    } else {
+        0.0
+    }
 }
 
 /// Knupp's shape with the *signed* area of the triangle as listed: `max(0, 4√3·A_s/Σl²)`, so
@@ -38,7 +42,11 @@ pub fn knupp_shape(t: Tri) -> f64 {
 pub fn knupp_shape_signed(t: Tri) -> f64 {
     let l = lengths(&t);
     let s: f64 = l.iter().map(|x| x * x).sum();
-    if s > 0.0 { (4.0 * SQRT3 * signed_area(t) / s).clamp(0.0, 1.0) } else { 0.0 }
+    if s > 0.0 {
+        (4.0 * SQRT3 * signed_area(t) / s).clamp(0.0, 1.0)
+    } else {
+        0.0
+    }
 }
 
 /// Aspect ratio `l_max·(l0 + l1 + l2)/(4√3·A)`. Range [1, ∞): 1 for equilateral.
@@ -46,21 +54,33 @@ pub fn aspect_ratio(t: Tri) -> f64 {
     let l = lengths(&t);
     let a = area(t);
     let lmax = l[0].max(l[1]).max(l[2]);
-    if a > 0.0 { lmax * (l[0] + l[1] + l[2]) / (4.0 * SQRT3 * a) } else { f64::INFINITY }
+    if a > 0.0 {
+        lmax * (l[0] + l[1] + l[2]) / (4.0 * SQRT3 * a)
+    } else {
+        f64::INFINITY
+    }
 }
 
 /// Aspect Frobenius (condition number) `Σl²/(4√3·A)`. Range [1, ∞): 1 for equilateral.
 pub fn aspect_frobenius(t: Tri) -> f64 {
     let l = lengths(&t);
     let a = area(t);
-    if a > 0.0 { l.iter().map(|x| x * x).sum::<f64>() / (4.0 * SQRT3 * a) } else { f64::INFINITY }
+    if a > 0.0 {
+        l.iter().map(|x| x * x).sum::<f64>() / (4.0 * SQRT3 * a)
+    } else {
+        f64::INFINITY
+    }
 }
 
 /// Radius ratio `R/(2r) = l0·l1·l2·(l0 + l1 + l2)/(16A²)`. Range [1, ∞): 1 for equilateral.
 pub fn radius_ratio(t: Tri) -> f64 {
     let l = lengths(&t);
     let a = area(t);
-    if a > 0.0 { l[0] * l[1] * l[2] * (l[0] + l[1] + l[2]) / (16.0 * a * a) } else { f64::INFINITY }
+    if a > 0.0 {
+        l[0] * l[1] * l[2] * (l[0] + l[1] + l[2]) / (16.0 * a * a)
+    } else {
+        f64::INFINITY
+    }
 }
 
 /// Edge ratio `l_max/l_min`. Range [1, ∞): 1 for equilateral.
@@ -73,14 +93,21 @@ pub fn edge_ratio(t: Tri) -> f64 {
 /// The three interior angles in degrees (corner 0, 1, 2), or `None` with a zero-length edge.
 pub fn angles(t: Tri) -> Option<[f64; 3]> {
     let l = lengths(&t);
-    if l.iter().any(|&x| x == 0.0) {
+    if l.contains(&0.0) {
         return None;
     }
     let ang = |p: [f64; 2], q: [f64; 2], r: [f64; 2]| {
         let (u, v) = ([q[0] - p[0], q[1] - p[1]], [r[0] - p[0], r[1] - p[1]]);
-        (u[0] * v[1] - u[1] * v[0]).abs().atan2(u[0] * v[0] + u[1] * v[1]).to_degrees()
+        (u[0] * v[1] - u[1] * v[0])
+            .abs()
+            .atan2(u[0] * v[0] + u[1] * v[1])
+            .to_degrees()
     };
-    Some([ang(t[0], t[1], t[2]), ang(t[1], t[2], t[0]), ang(t[2], t[0], t[1])])
+    Some([
+        ang(t[0], t[1], t[2]),
+        ang(t[1], t[2], t[0]),
+        ang(t[2], t[0], t[1]),
+    ])
 }
 
 /// Minimum angle in degrees. Range [0, 60]: 60 for equilateral; 0 when degenerate.
@@ -98,14 +125,20 @@ pub fn max_angle(t: Tri) -> f64 {
 pub fn scaled_jacobian(t: Tri) -> f64 {
     let l = lengths(&t);
     let m = (l[0] * l[1]).max(l[1] * l[2]).max(l[2] * l[0]);
-    if m > 0.0 { (2.0 / SQRT3 * 2.0 * area(t) / m).clamp(0.0, 1.0) } else { 0.0 }
+    if m > 0.0 {
+        (2.0 / SQRT3 * 2.0 * area(t) / m).clamp(0.0, 1.0)
+    } else {
+        0.0
+    }
 }
 
 /// Equiangle skew `max((θ_max − 60)/120, (60 − θ_min)/60)`. Range [0, 1]: 0 for equilateral,
 /// 1 when degenerate.
 pub fn equiangle_skew(t: Tri) -> f64 {
     let (lo, hi) = (min_angle(t), max_angle(t));
-    ((hi - 60.0) / 120.0).max((60.0 - lo) / 60.0).clamp(0.0, 1.0)
+    ((hi - 60.0) / 120.0)
+        .max((60.0 - lo) / 60.0)
+        .clamp(0.0, 1.0)
 }
 
 /// Relative size squared `min(τ², 1/τ²)`, `τ = A/Ā` against a reference (mean) area `Ā`.
@@ -140,7 +173,10 @@ pub fn shape_and_size(t: Tri, mean_area: f64) -> f64 {
 /// the one-sided gradient of |A| taken as 0.
 pub fn knupp_shape_grad(t: Tri) -> (f64, [[f64; 2]; 3]) {
     let [a, b, c] = t;
-    let s = (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (b[0] - c[0]).powi(2) + (b[1] - c[1]).powi(2)
+    let s = (a[0] - b[0]).powi(2)
+        + (a[1] - b[1]).powi(2)
+        + (b[0] - c[0]).powi(2)
+        + (b[1] - c[1]).powi(2)
         + (c[0] - a[0]).powi(2)
         + (c[1] - a[1]).powi(2);
     if s <= 0.0 {
@@ -156,11 +192,24 @@ pub fn knupp_shape_grad(t: Tri) -> (f64, [[f64; 2]; 3]) {
     };
     let k = 4.0 * SQRT3;
     let f = k * 0.5 * a2.abs() / s;
-    let d2a = [[b[1] - c[1], c[0] - b[0]], [c[1] - a[1], a[0] - c[0]], [a[1] - b[1], b[0] - a[0]]];
+    let d2a = [
+        [b[1] - c[1], c[0] - b[0]],
+        [c[1] - a[1], a[0] - c[0]],
+        [a[1] - b[1], b[0] - a[0]],
+    ];
     let ds = [
-        [2.0 * (2.0 * a[0] - b[0] - c[0]), 2.0 * (2.0 * a[1] - b[1] - c[1])],
-        [2.0 * (2.0 * b[0] - c[0] - a[0]), 2.0 * (2.0 * b[1] - c[1] - a[1])],
-        [2.0 * (2.0 * c[0] - a[0] - b[0]), 2.0 * (2.0 * c[1] - a[1] - b[1])],
+        [
+            2.0 * (2.0 * a[0] - b[0] - c[0]),
+            2.0 * (2.0 * a[1] - b[1] - c[1]),
+        ],
+        [
+            2.0 * (2.0 * b[0] - c[0] - a[0]),
+            2.0 * (2.0 * b[1] - c[1] - a[1]),
+        ],
+        [
+            2.0 * (2.0 * c[0] - a[0] - b[0]),
+            2.0 * (2.0 * c[1] - a[1] - b[1]),
+        ],
     ];
     let mut g = [[0.0; 2]; 3];
     for i in 0..3 {

@@ -1,6 +1,6 @@
 //! Everything about one mesh in one value.
 
-use crate::quality::{aspect_ratio, area, min_angle, radius_ratio, scaled_jacobian};
+use crate::quality::{area, aspect_ratio, min_angle, radius_ratio, scaled_jacobian};
 use crate::{MeshTopology, MetricsError, Point, Summary, knupp_shape, mesh_topology};
 
 /// Quality and topology of one mesh (serialisable with the `serde` feature).
@@ -27,8 +27,12 @@ impl MeshReport {
     /// The report of `faces` over `vertices`.
     pub fn new(vertices: &[Point], faces: &[[u32; 3]]) -> Result<Self, MetricsError> {
         let topology = mesh_topology(vertices.len(), faces)?;
-        let tris: Vec<[Point; 3]> = faces.iter().map(|f| f.map(|i| vertices[i as usize])).collect();
-        let over = |m: fn([Point; 3]) -> f64| Summary::of(&tris.iter().map(|&t| m(t)).collect::<Vec<_>>());
+        let tris: Vec<[Point; 3]> = faces
+            .iter()
+            .map(|f| f.map(|i| vertices[i as usize]))
+            .collect();
+        let over =
+            |m: fn([Point; 3]) -> f64| Summary::of(&tris.iter().map(|&t| m(t)).collect::<Vec<_>>());
         Ok(MeshReport {
             topology,
             area: tris.iter().map(|&t| area(t)).sum(),

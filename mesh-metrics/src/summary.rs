@@ -74,7 +74,11 @@ impl Summary {
         let w = (hi - lo) / h.len() as f64;
         for &v in &self.sorted {
             let i = if w > 0.0 { ((v - lo) / w).floor() } else { 0.0 };
-            let i = if i.is_nan() { 0 } else { (i.max(0.0) as usize).min(h.len() - 1) };
+            let i = if i.is_nan() {
+                0
+            } else {
+                (i.max(0.0) as usize).min(h.len() - 1)
+            };
             h[i] += 1;
         }
         h

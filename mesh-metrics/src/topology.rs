@@ -88,12 +88,19 @@ pub fn mesh_topology(n_vertices: usize, faces: &[[u32; 3]]) -> Result<MeshTopolo
         }
     }
     let vertices = used.iter().filter(|&&u| u).count();
-    let mut roots: Vec<usize> = (0..n_vertices).filter(|&v| used[v]).map(|v| dsu.find(v)).collect();
+    let mut roots: Vec<usize> = (0..n_vertices)
+        .filter(|&v| used[v])
+        .map(|v| dsu.find(v))
+        .collect();
     roots.sort_unstable();
     roots.dedup();
     let components = roots.len();
     let edges = edge_faces.len();
-    let boundary: Vec<(u32, u32)> = edge_faces.iter().filter(|(_, f)| f.len() == 1).map(|(e, _)| *e).collect();
+    let boundary: Vec<(u32, u32)> = edge_faces
+        .iter()
+        .filter(|(_, f)| f.len() == 1)
+        .map(|(e, _)| *e)
+        .collect();
     let non_manifold_edges = edge_faces.values().filter(|f| f.len() > 2).count();
     // Boundary loops: components of the boundary-edge graph.
     let mut bd = Dsu::new(n_vertices);
@@ -103,7 +110,10 @@ pub fn mesh_topology(n_vertices: usize, faces: &[[u32; 3]]) -> Result<MeshTopolo
         on_boundary[a as usize] = true;
         on_boundary[b as usize] = true;
     }
-    let mut broots: Vec<usize> = (0..n_vertices).filter(|&v| on_boundary[v]).map(|v| bd.find(v)).collect();
+    let mut broots: Vec<usize> = (0..n_vertices)
+        .filter(|&v| on_boundary[v])
+        .map(|v| bd.find(v))
+        .collect();
     broots.sort_unstable();
     broots.dedup();
     // Bowties: per vertex, fans of incident faces joined through edges at that vertex.
@@ -165,7 +175,11 @@ pub struct ImageTopology {
 }
 
 /// Components and holes of a row-major `height × width` mask.
-pub fn binary_image_topology(mask: &[bool], width: usize, height: usize) -> Result<ImageTopology, MetricsError> {
+pub fn binary_image_topology(
+    mask: &[bool],
+    width: usize,
+    height: usize,
+) -> Result<ImageTopology, MetricsError> {
     if mask.len() != width * height {
         return Err(MetricsError::LengthMismatch {
             what: "mask",

@@ -55,13 +55,21 @@ fn right_isosceles_values() {
     assert!(close(aspect_frobenius(t), 1.0 / H, 1e-12));
     // l_max·perimeter/(4√3 A) = √2(2 + √2)/(2√3)
     let s2 = 2f64.sqrt();
-    assert!(close(aspect_ratio(t), s2 * (2.0 + s2) / (2.0 * 3f64.sqrt()), 1e-12));
+    assert!(close(
+        aspect_ratio(t),
+        s2 * (2.0 + s2) / (2.0 * 3f64.sqrt()),
+        1e-12
+    ));
     // R = √2/2, r = (2 − √2)/2: R/(2r) = √2/(2(2 − √2))
     assert!(close(radius_ratio(t), s2 / (2.0 * (2.0 - s2)), 1e-12));
     assert!(close(edge_ratio(t), s2, 1e-12));
     assert!(close(min_angle(t), 45.0, 1e-12));
     assert!(close(max_angle(t), 90.0, 1e-12));
-    assert!(close(scaled_jacobian(t), 2.0 / 3f64.sqrt() * (45f64).to_radians().sin(), 1e-12));
+    assert!(close(
+        scaled_jacobian(t),
+        2.0 / 3f64.sqrt() * (45f64).to_radians().sin(),
+        1e-12
+    ));
     assert!(close(equiangle_skew(t), 0.25, 1e-12));
     assert!(close(relative_size_squared(t, 0.25), 0.25, 1e-12));
 }
@@ -142,7 +150,10 @@ proptest! {
 #[test]
 fn summaries() {
     let s = Summary::of(&[3.0, 1.0, 2.0, 4.0, f64::NAN]).unwrap();
-    assert_eq!((s.count, s.min, s.max, s.mean, s.median), (4, 1.0, 4.0, 2.5, 2.5));
+    assert_eq!(
+        (s.count, s.min, s.max, s.mean, s.median),
+        (4, 1.0, 4.0, 2.5, 2.5)
+    );
     assert!(close(s.quantile(0.25), 1.75, 1e-12));
     assert_eq!(s.fraction_below(2.5), 0.5);
     assert_eq!(s.histogram(4, 0.0, 4.0), vec![0, 1, 1, 2]);
@@ -154,8 +165,19 @@ fn agreement() {
     let p = [true, true, false, false];
     let t = [true, false, true, false];
     let a = image_agreement(&p, &t).unwrap();
-    assert_eq!((a.true_positive, a.false_positive, a.false_negative, a.true_negative), (1, 1, 1, 1));
-    assert_eq!((a.pixel_accuracy, a.precision, a.recall, a.f1), (0.5, 0.5, 0.5, 0.5));
+    assert_eq!(
+        (
+            a.true_positive,
+            a.false_positive,
+            a.false_negative,
+            a.true_negative
+        ),
+        (1, 1, 1, 1)
+    );
+    assert_eq!(
+        (a.pixel_accuracy, a.precision, a.recall, a.f1),
+        (0.5, 0.5, 0.5, 0.5)
+    );
     assert!(close(a.iou, 1.0 / 3.0, 1e-12));
     assert_eq!(image_agreement(&[false; 3], &[false; 3]).unwrap().iou, 1.0);
     assert!(image_agreement(&p, &t[..3]).is_err());
@@ -181,18 +203,49 @@ fn grid_mesh(n: usize, keep: impl Fn(usize, usize) -> bool) -> (usize, Vec<[u32;
 fn topology_of_known_meshes() {
     let (n, disc) = grid_mesh(4, |_, _| true);
     let t = mesh_topology(n, &disc).unwrap();
-    assert_eq!((t.components, t.holes, t.euler_characteristic, t.boundary_loops), (1, 0, 1, 1));
-    assert_eq!((t.boundary_edges, t.non_manifold_edges, t.non_manifold_vertices), (12, 0, 0));
+    assert_eq!(
+        (
+            t.components,
+            t.holes,
+            t.euler_characteristic,
+            t.boundary_loops
+        ),
+        (1, 0, 1, 1)
+    );
+    assert_eq!(
+        (
+            t.boundary_edges,
+            t.non_manifold_edges,
+            t.non_manifold_vertices
+        ),
+        (12, 0, 0)
+    );
     let (n, annulus) = grid_mesh(4, |r, c| !(r == 1 && c == 1));
     let t = mesh_topology(n, &annulus).unwrap();
-    assert_eq!((t.components, t.holes, t.euler_characteristic, t.boundary_loops), (1, 1, 0, 2));
+    assert_eq!(
+        (
+            t.components,
+            t.holes,
+            t.euler_characteristic,
+            t.boundary_loops
+        ),
+        (1, 1, 0, 2)
+    );
     let (n, two) = grid_mesh(5, |_, c| c != 2 && c != 1 || c == 0);
     let t = mesh_topology(n, &two).unwrap();
     assert_eq!((t.components, t.holes), (2, 0));
     // Bowtie: two triangles sharing only vertex 2.
     let bow = [[0, 1, 2], [2, 3, 4]];
     let t = mesh_topology(5, &bow).unwrap();
-    assert_eq!((t.components, t.holes, t.non_manifold_vertices, t.euler_characteristic), (1, 0, 1, 1));
+    assert_eq!(
+        (
+            t.components,
+            t.holes,
+            t.non_manifold_vertices,
+            t.euler_characteristic
+        ),
+        (1, 0, 1, 1)
+    );
     // Three faces on one edge.
     let fin = [[0, 1, 2], [0, 1, 3], [0, 1, 4]];
     assert_eq!(mesh_topology(5, &fin).unwrap().non_manifold_edges, 1);
@@ -203,14 +256,26 @@ fn topology_of_known_meshes() {
 
 fn parse(img: &[&str]) -> (Vec<bool>, usize, usize) {
     let w = img[0].len();
-    (img.iter().flat_map(|r| r.chars().map(|c| c == '#')).collect(), w, img.len())
+    (
+        img.iter()
+            .flat_map(|r| r.chars().map(|c| c == '#'))
+            .collect(),
+        w,
+        img.len(),
+    )
 }
 
 #[test]
 fn topology_of_known_images() {
-    let zero = ["........", "..####..", ".#....#.", ".#....#.", ".#....#.", "..####..", "........"];
-    let eight = ["........", "..###...", "..#.#...", "..###...", "..#.#...", "..###...", "........"];
-    let one = ["........", "...#....", "...#....", "....#...", "....#...", "........"];
+    let zero = [
+        "........", "..####..", ".#....#.", ".#....#.", ".#....#.", "..####..", "........",
+    ];
+    let eight = [
+        "........", "..###...", "..#.#...", "..###...", "..#.#...", "..###...", "........",
+    ];
+    let one = [
+        "........", "...#....", "...#....", "....#...", "....#...", "........",
+    ];
     for (img, comps, holes) in [(&zero[..], 1, 1), (&eight[..], 1, 2), (&one[..], 1, 0)] {
         let (m, w, h) = parse(img);
         let t = binary_image_topology(&m, w, h).unwrap();
@@ -257,7 +322,10 @@ proptest! {
 fn knupp_shape_gradient_of_nasty_triangles_is_finite() {
     for t in [flat(), needle(), cap(), [[0.5, 0.5]; 3], equilateral()] {
         let (f, g) = knupp_shape_grad(t);
-        assert!(f.is_finite() && g.iter().flatten().all(|v| v.is_finite()), "{t:?}");
+        assert!(
+            f.is_finite() && g.iter().flatten().all(|v| v.is_finite()),
+            "{t:?}"
+        );
     }
     // At the equilateral optimum the gradient vanishes.
     let (_, g) = knupp_shape_grad(equilateral());

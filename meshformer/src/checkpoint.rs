@@ -45,7 +45,10 @@ fn bytes_of(v: &[f32]) -> Vec<u8> {
 /// Writes `bytes` to `path` atomically: temp file in the same directory, fsync, rename,
 /// fsync of the directory.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
     let tmp: PathBuf = dir.join(format!(".{name}.{}.tmp", std::process::id()));
@@ -81,18 +84,38 @@ pub fn save(
     let json = serde_json::to_string_pretty(&meta).map_err(|e| Error::Invalid(e.to_string()))?;
     let mut owned: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
     for s in model.layout().specs() {
-        owned.push((s.name.clone(), s.shape.clone(), bytes_of(&params[s.offset..s.offset + s.len()])));
+        owned.push((
+            s.name.clone(),
+            s.shape.clone(),
+            bytes_of(&params[s.offset..s.offset + s.len()]),
+        ));
         if let Some((m, v)) = moments {
-            owned.push((format!("adam.m.{}", s.name), s.shape.clone(), bytes_of(&m[s.offset..s.offset + s.len()])));
-            owned.push((format!("adam.v.{}", s.name), s.shape.clone(), bytes_of(&v[s.offset..s.offset + s.len()])));
+            owned.push((
+                format!("adam.m.{}", s.name),
+                s.shape.clone(),
+                bytes_of(&m[s.offset..s.offset + s.len()]),
+            ));
+            owned.push((
+                format!("adam.v.{}", s.name),
+                s.shape.clone(),
+                bytes_of(&v[s.offset..s.offset + s.len()]),
+            ));
         }
     }
-    let fb: Vec<u8> = model.fourier_b.iter().flat_map(|x| x.to_le_bytes()).collect();
+    let fb: Vec<u8> = model
+        .fourier_b
+        .iter()
+        .flat_map(|x| x.to_le_bytes())
+        .collect();
     owned.push((FOURIER_KEY.into(), vec![2, model.config.fourier_freqs], fb));
     let views: Vec<(String, TensorView<'_>)> = owned
         .iter()
         .map(|(n, s, b)| {
-            let dtype = if n == FOURIER_KEY { Dtype::F64 } else { Dtype::F32 };
+            let dtype = if n == FOURIER_KEY {
+                Dtype::F64
+            } else {
+                Dtype::F32
+            };
             TensorView::new(dtype, s.clone(), b)
                 .map(|t| (n.clone(), t))
                 .map_err(|e| Error::Invalid(e.to_string()))
@@ -120,17 +143,21 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<Checkpoint, Error> {
         path: path.into(),
         detail,
     };
-    let (_, md) = SafeTensors::read_metadata(bytes).map_err(|e| bad(format!("not a safetensors file ({e})")))?;
+    let (_, md) = SafeTensors::read_metadata(bytes)
+        .map_err(|e| bad(format!("not a safetensors file ({e})")))?;
     let json = md
         .metadata()
         .as_ref()
         .and_then(|m| m.get(META_KEY))
         .ok_or_else(|| bad("no meshformer description in the metadata".into()))?;
-    let meta: CheckpointMeta = serde_json::from_str(json).map_err(|e| bad(format!("bad description: {e}")))?;
+    let meta: CheckpointMeta =
+        serde_json::from_str(json).map_err(|e| bad(format!("bad description: {e}")))?;
     validate_config(&meta.model).map_err(&bad)?;
     let st = SafeTensors::deserialize(bytes).map_err(|e| bad(e.to_string()))?;
     let read = |name: &str, shape: &[usize]| -> Result<Vec<f32>, Error> {
-        let t = st.tensor(name).map_err(|_| bad(format!("missing tensor {name}")))?;
+        let t = st
+            .tensor(name)
+            .map_err(|_| bad(format!("missing tensor {name}")))?;
         if t.dtype() != Dtype::F32 || t.shape() != shape {
             return Err(bad(format!(
                 "tensor {name} is {:?} {:?}, expected F32 {shape:?}",
@@ -150,9 +177,15 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<Checkpoint, Error> {
     };
     let fb = {
         let shape = [2, meta.model.fourier_freqs];
-        let t = st.tensor(FOURIER_KEY).map_err(|_| bad(format!("missing tensor {FOURIER_KEY}")))?;
+        let t = st
+            .tensor(FOURIER_KEY)
+            .map_err(|_| bad(format!("missing tensor {FOURIER_KEY}")))?;
         if t.dtype() != Dtype::F64 || t.shape() != shape {
-            return Err(bad(format!("tensor {FOURIER_KEY} is {:?} {:?}, expected F64 {shape:?}", t.dtype(), t.shape())));
+            return Err(bad(format!(
+                "tensor {FOURIER_KEY} is {:?} {:?}, expected F64 {shape:?}",
+                t.dtype(),
+                t.shape()
+            )));
         }
         let v: Vec<f64> = t
             .data()
@@ -167,13 +200,21 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<Checkpoint, Error> {
     let model = Model::with_fourier(meta.model.clone(), fb);
     let n = model.parameter_count();
     let mut params = vec![0f32; n];
-    let has_moments = st.tensor(&format!("adam.m.{}", model.layout().specs()[0].name)).is_ok();
-    let (mut m, mut v) = if has_moments { (vec![0f32; n], vec![0f32; n]) } else { (Vec::new(), Vec::new()) };
+    let has_moments = st
+        .tensor(&format!("adam.m.{}", model.layout().specs()[0].name))
+        .is_ok();
+    let (mut m, mut v) = if has_moments {
+        (vec![0f32; n], vec![0f32; n])
+    } else {
+        (Vec::new(), Vec::new())
+    };
     for s in model.layout().specs() {
         params[s.offset..s.offset + s.len()].copy_from_slice(&read(&s.name, &s.shape)?);
         if has_moments {
-            m[s.offset..s.offset + s.len()].copy_from_slice(&read(&format!("adam.m.{}", s.name), &s.shape)?);
-            v[s.offset..s.offset + s.len()].copy_from_slice(&read(&format!("adam.v.{}", s.name), &s.shape)?);
+            m[s.offset..s.offset + s.len()]
+                .copy_from_slice(&read(&format!("adam.m.{}", s.name), &s.shape)?);
+            v[s.offset..s.offset + s.len()]
+                .copy_from_slice(&read(&format!("adam.v.{}", s.name), &s.shape)?);
         }
     }
     Ok(Checkpoint {
@@ -189,10 +230,10 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<Checkpoint, Error> {
 pub fn validate_config(c: &ModelConfig) -> Result<(), String> {
     let ok = c.image == 28
         && c.patch > 0
-        && c.image % c.patch == 0
+        && c.image.is_multiple_of(c.patch)
         && (1..=4096).contains(&c.hidden)
         && (1..=64).contains(&c.heads)
-        && c.hidden % c.heads == 0
+        && c.hidden.is_multiple_of(c.heads)
         && c.enc_blocks <= 64
         && c.dec_blocks <= 64
         && (1..=16384).contains(&c.enc_mlp)

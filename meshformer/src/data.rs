@@ -89,7 +89,12 @@ fn read_file(path: &Path) -> Result<Vec<u8>, Error> {
 }
 
 /// Parses an IDX file's bytes (gzipped or raw). Returns the dimensions and the payload.
-fn parse_idx(path: &Path, bytes: &[u8], magic: u32, kind: &'static str) -> Result<(Vec<usize>, Vec<u8>), Error> {
+fn parse_idx(
+    path: &Path,
+    bytes: &[u8],
+    magic: u32,
+    kind: &'static str,
+) -> Result<(Vec<usize>, Vec<u8>), Error> {
     let gz = bytes.len() >= 2 && bytes[0] == 0x1f && bytes[1] == 0x8b;
     let mut reader: Box<dyn Read + '_> = if gz {
         Box::new(flate2::read::GzDecoder::new(bytes))
@@ -282,7 +287,10 @@ pub fn mnist_like(grey: &[f32], width: usize, height: usize) -> Vec<f32> {
         .map(|(r, c)| g[r * width + c])
         .collect();
     let s = 20.0 / cw.max(ch) as f64;
-    let (nw, nh) = (((cw as f64 * s).round() as usize).clamp(1, 20), ((ch as f64 * s).round() as usize).clamp(1, 20));
+    let (nw, nh) = (
+        ((cw as f64 * s).round() as usize).clamp(1, 20),
+        ((ch as f64 * s).round() as usize).clamp(1, 20),
+    );
     let small = area_resize(&crop, cw, ch, nw, nh);
     let (mut m, mut mx, mut my) = (0.0f64, 0.0f64, 0.0f64);
     for r in 0..nh {
@@ -293,7 +301,11 @@ pub fn mnist_like(grey: &[f32], width: usize, height: usize) -> Vec<f32> {
             my += v * (r as f64 + 0.5);
         }
     }
-    let (cx, cy) = if m > 0.0 { (mx / m, my / m) } else { (nw as f64 / 2.0, nh as f64 / 2.0) };
+    let (cx, cy) = if m > 0.0 {
+        (mx / m, my / m)
+    } else {
+        (nw as f64 / 2.0, nh as f64 / 2.0)
+    };
     let ox = (14.0 - cx).round() as i64;
     let oy = (14.0 - cy).round() as i64;
     for r in 0..nh {

@@ -31,7 +31,12 @@ pub struct PredictedMesh {
 /// Predicts the mesh of one image.
 pub fn predict(model: &Model, params: &[f32], image: &[f32]) -> Result<PredictedMesh, Error> {
     let (out, _) = model.forward(params, image);
-    let vertices: Vec<[f64; 2]> = out.vertices.rows().into_iter().map(|r| [r[0] as f64, r[1] as f64]).collect();
+    let vertices: Vec<[f64; 2]> = out
+        .vertices
+        .rows()
+        .into_iter()
+        .map(|r| [r[0] as f64, r[1] as f64])
+        .collect();
     let surface: Vec<f64> = out.surface.iter().map(|&v| v as f64).collect();
     mesh_from(vertices, surface)
 }
@@ -77,18 +82,29 @@ pub struct ImageEval {
 
 /// Evaluates one predicted mesh against its input; `shapes` receives the f_shape of every
 /// visible face.
-pub fn evaluate_mesh(mesh: &PredictedMesh, image: &[f32], shapes: &mut Vec<f64>) -> Result<ImageEval, Error> {
+pub fn evaluate_mesh(
+    mesh: &PredictedMesh,
+    image: &[f32],
+    shapes: &mut Vec<f64>,
+) -> Result<ImageEval, Error> {
     let gt: Vec<bool> = threshold(image, 0.5);
     let pred = hard_mask(&mesh.vertices, &mesh.faces, None, 28, 28)?;
     let a = image_agreement(&pred, &gt).map_err(|e| Error::Invalid(e.to_string()))?;
-    let up = resample_bilinear(&image.iter().map(|&v| v as f64).collect::<Vec<_>>(), 28, 28, 56, 56)?;
+    let up = resample_bilinear(
+        &image.iter().map(|&v| v as f64).collect::<Vec<_>>(),
+        28,
+        28,
+        56,
+        56,
+    )?;
     let gt56: Vec<bool> = threshold(&up, 0.5);
     let pred56 = hard_mask(&mesh.vertices, &mesh.faces, None, 56, 56)?;
     let a56 = image_agreement(&pred56, &gt56).map_err(|e| Error::Invalid(e.to_string()))?;
     for f in &mesh.faces {
         shapes.push(knupp_shape(f.map(|i| mesh.vertices[i as usize])));
     }
-    let mt = mesh_topology(mesh.vertices.len(), &mesh.faces).map_err(|e| Error::Invalid(e.to_string()))?;
+    let mt = mesh_topology(mesh.vertices.len(), &mesh.faces)
+        .map_err(|e| Error::Invalid(e.to_string()))?;
     let it = binary_image_topology(&gt, 28, 28).map_err(|e| Error::Invalid(e.to_string()))?;
     Ok(ImageEval {
         accuracy: a.pixel_accuracy,
@@ -151,12 +167,18 @@ pub fn evaluate(model: &Model, params: &[f32], images: &Images) -> Result<EvalRe
     let n = per.len().max(1) as f64;
     let shapes: Vec<f64> = per.iter().flat_map(|(_, s)| s.iter().copied()).collect();
     let summary = Summary::of(&shapes);
-    let (inter, union) = per.iter().fold((0, 0), |a, (e, _)| (a.0 + e.inter, a.1 + e.union));
+    let (inter, union) = per
+        .iter()
+        .fold((0, 0), |a, (e, _)| (a.0 + e.inter, a.1 + e.union));
     Ok(EvalReport {
         images: per.len(),
         pixel_accuracy: per.iter().map(|(e, _)| e.accuracy).sum::<f64>() / n,
         pixel_accuracy_56: per.iter().map(|(e, _)| e.accuracy_56).sum::<f64>() / n,
-        iou: if union > 0 { inter as f64 / union as f64 } else { 1.0 },
+        iou: if union > 0 {
+            inter as f64 / union as f64
+        } else {
+            1.0
+        },
         iou_mean: per.iter().map(|(e, _)| e.iou).sum::<f64>() / n,
         f_shape_median: summary.as_ref().map_or(0.0, |s| s.median),
         f_shape_mean: summary.as_ref().map_or(0.0, |s| s.mean),

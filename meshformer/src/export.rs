@@ -32,7 +32,13 @@ pub fn to_svg(mesh: &PredictedMesh, image: &[f32]) -> String {
     let px = 2.0 / 28.0;
     for r in 0..28 {
         for c in 0..28 {
-            let g = (image.get(r * 28 + c).copied().unwrap_or(0.0).clamp(0.0, 1.0) * 255.0).round() as u8;
+            let g = (image
+                .get(r * 28 + c)
+                .copied()
+                .unwrap_or(0.0)
+                .clamp(0.0, 1.0)
+                * 255.0)
+                .round() as u8;
             let _ = writeln!(
                 s,
                 "<rect x=\"{:.5}\" y=\"{:.5}\" width=\"{px:.5}\" height=\"{px:.5}\" fill=\"rgb({g},{g},{g})\"/>",
@@ -45,7 +51,12 @@ pub fn to_svg(mesh: &PredictedMesh, image: &[f32]) -> String {
     for f in &mesh.faces {
         let p: Vec<String> = f
             .iter()
-            .map(|&i| format!("{:.5},{:.5}", mesh.vertices[i as usize][0], mesh.vertices[i as usize][1]))
+            .map(|&i| {
+                format!(
+                    "{:.5},{:.5}",
+                    mesh.vertices[i as usize][0], mesh.vertices[i as usize][1]
+                )
+            })
             .collect();
         let _ = writeln!(s, "<polygon points=\"{}\"/>", p.join(" "));
     }
@@ -62,6 +73,17 @@ pub fn to_png(mesh: &PredictedMesh, image: &[f32], scale: u32) -> Result<Vec<u8>
 pub fn picture(mesh: &PredictedMesh, image: &[f32], scale: u32) -> Result<Rgba, Error> {
     let grey: Vec<f64> = image.iter().map(|&v| v as f64 * 0.6).collect();
     let base = Rgba::from_grey(&grey, 28, 28, scale);
-    let visible: Vec<bool> = mesh.all_faces.iter().zip(&mesh.s_surf).map(|(_, s)| *s > 0.0).collect();
-    Ok(draw_mesh(&base, &mesh.vertices, &mesh.all_faces, Some(&visible), &Style::default())?)
+    let visible: Vec<bool> = mesh
+        .all_faces
+        .iter()
+        .zip(&mesh.s_surf)
+        .map(|(_, s)| *s > 0.0)
+        .collect();
+    Ok(draw_mesh(
+        &base,
+        &mesh.vertices,
+        &mesh.all_faces,
+        Some(&visible),
+        &Style::default(),
+    )?)
 }

@@ -58,7 +58,13 @@ pub struct GeometryHeadCache<T> {
 
 impl GeometryHead {
     /// Registers `name.{ln,qk,v,out,surf}`.
-    pub fn new(layout: &mut Layout, name: &str, d: usize, heads: usize, surf_hidden: usize) -> Self {
+    pub fn new(
+        layout: &mut Layout,
+        name: &str,
+        d: usize,
+        heads: usize,
+        surf_hidden: usize,
+    ) -> Self {
         GeometryHead {
             ln: LayerNorm::new(layout, &format!("{name}.ln"), d),
             qk: Linear::new(layout, &format!("{name}.qk"), d, d),
@@ -153,7 +159,9 @@ impl GeometryHead {
         let scale = T::of(1.0 / (dk as f64).sqrt());
         // tanh' = 1 − v²
         let mut dout = dverts.to_owned();
-        ndarray::Zip::from(&mut dout).and(&c.verts).for_each(|g, &v| *g *= T::one() - v * v);
+        ndarray::Zip::from(&mut dout)
+            .and(&c.verts)
+            .for_each(|g, &v| *g *= T::one() - v * v);
         let dy = self.out.backward(p, g, c.y.view(), dout.view());
         // S path: S_ij = S_ji = S'_u for the pair u = (i ≤ j).
         let pairs = n * (n + 1) / 2;
@@ -161,7 +169,11 @@ impl GeometryHead {
         let mut u = 0;
         for i in 0..n {
             for j in i..n {
-                dsp[[u, 0]] = if i == j { ds[[i, i]] } else { ds[[i, j]] + ds[[j, i]] };
+                dsp[[u, 0]] = if i == j {
+                    ds[[i, i]]
+                } else {
+                    ds[[i, j]] + ds[[j, i]]
+                };
                 u += 1;
             }
         }

@@ -7,7 +7,11 @@ use std::process::ExitCode;
 mod cli;
 
 #[derive(Parser)]
-#[command(name = "meshformer", version, about = "Image → 2D triangle mesh with a transformer (Learning 2D Triangular Meshes from Images with Transformers)")]
+#[command(
+    name = "meshformer",
+    version,
+    about = "Image → 2D triangle mesh with a transformer (Learning 2D Triangular Meshes from Images with Transformers)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -220,15 +220,41 @@ impl Model {
         let d = config.hidden;
         let mut layout = Layout::default();
         let tokens = (config.image / config.patch).pow(2);
-        let patch_embed = Linear::new(&mut layout, "encoder.patch_embed", config.patch * config.patch, d);
+        let patch_embed = Linear::new(
+            &mut layout,
+            "encoder.patch_embed",
+            config.patch * config.patch,
+            d,
+        );
         let pos = layout.add("encoder.pos", &[tokens, d]);
         let enc = (0..config.enc_blocks)
-            .map(|i| EncoderBlock::new(&mut layout, &format!("encoder.blocks.{i}"), d, config.heads, config.enc_mlp))
+            .map(|i| {
+                EncoderBlock::new(
+                    &mut layout,
+                    &format!("encoder.blocks.{i}"),
+                    d,
+                    config.heads,
+                    config.enc_mlp,
+                )
+            })
             .collect();
         let enc_ln = LayerNorm::new(&mut layout, "encoder.ln", d);
-        let query_embed = Linear::new(&mut layout, "decoder.query_embed", 2 * config.fourier_freqs, d);
+        let query_embed = Linear::new(
+            &mut layout,
+            "decoder.query_embed",
+            2 * config.fourier_freqs,
+            d,
+        );
         let dec = (0..config.dec_blocks)
-            .map(|i| DecoderBlock::new(&mut layout, &format!("decoder.blocks.{i}"), d, config.heads, config.dec_mlp))
+            .map(|i| {
+                DecoderBlock::new(
+                    &mut layout,
+                    &format!("decoder.blocks.{i}"),
+                    d,
+                    config.heads,
+                    config.dec_mlp,
+                )
+            })
             .collect();
         let dec_ln = LayerNorm::new(&mut layout, "decoder.ln", d);
         let head = GeometryHead::new(&mut layout, "head", d, config.heads, config.surf_hidden);
@@ -237,7 +263,8 @@ impl Model {
         let mut features = Array2::zeros((t.len(), 2 * f));
         for (i, p) in t.iter().enumerate() {
             for k in 0..f {
-                let proj = 2.0 * std::f64::consts::PI * (p[0] * fourier_b[k] + p[1] * fourier_b[f + k]);
+                let proj =
+                    2.0 * std::f64::consts::PI * (p[0] * fourier_b[k] + p[1] * fourier_b[f + k]);
                 features[[i, k]] = proj.sin();
                 features[[i, f + k]] = proj.cos();
             }
@@ -283,13 +310,22 @@ impl Model {
             let last = s.name.rsplit('.').nth(1).unwrap_or("");
             let is_norm = last.starts_with("ln");
             if s.name == "encoder.pos" {
-                slot.iter_mut().for_each(|v| *v = T::of(0.02 * normal(&mut rng)));
+                slot.iter_mut()
+                    .for_each(|v| *v = T::of(0.02 * normal(&mut rng)));
             } else if is_norm {
-                let val = if s.name.ends_with(".weight") { T::one() } else { T::zero() };
+                let val = if s.name.ends_with(".weight") {
+                    T::one()
+                } else {
+                    T::zero()
+                };
                 slot.fill(val);
             } else {
                 // Linear: fan_in from the weight (the spec itself, or the one before a bias).
-                let w = if s.name.ends_with(".bias") { &specs[si - 1] } else { s };
+                let w = if s.name.ends_with(".bias") {
+                    &specs[si - 1]
+                } else {
+                    s
+                };
                 let bound = 1.0 / (w.shape[1] as f64).sqrt();
                 slot.iter_mut()
                     .for_each(|v| *v = T::of(rng.random_range(-bound..bound)));
@@ -373,10 +409,15 @@ impl Model {
             dx = b.backward(p, grads, bc, dx.view());
         }
         let (rows, cols) = dx.dim();
-        for (gp, d) in grads[self.pos..self.pos + rows * cols].iter_mut().zip(dx.iter()) {
+        for (gp, d) in grads[self.pos..self.pos + rows * cols]
+            .iter_mut()
+            .zip(dx.iter())
+        {
             *gp += *d;
         }
-        let _ = self.patch_embed.backward(p, grads, c.patches.view(), dx.view());
+        let _ = self
+            .patch_embed
+            .backward(p, grads, c.patches.view(), dx.view());
     }
 
     /// Template points as the model sees them (for pictures).
@@ -391,4 +432,3 @@ pub(crate) fn normal(rng: &mut StdRng) -> f64 {
     let u2: f64 = rng.random_range(0.0..1.0);
     (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
 }
-

@@ -66,11 +66,18 @@ impl Layout {
 /// A (rows × cols) matrix view into a flat buffer.
 #[inline]
 pub(crate) fn mat<T>(buf: &[T], offset: usize, rows: usize, cols: usize) -> ArrayView2<'_, T> {
-    ArrayView2::from_shape((rows, cols), &buf[offset..offset + rows * cols]).expect("layout matches buffer")
+    ArrayView2::from_shape((rows, cols), &buf[offset..offset + rows * cols])
+        .expect("layout matches buffer")
 }
 
 /// A mutable (rows × cols) matrix view into a flat buffer.
 #[inline]
-pub(crate) fn mat_mut<T>(buf: &mut [T], offset: usize, rows: usize, cols: usize) -> ArrayViewMut2<'_, T> {
-    ArrayViewMut2::from_shape((rows, cols), &mut buf[offset..offset + rows * cols]).expect("layout matches buffer")
+pub(crate) fn mat_mut<T>(
+    buf: &mut [T],
+    offset: usize,
+    rows: usize,
+    cols: usize,
+) -> ArrayViewMut2<'_, T> {
+    ArrayViewMut2::from_shape((rows, cols), &mut buf[offset..offset + rows * cols])
+        .expect("layout matches buffer")
 }

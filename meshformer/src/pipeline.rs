@@ -141,13 +141,18 @@ pub fn loss_forward<T: Real>(
     ws: &mut Workspace,
 ) -> Result<SampleStats, Error> {
     ws.points.clear();
-    ws.points
-        .extend(out.vertices.rows().into_iter().map(|r| [r[0].f64(), r[1].f64()]));
+    ws.points.extend(
+        out.vertices
+            .rows()
+            .into_iter()
+            .map(|r| [r[0].f64(), r[1].f64()]),
+    );
     ws.surface.clear();
     ws.surface.extend(out.surface.iter().map(|v| v.f64()));
     ws.scores.compute(&ws.points, &ws.surface, cfg.scores())?;
     let faces = ws.scores.triangulation.faces().len();
-    ws.raster.forward(&ws.points, &ws.scores.triangles, &ws.scores.s)?;
+    ws.raster
+        .forward(&ws.points, &ws.scores.triangles, &ws.scores.s)?;
     let iou = soft_raster::soft_iou(ws.raster.image(), target)?;
     let visible = ws.scores.s[..faces].iter().filter(|&&s| s > 0.0).count();
     let shape = ws
@@ -182,7 +187,8 @@ pub fn loss_backward<T: Real>(
     soft_iou_backward(ws.raster.image(), target, scale, &mut ws.d_image)?;
     ws.d_vr.resize(n, [0.0; 2]);
     ws.d_logits.resize(ws.scores.triangles.len(), 0.0);
-    ws.raster.backward(&ws.d_image, &mut ws.d_vr, &mut ws.d_logits)?;
+    ws.raster
+        .backward(&ws.d_image, &mut ws.d_vr, &mut ws.d_logits)?;
     ws.d_vs.resize(n, [0.0; 2]);
     ws.d_surface.resize(n * n, 0.0);
     ws.scores

@@ -60,7 +60,12 @@ impl Adam {
 }
 
 /// Refines a predicted mesh against its input image (`28 × 28`, values in [0, 1]).
-pub fn refine(mesh: &PredictedMesh, image: &[f32], loss: &LossConfig, cfg: RefineConfig) -> Result<PredictedMesh, Error> {
+pub fn refine(
+    mesh: &PredictedMesh,
+    image: &[f32],
+    loss: &LossConfig,
+    cfg: RefineConfig,
+) -> Result<PredictedMesh, Error> {
     let n = mesh.vertices.len();
     let target = target_of(image, 28, loss.render)?;
     let mut ws = Workspace::new(loss)?;
@@ -76,7 +81,10 @@ pub fn refine(mesh: &PredictedMesh, image: &[f32], loss: &LossConfig, cfg: Refin
     for _ in 0..cfg.steps {
         let v = Array2::from_shape_fn((n, 2), |(i, c)| o[2 * i + c].tanh());
         let s = Array2::from_shape_fn((n, n), |(i, j)| 0.5 * (p[i * n + j] + p[j * n + i]));
-        let out = MeshOutput { vertices: v.clone(), surface: s };
+        let out = MeshOutput {
+            vertices: v.clone(),
+            surface: s,
+        };
         loss_forward(&out, &target, loss, &mut ws)?;
         let (dv, ds) = loss_backward::<f64>(&target, -1.0, loss, &mut ws)?;
         for i in 0..n {
@@ -90,7 +98,11 @@ pub fn refine(mesh: &PredictedMesh, image: &[f32], loss: &LossConfig, cfg: Refin
         adam_o.step(&mut o, &go, cfg.lr_vertices);
         adam_p.step(&mut p, &gp, cfg.lr_surface);
     }
-    let vertices = (0..n).map(|i| [o[2 * i].tanh(), o[2 * i + 1].tanh()]).collect();
-    let surface = (0..n * n).map(|k| 0.5 * (p[k] + p[(k % n) * n + k / n])).collect();
+    let vertices = (0..n)
+        .map(|i| [o[2 * i].tanh(), o[2 * i + 1].tanh()])
+        .collect();
+    let surface = (0..n * n)
+        .map(|k| 0.5 * (p[k] + p[(k % n) * n + k / n]))
+        .collect();
     mesh_from(vertices, surface)
 }

@@ -139,9 +139,16 @@ impl Trainer {
         Self::assemble(config, model, params, opt)
     }
 
-    fn assemble(config: TrainConfig, model: Model, params: Vec<f32>, opt: AdamW) -> Result<Self, Error> {
+    fn assemble(
+        config: TrainConfig,
+        model: Model,
+        params: Vec<f32>,
+        opt: AdamW,
+    ) -> Result<Self, Error> {
         if config.batch == 0 || config.threads == 0 {
-            return Err(Error::Invalid("batch and threads must be at least 1".into()));
+            return Err(Error::Invalid(
+                "batch and threads must be at least 1".into(),
+            ));
         }
         let n = params.len();
         let workers = (0..config.threads)
@@ -174,7 +181,10 @@ impl Trainer {
             path: path.into(),
             detail: d.into(),
         };
-        let train = ck.meta.train.ok_or_else(|| bad("not a training checkpoint (no train state)"))?;
+        let train = ck
+            .meta
+            .train
+            .ok_or_else(|| bad("not a training checkpoint (no train state)"))?;
         let state: TrainState = serde_json::from_value(train).map_err(|e| bad(&e.to_string()))?;
         let (m, v) = ck.moments.ok_or_else(|| bad("no optimiser moments"))?;
         let opt = AdamW {
@@ -205,8 +215,11 @@ impl Trainer {
 
     /// The batch of step `step`: indices into the training set, drawn with replacement.
     pub fn batch_indices(&self, step: u64, n: usize) -> Vec<usize> {
-        let mut rng = StdRng::seed_from_u64(self.config.seed ^ step.wrapping_mul(0x9E37_79B9_7F4A_7C15));
-        (0..self.config.batch).map(|_| rng.random_range(0..n)).collect()
+        let mut rng =
+            StdRng::seed_from_u64(self.config.seed ^ step.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        (0..self.config.batch)
+            .map(|_| rng.random_range(0..n))
+            .collect()
     }
 
     /// One optimisation step on `images` (the training set). Stops with
@@ -240,7 +253,16 @@ impl Trainer {
                         .map(|&i| {
                             let img = images.image(i);
                             let target = target_of(img, images.rows, cfg.loss.render)?;
-                            sample_step(model, params, &mut worker.grads, img, &target, scale, &cfg.loss, &mut worker.ws)
+                            sample_step(
+                                model,
+                                params,
+                                &mut worker.grads,
+                                img,
+                                &target,
+                                scale,
+                                &cfg.loss,
+                                &mut worker.ws,
+                            )
                         })
                         .collect()
                 })
@@ -260,9 +282,17 @@ impl Trainer {
         if !loss.is_finite() {
             return Err(Error::NonFinite { step, what: "loss" });
         }
-        let grad_norm = self.grads.iter().map(|&g| (g as f64) * (g as f64)).sum::<f64>().sqrt();
+        let grad_norm = self
+            .grads
+            .iter()
+            .map(|&g| (g as f64) * (g as f64))
+            .sum::<f64>()
+            .sqrt();
         if !grad_norm.is_finite() {
-            return Err(Error::NonFinite { step, what: "gradient" });
+            return Err(Error::NonFinite {
+                step,
+                what: "gradient",
+            });
         }
         if self.config.clip > 0.0 && grad_norm > self.config.clip {
             let f = (self.config.clip / grad_norm) as f32;
@@ -284,7 +314,8 @@ impl Trainer {
 
     /// Evaluates the current parameters on `images` inside this trainer's thread pool.
     pub fn evaluate(&self, images: &Images) -> Result<EvalReport, Error> {
-        self.pool.install(|| evaluate(&self.model, &self.params, images))
+        self.pool
+            .install(|| evaluate(&self.model, &self.params, images))
     }
 }
 

@@ -60,7 +60,8 @@ fn check(
             let (mut ip, mut im) = (inputs.to_vec(), inputs.to_vec());
             ip[k].as_slice_mut().unwrap()[j] += h;
             im[k].as_slice_mut().unwrap()[j] -= h;
-            let fd = (weighted(&fwd(params, &ip), &w) - weighted(&fwd(params, &im), &w)) / (2.0 * h);
+            let fd =
+                (weighted(&fwd(params, &ip), &w) - weighted(&fwd(params, &im), &w)) / (2.0 * h);
             let a = dx[k].as_slice().unwrap()[j];
             prop_assert!((fd - a).abs() < tol(fd), "input {k}[{j}]: {a} vs {fd}");
         }

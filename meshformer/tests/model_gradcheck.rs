@@ -16,7 +16,14 @@ fn digit_like_image() -> Vec<f32> {
         .collect()
 }
 
-fn loss(model: &Model, p: &[f64], image: &[f32], target: &[f64], cfg: &LossConfig, ws: &mut Workspace) -> f64 {
+fn loss(
+    model: &Model,
+    p: &[f64],
+    image: &[f32],
+    target: &[f64],
+    cfg: &LossConfig,
+    ws: &mut Workspace,
+) -> f64 {
     let (out, _) = model.forward(p, image);
     let s = loss_forward(&out, target, cfg, ws).unwrap();
     1.0 - s.iou + cfg.quality * (1.0 - s.shape)
@@ -44,7 +51,10 @@ fn every_parameter_tensor_matches_finite_differences() {
     let target = target_of(&image, 28, cfg.render).unwrap();
     let mut ws = Workspace::new(&cfg).unwrap();
     let mut grads = vec![0.0; params.len()];
-    sample_step(&model, &params, &mut grads, &image, &target, -1.0, &cfg, &mut ws).unwrap();
+    sample_step(
+        &model, &params, &mut grads, &image, &target, -1.0, &cfg, &mut ws,
+    )
+    .unwrap();
     let mut worst: (f64, String) = (0.0, String::new());
     for spec in model.layout().specs() {
         // A few entries of every tensor.
@@ -61,9 +71,18 @@ fn every_parameter_tensor_matches_finite_differences() {
             let fd = (lp - lm) / (2.0 * h);
             let err = (fd - grads[i]).abs() / (fd.abs().max(grads[i].abs()) + 1e-6);
             if err > worst.0 {
-                worst = (err, format!("{}[{j}]: analytic {} fd {}", spec.name, grads[i], fd));
+                worst = (
+                    err,
+                    format!("{}[{j}]: analytic {} fd {}", spec.name, grads[i], fd),
+                );
             }
-            assert!(err < 1e-3, "{}[{j}]: analytic {} vs finite difference {}", spec.name, grads[i], fd);
+            assert!(
+                err < 1e-3,
+                "{}[{j}]: analytic {} vs finite difference {}",
+                spec.name,
+                grads[i],
+                fd
+            );
         }
     }
     eprintln!("worst relative error {:.2e} at {}", worst.0, worst.1);

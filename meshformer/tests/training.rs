@@ -16,7 +16,12 @@ fn images() -> Images {
             data.push((r - d).clamp(0.0, 1.0));
         }
     }
-    Images { count: 4, rows: 28, cols: 28, data }
+    Images {
+        count: 4,
+        rows: 28,
+        cols: 28,
+        data,
+    }
 }
 
 fn config(threads: usize) -> TrainConfig {
@@ -51,7 +56,9 @@ fn same_seed_and_threads_give_bit_identical_losses() {
     let imgs = images();
     let run = || {
         let mut t = Trainer::new(config(2)).unwrap();
-        (0..5).map(|_| t.step(&imgs).unwrap().loss.to_bits()).collect::<Vec<_>>()
+        (0..5)
+            .map(|_| t.step(&imgs).unwrap().loss.to_bits())
+            .collect::<Vec<_>>()
     };
     assert_eq!(run(), run());
 }
@@ -102,7 +109,10 @@ fn corrupt_checkpoints_are_clear_errors() {
     ] {
         let e = checkpoint::parse(&path, &bytes);
         assert!(e.is_err(), "{name} loaded");
-        assert!(e.unwrap_err().to_string().contains("bad checkpoint"), "{name}");
+        assert!(
+            e.unwrap_err().to_string().contains("bad checkpoint"),
+            "{name}"
+        );
     }
     assert!(checkpoint::load(&dir.path().join("none.safetensors")).is_err());
 }

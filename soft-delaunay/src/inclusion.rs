@@ -84,7 +84,9 @@ pub fn circumcenter(a: Point, b: Point, c: Point) -> Option<(Point, f64)> {
     let vv = v[0] * v[0] + v[1] * v[1];
     let ww = (u[0] - v[0]).powi(2) + (u[1] - v[1]).powi(2);
     let lmax = uu.max(vv).max(ww);
-    if !(x.abs() > DEGENERATE_RELATIVE_AREA * lmax) {
+    // Written so that a NaN area also counts as degenerate.
+    if x.abs().partial_cmp(&(DEGENERATE_RELATIVE_AREA * lmax)) != Some(std::cmp::Ordering::Greater)
+    {
         return None;
     }
     let o = [
@@ -96,7 +98,14 @@ pub fn circumcenter(a: Point, b: Point, c: Point) -> Option<(Point, f64)> {
 
 /// Backward of [`circumcenter`]: given `∂L/∂o`, returns `∂L/∂a, ∂L/∂b, ∂L/∂c`.
 #[inline]
-pub fn circumcenter_backward(a: Point, b: Point, c: Point, o: Point, x: f64, g: Point) -> [Point; 3] {
+pub fn circumcenter_backward(
+    a: Point,
+    b: Point,
+    c: Point,
+    o: Point,
+    x: f64,
+    g: Point,
+) -> [Point; 3] {
     let corner = |p: Point, q: Point, r: Point| -> Point {
         // w_p = J(q − r)/X with (p, q, r) cyclic; ∂L/∂p = (o − p) (w_p · g).
         let w = [-(q[1] - r[1]) / x, (q[0] - r[0]) / x];
@@ -126,7 +135,12 @@ pub struct InclusionScores {
 
 impl InclusionScores {
     /// Computes `s_triag` for every triangle with neighbourhoods of size `k`.
-    pub fn compute(&mut self, points: &[Point], triangles: &[Triangle], k: usize) -> Result<(), DelaunayError> {
+    pub fn compute(
+        &mut self,
+        points: &[Point],
+        triangles: &[Triangle],
+        k: usize,
+    ) -> Result<(), DelaunayError> {
         if k == 0 {
             return Err(DelaunayError::InvalidK);
         }
@@ -225,8 +239,14 @@ impl InclusionScores {
             let r2 = (o[0] - pv[0]).powi(2) + (o[1] - pv[1]).powi(2);
             let f = ((o[0] - pl[0]).powi(2) + (o[1] - pl[1]).powi(2) - r2) / (2.0 * len);
             let d_o = [g * (pv[0] - pl[0]) / len, g * (pv[1] - pl[1]) / len];
-            let d_l = [g * (pl[0] - o[0] - f * n[0]) / len, g * (pl[1] - o[1] - f * n[1]) / len];
-            let d_v = [g * (o[0] - pv[0] + f * n[0]) / len, g * (o[1] - pv[1] + f * n[1]) / len];
+            let d_l = [
+                g * (pl[0] - o[0] - f * n[0]) / len,
+                g * (pl[1] - o[1] - f * n[1]) / len,
+            ];
+            let d_v = [
+                g * (o[0] - pv[0] + f * n[0]) / len,
+                g * (o[1] - pv[1] + f * n[1]) / len,
+            ];
             add(&mut d_points[l], d_l);
             add(&mut d_points[v], d_v);
             let dabc = circumcenter_backward(a, b, c, o, x, d_o);
@@ -244,7 +264,11 @@ fn add(p: &mut Point, d: Point) {
     p[1] += d[1];
 }
 
-pub(crate) fn check_len(what: &'static str, expected: usize, got: usize) -> Result<(), DelaunayError> {
+pub(crate) fn check_len(
+    what: &'static str,
+    expected: usize,
+    got: usize,
+) -> Result<(), DelaunayError> {
     if expected == got {
         Ok(())
     } else {
@@ -258,7 +282,11 @@ pub(crate) fn check_len(what: &'static str, expected: usize, got: usize) -> Resu
 
 /// `s_triag` of every triangle, with neighbourhoods of size `k` (allocating; see
 /// [`InclusionScores`] to reuse buffers and for the backward pass).
-pub fn inclusion_scores(points: &[Point], triangles: &[Triangle], k: usize) -> Result<Vec<f64>, DelaunayError> {
+pub fn inclusion_scores(
+    points: &[Point],
+    triangles: &[Triangle],
+    k: usize,
+) -> Result<Vec<f64>, DelaunayError> {
     let mut s = InclusionScores::default();
     s.compute(points, triangles, k)?;
     Ok(s.scores)

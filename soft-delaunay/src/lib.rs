@@ -53,8 +53,8 @@ mod triangulation;
 
 pub use error::DelaunayError;
 pub use inclusion::{
-    DEGENERATE_RELATIVE_AREA, DEGENERATE_SCORE, InclusionScores, circumcenter, circumcenter_backward,
-    inclusion_scores, nearest_neighbours,
+    DEGENERATE_RELATIVE_AREA, DEGENERATE_SCORE, InclusionScores, circumcenter,
+    circumcenter_backward, inclusion_scores, nearest_neighbours,
 };
 pub use scores::{FaceScores, ScoreOptions, score_batch};
 pub use surface::{face_scores, face_scores_backward, surface_scores, surface_scores_backward};

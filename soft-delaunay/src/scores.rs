@@ -50,7 +50,12 @@ pub struct FaceScores {
 
 impl FaceScores {
     /// Scores the candidates of `points` with the row-major `n × n` surface matrix `surface`.
-    pub fn compute(&mut self, points: &[Point], surface: &[f64], opts: ScoreOptions) -> Result<(), DelaunayError> {
+    pub fn compute(
+        &mut self,
+        points: &[Point],
+        surface: &[f64],
+        opts: ScoreOptions,
+    ) -> Result<(), DelaunayError> {
         let n = points.len();
         check_len("surface matrix", n * n, surface.len())?;
         self.opts = None;
@@ -87,10 +92,18 @@ impl FaceScores {
         check_len("d_surface", n * n, d_surface.len())?;
         self.d_triag.resize(m, 0.0);
         self.d_surf.resize(m, 0.0);
-        face_scores_backward(&self.s_triag, &self.s_surf, opts.tau, d_s, &mut self.d_triag, &mut self.d_surf)?;
+        face_scores_backward(
+            &self.s_triag,
+            &self.s_surf,
+            opts.tau,
+            d_s,
+            &mut self.d_triag,
+            &mut self.d_surf,
+        )?;
         d_surface.fill(0.0);
         surface_scores_backward(n, &self.triangles, &self.d_surf, d_surface)?;
-        self.inclusion.backward(points, &self.triangles, &self.d_triag, d_points)
+        self.inclusion
+            .backward(points, &self.triangles, &self.d_triag, d_points)
     }
 }
 

@@ -8,19 +8,25 @@
 //! logit, so the temperature `τ` turns the former into a logit. Its subgradient goes to the
 //! smaller argument; on an exact tie it goes to `s_surf`.
 
+use crate::Triangle;
 use crate::error::DelaunayError;
 use crate::inclusion::check_len;
 use crate::triangulation::validate_triangles;
-use crate::Triangle;
 
 /// `s_surf` for every triangle, with `s` the row-major `n × n` surface matrix.
-pub fn surface_scores(s: &[f64], n: usize, triangles: &[Triangle]) -> Result<Vec<f64>, DelaunayError> {
+pub fn surface_scores(
+    s: &[f64],
+    n: usize,
+    triangles: &[Triangle],
+) -> Result<Vec<f64>, DelaunayError> {
     check_len("surface matrix", n * n, s.len())?;
     validate_triangles(n, triangles)?;
     Ok(triangles
         .iter()
         .map(|t| {
-            let e = |x: u32, y: u32| 0.5 * (s[x as usize * n + y as usize] + s[y as usize * n + x as usize]);
+            let e = |x: u32, y: u32| {
+                0.5 * (s[x as usize * n + y as usize] + s[y as usize * n + x as usize])
+            };
             e(t[0], t[1]) + e(t[1], t[2]) + e(t[2], t[0])
         })
         .collect())
@@ -49,14 +55,21 @@ pub fn surface_scores_backward(
 pub fn face_scores(s_triag: &[f64], s_surf: &[f64], tau: f64) -> Result<Vec<f64>, DelaunayError> {
     check_tau(tau)?;
     check_len("s_surf", s_triag.len(), s_surf.len())?;
-    Ok(s_triag.iter().zip(s_surf).map(|(&t, &s)| (t / tau).min(s)).collect())
+    Ok(s_triag
+        .iter()
+        .zip(s_surf)
+        .map(|(&t, &s)| (t / tau).min(s))
+        .collect())
 }
 
 fn check_tau(tau: f64) -> Result<(), DelaunayError> {
     if tau > 0.0 && tau.is_finite() {
         Ok(())
     } else {
-        Err(DelaunayError::InvalidValue { what: "tau", value: tau })
+        Err(DelaunayError::InvalidValue {
+            what: "tau",
+            value: tau,
+        })
     }
 }
 

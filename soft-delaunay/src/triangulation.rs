@@ -118,7 +118,11 @@ pub fn triangulate(points: &[Point]) -> Result<Triangulation, DelaunayError> {
     // Exact duplicates (with −0 == +0) are removed here so the mapping is explicit.
     let key = |p: &Point| [p[0] + 0.0, p[1] + 0.0].map(f64::to_bits);
     let mut order: Vec<u32> = (0..points.len() as u32).collect();
-    order.sort_by(|&a, &b| key(&points[a as usize]).cmp(&key(&points[b as usize])).then(a.cmp(&b)));
+    order.sort_by(|&a, &b| {
+        key(&points[a as usize])
+            .cmp(&key(&points[b as usize]))
+            .then(a.cmp(&b))
+    });
     let mut representative: Vec<u32> = (0..points.len() as u32).collect();
     for w in 1..order.len() {
         let (prev, cur) = (order[w - 1], order[w]);
@@ -221,7 +225,9 @@ pub fn candidates(
             for &[a, b, c, d] in &tri.interior_edges {
                 // Only a convex quadrilateral can flip (its diagonals cross); a concave one's
                 // "flipped" triangles overlap and may even be existing faces.
-                let side = |p: u32| orient_sign(points[c as usize], points[d as usize], points[p as usize]);
+                let side = |p: u32| {
+                    orient_sign(points[c as usize], points[d as usize], points[p as usize])
+                };
                 if side(a) * side(b) < 0.0 {
                     out.push(ccw(points, [c, d, a]));
                     out.push(ccw(points, [d, c, b]));

@@ -5,7 +5,8 @@ use proptest::prelude::*;
 use soft_delaunay::*;
 
 fn points_strategy(n: std::ops::Range<usize>) -> impl Strategy<Value = Vec<Point>> {
-    prop::collection::vec((-1.0f64..1.0, -1.0f64..1.0), n).prop_map(|v| v.into_iter().map(|(x, y)| [x, y]).collect())
+    prop::collection::vec((-1.0f64..1.0, -1.0f64..1.0), n)
+        .prop_map(|v| v.into_iter().map(|(x, y)| [x, y]).collect())
 }
 
 fn incircle(a: Point, b: Point, c: Point, d: Point) -> f64 {
@@ -162,10 +163,12 @@ fn ties_give_a_valid_subgradient() {
     // Co-circular points (a square): both diagonals tie at s_triag = 0; no NaN anywhere.
     let sq = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
     let mut fs = FaceScores::default();
-    fs.compute(&sq, &[0.5; 16], ScoreOptions::default()).unwrap();
+    fs.compute(&sq, &[0.5; 16], ScoreOptions::default())
+        .unwrap();
     assert!(fs.s_triag.iter().all(|s| s.abs() < 1e-12));
     let (mut dp, mut ds) = (vec![[0.0; 2]; 4], vec![0.0; 16]);
-    fs.backward(&sq, &vec![1.0; fs.triangles.len()], &mut dp, &mut ds).unwrap();
+    fs.backward(&sq, &vec![1.0; fs.triangles.len()], &mut dp, &mut ds)
+        .unwrap();
     assert!(dp.iter().flatten().chain(ds.iter()).all(|v| v.is_finite()));
 }
 
@@ -199,15 +202,29 @@ fn degenerate_point_sets() {
         triangulate(&[[0.0, 0.0], [1.0, f64::NAN], [0.0, 1.0]]),
         Err(DelaunayError::NonFinite { index: 1, .. })
     ));
-    assert!(matches!(triangulate(&[[1e-300, 0.0]]), Err(DelaunayError::OutOfRange { index: 0, .. })));
-    assert!(matches!(inclusion_scores(&dup, &[[0, 1, 9]], 3), Err(DelaunayError::IndexOutOfRange { .. })));
-    assert!(matches!(inclusion_scores(&dup, &[[0, 1, 2]], 0), Err(DelaunayError::InvalidK)));
-    assert!(matches!(face_scores(&[1.0], &[1.0], 0.0), Err(DelaunayError::InvalidValue { .. })));
+    assert!(matches!(
+        triangulate(&[[1e-300, 0.0]]),
+        Err(DelaunayError::OutOfRange { index: 0, .. })
+    ));
+    assert!(matches!(
+        inclusion_scores(&dup, &[[0, 1, 9]], 3),
+        Err(DelaunayError::IndexOutOfRange { .. })
+    ));
+    assert!(matches!(
+        inclusion_scores(&dup, &[[0, 1, 2]], 0),
+        Err(DelaunayError::InvalidK)
+    ));
+    assert!(matches!(
+        face_scores(&[1.0], &[1.0], 0.0),
+        Err(DelaunayError::InvalidValue { .. })
+    ));
 }
 
 #[test]
 fn batch_matches_single() {
-    let a: Vec<Point> = (0..20).map(|i| [((i * 37) % 11) as f64 / 11.0, ((i * 17) % 13) as f64 / 13.0]).collect();
+    let a: Vec<Point> = (0..20)
+        .map(|i| [((i * 37) % 11) as f64 / 11.0, ((i * 17) % 13) as f64 / 13.0])
+        .collect();
     let b: Vec<Point> = a.iter().map(|p| [p[1], -p[0]]).collect();
     let s = vec![0.1; 400];
     let mut out = Vec::new();

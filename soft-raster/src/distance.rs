@@ -118,7 +118,13 @@ mod tests {
     #[test]
     fn gradient_matches_finite_differences() {
         let v = [[0.1, -0.2], [0.9, 0.1], [0.2, 0.8]];
-        for p in [[0.4, 0.3], [1.2, 1.0], [-0.3, -0.5], [0.5, -0.4], [0.45, 0.2]] {
+        for p in [
+            [0.4, 0.3],
+            [1.2, 1.0],
+            [-0.3, -0.5],
+            [0.5, -0.4],
+            [0.45, 0.2],
+        ] {
             let n = signed_distance(&v, p);
             let g = signed_distance_grad(&v, p, &n);
             for k in 0..3 {
@@ -129,7 +135,11 @@ mod tests {
                     let mut vm = v;
                     vm[k][c] -= h;
                     let fd = (signed_distance(&vp, p).d - signed_distance(&vm, p).d) / (2.0 * h);
-                    assert!((fd - g[k][c]).abs() < 1e-6, "p {p:?} k {k} c {c}: {fd} vs {}", g[k][c]);
+                    assert!(
+                        (fd - g[k][c]).abs() < 1e-6,
+                        "p {p:?} k {k} c {c}: {fd} vs {}",
+                        g[k][c]
+                    );
                 }
             }
         }

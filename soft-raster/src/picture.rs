@@ -61,7 +61,8 @@ impl Rgba {
         for y in 0..h {
             for x in 0..w {
                 let i = (y / scale) as usize * width + (x / scale) as usize;
-                let v = (pixels.get(i).copied().unwrap_or(0.0).clamp(0.0, 1.0) * 255.0).round() as u8;
+                let v =
+                    (pixels.get(i).copied().unwrap_or(0.0).clamp(0.0, 1.0) * 255.0).round() as u8;
                 data.extend_from_slice(&[v, v, v, 255]);
             }
         }
@@ -156,8 +157,20 @@ pub fn draw_mesh(
         if is_visible(k)
             && let Some(path) = path_of(f)
         {
-            pm.fill_path(&path, &paint(style.fill), FillRule::Winding, Transform::identity(), None);
-            pm.stroke_path(&path, &paint(style.edge), &stroke, Transform::identity(), None);
+            pm.fill_path(
+                &path,
+                &paint(style.fill),
+                FillRule::Winding,
+                Transform::identity(),
+                None,
+            );
+            pm.stroke_path(
+                &path,
+                &paint(style.edge),
+                &stroke,
+                Transform::identity(),
+                None,
+            );
         }
     }
     Ok(Rgba::from_pixmap(&pm))

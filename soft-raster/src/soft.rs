@@ -198,7 +198,8 @@ impl SoftRaster {
         self.logits.clear();
         self.logits.extend_from_slice(logits);
         self.oriented.clear();
-        self.oriented.extend(faces.iter().map(|f| orient(vertices, *f)));
+        self.oriented
+            .extend(faces.iter().map(|f| orient(vertices, *f)));
         self.raw.clear();
 
         let eps = self.opts.epsilon;
@@ -429,7 +430,11 @@ pub(crate) fn pixel_range(x0: f64, x1: f64, n: usize) -> (usize, usize) {
     let lo = (((x0 + 1.0) * nf - 1.0) / 2.0).ceil();
     let hi = (((x1 + 1.0) * nf - 1.0) / 2.0).floor();
     let lo = if lo.is_nan() { 0.0 } else { lo.max(0.0) };
-    let hi = if hi.is_nan() { nf - 1.0 } else { hi.min(nf - 1.0) };
+    let hi = if hi.is_nan() {
+        nf - 1.0
+    } else {
+        hi.min(nf - 1.0)
+    };
     if hi < lo {
         (0, 0)
     } else {
@@ -459,7 +464,10 @@ pub struct MeshGrad {
 
 /// Forward pass over a batch, one mesh per rayon task; `rasters[i]` renders `meshes[i]`
 /// (pass the same rasterizers again next time to reuse their buffers).
-pub fn forward_batch(rasters: &mut [SoftRaster], meshes: &[SoftMesh<'_>]) -> Result<(), RasterError> {
+pub fn forward_batch(
+    rasters: &mut [SoftRaster],
+    meshes: &[SoftMesh<'_>],
+) -> Result<(), RasterError> {
     use rayon::prelude::*;
     check_len("rasters", meshes.len(), rasters.len())?;
     rasters

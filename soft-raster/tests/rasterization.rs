@@ -1,7 +1,9 @@
 //! Forward behaviour: culling bound, shift equivariance, the per-pixel face limit, the hard
 //! rasterizer's tie rule, and bad input.
 
-use soft_raster::{DistanceMode, RasterError, SoftOptions, SoftRaster, hard_coverage, hard_mask, pixel_center};
+use soft_raster::{
+    DistanceMode, RasterError, SoftOptions, SoftRaster, hard_coverage, hard_mask, pixel_center,
+};
 
 fn opts(w: usize, h: usize, eps: f64) -> SoftOptions {
     SoftOptions {
@@ -17,11 +19,15 @@ fn opts(w: usize, h: usize, eps: f64) -> SoftOptions {
 fn random_mesh(seed: u64, n: usize) -> (Vec<[f64; 2]>, Vec<[u32; 3]>, Vec<f64>) {
     let mut s = seed;
     let mut next = || {
-        s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
     };
     let v: Vec<[f64; 2]> = (0..3 * n).map(|_| [next(), next()]).collect();
-    let f: Vec<[u32; 3]> = (0..n as u32).map(|k| [3 * k, 3 * k + 1, 3 * k + 2]).collect();
+    let f: Vec<[u32; 3]> = (0..n as u32)
+        .map(|k| [3 * k, 3 * k + 1, 3 * k + 2])
+        .collect();
     let l: Vec<f64> = (0..n).map(|_| 4.0 * next()).collect();
     (v, f, l)
 }
@@ -37,9 +43,16 @@ fn culled_and_unculled_images_agree_within_the_documented_bound() {
         let b = culled.forward(&v, &f, &l).unwrap().to_vec();
         assert!(culled.pair_count() < full.pair_count());
         let bound = f.len() as f64 * eps;
-        let worst = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        let worst = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
         assert!(worst <= bound, "seed {seed}: {worst} > {bound}");
-        assert!(worst > 0.0, "culling dropped nothing: the comparison is vacuous");
+        assert!(
+            worst > 0.0,
+            "culling dropped nothing: the comparison is vacuous"
+        );
     }
 }
 
@@ -84,7 +97,10 @@ fn hard_raster_golden_square() {
     // A triangle: half the square, centres on the diagonal are owned by one side only.
     let tri = hard_mask(&v, &[[0, 1, 2]], None, 8, 8).unwrap();
     let other = hard_mask(&v, &[[0, 2, 3]], None, 8, 8).unwrap();
-    assert_eq!(tri.iter().filter(|&&b| b).count() + other.iter().filter(|&&b| b).count(), 16);
+    assert_eq!(
+        tri.iter().filter(|&&b| b).count() + other.iter().filter(|&&b| b).count(),
+        16
+    );
 }
 
 #[test]
@@ -94,7 +110,6 @@ fn shared_edge_tiling_covers_every_pixel_once() {
     let (w, h) = (16, 16);
     let c = |i: usize| pixel_center(0, 1 + 4 * i - 1, w, h)[0].max(-1.0);
     let xs: Vec<f64> = (0..5).map(|i| if i == 0 { -1.0 } else { c(i) }).collect();
-    let xs: Vec<f64> = xs.iter().map(|x| *x).collect();
     let mut v = Vec::new();
     for r in 0..5 {
         for q in 0..5 {
@@ -134,24 +149,50 @@ fn bad_input_gets_typed_errors() {
     let mut r = SoftRaster::new(opts(8, 8, 0.0)).unwrap();
     let v = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
     assert!(matches!(
-        r.forward(&[[f64::NAN, 0.0], [1.0, 0.0], [0.0, 1.0]], &[[0, 1, 2]], &[0.0]),
+        r.forward(
+            &[[f64::NAN, 0.0], [1.0, 0.0], [0.0, 1.0]],
+            &[[0, 1, 2]],
+            &[0.0]
+        ),
         Err(RasterError::NonFiniteVertex { index: 0, .. })
     ));
-    assert!(matches!(r.forward(&v, &[[0, 1, 2]], &[f64::INFINITY]), Err(RasterError::NonFiniteLogit { index: 0, .. })));
+    assert!(matches!(
+        r.forward(&v, &[[0, 1, 2]], &[f64::INFINITY]),
+        Err(RasterError::NonFiniteLogit { index: 0, .. })
+    ));
     assert!(matches!(
         r.forward(&v, &[[0, 1, 7]], &[0.0]),
-        Err(RasterError::FaceIndexOutOfRange { face: 0, vertex: 7, vertices: 3 })
+        Err(RasterError::FaceIndexOutOfRange {
+            face: 0,
+            vertex: 7,
+            vertices: 3
+        })
     ));
-    assert!(matches!(r.forward(&v, &[[0, 1, 2]], &[]), Err(RasterError::LengthMismatch { .. })));
-    assert!(matches!(SoftRaster::new(opts(0, 8, 0.0)), Err(RasterError::InvalidImageSize { .. })));
+    assert!(matches!(
+        r.forward(&v, &[[0, 1, 2]], &[]),
+        Err(RasterError::LengthMismatch { .. })
+    ));
+    assert!(matches!(
+        SoftRaster::new(opts(0, 8, 0.0)),
+        Err(RasterError::InvalidImageSize { .. })
+    ));
     let mut o = opts(8, 8, 0.0);
     o.sigma = 0.0;
-    assert!(matches!(SoftRaster::new(o), Err(RasterError::InvalidSigma(_))));
+    assert!(matches!(
+        SoftRaster::new(o),
+        Err(RasterError::InvalidSigma(_))
+    ));
     o.sigma = 0.1;
     o.epsilon = 1.0;
-    assert!(matches!(SoftRaster::new(o), Err(RasterError::InvalidEpsilon(_))));
+    assert!(matches!(
+        SoftRaster::new(o),
+        Err(RasterError::InvalidEpsilon(_))
+    ));
     let mut fresh = SoftRaster::new(opts(8, 8, 0.0)).unwrap();
-    assert!(matches!(fresh.backward(&[0.0; 64], &mut [[0.0; 2]; 3], &mut [0.0]), Err(RasterError::NoForward)));
+    assert!(matches!(
+        fresh.backward(&[0.0; 64], &mut [[0.0; 2]; 3], &mut [0.0]),
+        Err(RasterError::NoForward)
+    ));
     assert!(hard_mask(&v, &[[0, 1, 2]], None, 0, 4).is_err());
     // Empty meshes are fine: an empty image.
     assert!(r.forward(&[], &[], &[]).unwrap().iter().all(|&x| x == 0.0));

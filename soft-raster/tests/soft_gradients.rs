@@ -9,7 +9,9 @@ const H: usize = 10;
 
 /// L = Σ_p weight_p · I_p: a loss with a dense, generic upstream gradient.
 fn weights() -> Vec<f64> {
-    (0..W * H).map(|i| ((i * 37 % 17) as f64 / 17.0) - 0.4).collect()
+    (0..W * H)
+        .map(|i| ((i * 37 % 17) as f64 / 17.0) - 0.4)
+        .collect()
 }
 
 fn loss(opts: SoftOptions, v: &[[f64; 2]], f: &[[u32; 3]], l: &[f64]) -> f64 {
@@ -19,11 +21,24 @@ fn loss(opts: SoftOptions, v: &[[f64; 2]], f: &[[u32; 3]], l: &[f64]) -> f64 {
 }
 
 /// Checks every vertex coordinate and logit; returns the worst relative error.
-fn check(opts: SoftOptions, v: &[[f64; 2]], f: &[[u32; 3]], l: &[f64], tol: f64) -> Result<(), TestCaseError> {
+fn check(
+    opts: SoftOptions,
+    v: &[[f64; 2]],
+    f: &[[u32; 3]],
+    l: &[f64],
+    tol: f64,
+) -> Result<(), TestCaseError> {
     check_h(opts, v, f, l, tol, 1e-6)
 }
 
-fn check_h(opts: SoftOptions, v: &[[f64; 2]], f: &[[u32; 3]], l: &[f64], tol: f64, h: f64) -> Result<(), TestCaseError> {
+fn check_h(
+    opts: SoftOptions,
+    v: &[[f64; 2]],
+    f: &[[u32; 3]],
+    l: &[f64],
+    tol: f64,
+    h: f64,
+) -> Result<(), TestCaseError> {
     let mut r = SoftRaster::new(opts).unwrap();
     r.forward(v, f, l).unwrap();
     let mut dv = vec![[0.0; 2]; v.len()];
@@ -47,7 +62,11 @@ fn check_h(opts: SoftOptions, v: &[[f64; 2]], f: &[[u32; 3]], l: &[f64], tol: f6
         lp[k] += h;
         lm[k] -= h;
         let fd = (loss(opts, v, f, &lp) - loss(opts, v, f, &lm)) / (2.0 * h);
-        prop_assert!((fd - dl[k]).abs() <= tol * (1.0 + fd.abs()), "logit {k}: analytic {} vs fd {fd}", dl[k]);
+        prop_assert!(
+            (fd - dl[k]).abs() <= tol * (1.0 + fd.abs()),
+            "logit {k}: analytic {} vs fd {fd}",
+            dl[k]
+        );
     }
     Ok(())
 }
@@ -158,10 +177,19 @@ fn pixel_centres_on_edges() {
     // sit half a pixel past them, so no centre is on a vertex (a cone point of the distance,
     // where no derivative exists).
     let (hx, hy) = (1.0 / W as f64, 1.0 / H as f64);
-    let v = [[cx(2) - hx, cy(2)], [cx(9) + hx, cy(2)], [cx(2), cy(8) + hy], [cx(9) + hx, cy(8) + hy]];
+    let v = [
+        [cx(2) - hx, cy(2)],
+        [cx(9) + hx, cy(2)],
+        [cx(2), cy(8) + hy],
+        [cx(9) + hx, cy(8) + hy],
+    ];
     let f = [[0, 1, 2], [1, 3, 2]];
     for mode in [DistanceMode::Euclidean, DistanceMode::SignedSquared] {
-        let sigma = if mode == DistanceMode::Euclidean { 0.1 } else { 0.02 };
+        let sigma = if mode == DistanceMode::Euclidean {
+            0.1
+        } else {
+            0.02
+        };
         check(opts(mode, sigma, 0.0), &v, &f, &[0.5, -0.5], 1e-4).unwrap();
     }
 }

@@ -57,7 +57,8 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
         .map_err(|e| Error::Invalid(e.to_string()))?;
     let mut out = serde_json::Map::new();
     for name in &a.presets {
-        let cfg = ModelConfig::preset(name).ok_or_else(|| Error::Invalid(format!("unknown preset {name:?}")))?;
+        let cfg = ModelConfig::preset(name)
+            .ok_or_else(|| Error::Invalid(format!("unknown preset {name:?}")))?;
         let mut tc = TrainConfig::recipe(cfg.clone());
         tc.batch = a.train_batch;
         tc.threads = a.threads;

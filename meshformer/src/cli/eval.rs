@@ -43,12 +43,23 @@ pub fn run(a: EvalArgs) -> Result<(), Error> {
         histogram_png(&r.shapes, h)?;
     }
     if a.json {
-        println!("{}", serde_json::to_string(&r).map_err(|e| Error::Invalid(e.to_string()))?);
+        println!(
+            "{}",
+            serde_json::to_string(&r).map_err(|e| Error::Invalid(e.to_string()))?
+        );
     } else {
         println!(
             "images {}\npixel accuracy {:.4} (56x56: {:.4})\nIoU {:.4} (mean per image {:.4})\nf_shape median {:.3} (mean {:.3})\ntriangles per mesh {:.1}\ngenus match {:.3}\nseconds {:.1}",
-            r.images, r.pixel_accuracy, r.pixel_accuracy_56, r.iou, r.iou_mean, r.f_shape_median, r.f_shape_mean,
-            r.triangles_mean, r.genus_match, r.seconds
+            r.images,
+            r.pixel_accuracy,
+            r.pixel_accuracy_56,
+            r.iou,
+            r.iou_mean,
+            r.f_shape_median,
+            r.f_shape_mean,
+            r.triangles_mean,
+            r.genus_match,
+            r.seconds
         );
     }
     Ok(())
@@ -58,7 +69,12 @@ fn write_png(path: &Path, pic: &soft_raster::Rgba) -> Result<(), Error> {
     meshformer::checkpoint::write_atomic(path, &pic.to_png()?)
 }
 
-fn plot(width: u32, height: u32, series: &[(&[(f64, f64)], [u8; 4])], bars: Option<&[usize]>) -> soft_raster::Rgba {
+fn plot(
+    width: u32,
+    height: u32,
+    series: &[(&[(f64, f64)], [u8; 4])],
+    bars: Option<&[usize]>,
+) -> soft_raster::Rgba {
     use tiny_skia::{Paint, PathBuilder, Pixmap, Rect, Stroke, Transform};
     let mut pm = Pixmap::new(width, height).expect("non-empty");
     pm.fill(tiny_skia::Color::WHITE);
@@ -91,24 +107,39 @@ fn plot(width: u32, height: u32, series: &[(&[(f64, f64)], [u8; 4])], bars: Opti
         paint.set_color_rgba8(60, 110, 200, 255);
         for (i, &c) in h.iter().enumerate() {
             let hgt = (b - t) * c as f32 / max;
-            if let Some(rect) = Rect::from_xywh(l + i as f32 * w + 1.0, b - hgt, (w - 2.0).max(1.0), hgt.max(0.5)) {
+            if let Some(rect) = Rect::from_xywh(
+                l + i as f32 * w + 1.0,
+                b - hgt,
+                (w - 2.0).max(1.0),
+                hgt.max(0.5),
+            ) {
                 pm.fill_rect(rect, &paint, Transform::identity(), None);
             }
         }
     }
-    let xmax = series.iter().flat_map(|(s, _)| s.iter().map(|p| p.0)).fold(1.0f64, f64::max);
+    let xmax = series
+        .iter()
+        .flat_map(|(s, _)| s.iter().map(|p| p.0))
+        .fold(1.0f64, f64::max);
     for (s, c) in series {
         let mut pb = PathBuilder::new();
         for (i, &(x, y)) in s.iter().enumerate() {
             let px = l + (r - l) * (x / xmax) as f32;
             let py = b - (b - t) * y.clamp(0.0, 1.0) as f32;
-            if i == 0 { pb.move_to(px, py) } else { pb.line_to(px, py) }
+            if i == 0 {
+                pb.move_to(px, py)
+            } else {
+                pb.line_to(px, py)
+            }
         }
         let mut paint = Paint::default();
         paint.set_color_rgba8(c[0], c[1], c[2], c[3]);
         paint.anti_alias = true;
         if let Some(p) = pb.finish() {
-            let st = Stroke { width: 1.5, ..Stroke::default() };
+            let st = Stroke {
+                width: 1.5,
+                ..Stroke::default()
+            };
             pm.stroke_path(&p, &paint, &st, Transform::identity(), None);
         }
     }
@@ -120,23 +151,34 @@ fn plot(width: u32, height: u32, series: &[(&[(f64, f64)], [u8; 4])], bars: Opti
             [c.red(), c.green(), c.blue(), c.alpha()]
         })
         .collect();
-    soft_raster::Rgba { width, height, data }
+    soft_raster::Rgba {
+        width,
+        height,
+        data,
+    }
 }
 
 /// The f_shape histogram (20 bins over [0, 1]) as a bar chart.
 pub fn histogram_png(shapes: &[f64], path: &Path) -> Result<(), Error> {
-    let h = mesh_metrics::Summary::of(shapes).map(|s| s.histogram(20, 0.0, 1.0)).unwrap_or_else(|| vec![0; 20]);
+    let h = mesh_metrics::Summary::of(shapes)
+        .map(|s| s.histogram(20, 0.0, 1.0))
+        .unwrap_or_else(|| vec![0; 20]);
     write_png(path, &plot(480, 300, &[], Some(&h)))
 }
 
 /// The training curve from a metrics log: loss (red, smoothed) and evaluation pixel
 /// accuracy (blue) and IoU (green) against steps; y from 0 to 1.
 pub fn curve_png(log: &Path, path: &Path) -> Result<(), Error> {
-    let text = std::fs::read_to_string(log).map_err(|e| Error::Io { path: log.into(), source: e })?;
+    let text = std::fs::read_to_string(log).map_err(|e| Error::Io {
+        path: log.into(),
+        source: e,
+    })?;
     let (mut loss, mut acc, mut iou) = (Vec::new(), Vec::new(), Vec::new());
     let mut smooth = None::<f64>;
     for line in text.lines() {
-        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else { continue };
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+            continue;
+        };
         let step = v["step"].as_f64().unwrap_or(0.0);
         if let Some(l) = v["loss"].as_f64() {
             let s = smooth.map_or(l, |s| 0.95 * s + 0.05 * l);
@@ -150,6 +192,15 @@ pub fn curve_png(log: &Path, path: &Path) -> Result<(), Error> {
             iou.push((step, a));
         }
     }
-    let pic = plot(640, 360, &[(&loss, [220, 40, 40, 255]), (&acc, [40, 80, 220, 255]), (&iou, [30, 160, 60, 255])], None);
+    let pic = plot(
+        640,
+        360,
+        &[
+            (&loss, [220, 40, 40, 255]),
+            (&acc, [40, 80, 220, 255]),
+            (&iou, [30, 160, 60, 255]),
+        ],
+        None,
+    );
     write_png(path, &pic)
 }

@@ -67,7 +67,11 @@ fn grid(rows: &[Vec<Rgba>]) -> Rgba {
             }
         }
     }
-    Rgba { width: tw, height: th, data }
+    Rgba {
+        width: tw,
+        height: th,
+        data,
+    }
 }
 
 /// A blue–white–red heat map of a row-major matrix, stretched to `side` pixels.
@@ -88,12 +92,20 @@ fn heat(m: &[f64], n: usize, side: u32, symmetric: bool) -> Rgba {
                 }
             } else {
                 let t = ((v - min) / (max - min).max(1e-12)).clamp(0.0, 1.0);
-                [(255.0 * t) as u8, (200.0 * t * (1.0 - t) * 4.0) as u8, (255.0 * (1.0 - t)) as u8]
+                [
+                    (255.0 * t) as u8,
+                    (200.0 * t * (1.0 - t) * 4.0) as u8,
+                    (255.0 * (1.0 - t)) as u8,
+                ]
             };
             data.extend_from_slice(&[c[0], c[1], c[2], 255]);
         }
     }
-    Rgba { width: side, height: side, data }
+    Rgba {
+        width: side,
+        height: side,
+        data,
+    }
 }
 
 pub fn run(a: GalleryArgs) -> Result<(), Error> {
@@ -105,17 +117,34 @@ pub fn run(a: GalleryArgs) -> Result<(), Error> {
         let img = images.image(i);
         let (out, _) = model.forward(&params, img);
         let n = out.vertices.nrows();
-        let verts = out.vertices.rows().into_iter().map(|r| [r[0] as f64, r[1] as f64]).collect();
+        let verts = out
+            .vertices
+            .rows()
+            .into_iter()
+            .map(|r| [r[0] as f64, r[1] as f64])
+            .collect();
         let s: Vec<f64> = out.surface.iter().map(|&v| v as f64).collect();
         let mesh = mesh_from(verts, s.clone())?;
-        let input = Rgba::from_grey(&img.iter().map(|&v| v as f64).collect::<Vec<_>>(), 28, 28, SCALE);
-        rows.push(vec![input, heat(&s, n, side, true), picture(&mesh, img, SCALE)?]);
+        let input = Rgba::from_grey(
+            &img.iter().map(|&v| v as f64).collect::<Vec<_>>(),
+            28,
+            28,
+            SCALE,
+        );
+        rows.push(vec![
+            input,
+            heat(&s, n, side, true),
+            picture(&mesh, img, SCALE)?,
+        ]);
     }
     if rows.is_empty() {
         return Err(Error::Invalid("no images selected".into()));
     }
     write_atomic(&a.out, &grid(&rows).to_png()?)?;
-    println!("wrote {} (rows: input | surface matrix S | mesh)", a.out.display());
+    println!(
+        "wrote {} (rows: input | surface matrix S | mesh)",
+        a.out.display()
+    );
     Ok(())
 }
 
@@ -123,13 +152,19 @@ pub fn run_attention(a: AttentionArgs) -> Result<(), Error> {
     let (model, params) = super::load_model(a.model.as_ref())?;
     let images = load_idx_images(&a.images)?;
     if a.index >= images.count {
-        return Err(Error::Invalid(format!("image {} out of range (0..{})", a.index, images.count)));
+        return Err(Error::Invalid(format!(
+            "image {} out of range (0..{})",
+            a.index, images.count
+        )));
     }
     let img = images.image(a.index);
     let (out, cache) = model.forward(&params, img);
     let n = out.vertices.nrows();
     if a.vertex >= n {
-        return Err(Error::Invalid(format!("vertex {} out of range (0..{n})", a.vertex)));
+        return Err(Error::Invalid(format!(
+            "vertex {} out of range (0..{n})",
+            a.vertex
+        )));
     }
     let last = cache
         .decoder()
@@ -146,7 +181,12 @@ pub fn run_attention(a: AttentionArgs) -> Result<(), Error> {
         }
     }
     let mx = cross.iter().cloned().fold(1e-12, f64::max);
-    let mut overlay = Rgba::from_grey(&img.iter().map(|&v| v as f64 * 0.5).collect::<Vec<_>>(), 28, 28, SCALE);
+    let mut overlay = Rgba::from_grey(
+        &img.iter().map(|&v| v as f64 * 0.5).collect::<Vec<_>>(),
+        28,
+        28,
+        SCALE,
+    );
     let side = overlay.width;
     for y in 0..side {
         for x in 0..side {
@@ -165,12 +205,23 @@ pub fn run_attention(a: AttentionArgs) -> Result<(), Error> {
             selfw[j] += p[[a.vertex, j]] as f64 / hp.len() as f64;
         }
     }
-    let verts: Vec<[f64; 2]> = out.vertices.rows().into_iter().map(|r| [r[0] as f64, r[1] as f64]).collect();
-    let mesh = mesh_from(verts.clone(), out.surface.iter().map(|&v| v as f64).collect())?;
+    let verts: Vec<[f64; 2]> = out
+        .vertices
+        .rows()
+        .into_iter()
+        .map(|r| [r[0] as f64, r[1] as f64])
+        .collect();
+    let mesh = mesh_from(
+        verts.clone(),
+        out.surface.iter().map(|&v| v as f64).collect(),
+    )?;
     let base = picture(&mesh, img, SCALE)?;
     let dots = draw_dots(&base, &verts, &selfw, a.vertex)?;
     write_atomic(&a.out, &grid(&[vec![overlay, dots]]).to_png()?)?;
-    println!("wrote {} (left: cross-attention over the image; right: self-attention over the mesh)", a.out.display());
+    println!(
+        "wrote {} (left: cross-attention over the image; right: self-attention over the mesh)",
+        a.out.display()
+    );
     Ok(())
 }
 
@@ -178,7 +229,8 @@ fn draw_dots(base: &Rgba, verts: &[[f64; 2]], w: &[f64], chosen: usize) -> Resul
     use tiny_skia::{FillRule, Paint, PathBuilder, Pixmap, Transform};
     let mut pm = Pixmap::from_vec(
         base.data.clone(),
-        tiny_skia::IntSize::from_wh(base.width, base.height).ok_or_else(|| Error::Invalid("empty picture".into()))?,
+        tiny_skia::IntSize::from_wh(base.width, base.height)
+            .ok_or_else(|| Error::Invalid("empty picture".into()))?,
     )
     .ok_or_else(|| Error::Invalid("picture size".into()))?;
     let mx = w.iter().cloned().fold(1e-12, f64::max);
@@ -205,5 +257,9 @@ fn draw_dots(base: &Rgba, verts: &[[f64; 2]], w: &[f64], chosen: usize) -> Resul
             [c.red(), c.green(), c.blue(), c.alpha()]
         })
         .collect();
-    Ok(Rgba { width: base.width, height: base.height, data })
+    Ok(Rgba {
+        width: base.width,
+        height: base.height,
+        data,
+    })
 }

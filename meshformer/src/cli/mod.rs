@@ -13,14 +13,11 @@ use std::path::PathBuf;
 /// The shipped model, used when `--model` is not given.
 pub const DEFAULT_MODEL: &str = "models/meshformer-small.safetensors";
 
-/// The vendored MNIST directory.
-pub fn default_data() -> PathBuf {
-    PathBuf::from("data/mnist")
-}
-
 /// Loads a model file (shipped model by default).
 pub fn load_model(path: Option<&PathBuf>) -> Result<(Model, Vec<f32>), Error> {
-    let p = path.cloned().unwrap_or_else(|| PathBuf::from(DEFAULT_MODEL));
+    let p = path
+        .cloned()
+        .unwrap_or_else(|| PathBuf::from(DEFAULT_MODEL));
     let ck = meshformer::checkpoint::load(&p)?;
     Ok((ck.model, ck.params))
 }

@@ -124,22 +124,35 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
     let eval_set = test.take(a.eval_n);
     let mut trainer = if a.resume {
         let t = Trainer::resume(&dir.checkpoint())?;
-        eprintln!("resumed {} at step {}", dir.checkpoint().display(), t.opt.step);
+        eprintln!(
+            "resumed {} at step {}",
+            dir.checkpoint().display(),
+            t.opt.step
+        );
         t
     } else {
-        let mut model = ModelConfig::preset(&a.preset)
-            .ok_or_else(|| Error::Invalid(format!("unknown preset {:?} (small, paper)", a.preset)))?;
+        let mut model = ModelConfig::preset(&a.preset).ok_or_else(|| {
+            Error::Invalid(format!("unknown preset {:?} (small, paper)", a.preset))
+        })?;
         model.template = match a.template.as_str() {
             "hex" => meshformer::model::Template::Hex,
             "grid" => meshformer::model::Template::Grid,
-            t => return Err(Error::Invalid(format!("unknown template {t:?} (hex, grid)"))),
+            t => {
+                return Err(Error::Invalid(format!(
+                    "unknown template {t:?} (hex, grid)"
+                )));
+            }
         };
         model.surf_bias = a.surf_bias;
         let mut cfg = TrainConfig::recipe(model);
         cfg.clip = a.clip;
         cfg.batch = a.batch;
         cfg.train_n = a.train_n;
-        let n = if a.train_n == 0 { train.count } else { a.train_n.min(train.count) };
+        let n = if a.train_n == 0 {
+            train.count
+        } else {
+            a.train_n.min(train.count)
+        };
         cfg.steps = match a.epochs {
             Some(e) => ((e * n as f64) / a.batch as f64).ceil().max(1.0) as u64,
             None => a.steps,
@@ -189,13 +202,17 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
             &json!({"step": s.step, "loss": s.loss, "visible": s.visible, "faces": s.faces, "lr": s.lr,
                     "grad_norm": s.grad_norm, "pairs": s.pairs, "shape": s.shape, "seconds": secs}),
         )?;
-        let msg = format!("loss {:.4} iou {:.3} vis {:.1} shape {:.2} {:.0} samples/s", s.loss, r, s.visible, s.shape, rate);
+        let msg = format!(
+            "loss {:.4} iou {:.3} vis {:.1} shape {:.2} {:.0} samples/s",
+            s.loss, r, s.visible, s.shape, rate
+        );
         pb.set_position(s.step);
         pb.set_message(msg.clone());
         if !tty && (s.step % a.log_every == 0 || s.step == 1) {
             eprintln!("step {}/{} {msg} {:.0}s", s.step, total, secs);
         }
-        let stop = a.minutes.is_some_and(|m| secs >= m * 60.0) || a.stop_after.is_some_and(|n| s.step >= n);
+        let stop = a.minutes.is_some_and(|m| secs >= m * 60.0)
+            || a.stop_after.is_some_and(|n| s.step >= n);
         if a.eval_every > 0 && (s.step % a.eval_every == 0 || s.step == total) {
             let r = trainer.evaluate(&eval_set)?;
             append_jsonl(
@@ -206,7 +223,13 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
             )?;
             let line = format!(
                 "step {} eval on {}: pixel acc {:.4} iou {:.4} triangles {:.1} f_shape {:.3} genus {:.3}",
-                s.step, r.images, r.pixel_accuracy, r.iou, r.triangles_mean, r.f_shape_median, r.genus_match
+                s.step,
+                r.images,
+                r.pixel_accuracy,
+                r.iou,
+                r.triangles_mean,
+                r.f_shape_median,
+                r.genus_match
             );
             if tty {
                 pb.println(line);
@@ -219,7 +242,11 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
             super::eval::curve_png(&dir.log(), &dir.curve())?;
         }
         if stop {
-            pb.abandon_with_message(format!("stopped after {} minutes at step {}", a.minutes.unwrap_or(0.0), s.step));
+            pb.abandon_with_message(format!(
+                "stopped after {} minutes at step {}",
+                a.minutes.unwrap_or(0.0),
+                s.step
+            ));
             return Ok(());
         }
     }

@@ -63,7 +63,7 @@ pub(crate) fn softmax_rows_backward<T: Real>(p: ArrayView2<T>, dp: ArrayView2<T>
 impl Attention {
     /// Registers `name.{q,k,v,o}` of width `d` with `heads` heads.
     pub fn new(layout: &mut Layout, name: &str, d: usize, heads: usize) -> Self {
-        assert!(d % heads == 0, "width must divide into heads");
+        assert!(d.is_multiple_of(heads), "width must divide into heads");
         Attention {
             q: Linear::new(layout, &format!("{name}.q"), d, d),
             k: Linear::new(layout, &format!("{name}.k"), d, d),
@@ -74,7 +74,12 @@ impl Attention {
     }
 
     /// Attention of queries `x` (n × d) over `mem` (m × d); `mem = x` for self-attention.
-    pub fn forward<T: Real>(&self, p: &[T], x: ArrayView2<T>, mem: ArrayView2<T>) -> (Array2<T>, AttentionCache<T>) {
+    pub fn forward<T: Real>(
+        &self,
+        p: &[T],
+        x: ArrayView2<T>,
+        mem: ArrayView2<T>,
+    ) -> (Array2<T>, AttentionCache<T>) {
         let q = self.q.forward(p, x);
         let k = self.k.forward(p, mem);
         let v = self.v.forward(p, mem);

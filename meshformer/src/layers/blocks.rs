@@ -52,11 +52,25 @@ impl EncoderBlock {
         let x1 = &x + &a;
         let (h2, ln2) = self.ln2.forward(p, x1.view());
         let (m, mlp) = self.mlp.forward(p, h2.view());
-        (&x1 + &m, EncoderBlockCache { ln1, attn, ln2, mlp })
+        (
+            &x1 + &m,
+            EncoderBlockCache {
+                ln1,
+                attn,
+                ln2,
+                mlp,
+            },
+        )
     }
 
     /// Backward; returns `dx`.
-    pub fn backward<T: Real>(&self, p: &[T], g: &mut [T], c: &EncoderBlockCache<T>, dy: ArrayView2<T>) -> Array2<T> {
+    pub fn backward<T: Real>(
+        &self,
+        p: &[T],
+        g: &mut [T],
+        c: &EncoderBlockCache<T>,
+        dy: ArrayView2<T>,
+    ) -> Array2<T> {
         let dh2 = self.mlp.backward(p, g, &c.mlp, dy);
         let dx1 = &dy + &self.ln2.backward(p, g, &c.ln2, dh2.view());
         let (dq, dkv) = self.attn.backward(p, g, &c.attn, dx1.view());
@@ -108,7 +122,12 @@ impl DecoderBlock {
     }
 
     /// Forward over queries `x` with encoder output `mem`.
-    pub fn forward<T: Real>(&self, p: &[T], x: ArrayView2<T>, mem: ArrayView2<T>) -> (Array2<T>, DecoderBlockCache<T>) {
+    pub fn forward<T: Real>(
+        &self,
+        p: &[T],
+        x: ArrayView2<T>,
+        mem: ArrayView2<T>,
+    ) -> (Array2<T>, DecoderBlockCache<T>) {
         let (h1, ln1) = self.ln1.forward(p, x);
         let (a1, self_attn) = self.self_attn.forward(p, h1.view(), h1.view());
         let x1 = &x + &a1;

@@ -48,13 +48,19 @@ impl LayerNorm {
         }
         let gamma = ndarray::ArrayView1::from(&p[self.gamma..self.gamma + self.d]);
         let beta = ndarray::ArrayView1::from(&p[self.beta..self.beta + self.d]);
-        let y = &xhat * &gamma + &beta;
+        let y = &xhat * &gamma + beta;
         (y, LayerNormCache { xhat, rstd })
     }
 
     /// Backward: `dγ += Σ dy⊙x̂`, `dβ += Σ dy`, and
     /// `dx = rstd·(dx̂ − mean(dx̂) − x̂·mean(dx̂⊙x̂))` with `dx̂ = dy⊙γ`.
-    pub fn backward<T: Real>(&self, p: &[T], g: &mut [T], c: &LayerNormCache<T>, dy: ArrayView2<T>) -> Array2<T> {
+    pub fn backward<T: Real>(
+        &self,
+        p: &[T],
+        g: &mut [T],
+        c: &LayerNormCache<T>,
+        dy: ArrayView2<T>,
+    ) -> Array2<T> {
         let d = T::of(self.d as f64);
         let gamma = ndarray::ArrayView1::from(&p[self.gamma..self.gamma + self.d]);
         for (gg, s) in g[self.gamma..self.gamma + self.d]
@@ -63,11 +69,18 @@ impl LayerNorm {
         {
             *gg += s;
         }
-        for (gb, s) in g[self.beta..self.beta + self.d].iter_mut().zip(dy.sum_axis(Axis(0))) {
+        for (gb, s) in g[self.beta..self.beta + self.d]
+            .iter_mut()
+            .zip(dy.sum_axis(Axis(0)))
+        {
             *gb += s;
         }
         let mut dx = &dy * &gamma;
-        for ((mut row, xh), &r) in dx.axis_iter_mut(Axis(0)).zip(c.xhat.axis_iter(Axis(0))).zip(c.rstd.iter()) {
+        for ((mut row, xh), &r) in dx
+            .axis_iter_mut(Axis(0))
+            .zip(c.xhat.axis_iter(Axis(0)))
+            .zip(c.rstd.iter())
+        {
             let m1 = row.sum() / d;
             let m2 = row.iter().zip(xh.iter()).map(|(&a, &b)| a * b).sum::<T>() / d;
             for (v, &xv) in row.iter_mut().zip(xh.iter()) {

@@ -44,12 +44,21 @@ impl Linear {
     }
 
     /// Backward: `dW += dyᵀ x`, `db += Σ_rows dy`; returns `dx = dy W`.
-    pub fn backward<T: Real>(&self, p: &[T], g: &mut [T], x: ArrayView2<T>, dy: ArrayView2<T>) -> Array2<T> {
+    pub fn backward<T: Real>(
+        &self,
+        p: &[T],
+        g: &mut [T],
+        x: ArrayView2<T>,
+        dy: ArrayView2<T>,
+    ) -> Array2<T> {
         {
             let mut dw = mat_mut(g, self.w, self.dout, self.din);
             general_mat_mul(T::one(), &dy.t(), &x, T::one(), &mut dw);
         }
-        for (gb, s) in g[self.b..self.b + self.dout].iter_mut().zip(dy.sum_axis(Axis(0))) {
+        for (gb, s) in g[self.b..self.b + self.dout]
+            .iter_mut()
+            .zip(dy.sum_axis(Axis(0)))
+        {
             *gb += s;
         }
         let w = mat(p, self.w, self.dout, self.din);

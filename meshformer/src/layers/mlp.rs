@@ -37,11 +37,24 @@ impl Mlp {
         let h = self.fc1.forward(p, x);
         let a = gelu_forward(h.view());
         let y = self.fc2.forward(p, a.view());
-        (y, MlpCache { x: x.to_owned(), h, a })
+        (
+            y,
+            MlpCache {
+                x: x.to_owned(),
+                h,
+                a,
+            },
+        )
     }
 
     /// Backward; returns `dx`.
-    pub fn backward<T: Real>(&self, p: &[T], g: &mut [T], c: &MlpCache<T>, dy: ArrayView2<T>) -> Array2<T> {
+    pub fn backward<T: Real>(
+        &self,
+        p: &[T],
+        g: &mut [T],
+        c: &MlpCache<T>,
+        dy: ArrayView2<T>,
+    ) -> Array2<T> {
         let da = self.fc2.backward(p, g, c.a.view(), dy);
         let dh = gelu_backward(c.h.view(), da.view());
         self.fc1.backward(p, g, c.x.view(), dh.view())
