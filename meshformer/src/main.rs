@@ -19,6 +19,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// The shipped model end to end: evaluate on test images, write meshes and a gallery.
+    Demo(cli::demo::DemoArgs),
     /// Train a model on MNIST (vendored by default).
     Train(cli::train::TrainArgs),
     /// Evaluate a model on an IDX image file (pixel accuracy, IoU, f_shape, genus match).
@@ -38,6 +40,7 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let r: Result<(), Error> = match cli.command {
+        Command::Demo(a) => cli::demo::run(a),
         Command::Train(a) => cli::train::run(a),
         Command::Eval(a) => cli::eval::run(a),
         Command::Mesh(a) => cli::mesh::run(a),

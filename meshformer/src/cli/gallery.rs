@@ -111,19 +111,36 @@ fn heat(m: &[f64], n: usize, side: u32, symmetric: bool) -> Rgba {
 pub fn run(a: GalleryArgs) -> Result<(), Error> {
     let (model, params) = super::load_model(a.model.as_ref())?;
     let images = load_idx_images(&a.images)?;
+    gallery(&model, &params, &images, a.start, a.count, &a.out)?;
+    println!(
+        "wrote {} (rows: input | surface matrix S | mesh)",
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// Rows of input | surface matrix | mesh for images `start..start + count`.
+pub fn gallery(
+    model: &meshformer::model::Model,
+    params: &[f32],
+    images: &meshformer::data::Images,
+    start: usize,
+    count: usize,
+    out: &std::path::Path,
+) -> Result<(), Error> {
     let side = 28 * SCALE;
     let mut rows = Vec::new();
-    for i in a.start..(a.start + a.count).min(images.count) {
+    for i in start..(start + count).min(images.count) {
         let img = images.image(i);
-        let (out, _) = model.forward(&params, img);
-        let n = out.vertices.nrows();
-        let verts = out
+        let (res, _) = model.forward(params, img);
+        let n = res.vertices.nrows();
+        let verts = res
             .vertices
             .rows()
             .into_iter()
             .map(|r| [r[0] as f64, r[1] as f64])
             .collect();
-        let s: Vec<f64> = out.surface.iter().map(|&v| v as f64).collect();
+        let s: Vec<f64> = res.surface.iter().map(|&v| v as f64).collect();
         let mesh = mesh_from(verts, s.clone())?;
         let input = Rgba::from_grey(
             &img.iter().map(|&v| v as f64).collect::<Vec<_>>(),
@@ -140,12 +157,7 @@ pub fn run(a: GalleryArgs) -> Result<(), Error> {
     if rows.is_empty() {
         return Err(Error::Invalid("no images selected".into()));
     }
-    write_atomic(&a.out, &grid(&rows).to_png()?)?;
-    println!(
-        "wrote {} (rows: input | surface matrix S | mesh)",
-        a.out.display()
-    );
-    Ok(())
+    write_atomic(out, &grid(&rows).to_png()?)
 }
 
 pub fn run_attention(a: AttentionArgs) -> Result<(), Error> {

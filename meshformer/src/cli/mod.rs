@@ -1,6 +1,7 @@
 //! Subcommands. Each is a thin consumer of the library API.
 
 pub mod bench;
+pub mod demo;
 pub mod eval;
 pub mod gallery;
 pub mod mesh;
