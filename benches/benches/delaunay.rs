@@ -19,15 +19,15 @@ fn bench(c: &mut Criterion) {
     let mut ds = vec![vec![0.0; 81 * 81]; 32];
     c.bench_function("delaunay_scores_fwd_bwd_32x81", |b| {
         b.iter(|| {
+            use rayon::prelude::*;
             score_batch(&inputs, ScoreOptions::default(), &mut out).unwrap();
-            for ((fs, p), (a, b2)) in out
-                .iter_mut()
-                .zip(&sets)
-                .zip(dp.iter_mut().zip(ds.iter_mut()))
-            {
-                let d = vec![1.0; fs.triangles.len()];
-                fs.backward(p, &d, a, b2).unwrap();
-            }
+            out.par_iter_mut()
+                .zip(sets.par_iter())
+                .zip(dp.par_iter_mut().zip(ds.par_iter_mut()))
+                .for_each(|((fs, p), (a, b2))| {
+                    let d = vec![1.0; fs.triangles.len()];
+                    fs.backward(p, &d, a, b2).unwrap();
+                });
             black_box(&dp);
         })
     });

@@ -32,8 +32,9 @@ fn bench(c: &mut Criterion) {
         let mut d_images = vec![vec![0.0; 56 * 56]; 32];
         forward_batch(&mut rasters, &views).unwrap();
         let pairs: usize = rasters.iter().map(|r| r.pair_count()).sum();
+        let visited: usize = rasters.iter().map(|r| r.visited_count()).sum();
         eprintln!(
-            "{name}: {pairs} face-pixel pairs kept of {} (32 x 140 x 3136)",
+            "{name}: {pairs} face-pixel pairs kept, {visited} evaluated, of {} (32 x 140 x 3136)",
             32 * 140 * 3136
         );
         c.bench_function(&format!("raster_fwd_bwd_32x140_56_{name}"), |b| {

@@ -13,7 +13,6 @@
 //! background components that do not touch the image border.
 
 use crate::MetricsError;
-use std::collections::HashMap;
 
 /// Topology of a triangle mesh.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -74,18 +73,37 @@ pub fn mesh_topology(n_vertices: usize, faces: &[[u32; 3]]) -> Result<MeshTopolo
             });
         }
     }
-    let mut edge_faces: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
+    // Edges as sorted (min, max) pairs; runs of equal pairs are the faces of one edge.
+    let mut half: Vec<(u32, u32)> = Vec::with_capacity(3 * faces.len());
     let mut used = vec![false; n_vertices];
     let mut dsu = Dsu::new(n_vertices);
-    for (k, f) in faces.iter().enumerate() {
+    for f in faces {
         for i in 0..3 {
             used[f[i] as usize] = true;
             let (a, b) = (f[i], f[(i + 1) % 3]);
             if a != b {
-                edge_faces.entry((a.min(b), a.max(b))).or_default().push(k);
+                half.push((a.min(b), a.max(b)));
             }
             dsu.union(f[0] as usize, f[i] as usize);
         }
+    }
+    half.sort_unstable();
+    let mut edges = 0;
+    let mut non_manifold_edges = 0;
+    let mut boundary: Vec<(u32, u32)> = Vec::new();
+    let mut i = 0;
+    while i < half.len() {
+        let mut j = i + 1;
+        while j < half.len() && half[j] == half[i] {
+            j += 1;
+        }
+        edges += 1;
+        match j - i {
+            1 => boundary.push(half[i]),
+            2 => {}
+            _ => non_manifold_edges += 1,
+        }
+        i = j;
     }
     let vertices = used.iter().filter(|&&u| u).count();
     let mut roots: Vec<usize> = (0..n_vertices)
@@ -95,13 +113,6 @@ pub fn mesh_topology(n_vertices: usize, faces: &[[u32; 3]]) -> Result<MeshTopolo
     roots.sort_unstable();
     roots.dedup();
     let components = roots.len();
-    let edges = edge_faces.len();
-    let boundary: Vec<(u32, u32)> = edge_faces
-        .iter()
-        .filter(|(_, f)| f.len() == 1)
-        .map(|(e, _)| *e)
-        .collect();
-    let non_manifold_edges = edge_faces.values().filter(|f| f.len() > 2).count();
     // Boundary loops: components of the boundary-edge graph.
     let mut bd = Dsu::new(n_vertices);
     let mut on_boundary = vec![false; n_vertices];
@@ -117,18 +128,30 @@ pub fn mesh_topology(n_vertices: usize, faces: &[[u32; 3]]) -> Result<MeshTopolo
     broots.sort_unstable();
     broots.dedup();
     // Bowties: per vertex, fans of incident faces joined through edges at that vertex.
-    let mut incident: Vec<Vec<usize>> = vec![Vec::new(); n_vertices];
-    for (k, f) in faces.iter().enumerate() {
-        let mut seen = [u32::MAX; 3];
+    let mut start = vec![0usize; n_vertices + 1];
+    for f in faces {
         for (i, &v) in f.iter().enumerate() {
-            if !seen.contains(&v) {
-                incident[v as usize].push(k);
-                seen[i] = v;
+            if !f[..i].contains(&v) {
+                start[v as usize + 1] += 1;
+            }
+        }
+    }
+    for v in 0..n_vertices {
+        start[v + 1] += start[v];
+    }
+    let mut incident = vec![0usize; start[n_vertices]];
+    let mut cursor = start.clone();
+    for (k, f) in faces.iter().enumerate() {
+        for (i, &v) in f.iter().enumerate() {
+            if !f[..i].contains(&v) {
+                incident[cursor[v as usize]] = k;
+                cursor[v as usize] += 1;
             }
         }
     }
     let mut non_manifold_vertices = 0;
-    for (v, inc) in incident.iter().enumerate() {
+    for v in 0..n_vertices {
+        let inc = &incident[start[v]..start[v + 1]];
         if inc.len() < 2 {
             continue;
         }
@@ -136,16 +159,13 @@ pub fn mesh_topology(n_vertices: usize, faces: &[[u32; 3]]) -> Result<MeshTopolo
         for x in 0..inc.len() {
             for y in x + 1..inc.len() {
                 let (fx, fy) = (faces[inc[x]], faces[inc[y]]);
-                let shares_edge = fx.iter().any(|&a| a as usize != v && fy.contains(&a));
-                if shares_edge {
+                if fx.iter().any(|&a| a as usize != v && fy.contains(&a)) {
                     fan.union(x, y);
                 }
             }
         }
-        let mut r: Vec<usize> = (0..inc.len()).map(|i| fan.find(i)).collect();
-        r.sort_unstable();
-        r.dedup();
-        if r.len() > 1 {
+        let fans = (0..inc.len()).filter(|&i| fan.find(i) == i).count();
+        if fans > 1 {
             non_manifold_vertices += 1;
         }
     }

@@ -31,14 +31,7 @@ pub struct PredictedMesh {
 /// Predicts the mesh of one image.
 pub fn predict(model: &Model, params: &[f32], image: &[f32]) -> Result<PredictedMesh, Error> {
     let (out, _) = model.forward(params, image);
-    let vertices: Vec<[f64; 2]> = out
-        .vertices
-        .rows()
-        .into_iter()
-        .map(|r| [r[0] as f64, r[1] as f64])
-        .collect();
-    let surface: Vec<f64> = out.surface.iter().map(|&v| v as f64).collect();
-    mesh_from(vertices, surface)
+    mesh_from(out.points(), out.surface_f64())
 }
 
 /// The final mesh of given vertices and surface matrix.

@@ -205,6 +205,21 @@ pub struct MeshOutput<T> {
     pub surface: Array2<T>,
 }
 
+impl<T: Real> MeshOutput<T> {
+    /// The vertices as `f64` points (what the geometry crates take).
+    pub fn points(&self) -> Vec<[f64; 2]> {
+        self.vertices
+            .rows()
+            .into_iter()
+            .map(|r| [r[0].f64(), r[1].f64()])
+            .collect()
+    }
+    /// The surface matrix as a row-major `f64` buffer.
+    pub fn surface_f64(&self) -> Vec<f64> {
+        self.surface.iter().map(|v| v.f64()).collect()
+    }
+}
+
 impl Model {
     /// Builds the structure of `config`, with B drawn from its seed.
     pub fn new(config: ModelConfig) -> Self {

@@ -24,48 +24,83 @@ pub(crate) struct Nearest {
     pub t: f64,
 }
 
-/// Signed distance from `p` to the boundary of the positively oriented triangle `v`.
-#[inline]
-pub(crate) fn signed_distance(v: &[[f64; 2]; 3], p: [f64; 2]) -> Nearest {
-    let mut best = f64::INFINITY;
-    let mut edge = 0;
-    let mut tbest = 0.0;
-    let mut inside = true;
-    for i in 0..3 {
-        let a = v[i];
-        let b = v[(i + 1) % 3];
-        let ex = b[0] - a[0];
-        let ey = b[1] - a[1];
-        let wx = p[0] - a[0];
-        let wy = p[1] - a[1];
-        let len2 = ex * ex + ey * ey;
-        let t = if len2 > 0.0 {
-            ((wx * ex + wy * ey) / len2).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        let dx = wx - t * ex;
-        let dy = wy - t * ey;
-        let d2 = dx * dx + dy * dy;
-        if d2 < best {
-            best = d2;
-            edge = i;
-            tbest = t;
+/// A positively oriented triangle with its edges precomputed, for many distance queries.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Prepared {
+    v: [[f64; 2]; 3],
+    e: [[f64; 2]; 3],
+    inv_len2: [f64; 3],
+}
+
+impl Prepared {
+    pub(crate) fn new(v: [[f64; 2]; 3]) -> Self {
+        let mut e = [[0.0; 2]; 3];
+        let mut inv_len2 = [0.0; 3];
+        for i in 0..3 {
+            let b = v[(i + 1) % 3];
+            e[i] = [b[0] - v[i][0], b[1] - v[i][1]];
+            let l2 = e[i][0] * e[i][0] + e[i][1] * e[i][1];
+            inv_len2[i] = if l2 > 0.0 { 1.0 / l2 } else { 0.0 };
         }
-        if ex * wy - ey * wx < 0.0 {
-            inside = false;
+        Prepared { v, e, inv_len2 }
+    }
+
+    /// Signed distance from `p` to the boundary (negative inside) and the nearest feature;
+    /// ties between edges go to the lowest edge index.
+    #[inline]
+    pub(crate) fn distance(&self, p: [f64; 2]) -> Nearest {
+        let mut best = f64::INFINITY;
+        let mut edge = 0;
+        let mut tbest = 0.0;
+        let mut inside = true;
+        for i in 0..3 {
+            let [ex, ey] = self.e[i];
+            let wx = p[0] - self.v[i][0];
+            let wy = p[1] - self.v[i][1];
+            let t = ((wx * ex + wy * ey) * self.inv_len2[i]).clamp(0.0, 1.0);
+            let dx = wx - t * ex;
+            let dy = wy - t * ey;
+            let d2 = dx * dx + dy * dy;
+            if d2 < best {
+                best = d2;
+                edge = i;
+                tbest = t;
+            }
+            inside &= ex * wy - ey * wx >= 0.0;
+        }
+        let dist = best.sqrt();
+        Nearest {
+            d: if inside { -dist } else { dist },
+            edge,
+            t: tbest,
         }
     }
-    let dist = best.sqrt();
-    Nearest {
-        d: if inside { -dist } else { dist },
-        edge,
-        t: tbest,
+
+    /// The x-range covered by the triangle within the horizontal band `[y0, y1]`, if any.
+    #[inline]
+    pub(crate) fn band_span(&self, y0: f64, y1: f64) -> Option<(f64, f64)> {
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for i in 0..3 {
+            let a = self.v[i];
+            if a[1] >= y0 && a[1] <= y1 {
+                lo = lo.min(a[0]);
+                hi = hi.max(a[0]);
+            }
+            let b = self.v[(i + 1) % 3];
+            for y in [y0, y1] {
+                if (a[1] - y) * (b[1] - y) < 0.0 {
+                    let x = a[0] + (y - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
+                    lo = lo.min(x);
+                    hi = hi.max(x);
+                }
+            }
+        }
+        (lo <= hi).then_some((lo, hi))
     }
 }
 
 /// Gradient of the signed distance with respect to the triangle's three vertices, given the
-/// nearest feature found by [`signed_distance`]. Returns `∂d/∂v[0..3]`.
+/// nearest feature found by [`Prepared::distance`]. Returns `∂d/∂v[0..3]`.
 #[inline]
 pub(crate) fn signed_distance_grad(v: &[[f64; 2]; 3], p: [f64; 2], n: &Nearest) -> [[f64; 2]; 3] {
     let mut g = [[0.0; 2]; 3];
@@ -101,6 +136,10 @@ pub(crate) fn signed_distance_grad(v: &[[f64; 2]; 3], p: [f64; 2], n: &Nearest) 
 mod tests {
     use super::*;
 
+    fn signed_distance(v: &[[f64; 2]; 3], p: [f64; 2]) -> Nearest {
+        Prepared::new(*v).distance(p)
+    }
+
     fn tri() -> [[f64; 2]; 3] {
         // Positive orientation in the edge-function sense.
         [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]
@@ -113,6 +152,13 @@ mod tests {
         assert!(signed_distance(&v, [1.0, 1.0]).d > 0.0);
         assert!((signed_distance(&v, [0.5, -0.5]).d - 0.5).abs() < 1e-15);
         assert!((signed_distance(&v, [0.1, 0.3]).d + 0.1).abs() < 1e-15);
+    }
+
+    #[test]
+    fn band_span_of_a_triangle() {
+        let pr = Prepared::new([[0.1, -0.2], [0.9, 0.1], [0.2, 0.8]]);
+        assert_eq!(pr.band_span(0.5, 0.6).map(|s| s.0 < s.1), Some(true));
+        assert!(pr.band_span(0.9, 1.0).is_none());
     }
 
     #[test]

@@ -38,7 +38,7 @@
 //! gradient (its area, and so its inside, is empty; near-degenerate faces are rendered
 //! normally).
 
-use crate::distance::{signed_distance, signed_distance_grad};
+use crate::distance::{Nearest, Prepared, signed_distance_grad};
 use crate::error::RasterError;
 use crate::{Face, Point, pixel_center, validate_mesh, validate_size};
 
@@ -110,11 +110,15 @@ pub fn sigmoid(x: f64) -> f64 {
     }
 }
 
+/// One kept (face, pixel) pair, with what the backward pass needs.
 #[derive(Debug, Clone, Copy)]
 struct Frag {
     pixel: u32,
     face: u32,
     alpha: f64,
+    /// Soft coverage `sigmoid(−d/σ)`.
+    cover: f64,
+    near: Nearest,
 }
 
 /// A soft rasterizer with its reusable buffers: call [`SoftRaster::forward`], read the
@@ -129,12 +133,14 @@ pub struct SoftRaster {
     /// Positively oriented faces; `None` for zero-area (skipped) faces.
     oriented: Vec<Option<Face>>,
     logits: Vec<f64>,
+    gates: Vec<f64>,
     raw: Vec<Frag>,
     frags: Vec<Frag>,
     start: Vec<u32>,
     cursor: Vec<u32>,
     image: Vec<f64>,
     scratch: Vec<f64>,
+    visited: usize,
     has_forward: bool,
 }
 
@@ -147,12 +153,14 @@ impl SoftRaster {
             vertices: Vec::new(),
             oriented: Vec::new(),
             logits: Vec::new(),
+            gates: Vec::new(),
             raw: Vec::new(),
             frags: Vec::new(),
             start: Vec::new(),
             cursor: Vec::new(),
             image: Vec::new(),
             scratch: Vec::new(),
+            visited: 0,
             has_forward: false,
         })
     }
@@ -165,6 +173,11 @@ impl SoftRaster {
     /// The image of the last forward pass, row-major, `height × width`, values in [0, 1].
     pub fn image(&self) -> &[f64] {
         &self.image
+    }
+
+    /// Number of (face, pixel) pairs the last forward pass evaluated (kept or culled).
+    pub fn visited_count(&self) -> usize {
+        self.visited
     }
 
     /// Number of (face, pixel) pairs kept by the last forward pass.
@@ -197,16 +210,19 @@ impl SoftRaster {
         self.vertices.extend_from_slice(vertices);
         self.logits.clear();
         self.logits.extend_from_slice(logits);
+        self.gates.clear();
+        self.gates.extend(logits.iter().map(|&l| sigmoid(l)));
         self.oriented.clear();
         self.oriented
             .extend(faces.iter().map(|f| orient(vertices, *f)));
         self.raw.clear();
+        self.visited = 0;
 
         let eps = self.opts.epsilon;
         let sigma = self.opts.sigma;
         for (k, face) in self.oriented.iter().enumerate() {
             let Some(f) = face else { continue };
-            let g = sigmoid(logits[k]);
+            let g = self.gates[k];
             if eps > 0.0 && g < eps {
                 continue;
             }
@@ -215,7 +231,8 @@ impl SoftRaster {
                 vertices[f[1] as usize],
                 vertices[f[2] as usize],
             ];
-            // Growth of the bounding box beyond which α < ε (see module docs).
+            let tri = Prepared::new(v);
+            // Growth beyond which α < ε (see module docs).
             let grow = if eps > 0.0 {
                 let dcut = sigma * (g / eps - 1.0).ln();
                 match self.opts.distance {
@@ -225,26 +242,32 @@ impl SoftRaster {
             } else {
                 f64::INFINITY
             };
-            let (c0, c1) = pixel_range(
-                v[0][0].min(v[1][0]).min(v[2][0]) - grow,
-                v[0][0].max(v[1][0]).max(v[2][0]) + grow,
-                w,
-            );
             let (r0, r1) = pixel_range(
                 v[0][1].min(v[1][1]).min(v[2][1]) - grow,
                 v[0][1].max(v[1][1]).max(v[2][1]) + grow,
                 h,
             );
             for r in r0..r1 {
+                let y = -1.0 + (2 * r + 1) as f64 / h as f64;
+                // Columns within `grow` of the triangle's part in the band y ± grow.
+                let Some((x0, x1)) = tri.band_span(y - grow, y + grow) else {
+                    continue;
+                };
+                let (c0, c1) = pixel_range(x0 - grow, x1 + grow, w);
+                self.visited += c1 - c0;
                 for c in c0..c1 {
-                    let p = pixel_center(r, c, w, h);
-                    let d = coverage_distance(self.opts.distance, signed_distance(&v, p).d);
-                    let alpha = g * sigmoid(-d / sigma);
+                    let p = [-1.0 + (2 * c + 1) as f64 / w as f64, y];
+                    let near = tri.distance(p);
+                    let d = coverage_distance(self.opts.distance, near.d);
+                    let cover = sigmoid(-d / sigma);
+                    let alpha = g * cover;
                     if alpha >= eps && alpha > 0.0 {
                         self.raw.push(Frag {
                             pixel: (r * w + c) as u32,
                             face: k as u32,
                             alpha,
+                            cover,
+                            near,
                         });
                     }
                 }
@@ -267,6 +290,12 @@ impl SoftRaster {
                 pixel: 0,
                 face: 0,
                 alpha: 0.0,
+                cover: 0.0,
+                near: Nearest {
+                    d: 0.0,
+                    edge: 0,
+                    t: 0.0,
+                },
             },
         );
         self.cursor.clear();
@@ -355,15 +384,13 @@ impl SoftRaster {
                 prefix *= 1.0 - f.alpha;
                 let k = f.face as usize;
                 let tri = self.oriented[k].expect("only non-degenerate faces are rendered");
-                let g = sigmoid(self.logits[k]);
+                let g = self.gates[k];
                 let v = [
                     self.vertices[tri[0] as usize],
                     self.vertices[tri[1] as usize],
                     self.vertices[tri[2] as usize],
                 ];
-                let near = signed_distance(&v, p);
-                let d = coverage_distance(self.opts.distance, near.d);
-                let pk = sigmoid(-d / sigma);
+                let (near, pk) = (f.near, f.cover);
                 d_logits[k] += d_alpha * g * (1.0 - g) * pk;
                 let mut d_d = -d_alpha * g * pk * (1.0 - pk) / sigma;
                 if self.opts.distance == DistanceMode::SignedSquared {

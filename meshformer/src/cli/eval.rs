@@ -143,19 +143,7 @@ fn plot(
             pm.stroke_path(&p, &paint, &st, Transform::identity(), None);
         }
     }
-    let data = pm
-        .pixels()
-        .iter()
-        .flat_map(|p| {
-            let c = p.demultiply();
-            [c.red(), c.green(), c.blue(), c.alpha()]
-        })
-        .collect();
-    soft_raster::Rgba {
-        width,
-        height,
-        data,
-    }
+    super::rgba_of(&pm)
 }
 
 /// The f_shape histogram (20 bins over [0, 1]) as a bar chart.

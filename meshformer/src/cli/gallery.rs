@@ -134,14 +134,8 @@ pub fn gallery(
         let img = images.image(i);
         let (res, _) = model.forward(params, img);
         let n = res.vertices.nrows();
-        let verts = res
-            .vertices
-            .rows()
-            .into_iter()
-            .map(|r| [r[0] as f64, r[1] as f64])
-            .collect();
-        let s: Vec<f64> = res.surface.iter().map(|&v| v as f64).collect();
-        let mesh = mesh_from(verts, s.clone())?;
+        let s = res.surface_f64();
+        let mesh = mesh_from(res.points(), s.clone())?;
         let input = Rgba::from_grey(
             &img.iter().map(|&v| v as f64).collect::<Vec<_>>(),
             28,
@@ -217,16 +211,8 @@ pub fn run_attention(a: AttentionArgs) -> Result<(), Error> {
             selfw[j] += p[[a.vertex, j]] as f64 / hp.len() as f64;
         }
     }
-    let verts: Vec<[f64; 2]> = out
-        .vertices
-        .rows()
-        .into_iter()
-        .map(|r| [r[0] as f64, r[1] as f64])
-        .collect();
-    let mesh = mesh_from(
-        verts.clone(),
-        out.surface.iter().map(|&v| v as f64).collect(),
-    )?;
+    let verts = out.points();
+    let mesh = mesh_from(verts.clone(), out.surface_f64())?;
     let base = picture(&mesh, img, SCALE)?;
     let dots = draw_dots(&base, &verts, &selfw, a.vertex)?;
     write_atomic(&a.out, &grid(&[vec![overlay, dots]]).to_png()?)?;
@@ -261,17 +247,5 @@ fn draw_dots(base: &Rgba, verts: &[[f64; 2]], w: &[f64], chosen: usize) -> Resul
             pm.fill_path(&p, &paint, FillRule::Winding, Transform::identity(), None);
         }
     }
-    let data = pm
-        .pixels()
-        .iter()
-        .flat_map(|p| {
-            let c = p.demultiply();
-            [c.red(), c.green(), c.blue(), c.alpha()]
-        })
-        .collect();
-    Ok(Rgba {
-        width: base.width,
-        height: base.height,
-        data,
-    })
+    Ok(super::rgba_of(&pm))
 }

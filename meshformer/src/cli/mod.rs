@@ -30,3 +30,20 @@ pub fn params() -> Result<(), Error> {
     }
     Ok(())
 }
+
+/// A tiny-skia pixmap as a plain (straight-alpha) RGBA picture.
+pub fn rgba_of(pm: &tiny_skia::Pixmap) -> soft_raster::Rgba {
+    let data = pm
+        .pixels()
+        .iter()
+        .flat_map(|p| {
+            let c = p.demultiply();
+            [c.red(), c.green(), c.blue(), c.alpha()]
+        })
+        .collect();
+    soft_raster::Rgba {
+        width: pm.width(),
+        height: pm.height(),
+        data,
+    }
+}
