@@ -140,6 +140,17 @@ pub struct EvalReport {
 
 /// Evaluates a model on images, in parallel over images.
 pub fn evaluate(model: &Model, params: &[f32], images: &Images) -> Result<EvalReport, Error> {
+    evaluate_with(model, params, images, None)
+}
+
+/// [`evaluate`], optionally refining each predicted mesh first (test-time optimisation
+/// against the image itself; see [`crate::refine`]).
+pub fn evaluate_with(
+    model: &Model,
+    params: &[f32],
+    images: &Images,
+    refine: Option<crate::refine::RefineConfig>,
+) -> Result<EvalReport, Error> {
     if images.rows != 28 || images.cols != 28 {
         return Err(Error::Invalid(format!(
             "evaluation needs 28x28 images, got {}x{}",
@@ -151,7 +162,15 @@ pub fn evaluate(model: &Model, params: &[f32], images: &Images) -> Result<EvalRe
         .into_par_iter()
         .map(|i| {
             let img = images.image(i);
-            let mesh = predict(model, params, img)?;
+            let mut mesh = predict(model, params, img)?;
+            if let Some(cfg) = refine {
+                mesh = crate::refine::refine(
+                    &mesh,
+                    img,
+                    &crate::pipeline::LossConfig::default(),
+                    cfg,
+                )?;
+            }
             let mut shapes = Vec::new();
             let e = evaluate_mesh(&mesh, img, &mut shapes)?;
             Ok((e, shapes))

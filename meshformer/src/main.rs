@@ -33,6 +33,13 @@ enum Command {
     Attention(cli::gallery::AttentionArgs),
     /// Print the parameter count of the presets.
     Params,
+    /// Turn a training checkpoint into a model file without optimiser state.
+    Export {
+        /// Training checkpoint.
+        checkpoint: std::path::PathBuf,
+        /// Model file to write.
+        out: std::path::PathBuf,
+    },
     /// Time training steps and inference; print one JSON object.
     Bench(cli::bench::BenchArgs),
 }
@@ -47,6 +54,7 @@ fn main() -> ExitCode {
         Command::Gallery(a) => cli::gallery::run(a),
         Command::Attention(a) => cli::gallery::run_attention(a),
         Command::Params => cli::params(),
+        Command::Export { checkpoint, out } => cli::export(&checkpoint, &out),
         Command::Bench(a) => cli::bench::run(a),
     };
     match r {

@@ -3,7 +3,7 @@
 use clap::Args;
 use meshformer::Error;
 use meshformer::data::{load_idx_images, load_pair};
-use meshformer::eval::evaluate;
+use meshformer::eval::evaluate_with;
 use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
@@ -23,6 +23,9 @@ pub struct EvalArgs {
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
+    /// Refine each mesh for N steps against its image before scoring (test-time optimisation).
+    #[arg(long, default_value_t = 0)]
+    refine: usize,
     /// Write the f_shape histogram (paper Figure 8) to this PNG.
     #[arg(long)]
     histogram: Option<PathBuf>,
@@ -38,7 +41,11 @@ pub fn run(a: EvalArgs) -> Result<(), Error> {
         None => images,
     };
     let (model, params) = super::load_model(a.model.as_ref())?;
-    let r = evaluate(&model, &params, &images)?;
+    let refine = (a.refine > 0).then(|| meshformer::refine::RefineConfig {
+        steps: a.refine,
+        ..Default::default()
+    });
+    let r = evaluate_with(&model, &params, &images, refine)?;
     if let Some(h) = &a.histogram {
         histogram_png(&r.shapes, h)?;
     }

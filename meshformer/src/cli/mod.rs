@@ -23,6 +23,15 @@ pub fn load_model(path: Option<&PathBuf>) -> Result<(Model, Vec<f32>), Error> {
     Ok((ck.model, ck.params))
 }
 
+/// `meshformer export`: a training checkpoint → a model file (parameters and architecture,
+/// no optimiser state), with its training description kept in the metadata.
+pub fn export(checkpoint: &std::path::Path, out: &std::path::Path) -> Result<(), Error> {
+    let ck = meshformer::checkpoint::load(checkpoint)?;
+    meshformer::checkpoint::save(out, &ck.model, &ck.params, None, ck.meta.train)?;
+    println!("wrote {} ({} parameters)", out.display(), ck.params.len());
+    Ok(())
+}
+
 pub fn params() -> Result<(), Error> {
     for c in [ModelConfig::paper(), ModelConfig::small()] {
         let m = Model::new(c.clone());
