@@ -30,6 +30,14 @@ fn bench(c: &mut Criterion) {
             }
         })
     });
+    g.bench_function("mesh_report_10000_meshes_rayon", |b| {
+        use rayon::prelude::*;
+        b.iter(|| {
+            meshes.par_iter().for_each(|(v, f)| {
+                black_box(MeshReport::new(v, f).unwrap());
+            })
+        })
+    });
     g.finish();
 }
 

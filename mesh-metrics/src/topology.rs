@@ -150,21 +150,34 @@ pub fn mesh_topology(n_vertices: usize, faces: &[[u32; 3]]) -> Result<MeshTopolo
         }
     }
     let mut non_manifold_vertices = 0;
+    let mut fan: Vec<usize> = Vec::new();
     for v in 0..n_vertices {
         let inc = &incident[start[v]..start[v + 1]];
         if inc.len() < 2 {
             continue;
         }
-        let mut fan = Dsu::new(inc.len());
+        // Union-find over the vertex's faces, joined when they share an edge at v.
+        fan.clear();
+        fan.extend(0..inc.len());
+        let root = |fan: &mut Vec<usize>, mut x: usize| {
+            while fan[x] != x {
+                fan[x] = fan[fan[x]];
+                x = fan[x];
+            }
+            x
+        };
         for x in 0..inc.len() {
             for y in x + 1..inc.len() {
                 let (fx, fy) = (faces[inc[x]], faces[inc[y]]);
                 if fx.iter().any(|&a| a as usize != v && fy.contains(&a)) {
-                    fan.union(x, y);
+                    let (rx, ry) = (root(&mut fan, x), root(&mut fan, y));
+                    if rx != ry {
+                        fan[rx.max(ry)] = rx.min(ry);
+                    }
                 }
             }
         }
-        let fans = (0..inc.len()).filter(|&i| fan.find(i) == i).count();
+        let fans = (0..inc.len()).filter(|&i| root(&mut fan, i) == i).count();
         if fans > 1 {
             non_manifold_vertices += 1;
         }

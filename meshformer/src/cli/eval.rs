@@ -33,8 +33,8 @@ pub struct EvalArgs {
 
 pub fn run(a: EvalArgs) -> Result<(), Error> {
     let images = match &a.labels {
-        Some(l) => load_pair(&a.images, l)?.0,
-        None => load_idx_images(&a.images)?,
+        Some(l) => load_pair(&super::resolve(&a.images), l)?.0,
+        None => load_idx_images(&super::resolve(&a.images))?,
     };
     let images = match a.limit {
         Some(n) => images.take(n),

@@ -14,11 +14,28 @@ use std::path::PathBuf;
 /// The shipped model, used when `--model` is not given.
 pub const DEFAULT_MODEL: &str = "models/meshformer-small.safetensors";
 
+/// A relative default path (`data/mnist`, the shipped model) as given if it exists from the
+/// current directory, else relative to the workspace this binary was built from, so that
+/// `cargo run` works from any directory of a clone.
+pub fn resolve(p: &std::path::Path) -> PathBuf {
+    if p.is_relative() && !p.exists() {
+        let alt = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("..")
+            .join(p);
+        if alt.exists() {
+            return alt;
+        }
+    }
+    p.to_path_buf()
+}
+
 /// Loads a model file (shipped model by default).
 pub fn load_model(path: Option<&PathBuf>) -> Result<(Model, Vec<f32>), Error> {
-    let p = path
-        .cloned()
-        .unwrap_or_else(|| PathBuf::from(DEFAULT_MODEL));
+    let p = resolve(
+        &path
+            .cloned()
+            .unwrap_or_else(|| PathBuf::from(DEFAULT_MODEL)),
+    );
     let ck = meshformer::checkpoint::load(&p)?;
     Ok((ck.model, ck.params))
 }

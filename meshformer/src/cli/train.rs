@@ -118,9 +118,9 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
     })?;
     let (train, _) = match (&a.train_images, &a.train_labels) {
         (Some(i), Some(l)) => load_pair(i, l)?,
-        _ => load_mnist(&a.data, Split::Train)?,
+        _ => load_mnist(&super::resolve(&a.data), Split::Train)?,
     };
-    let (test, _) = load_mnist(&a.data, Split::Test)?;
+    let (test, _) = load_mnist(&super::resolve(&a.data), Split::Test)?;
     let eval_set = test.take(a.eval_n);
     let mut trainer = if a.resume {
         let t = Trainer::resume(&dir.checkpoint())?;
