@@ -9,31 +9,50 @@ fuzz_target!(|data: &[u8]| {
         return;
     }
     let (head, rest) = data.split_at(4);
-    let floats: Vec<f64> = rest.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap()) as f64).collect();
+    let floats: Vec<f64> = rest
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes(c.try_into().unwrap()) as f64)
+        .collect();
     let nv = (head[0] % 8) as usize + 3;
     if floats.len() < 2 * nv {
         return;
     }
-    let vertices: Vec<[f64; 2]> = (0..nv).map(|i| [floats[2 * i], floats[2 * i + 1]]).collect();
+    let vertices: Vec<[f64; 2]> = (0..nv)
+        .map(|i| [floats[2 * i], floats[2 * i + 1]])
+        .collect();
     let nf = (head[1] % 6) as usize;
     let faces: Vec<[u32; 3]> = (0..nf)
         .map(|k| {
             let b = rest.get(k * 3..k * 3 + 3).unwrap_or(&[0, 1, 2]);
-            [b[0] as u32 % (nv as u32 + 1), b[1] as u32 % nv as u32, b[2] as u32 % nv as u32]
+            [
+                b[0] as u32 % (nv as u32 + 1),
+                b[1] as u32 % nv as u32,
+                b[2] as u32 % nv as u32,
+            ]
         })
         .collect();
-    let logits: Vec<f64> = (0..nf).map(|k| floats.get(2 * nv + k).copied().unwrap_or(0.0)).collect();
+    let logits: Vec<f64> = (0..nf)
+        .map(|k| floats.get(2 * nv + k).copied().unwrap_or(0.0))
+        .collect();
     let opts = SoftOptions {
         width: (head[2] % 24) as usize,
         height: (head[3] % 24) as usize + 1,
         sigma: if head[2] & 1 == 0 { 0.02 } else { 1e-4 },
-        distance: if head[3] & 1 == 0 { DistanceMode::Euclidean } else { DistanceMode::SignedSquared },
+        distance: if head[3] & 1 == 0 {
+            DistanceMode::Euclidean
+        } else {
+            DistanceMode::SignedSquared
+        },
         epsilon: if head[0] & 0x80 == 0 { 1e-4 } else { 0.0 },
         max_faces_per_pixel: if head[1] & 0x80 == 0 { None } else { Some(2) },
     };
     let _ = hard_coverage(&vertices, &faces, None, opts.width, opts.height);
-    let Ok(mut r) = SoftRaster::new(opts) else { return };
-    let Ok(img) = r.forward(&vertices, &faces, &logits) else { return };
+    let Ok(mut r) = SoftRaster::new(opts) else {
+        return;
+    };
+    let Ok(img) = r.forward(&vertices, &faces, &logits) else {
+        return;
+    };
     assert!(img.iter().all(|v| (0.0..=1.0).contains(v)));
     let d = vec![1.0; opts.width * opts.height];
     let (mut dv, mut dl) = (vec![[0.0; 2]; nv], vec![0.0; nf]);

@@ -9,9 +9,15 @@ fuzz_target!(|data: &[u8]| {
         return;
     }
     let n = data[0] as usize % 32;
-    let faces: Vec<[u32; 3]> = data[1..].chunks_exact(3).map(|c| [c[0] as u32 % 34, c[1] as u32 % 34, c[2] as u32 % 34]).collect();
+    let faces: Vec<[u32; 3]> = data[1..]
+        .chunks_exact(3)
+        .map(|c| [c[0] as u32 % 34, c[1] as u32 % 34, c[2] as u32 % 34])
+        .collect();
     if let Ok(t) = mesh_topology(n, &faces) {
-        assert_eq!(t.euler_characteristic, t.vertices as i64 - t.edges as i64 + t.faces as i64);
+        assert_eq!(
+            t.euler_characteristic,
+            t.vertices as i64 - t.edges as i64 + t.faces as i64
+        );
         assert!(t.boundary_edges + t.non_manifold_edges <= t.edges);
         assert!(t.components <= t.vertices);
         assert_eq!(t.holes, t.components as i64 - t.euler_characteristic);

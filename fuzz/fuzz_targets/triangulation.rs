@@ -24,7 +24,10 @@ fuzz_target!(|data: &[u8]| {
         assert!(f.iter().all(|&i| (i as usize) < pts.len()));
         let [a, b, c] = f.map(|i| pts[i as usize]);
         let cross = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
-        assert!(cross >= 0.0 || !cross.is_finite(), "face {f:?} is clockwise");
+        assert!(
+            cross >= 0.0 || !cross.is_finite(),
+            "face {f:?} is clockwise"
+        );
     }
     let n = pts.len();
     if n > 40 {
@@ -33,13 +36,18 @@ fuzz_target!(|data: &[u8]| {
     let surface = vec![0.25; n * n];
     for candidates in [CandidateSet::Delaunay, CandidateSet::DelaunayAndFlips] {
         let mut fs = FaceScores::default();
-        let opts = ScoreOptions { candidates, k: 6, tau: 1e-2 };
+        let opts = ScoreOptions {
+            candidates,
+            k: 6,
+            tau: 1e-2,
+        };
         if fs.compute(&pts, &surface, opts).is_err() {
             continue;
         }
         assert!(fs.s_triag.iter().all(|s| !s.is_nan()));
         let (mut dp, mut ds) = (vec![[0.0; 2]; n], vec![0.0; n * n]);
-        fs.backward(&pts, &vec![1.0; fs.triangles.len()], &mut dp, &mut ds).unwrap();
+        fs.backward(&pts, &vec![1.0; fs.triangles.len()], &mut dp, &mut ds)
+            .unwrap();
         let bounded = pts.iter().flatten().all(|v| v.abs() < 1e6);
         if bounded {
             assert!(dp.iter().flatten().all(|v| !v.is_nan()), "NaN gradient");

@@ -27,14 +27,15 @@
 //! let image = raster.forward(&vertices, &faces, &logits)?.to_vec();
 //! assert!(image[8 * 16 + 8] > 0.9 && image[0] < 1e-3);
 //!
-//! // Gradient of the loss 1 − IoU against an empty-but-one-pixel target.
-//! let mut target = vec![0.0; 256];
-//! target[8 * 16 + 8] = 1.0;
+//! // Gradient of the loss 1 − IoU against a target that is the left half of the image:
+//! // the loss falls if the triangle moves left, so ∂L/∂x of every vertex is positive.
+//! let target: Vec<f64> = (0..256).map(|i| if i % 16 < 8 { 1.0 } else { 0.0 }).collect();
 //! let mut d_image = vec![0.0; 256];
 //! let iou = soft_iou_backward(&image, &target, -1.0, &mut d_image)?;
 //! let (mut dv, mut dl) = (vec![[0.0; 2]; 3], vec![0.0; 1]);
 //! raster.backward(&d_image, &mut dv, &mut dl)?;
-//! assert!(iou < 0.1 && dl[0] < 0.0 || dl[0] > 0.0);
+//! assert!(iou > 0.1 && iou < 0.9);
+//! assert!(dv.iter().all(|g| g[0] > 0.0));
 //! # Ok::<(), soft_raster::RasterError>(())
 //! ```
 #![deny(missing_docs)]
