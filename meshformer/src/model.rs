@@ -434,11 +434,6 @@ impl Model {
             .patch_embed
             .backward(p, grads, c.patches.view(), dx.view());
     }
-
-    /// Template points as the model sees them (for pictures).
-    pub fn template(&self) -> Vec<[f64; 2]> {
-        self.config.template_points()
-    }
 }
 
 /// A standard normal draw (Box–Muller).
