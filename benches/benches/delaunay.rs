@@ -17,6 +17,17 @@ fn bench(c: &mut Criterion) {
     let mut out: Vec<FaceScores> = Vec::new();
     let mut dp = vec![vec![[0.0; 2]; 81]; 32];
     let mut ds = vec![vec![0.0; 81 * 81]; 32];
+    // Like for like with the peer's "Delaunay + kNN" step: triangulation and the K + 2
+    // nearest neighbours of every vertex, nothing else.
+    c.bench_function("delaunay_knn_only_32x81", |b| {
+        use rayon::prelude::*;
+        b.iter(|| {
+            sets.par_iter().for_each(|p| {
+                black_box(soft_delaunay::triangulate(p).unwrap());
+                black_box(soft_delaunay::nearest_neighbours(p, 10));
+            })
+        })
+    });
     c.bench_function("delaunay_scores_fwd_bwd_32x81", |b| {
         b.iter(|| {
             use rayon::prelude::*;
