@@ -28,10 +28,14 @@ pub fn area(t: Tri) -> f64 {
 /// Knupp's shape metric `f = 4√3·A/Σl²` (the inverse of the condition number), for either
 /// orientation. Range [0, 1]: 1 for equilateral, 0 for degenerate.
 pub fn knupp_shape(t: Tri) -> f64 {
-    let l = lengths(&t);
-    let s: f64 = l.iter().map(|x| x * x).sum();
+    shape_of_area(t, area(t))
+}
+
+/// `4√3·a/Σl²` clamped to [0, 1]; 0 when every edge vanishes.
+fn shape_of_area(t: Tri, a: f64) -> f64 {
+    let s: f64 = lengths(&t).iter().map(|x| x * x).sum();
     if s > 0.0 {
-        (4.0 * SQRT3 * area(t) / s).clamp(0.0, 1.0)
+        (4.0 * SQRT3 * a / s).clamp(0.0, 1.0)
     } else {
         0.0
     }
@@ -40,13 +44,7 @@ pub fn knupp_shape(t: Tri) -> f64 {
 /// Knupp's shape with the *signed* area of the triangle as listed: `max(0, 4√3·A_s/Σl²)`, so
 /// a face listed clockwise (inverted, in a CCW mesh) scores 0. Range [0, 1].
 pub fn knupp_shape_signed(t: Tri) -> f64 {
-    let l = lengths(&t);
-    let s: f64 = l.iter().map(|x| x * x).sum();
-    if s > 0.0 {
-        (4.0 * SQRT3 * signed_area(t) / s).clamp(0.0, 1.0)
-    } else {
-        0.0
-    }
+    shape_of_area(t, signed_area(t))
 }
 
 /// Aspect ratio `l_max·(l0 + l1 + l2)/(4√3·A)`. Range [1, ∞): 1 for equilateral.

@@ -154,49 +154,42 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<Checkpoint, Error> {
         serde_json::from_str(json).map_err(|e| bad(format!("bad description: {e}")))?;
     validate_config(&meta.model).map_err(&bad)?;
     let st = SafeTensors::deserialize(bytes).map_err(|e| bad(e.to_string()))?;
-    let read = |name: &str, shape: &[usize]| -> Result<Vec<f32>, Error> {
+    // One checked read for every tensor: present, of the expected dtype and shape, finite.
+    let read = |name: &str, dtype: Dtype, shape: &[usize]| -> Result<Vec<f64>, Error> {
         let t = st
             .tensor(name)
             .map_err(|_| bad(format!("missing tensor {name}")))?;
-        if t.dtype() != Dtype::F32 || t.shape() != shape {
+        if t.dtype() != dtype || t.shape() != shape {
             return Err(bad(format!(
-                "tensor {name} is {:?} {:?}, expected F32 {shape:?}",
+                "tensor {name} is {:?} {:?}, expected {dtype:?} {shape:?}",
                 t.dtype(),
                 t.shape()
             )));
         }
-        let v: Vec<f32> = t
-            .data()
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect();
+        let v: Vec<f64> = match dtype {
+            Dtype::F64 => t
+                .data()
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes(c.try_into().expect("8-byte chunk")))
+                .collect(),
+            _ => t
+                .data()
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes(c.try_into().expect("4-byte chunk")) as f64)
+                .collect(),
+        };
         if let Some(i) = v.iter().position(|x| !x.is_finite()) {
             return Err(bad(format!("tensor {name} has a non-finite value at {i}")));
         }
         Ok(v)
     };
-    let fb = {
-        let shape = [2, meta.model.fourier_freqs];
-        let t = st
-            .tensor(FOURIER_KEY)
-            .map_err(|_| bad(format!("missing tensor {FOURIER_KEY}")))?;
-        if t.dtype() != Dtype::F64 || t.shape() != shape {
-            return Err(bad(format!(
-                "tensor {FOURIER_KEY} is {:?} {:?}, expected F64 {shape:?}",
-                t.dtype(),
-                t.shape()
-            )));
-        }
-        let v: Vec<f64> = t
-            .data()
-            .chunks_exact(8)
-            .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
-            .collect();
-        if v.iter().any(|x| !x.is_finite()) {
-            return Err(bad(format!("tensor {FOURIER_KEY} has a non-finite value")));
-        }
-        v
+    let read_f32 = |name: &str, shape: &[usize]| -> Result<Vec<f32>, Error> {
+        Ok(read(name, Dtype::F32, shape)?
+            .into_iter()
+            .map(|x| x as f32)
+            .collect())
     };
+    let fb = read(FOURIER_KEY, Dtype::F64, &[2, meta.model.fourier_freqs])?;
     let model = Model::with_fourier(meta.model.clone(), fb);
     let n = model.parameter_count();
     let mut params = vec![0f32; n];
@@ -209,12 +202,12 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<Checkpoint, Error> {
         (Vec::new(), Vec::new())
     };
     for s in model.layout().specs() {
-        params[s.offset..s.offset + s.len()].copy_from_slice(&read(&s.name, &s.shape)?);
+        params[s.offset..s.offset + s.len()].copy_from_slice(&read_f32(&s.name, &s.shape)?);
         if has_moments {
             m[s.offset..s.offset + s.len()]
-                .copy_from_slice(&read(&format!("adam.m.{}", s.name), &s.shape)?);
+                .copy_from_slice(&read_f32(&format!("adam.m.{}", s.name), &s.shape)?);
             v[s.offset..s.offset + s.len()]
-                .copy_from_slice(&read(&format!("adam.v.{}", s.name), &s.shape)?);
+                .copy_from_slice(&read_f32(&format!("adam.v.{}", s.name), &s.shape)?);
         }
     }
     Ok(Checkpoint {

@@ -167,22 +167,24 @@ pub fn triangulate(points: &[Point]) -> Result<Triangulation, DelaunayError> {
     Ok(out)
 }
 
+/// Twice the signed area of `(a, b, c)`: positive for CCW.
+fn cross(a: Point, b: Point, c: Point) -> f64 {
+    (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+}
+
 fn orient_sign(a: Point, b: Point, c: Point) -> f64 {
-    let v = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
-    if v > 0.0 {
-        1.0
-    } else if v < 0.0 {
-        -1.0
-    } else {
-        0.0
-    }
+    let v = cross(a, b, c);
+    if v == 0.0 { 0.0 } else { v.signum() }
 }
 
 /// Reorders a triangle to CCW (positive signed area); collinear triples are left as given.
 pub fn ccw(points: &[Point], t: Triangle) -> Triangle {
     let [a, b, c] = t.map(|i| points[i as usize]);
-    let cross = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
-    if cross < 0.0 { [t[0], t[2], t[1]] } else { t }
+    if cross(a, b, c) < 0.0 {
+        [t[0], t[2], t[1]]
+    } else {
+        t
+    }
 }
 
 /// Which triangles get scored and rendered.
