@@ -5,6 +5,7 @@
 use crate::data::Images;
 use crate::error::Error;
 use crate::model::Model;
+use crate::train::CHUNK;
 use mesh_metrics::{
     Summary, binary_image_topology, image_agreement, knupp_shape, mesh_topology, threshold,
 };
@@ -32,6 +33,18 @@ pub struct PredictedMesh {
 pub fn predict(model: &Model, params: &[f32], image: &[f32]) -> Result<PredictedMesh, Error> {
     let (out, _) = model.forward(params, image);
     mesh_from(out.points(), out.surface_f64())
+}
+
+/// Predicts the meshes of several images with one batched forward pass.
+pub fn predict_batch(
+    model: &Model,
+    params: &[f32],
+    images: &[&[f32]],
+) -> Result<Vec<PredictedMesh>, Error> {
+    let (outs, _) = model.forward_batch(params, images);
+    outs.into_iter()
+        .map(|o| mesh_from(o.points(), o.surface_f64()))
+        .collect()
 }
 
 /// The final mesh of given vertices and surface matrix.
@@ -158,24 +171,32 @@ pub fn evaluate_with(
         )));
     }
     let t0 = std::time::Instant::now();
-    let per: Vec<(ImageEval, Vec<f64>)> = (0..images.count)
+    let chunks: Vec<Vec<(ImageEval, Vec<f64>)>> = (0..images.count.div_ceil(CHUNK))
         .into_par_iter()
-        .map(|i| {
-            let img = images.image(i);
-            let mut mesh = predict(model, params, img)?;
-            if let Some(cfg) = refine {
-                mesh = crate::refine::refine(
-                    &mesh,
-                    img,
-                    &crate::pipeline::LossConfig::default(),
-                    cfg,
-                )?;
-            }
-            let mut shapes = Vec::new();
-            let e = evaluate_mesh(&mesh, img, &mut shapes)?;
-            Ok((e, shapes))
+        .map(|c| {
+            let imgs: Vec<&[f32]> = (c * CHUNK..((c + 1) * CHUNK).min(images.count))
+                .map(|i| images.image(i))
+                .collect();
+            let meshes = predict_batch(model, params, &imgs)?;
+            imgs.iter()
+                .zip(meshes)
+                .map(|(img, mut mesh)| {
+                    if let Some(cfg) = refine {
+                        mesh = crate::refine::refine(
+                            &mesh,
+                            img,
+                            &crate::pipeline::LossConfig::default(),
+                            cfg,
+                        )?;
+                    }
+                    let mut shapes = Vec::new();
+                    let e = evaluate_mesh(&mesh, img, &mut shapes)?;
+                    Ok((e, shapes))
+                })
+                .collect()
         })
         .collect::<Result<_, Error>>()?;
+    let per: Vec<(ImageEval, Vec<f64>)> = chunks.into_iter().flatten().collect();
     let n = per.len().max(1) as f64;
     let shapes: Vec<f64> = per.iter().flat_map(|(_, s)| s.iter().copied()).collect();
     let summary = Summary::of(&shapes);

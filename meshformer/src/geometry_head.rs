@@ -28,6 +28,7 @@ use crate::layers::linear::Linear;
 use crate::layers::mlp::{Mlp, MlpCache};
 use crate::params::Layout;
 use crate::real::Real;
+use ndarray::linalg::general_mat_mul;
 use ndarray::{Array2, ArrayView2, s};
 
 /// The geometry head.
@@ -49,11 +50,13 @@ pub struct GeometryHeadCache<T> {
     xn: Array2<T>,
     q: Array2<T>,
     vv: Array2<T>,
-    /// Softmax of each head's A (n × n), drawn by `meshformer attention`.
+    /// Softmax of each sample's and head's A (n × n), `probs[s·heads + h]`, drawn by
+    /// `meshformer attention`.
     pub probs: Vec<Array2<T>>,
     y: Array2<T>,
     surf: MlpCache<T>,
     verts: Array2<T>,
+    samples: usize,
 }
 
 impl GeometryHead {
@@ -80,15 +83,17 @@ impl GeometryHead {
         &self.ln
     }
 
-    /// Forward: returns vertices (n × 2), S (n × n) and the cache. `vert_bias` is
-    /// `atanh(κ·t)` (n × 2).
+    /// Forward over `samples` stacked blocks of `n` tokens: returns vertices (samples·n × 2),
+    /// S (samples·n × n, one n × n block per sample) and the cache. `vert_bias` is
+    /// `atanh(κ·t)` (n × 2), the same for every sample.
     pub fn forward<T: Real>(
         &self,
         p: &[T],
         x: ArrayView2<T>,
         vert_bias: ArrayView2<T>,
+        samples: usize,
     ) -> (Array2<T>, Array2<T>, GeometryHeadCache<T>) {
-        let n = x.nrows();
+        let n = x.nrows() / samples;
         let (xn, ln) = self.ln.forward(p, x);
         let q = self.qk.forward(p, xn.view());
         let vv = self.v.forward(p, xn.view());
@@ -96,37 +101,44 @@ impl GeometryHead {
         let dk = d / self.heads;
         let scale = T::of(1.0 / (dk as f64).sqrt());
         let pairs = n * (n + 1) / 2;
-        let mut z = Array2::zeros((pairs, self.heads));
-        let mut y = Array2::zeros((n, d));
-        let mut probs = Vec::with_capacity(self.heads);
-        for h in 0..self.heads {
-            let cols = s![.., h * dk..(h + 1) * dk];
-            let qh = q.slice(cols);
-            let mut a = qh.dot(&qh.t());
-            a *= scale;
-            let mut u = 0;
+        let mut z = Array2::zeros((samples * pairs, self.heads));
+        let mut y = Array2::zeros((samples * n, d));
+        let mut probs = Vec::with_capacity(samples * self.heads);
+        for smp in 0..samples {
+            let rows = smp * n..(smp + 1) * n;
+            for h in 0..self.heads {
+                let sl = s![rows.clone(), h * dk..(h + 1) * dk];
+                let qh = q.slice(sl);
+                let mut a = Array2::zeros((n, n));
+                general_mat_mul(scale, &qh, &qh.t(), T::zero(), &mut a);
+                let mut u = smp * pairs;
+                for i in 0..n {
+                    for j in i..n {
+                        z[[u, h]] = a[[i, j]];
+                        u += 1;
+                    }
+                }
+                softmax_rows(&mut a);
+                general_mat_mul(T::one(), &a, &vv.slice(sl), T::zero(), &mut y.slice_mut(sl));
+                probs.push(a);
+            }
+        }
+        let (sp, surf) = self.surf.forward(p, z.view());
+        let mut smat = Array2::zeros((samples * n, n));
+        for smp in 0..samples {
+            let mut u = smp * pairs;
             for i in 0..n {
                 for j in i..n {
-                    z[[u, h]] = a[[i, j]];
+                    smat[[smp * n + i, j]] = sp[[u, 0]];
+                    smat[[smp * n + j, i]] = sp[[u, 0]];
                     u += 1;
                 }
             }
-            softmax_rows(&mut a);
-            y.slice_mut(cols).assign(&a.dot(&vv.slice(cols)));
-            probs.push(a);
-        }
-        let (sp, surf) = self.surf.forward(p, z.view());
-        let mut smat = Array2::zeros((n, n));
-        let mut u = 0;
-        for i in 0..n {
-            for j in i..n {
-                smat[[i, j]] = sp[[u, 0]];
-                smat[[j, i]] = sp[[u, 0]];
-                u += 1;
-            }
         }
         let mut o = self.out.forward(p, y.view());
-        o += &vert_bias;
+        for mut block in o.exact_chunks_mut((n, 2)) {
+            block += &vert_bias;
+        }
         let verts = o.mapv(|v| v.tanh());
         (
             verts.clone(),
@@ -140,11 +152,13 @@ impl GeometryHead {
                 y,
                 surf,
                 verts,
+                samples,
             },
         )
     }
 
-    /// Backward from `∂L/∂vertices` (n × 2) and `∂L/∂S` (n × n); returns `∂L/∂x`.
+    /// Backward from `∂L/∂vertices` (samples·n × 2) and `∂L/∂S` (samples·n × n); returns
+    /// `∂L/∂x`.
     pub fn backward<T: Real>(
         &self,
         p: &[T],
@@ -153,7 +167,8 @@ impl GeometryHead {
         dverts: ArrayView2<T>,
         ds: ArrayView2<T>,
     ) -> Array2<T> {
-        let n = c.q.nrows();
+        let samples = c.samples;
+        let n = c.q.nrows() / samples;
         let d = c.q.ncols();
         let dk = d / self.heads;
         let scale = T::of(1.0 / (dk as f64).sqrt());
@@ -165,40 +180,49 @@ impl GeometryHead {
         let dy = self.out.backward(p, g, c.y.view(), dout.view());
         // S path: S_ij = S_ji = S'_u for the pair u = (i ≤ j).
         let pairs = n * (n + 1) / 2;
-        let mut dsp = Array2::zeros((pairs, 1));
-        let mut u = 0;
-        for i in 0..n {
-            for j in i..n {
-                dsp[[u, 0]] = if i == j {
-                    ds[[i, i]]
-                } else {
-                    ds[[i, j]] + ds[[j, i]]
-                };
-                u += 1;
-            }
-        }
-        let dz = self.surf.backward(p, g, &c.surf, dsp.view());
-        let mut dq = Array2::zeros((n, d));
-        let mut dvv = Array2::zeros((n, d));
-        for h in 0..self.heads {
-            let cols = s![.., h * dk..(h + 1) * dk];
-            let ph = &c.probs[h];
-            let dyh = dy.slice(cols);
-            dvv.slice_mut(cols).assign(&ph.t().dot(&dyh));
-            let dp = dyh.dot(&c.vv.slice(cols).t());
-            let mut da = softmax_rows_backward(ph.view(), dp.view());
-            let mut u = 0;
+        let mut dsp = Array2::zeros((samples * pairs, 1));
+        for smp in 0..samples {
+            let dsb = ds.slice(s![smp * n..(smp + 1) * n, ..]);
+            let mut u = smp * pairs;
             for i in 0..n {
                 for j in i..n {
-                    da[[i, j]] += dz[[u, h]];
+                    dsp[[u, 0]] = if i == j {
+                        dsb[[i, i]]
+                    } else {
+                        dsb[[i, j]] + dsb[[j, i]]
+                    };
                     u += 1;
                 }
             }
-            let sym = &da + &da.t();
-            let qh = c.q.slice(cols);
-            let mut dqh = sym.dot(&qh);
-            dqh *= scale;
-            dq.slice_mut(cols).assign(&dqh);
+        }
+        let dz = self.surf.backward(p, g, &c.surf, dsp.view());
+        let mut dq = Array2::zeros((samples * n, d));
+        let mut dvv = Array2::zeros((samples * n, d));
+        for smp in 0..samples {
+            let rows = smp * n..(smp + 1) * n;
+            for h in 0..self.heads {
+                let sl = s![rows.clone(), h * dk..(h + 1) * dk];
+                let ph = &c.probs[smp * self.heads + h];
+                let dyh = dy.slice(sl);
+                general_mat_mul(T::one(), &ph.t(), &dyh, T::zero(), &mut dvv.slice_mut(sl));
+                let dp = dyh.dot(&c.vv.slice(sl).t());
+                let mut da = softmax_rows_backward(ph.view(), dp.view());
+                let mut u = smp * pairs;
+                for i in 0..n {
+                    for j in i..n {
+                        da[[i, j]] += dz[[u, h]];
+                        u += 1;
+                    }
+                }
+                let sym = &da + &da.t();
+                general_mat_mul(
+                    scale,
+                    &sym,
+                    &c.q.slice(sl),
+                    T::zero(),
+                    &mut dq.slice_mut(sl),
+                );
+            }
         }
         let mut dxn = self.qk.backward(p, g, c.xn.view(), dq.view());
         dxn += &self.v.backward(p, g, c.xn.view(), dvv.view());

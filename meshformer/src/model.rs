@@ -187,6 +187,7 @@ pub struct ForwardCache<T> {
     dec_ln: LayerNormCache<T>,
     /// The geometry head's cache.
     pub head: GeometryHeadCache<T>,
+    samples: usize,
 }
 
 impl<T> ForwardCache<T> {
@@ -354,42 +355,79 @@ impl Model {
         p
     }
 
-    /// Splits a 28 × 28 image (row-major) into (tokens × patch²) rows.
-    fn patches<T: Real>(&self, image: &[f32]) -> Array2<T> {
+    /// Splits `image² ` values (row-major) into (tokens × patch²) rows, written into `out`.
+    fn patches_into<T: Real>(&self, image: &[f32], mut out: ndarray::ArrayViewMut2<T>) {
         let (side, ps) = (self.config.image, self.config.patch);
         let per = side / ps;
-        Array2::from_shape_fn((per * per, ps * ps), |(t, k)| {
+        for ((t, k), v) in out.indexed_iter_mut() {
             let (pr, pc) = (t / per, t % per);
             let (i, j) = (k / ps, k % ps);
-            T::of(image[(pr * ps + i) * side + pc * ps + j] as f64)
-        })
+            *v = T::of(image[(pr * ps + i) * side + pc * ps + j] as f64);
+        }
     }
 
-    /// Forward pass of one image (`image² ` values in [0, 1]).
+    /// Forward pass of one image (`image²` values in [0, 1]): a batch of one.
     pub fn forward<T: Real>(&self, p: &[T], image: &[f32]) -> (MeshOutput<T>, ForwardCache<T>) {
-        let patches = self.patches::<T>(image);
+        let (mut out, cache) = self.forward_batch(p, &[image]);
+        (out.remove(0), cache)
+    }
+
+    /// Forward pass of several images at once. Their tokens are stacked row-wise so every
+    /// linear layer runs as one GEMM over the whole batch (the attention itself stays per
+    /// sample); the result equals running [`Model::forward`] on each image.
+    pub fn forward_batch<T: Real>(
+        &self,
+        p: &[T],
+        images: &[&[f32]],
+    ) -> (Vec<MeshOutput<T>>, ForwardCache<T>) {
+        let samples = images.len();
+        let d = self.config.hidden;
+        let tokens = (self.config.image / self.config.patch).pow(2);
+        let ps2 = self.config.patch * self.config.patch;
+        let mut patches = Array2::zeros((samples * tokens, ps2));
+        for (img, block) in images.iter().zip(patches.exact_chunks_mut((tokens, ps2))) {
+            self.patches_into(img, block);
+        }
         let mut x = self.patch_embed.forward(p, patches.view());
-        x += &mat(p, self.pos, x.nrows(), x.ncols());
+        let pos = mat(p, self.pos, tokens, d);
+        for mut block in x.exact_chunks_mut((tokens, d)) {
+            block += &pos;
+        }
         let mut enc = Vec::with_capacity(self.enc.len());
         for b in &self.enc {
-            let (y, c) = b.forward(p, x.view());
+            let (y, c) = b.forward(p, x.view(), samples);
             x = y;
             enc.push(c);
         }
         let (mem, enc_ln) = self.enc_ln.forward(p, x.view());
+        // The queries do not depend on the image: embed them once, then tile.
         let feats = self.features.mapv(T::of);
-        let mut q = self.query_embed.forward(p, feats.view());
+        let q0 = self.query_embed.forward(p, feats.view());
+        let nv = q0.nrows();
+        let mut q = Array2::zeros((samples * nv, d));
+        for mut block in q.exact_chunks_mut((nv, d)) {
+            block.assign(&q0);
+        }
         let mut dec = Vec::with_capacity(self.dec.len());
         for b in &self.dec {
-            let (y, c) = b.forward(p, q.view(), mem.view());
+            let (y, c) = b.forward(p, q.view(), mem.view(), samples);
             q = y;
             dec.push(c);
         }
         let (yq, dec_ln) = self.dec_ln.forward(p, q.view());
         let vb = self.vert_bias.mapv(T::of);
-        let (vertices, surface, head) = self.head.forward(p, yq.view(), vb.view());
+        let (vertices, surface, head) = self.head.forward(p, yq.view(), vb.view(), samples);
+        let outs = (0..samples)
+            .map(|smp| {
+                let rows = ndarray::s![smp * nv..(smp + 1) * nv, ..];
+                MeshOutput {
+                    vertices: vertices.slice(rows).to_owned(),
+                    surface: surface.slice(rows).to_owned(),
+                }
+            })
+            .collect();
         (
-            MeshOutput { vertices, surface },
+            outs,
             ForwardCache {
                 patches,
                 enc,
@@ -398,11 +436,14 @@ impl Model {
                 dec,
                 dec_ln,
                 head,
+                samples,
             },
         )
     }
 
-    /// Backward of one sample from `∂L/∂vertices` and `∂L/∂S`; adds into `grads`.
+    /// Backward of a batch from `∂L/∂vertices` (samples·n × 2) and `∂L/∂S` (samples·n × n),
+    /// the per-sample gradients stacked in the order of the forward's images; adds into
+    /// `grads`.
     pub fn backward<T: Real>(
         &self,
         p: &[T],
@@ -417,18 +458,29 @@ impl Model {
         for (b, bc) in self.dec.iter().zip(&c.dec).rev() {
             dq = b.backward(p, grads, bc, dq.view(), &mut dmem);
         }
+        // The tiled query embedding: its gradient is the sum over samples.
+        let nv = self.features.nrows();
+        let mut dq0 = Array2::zeros((nv, dq.ncols()));
+        for block in dq.exact_chunks((nv, dq.ncols())) {
+            dq0 += &block;
+        }
         let feats = self.features.mapv(T::of);
-        let _ = self.query_embed.backward(p, grads, feats.view(), dq.view());
+        let _ = self
+            .query_embed
+            .backward(p, grads, feats.view(), dq0.view());
         let mut dx = self.enc_ln.backward(p, grads, &c.enc_ln, dmem.view());
         for (b, bc) in self.enc.iter().zip(&c.enc).rev() {
             dx = b.backward(p, grads, bc, dx.view());
         }
-        let (rows, cols) = dx.dim();
-        for (gp, d) in grads[self.pos..self.pos + rows * cols]
-            .iter_mut()
-            .zip(dx.iter())
-        {
-            *gp += *d;
+        let tokens = dx.nrows() / c.samples;
+        let d = dx.ncols();
+        for block in dx.exact_chunks((tokens, d)) {
+            for (gp, v) in grads[self.pos..self.pos + tokens * d]
+                .iter_mut()
+                .zip(block.iter())
+            {
+                *gp += *v;
+            }
         }
         let _ = self
             .patch_embed

@@ -5,7 +5,7 @@
 use crate::error::Error;
 use crate::model::{ForwardCache, MeshOutput, Model};
 use crate::real::Real;
-use ndarray::Array2;
+use ndarray::{Array2, s};
 use serde::{Deserialize, Serialize};
 use soft_delaunay::{CandidateSet, FaceScores, ScoreOptions};
 use soft_raster::{DistanceMode, SoftOptions, SoftRaster, resample_bilinear, soft_iou_backward};
@@ -224,6 +224,35 @@ pub fn sample_step<T: Real>(
     let (out, cache): (MeshOutput<T>, ForwardCache<T>) = model.forward(params, image);
     let stats = loss_forward(&out, target, cfg, ws)?;
     let (dv, ds) = loss_backward::<T>(target, scale, cfg, ws)?;
+    model.backward(params, grads, &cache, dv.view(), ds.view());
+    Ok(stats)
+}
+
+/// [`sample_step`] over several images (each `side × side`) at once: one batched model
+/// forward, the loss of each sample against its upsampled input, one batched backward.
+/// Adds `scale·Σ ∂IoU/∂params` into `grads`.
+pub fn batch_step<T: Real>(
+    model: &Model,
+    params: &[T],
+    grads: &mut [T],
+    images: &[&[f32]],
+    side: usize,
+    scale: f64,
+    cfg: &LossConfig,
+    ws: &mut Workspace,
+) -> Result<Vec<SampleStats>, Error> {
+    let (outs, cache): (Vec<MeshOutput<T>>, ForwardCache<T>) = model.forward_batch(params, images);
+    let n = model.config.vertices();
+    let mut dv = Array2::zeros((images.len() * n, 2));
+    let mut ds = Array2::zeros((images.len() * n, n));
+    let mut stats = Vec::with_capacity(images.len());
+    for (smp, (img, out)) in images.iter().zip(&outs).enumerate() {
+        let target = target_of(img, side, cfg.render)?;
+        stats.push(loss_forward(out, &target, cfg, ws)?);
+        let (dvs, dss) = loss_backward::<T>(&target, scale, cfg, ws)?;
+        dv.slice_mut(s![smp * n..(smp + 1) * n, ..]).assign(&dvs);
+        ds.slice_mut(s![smp * n..(smp + 1) * n, ..]).assign(&dss);
+    }
     model.backward(params, grads, &cache, dv.view(), ds.view());
     Ok(stats)
 }

@@ -14,7 +14,10 @@ use crate::error::Error;
 use crate::eval::{EvalReport, evaluate};
 use crate::model::{Model, ModelConfig};
 use crate::optim::{AdamW, AdamWConfig, Schedule};
-use crate::pipeline::{LossConfig, SampleStats, Workspace, sample_step, target_of};
+use crate::pipeline::{LossConfig, SampleStats, Workspace, batch_step};
+
+/// Samples a worker runs through the model at once (stacked into one GEMM per layer).
+pub const CHUNK: usize = 16;
 use rand::{RngExt, SeedableRng, rngs::StdRng};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -248,23 +251,22 @@ impl Trainer {
                     worker.grads.fill(0.0);
                     let lo = (w * per).min(b);
                     let hi = ((w + 1) * per).min(b);
-                    idx[lo..hi]
-                        .iter()
-                        .map(|&i| {
-                            let img = images.image(i);
-                            let target = target_of(img, images.rows, cfg.loss.render)?;
-                            sample_step(
-                                model,
-                                params,
-                                &mut worker.grads,
-                                img,
-                                &target,
-                                scale,
-                                &cfg.loss,
-                                &mut worker.ws,
-                            )
-                        })
-                        .collect()
+                    let imgs: Vec<&[f32]> = idx[lo..hi].iter().map(|&i| images.image(i)).collect();
+                    let mut stats = Vec::with_capacity(imgs.len());
+                    // Chunks bound the activations a worker holds at once.
+                    for chunk in imgs.chunks(CHUNK) {
+                        stats.extend(batch_step(
+                            model,
+                            params,
+                            &mut worker.grads,
+                            chunk,
+                            images.rows,
+                            scale,
+                            &cfg.loss,
+                            &mut worker.ws,
+                        )?);
+                    }
+                    Ok(stats)
                 })
                 .collect()
         });

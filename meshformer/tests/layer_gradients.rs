@@ -110,48 +110,48 @@ proptest! {
     }
 
     #[test]
-    fn attention_cross(n in 1usize..5, m in 1usize..6, heads in 1usize..3, dk in 1usize..4, seed in 0u64..1000) {
+    fn attention_cross(n in 1usize..5, m in 1usize..6, samples in 1usize..3, heads in 1usize..3, dk in 1usize..4, seed in 0u64..1000) {
         let d = heads * dk;
         let mut l = Layout::default();
         let a = Attention::new(&mut l, "attn", d, heads);
         let p = values(l.len(), seed, 0.8);
-        check(&p, &[mat(n, d, seed + 1), mat(m, d, seed + 2)],
-            &|p, x| a.forward(p, x[0].view(), x[1].view()).0,
-            &|p, g, x, dy| { let (_, c) = a.forward(p, x[0].view(), x[1].view()); let (dx, dm) = a.backward(p, g, &c, dy.view()); vec![dx, dm] })?;
+        check(&p, &[mat(samples * n, d, seed + 1), mat(samples * m, d, seed + 2)],
+            &|p, x| a.forward(p, x[0].view(), x[1].view(), samples).0,
+            &|p, g, x, dy| { let (_, c) = a.forward(p, x[0].view(), x[1].view(), samples); let (dx, dm) = a.backward(p, g, &c, dy.view()); vec![dx, dm] })?;
     }
 
     #[test]
-    fn attention_self(n in 1usize..6, heads in 1usize..3, dk in 1usize..4, seed in 0u64..1000) {
+    fn attention_self(n in 1usize..6, samples in 1usize..3, heads in 1usize..3, dk in 1usize..4, seed in 0u64..1000) {
         let d = heads * dk;
         let mut l = Layout::default();
         let a = Attention::new(&mut l, "attn", d, heads);
         let p = values(l.len(), seed, 0.8);
-        check(&p, &[mat(n, d, seed + 1)],
-            &|p, x| a.forward(p, x[0].view(), x[0].view()).0,
-            &|p, g, x, dy| { let (_, c) = a.forward(p, x[0].view(), x[0].view()); let (dx, dm) = a.backward(p, g, &c, dy.view()); vec![dx + dm] })?;
+        check(&p, &[mat(samples * n, d, seed + 1)],
+            &|p, x| a.forward(p, x[0].view(), x[0].view(), samples).0,
+            &|p, g, x, dy| { let (_, c) = a.forward(p, x[0].view(), x[0].view(), samples); let (dx, dm) = a.backward(p, g, &c, dy.view()); vec![dx + dm] })?;
     }
 
     #[test]
-    fn encoder_block(n in 1usize..5, heads in 1usize..3, dk in 1usize..4, hid in 1usize..6, seed in 0u64..1000) {
+    fn encoder_block(n in 1usize..5, samples in 1usize..3, heads in 1usize..3, dk in 1usize..4, hid in 1usize..6, seed in 0u64..1000) {
         let d = heads * dk;
         let mut l = Layout::default();
         let b = EncoderBlock::new(&mut l, "enc", d, heads, hid);
         let p = values(l.len(), seed, 0.8);
-        check(&p, &[mat(n, d, seed + 1)],
-            &|p, x| b.forward(p, x[0].view()).0,
-            &|p, g, x, dy| { let (_, c) = b.forward(p, x[0].view()); vec![b.backward(p, g, &c, dy.view())] })?;
+        check(&p, &[mat(samples * n, d, seed + 1)],
+            &|p, x| b.forward(p, x[0].view(), samples).0,
+            &|p, g, x, dy| { let (_, c) = b.forward(p, x[0].view(), samples); vec![b.backward(p, g, &c, dy.view())] })?;
     }
 
     #[test]
-    fn decoder_block(n in 1usize..5, m in 1usize..5, heads in 1usize..3, dk in 1usize..4, hid in 1usize..6, seed in 0u64..1000) {
+    fn decoder_block(n in 1usize..5, m in 1usize..5, samples in 1usize..3, heads in 1usize..3, dk in 1usize..4, hid in 1usize..6, seed in 0u64..1000) {
         let d = heads * dk;
         let mut l = Layout::default();
         let b = DecoderBlock::new(&mut l, "dec", d, heads, hid);
         let p = values(l.len(), seed, 0.8);
-        check(&p, &[mat(n, d, seed + 1), mat(m, d, seed + 2)],
-            &|p, x| b.forward(p, x[0].view(), x[1].view()).0,
+        check(&p, &[mat(samples * n, d, seed + 1), mat(samples * m, d, seed + 2)],
+            &|p, x| b.forward(p, x[0].view(), x[1].view(), samples).0,
             &|p, g, x, dy| {
-                let (_, c) = b.forward(p, x[0].view(), x[1].view());
+                let (_, c) = b.forward(p, x[0].view(), x[1].view(), samples);
                 let mut dm = Array2::zeros(x[1].raw_dim());
                 let dx = b.backward(p, g, &c, dy.view(), &mut dm);
                 vec![dx, dm]
@@ -159,7 +159,7 @@ proptest! {
     }
 
     #[test]
-    fn geometry_head(n in 2usize..6, heads in 1usize..3, dk in 1usize..4, hid in 1usize..5, seed in 0u64..1000) {
+    fn geometry_head(n in 2usize..6, samples in 1usize..3, heads in 1usize..3, dk in 1usize..4, hid in 1usize..5, seed in 0u64..1000) {
         // Both outputs at once: y = [vertices | S] (n × (2 + n)).
         let d = heads * dk;
         let mut l = Layout::default();
@@ -167,10 +167,10 @@ proptest! {
         let p = values(l.len(), seed, 0.8);
         let bias = mat(n, 2, seed + 3).mapv(|v| v * 0.5);
         let joined = |v: Array2<f64>, s: Array2<f64>| ndarray::concatenate(ndarray::Axis(1), &[v.view(), s.view()]).unwrap();
-        check(&p, &[mat(n, d, seed + 1)],
-            &|p, x| { let (v, s, _) = h.forward(p, x[0].view(), bias.view()); joined(v, s) },
+        check(&p, &[mat(samples * n, d, seed + 1)],
+            &|p, x| { let (v, s, _) = h.forward(p, x[0].view(), bias.view(), samples); joined(v, s) },
             &|p, g, x, dy| {
-                let (_, _, c) = h.forward(p, x[0].view(), bias.view());
+                let (_, _, c) = h.forward(p, x[0].view(), bias.view(), samples);
                 let dv = dy.slice(ndarray::s![.., 0..2]).to_owned();
                 let ds = dy.slice(ndarray::s![.., 2..]).to_owned();
                 vec![h.backward(p, g, &c, dv.view(), ds.view())]

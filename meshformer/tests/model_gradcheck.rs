@@ -3,7 +3,9 @@
 //! finite differences in f64.
 
 use meshformer::model::{Model, ModelConfig};
-use meshformer::pipeline::{LossConfig, Workspace, loss_forward, sample_step, target_of};
+use meshformer::pipeline::{
+    LossConfig, Workspace, batch_step, loss_forward, sample_step, target_of,
+};
 
 fn digit_like_image() -> Vec<f32> {
     // A ring, so the target has structure at several scales.
@@ -86,4 +88,81 @@ fn every_parameter_tensor_matches_finite_differences() {
         }
     }
     eprintln!("worst relative error {:.2e} at {}", worst.0, worst.1);
+}
+
+/// Rings of different radii, so the samples of a batch differ.
+fn ring(radius: f32) -> Vec<f32> {
+    (0..28 * 28)
+        .map(|i| {
+            let (r, c) = ((i / 28) as f32 - 13.5, (i % 28) as f32 - 12.0);
+            let d = (r * r + c * c).sqrt();
+            ((3.0 - (d - radius).abs()) / 2.0).clamp(0.0, 1.0)
+        })
+        .collect()
+}
+
+#[test]
+fn a_batch_equals_its_samples_one_by_one() {
+    let mut config = ModelConfig::tiny();
+    config.surf_bias = 1.0;
+    let model = Model::new(config);
+    let params = model.init::<f64>(5);
+    let images: Vec<Vec<f32>> = [5.0, 7.5, 10.0].iter().map(|&r| ring(r)).collect();
+    let views: Vec<&[f32]> = images.iter().map(|v| v.as_slice()).collect();
+    let (outs, _) = model.forward_batch(&params, &views);
+    for (img, out) in views.iter().zip(&outs) {
+        let (one, _) = model.forward(&params, img);
+        let dv = (&one.vertices - &out.vertices).mapv(f64::abs).sum();
+        let ds = (&one.surface - &out.surface).mapv(f64::abs).sum();
+        assert!(
+            dv < 1e-12 && ds < 1e-12,
+            "vertices differ by {dv}, S by {ds}"
+        );
+    }
+    // Gradients: the batched backward equals the sum of the per-sample ones.
+    let cfg = LossConfig {
+        epsilon: 0.0,
+        ..LossConfig::default()
+    };
+    let mut ws = Workspace::new(&cfg).unwrap();
+    let mut batched = vec![0.0; params.len()];
+    let stats = batch_step(
+        &model,
+        &params,
+        &mut batched,
+        &views,
+        28,
+        -1.0,
+        &cfg,
+        &mut ws,
+    )
+    .unwrap();
+    let mut summed = vec![0.0; params.len()];
+    for (img, st) in views.iter().zip(&stats) {
+        let target = target_of(img, 28, cfg.render).unwrap();
+        let one = sample_step(
+            &model,
+            &params,
+            &mut summed,
+            img,
+            &target,
+            -1.0,
+            &cfg,
+            &mut ws,
+        )
+        .unwrap();
+        assert!((one.iou - st.iou).abs() < 1e-12);
+    }
+    let norm = summed.iter().map(|g| g * g).sum::<f64>().sqrt();
+    assert!(norm > 1e-6, "the check needs a non-zero gradient");
+    let diff = batched
+        .iter()
+        .zip(&summed)
+        .map(|(a, b)| (a - b) * (a - b))
+        .sum::<f64>()
+        .sqrt();
+    assert!(
+        diff < 1e-10 * norm,
+        "batched vs per-sample gradient: {diff} (norm {norm})"
+    );
 }

@@ -4,8 +4,9 @@
 use clap::Args;
 use meshformer::Error;
 use meshformer::data::{Split, load_mnist};
-use meshformer::eval::predict;
+use meshformer::eval::predict_batch;
 use meshformer::model::{Model, ModelConfig};
+use meshformer::train::CHUNK;
 use meshformer::train::{TrainConfig, Trainer};
 use rayon::prelude::*;
 use serde_json::json;
@@ -78,11 +79,17 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
         let infer = |_: ()| -> Result<f64, Error> {
             let t0 = Instant::now();
             pool.install(|| {
-                (0..batch.count).into_par_iter().try_for_each(|i| {
-                    let m = predict(&model, &params, batch.image(i))?;
-                    soft_raster::hard_mask(&m.vertices, &m.faces, None, 28, 28)?;
-                    Ok::<(), Error>(())
-                })
+                (0..batch.count.div_ceil(CHUNK))
+                    .into_par_iter()
+                    .try_for_each(|c| {
+                        let imgs: Vec<&[f32]> = (c * CHUNK..((c + 1) * CHUNK).min(batch.count))
+                            .map(|i| batch.image(i))
+                            .collect();
+                        for m in predict_batch(&model, &params, &imgs)? {
+                            soft_raster::hard_mask(&m.vertices, &m.faces, None, 28, 28)?;
+                        }
+                        Ok::<(), Error>(())
+                    })
             })?;
             Ok(t0.elapsed().as_secs_f64())
         };

@@ -1,6 +1,10 @@
 //! Multi-head scaled dot-product attention (self and cross).
 //!
-//! Per head `h`: `P_h = softmax(Q_h K_hᵀ / √d_k)`, `Y_h = P_h V_h`; `y = concat_h(Y_h) W_oᵀ + b_o`.
+//! Rows are stacked samples: `x` holds `samples` blocks of `n` query rows and `mem` as many
+//! blocks of `m` memory rows; the projections run once over all rows (one GEMM each) and the
+//! attention itself runs per sample and head, so samples never see each other.
+//!
+//! Per sample and head `h`: `P_h = softmax(Q_h K_hᵀ / √d_k)`, `Y_h = P_h V_h`; `y = concat_h(Y_h) W_oᵀ + b_o`.
 //! Backward per head, with `dY_h` from the output projection:
 //!
 //! ```text
@@ -13,6 +17,7 @@
 use super::linear::Linear;
 use crate::params::Layout;
 use crate::real::Real;
+use ndarray::linalg::general_mat_mul;
 use ndarray::{Array2, ArrayView2, Axis, s};
 
 /// Multi-head attention with separate q, k, v, o projections.
@@ -33,8 +38,10 @@ pub struct AttentionCache<T> {
     q: Array2<T>,
     k: Array2<T>,
     v: Array2<T>,
-    /// Attention probabilities, one (n × m) block per head, stacked row-wise.
+    /// Attention probabilities, one (n × m) block per sample and head, sample-major
+    /// (`probs[s·heads + h]`).
     pub probs: Vec<Array2<T>>,
+    samples: usize,
     y: Array2<T>,
 }
 
@@ -42,7 +49,7 @@ pub struct AttentionCache<T> {
 pub(crate) fn softmax_rows<T: Real>(z: &mut Array2<T>) {
     for mut row in z.axis_iter_mut(Axis(0)) {
         let m = row.iter().fold(T::neg_infinity(), |a, &b| a.max(b));
-        row.mapv_inplace(|v| (v - m).exp());
+        row.mapv_inplace(|v| (v - m).fast_exp());
         let s = row.sum();
         row /= s;
     }
@@ -73,13 +80,17 @@ impl Attention {
         }
     }
 
-    /// Attention of queries `x` (n × d) over `mem` (m × d); `mem = x` for self-attention.
+    /// Attention of queries `x` (samples·n × d) over `mem` (samples·m × d), sample by
+    /// sample; `mem = x` for self-attention.
     pub fn forward<T: Real>(
         &self,
         p: &[T],
         x: ArrayView2<T>,
         mem: ArrayView2<T>,
+        samples: usize,
     ) -> (Array2<T>, AttentionCache<T>) {
+        let (n, m) = (x.nrows() / samples, mem.nrows() / samples);
+        debug_assert_eq!((n * samples, m * samples), (x.nrows(), mem.nrows()));
         let q = self.q.forward(p, x);
         let k = self.k.forward(p, mem);
         let v = self.v.forward(p, mem);
@@ -87,14 +98,25 @@ impl Attention {
         let dk = d / self.heads;
         let scale = T::of(1.0 / (dk as f64).sqrt());
         let mut y = Array2::zeros((x.nrows(), d));
-        let mut probs = Vec::with_capacity(self.heads);
-        for h in 0..self.heads {
-            let cols = s![.., h * dk..(h + 1) * dk];
-            let mut z = q.slice(cols).dot(&k.slice(cols).t());
-            z *= scale;
-            softmax_rows(&mut z);
-            y.slice_mut(cols).assign(&z.dot(&v.slice(cols)));
-            probs.push(z);
+        let mut probs = Vec::with_capacity(samples * self.heads);
+        for smp in 0..samples {
+            let (rq, rm) = (smp * n..(smp + 1) * n, smp * m..(smp + 1) * m);
+            for h in 0..self.heads {
+                let cols = h * dk..(h + 1) * dk;
+                let mut z = q
+                    .slice(s![rq.clone(), cols.clone()])
+                    .dot(&k.slice(s![rm.clone(), cols.clone()]).t());
+                z *= scale;
+                softmax_rows(&mut z);
+                general_mat_mul(
+                    T::one(),
+                    &z,
+                    &v.slice(s![rm.clone(), cols.clone()]),
+                    T::zero(),
+                    &mut y.slice_mut(s![rq.clone(), cols]),
+                );
+                probs.push(z);
+            }
         }
         let out = self.o.forward(p, y.view());
         (
@@ -106,6 +128,7 @@ impl Attention {
                 k,
                 v,
                 probs,
+                samples,
                 y,
             },
         )
@@ -126,16 +149,26 @@ impl Attention {
         let mut dq = Array2::zeros(c.q.raw_dim());
         let mut dkm = Array2::zeros(c.k.raw_dim());
         let mut dv = Array2::zeros(c.v.raw_dim());
-        for h in 0..self.heads {
-            let cols = s![.., h * dk..(h + 1) * dk];
-            let ph = &c.probs[h];
-            let dyh = dy.slice(cols);
-            dv.slice_mut(cols).assign(&ph.t().dot(&dyh));
-            let dp = dyh.dot(&c.v.slice(cols).t());
-            let mut dz = softmax_rows_backward(ph.view(), dp.view());
-            dz *= scale;
-            dq.slice_mut(cols).assign(&dz.dot(&c.k.slice(cols)));
-            dkm.slice_mut(cols).assign(&dz.t().dot(&c.q.slice(cols)));
+        let (n, m) = (c.q.nrows() / c.samples, c.k.nrows() / c.samples);
+        for smp in 0..c.samples {
+            let (rq, rm) = (smp * n..(smp + 1) * n, smp * m..(smp + 1) * m);
+            for h in 0..self.heads {
+                let cols = h * dk..(h + 1) * dk;
+                let (sq, sm) = (s![rq.clone(), cols.clone()], s![rm.clone(), cols.clone()]);
+                let ph = &c.probs[smp * self.heads + h];
+                let dyh = dy.slice(sq);
+                general_mat_mul(T::one(), &ph.t(), &dyh, T::zero(), &mut dv.slice_mut(sm));
+                let dp = dyh.dot(&c.v.slice(sm).t());
+                let dz = softmax_rows_backward(ph.view(), dp.view());
+                general_mat_mul(scale, &dz, &c.k.slice(sm), T::zero(), &mut dq.slice_mut(sq));
+                general_mat_mul(
+                    scale,
+                    &dz.t(),
+                    &c.q.slice(sq),
+                    T::zero(),
+                    &mut dkm.slice_mut(sm),
+                );
+            }
         }
         let dx = self.q.backward(p, g, c.x.view(), dq.view());
         let mut dmem = self.k.backward(p, g, c.mem.view(), dkm.view());

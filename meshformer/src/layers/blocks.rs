@@ -45,10 +45,15 @@ impl EncoderBlock {
         [&self.ln1, &self.ln2]
     }
 
-    /// Forward.
-    pub fn forward<T: Real>(&self, p: &[T], x: ArrayView2<T>) -> (Array2<T>, EncoderBlockCache<T>) {
+    /// Forward over `samples` stacked blocks of tokens.
+    pub fn forward<T: Real>(
+        &self,
+        p: &[T],
+        x: ArrayView2<T>,
+        samples: usize,
+    ) -> (Array2<T>, EncoderBlockCache<T>) {
         let (h, ln1) = self.ln1.forward(p, x);
-        let (a, attn) = self.attn.forward(p, h.view(), h.view());
+        let (a, attn) = self.attn.forward(p, h.view(), h.view(), samples);
         let x1 = &x + &a;
         let (h2, ln2) = self.ln2.forward(p, x1.view());
         let (m, mlp) = self.mlp.forward(p, h2.view());
@@ -121,18 +126,19 @@ impl DecoderBlock {
         [&self.ln1, &self.ln2, &self.ln3]
     }
 
-    /// Forward over queries `x` with encoder output `mem`.
+    /// Forward over queries `x` with encoder output `mem`, both `samples` stacked blocks.
     pub fn forward<T: Real>(
         &self,
         p: &[T],
         x: ArrayView2<T>,
         mem: ArrayView2<T>,
+        samples: usize,
     ) -> (Array2<T>, DecoderBlockCache<T>) {
         let (h1, ln1) = self.ln1.forward(p, x);
-        let (a1, self_attn) = self.self_attn.forward(p, h1.view(), h1.view());
+        let (a1, self_attn) = self.self_attn.forward(p, h1.view(), h1.view(), samples);
         let x1 = &x + &a1;
         let (h2, ln2) = self.ln2.forward(p, x1.view());
-        let (a2, cross_attn) = self.cross_attn.forward(p, h2.view(), mem);
+        let (a2, cross_attn) = self.cross_attn.forward(p, h2.view(), mem, samples);
         let x2 = &x1 + &a2;
         let (h3, ln3) = self.ln3.forward(p, x2.view());
         let (m, mlp) = self.mlp.forward(p, h3.view());

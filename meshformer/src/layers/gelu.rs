@@ -19,7 +19,7 @@ pub fn gelu_backward<T: Real>(x: ArrayView2<T>, dy: ArrayView2<T>) -> Array2<T> 
     let mut dx = dy.to_owned();
     ndarray::Zip::from(&mut dx).and(&x).for_each(|d, &v| {
         let cdf = half * (T::one() + (v * r2).erf());
-        let pdf = (-(v * v) * half).exp() * inv_sqrt_2pi;
+        let pdf = (-(v * v) * half).fast_exp() * inv_sqrt_2pi;
         *d *= cdf + v * pdf;
     });
     dx
