@@ -4,7 +4,7 @@
 
 use crate::data::Images;
 use crate::error::Error;
-use crate::model::Model;
+use crate::model::{ForwardCache, Model};
 use crate::train::CHUNK;
 use mesh_metrics::{
     Summary, binary_image_topology, image_agreement, knupp_shape, mesh_topology, threshold,
@@ -35,15 +35,24 @@ pub fn predict(model: &Model, params: &[f32], image: &[f32]) -> Result<Predicted
     mesh_from(out.points(), out.surface_f64())
 }
 
-/// Predicts the meshes of several images with one batched forward pass.
+/// Predicts the meshes of several images with one batched forward pass into a reused cache.
 pub fn predict_batch(
     model: &Model,
     params: &[f32],
     images: &[&[f32]],
+    cache: &mut ForwardCache<f32>,
 ) -> Result<Vec<PredictedMesh>, Error> {
-    let (outs, _) = model.forward_batch(params, images);
-    outs.into_iter()
-        .map(|o| mesh_from(o.points(), o.surface_f64()))
+    model.forward_into(params, images, cache);
+    (0..images.len())
+        .map(|s| {
+            let points = cache
+                .vertices(s)
+                .rows()
+                .into_iter()
+                .map(|r| [r[0] as f64, r[1] as f64])
+                .collect();
+            mesh_from(points, cache.surface(s).iter().map(|&v| v as f64).collect())
+        })
         .collect()
 }
 
@@ -173,11 +182,11 @@ pub fn evaluate_with(
     let t0 = std::time::Instant::now();
     let chunks: Vec<Vec<(ImageEval, Vec<f64>)>> = (0..images.count.div_ceil(CHUNK))
         .into_par_iter()
-        .map(|c| {
+        .map_init(ForwardCache::default, |cache, c| {
             let imgs: Vec<&[f32]> = (c * CHUNK..((c + 1) * CHUNK).min(images.count))
                 .map(|i| images.image(i))
                 .collect();
-            let meshes = predict_batch(model, params, &imgs)?;
+            let meshes = predict_batch(model, params, &imgs, cache)?;
             imgs.iter()
                 .zip(meshes)
                 .map(|(img, mut mesh)| {

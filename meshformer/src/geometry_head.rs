@@ -23,13 +23,14 @@
 //! the upper triangle), `dQ_h = (D_h + D_hᵀ) Q_h / √d_k`.
 
 use crate::layers::attention::{softmax_rows, softmax_rows_backward};
+use crate::layers::ensure;
 use crate::layers::layer_norm::{LayerNorm, LayerNormCache};
 use crate::layers::linear::Linear;
 use crate::layers::mlp::{Mlp, MlpCache};
 use crate::params::Layout;
 use crate::real::Real;
 use ndarray::linalg::general_mat_mul;
-use ndarray::{Array2, ArrayView2, s};
+use ndarray::{Array2, ArrayView2, Zip, s};
 
 /// The geometry head.
 #[derive(Debug, Clone)]
@@ -43,20 +44,31 @@ pub struct GeometryHead {
     heads: usize,
 }
 
-/// Cached activations of the head.
-#[derive(Debug, Clone)]
+/// Activations and gradients of the head.
+#[derive(Debug, Clone, Default)]
 pub struct GeometryHeadCache<T> {
     ln: LayerNormCache<T>,
-    xn: Array2<T>,
     q: Array2<T>,
     vv: Array2<T>,
     /// Softmax of each sample's and head's A (n × n), `probs[s·heads + h]`, drawn by
     /// `meshformer attention`.
     pub probs: Vec<Array2<T>>,
     y: Array2<T>,
+    /// A on the upper triangle, one row per pair i ≤ j (sample-major), one column per head.
+    z: Array2<T>,
     surf: MlpCache<T>,
-    verts: Array2<T>,
+    /// Surface matrices, one n × n block per sample (samples·n × n).
+    pub surface: Array2<T>,
+    /// Vertices (samples·n × 2).
+    pub verts: Array2<T>,
     samples: usize,
+    dout: Array2<T>,
+    dy: Array2<T>,
+    dsp: Array2<T>,
+    dq: Array2<T>,
+    dvv: Array2<T>,
+    da: Array2<T>,
+    dxn: Array2<T>,
 }
 
 impl GeometryHead {
@@ -83,110 +95,108 @@ impl GeometryHead {
         &self.ln
     }
 
-    /// Forward over `samples` stacked blocks of `n` tokens: returns vertices (samples·n × 2),
-    /// S (samples·n × n, one n × n block per sample) and the cache. `vert_bias` is
-    /// `atanh(κ·t)` (n × 2), the same for every sample.
+    /// Forward over `samples` stacked blocks of `n` tokens: vertices (samples·n × 2) land in
+    /// `c.verts`, S (one n × n block per sample) in `c.surface`. `vert_bias` is `atanh(κ·t)`
+    /// (n × 2), the same for every sample.
     pub fn forward<T: Real>(
         &self,
         p: &[T],
         x: ArrayView2<T>,
         vert_bias: ArrayView2<T>,
         samples: usize,
-    ) -> (Array2<T>, Array2<T>, GeometryHeadCache<T>) {
+        c: &mut GeometryHeadCache<T>,
+    ) {
         let n = x.nrows() / samples;
-        let (xn, ln) = self.ln.forward(p, x);
-        let q = self.qk.forward(p, xn.view());
-        let vv = self.v.forward(p, xn.view());
-        let d = q.ncols();
+        self.ln.forward(p, x, &mut c.ln);
+        self.qk.forward(p, c.ln.y.view(), &mut c.q);
+        self.v.forward(p, c.ln.y.view(), &mut c.vv);
+        let d = c.q.ncols();
         let dk = d / self.heads;
         let scale = T::of(1.0 / (dk as f64).sqrt());
         let pairs = n * (n + 1) / 2;
-        let mut z = Array2::zeros((samples * pairs, self.heads));
-        let mut y = Array2::zeros((samples * n, d));
-        let mut probs = Vec::with_capacity(samples * self.heads);
+        ensure(&mut c.z, samples * pairs, self.heads);
+        ensure(&mut c.y, samples * n, d);
+        c.probs
+            .resize_with(samples * self.heads, || Array2::zeros((0, 0)));
+        c.samples = samples;
         for smp in 0..samples {
             let rows = smp * n..(smp + 1) * n;
             for h in 0..self.heads {
                 let sl = s![rows.clone(), h * dk..(h + 1) * dk];
-                let qh = q.slice(sl);
-                let mut a = Array2::zeros((n, n));
-                general_mat_mul(scale, &qh, &qh.t(), T::zero(), &mut a);
+                let qh = c.q.slice(sl);
+                let a = &mut c.probs[smp * self.heads + h];
+                ensure(a, n, n);
+                general_mat_mul(scale, &qh, &qh.t(), T::zero(), a);
                 let mut u = smp * pairs;
                 for i in 0..n {
                     for j in i..n {
-                        z[[u, h]] = a[[i, j]];
+                        c.z[[u, h]] = a[[i, j]];
                         u += 1;
                     }
                 }
-                softmax_rows(&mut a);
-                general_mat_mul(T::one(), &a, &vv.slice(sl), T::zero(), &mut y.slice_mut(sl));
-                probs.push(a);
+                softmax_rows(a);
+                general_mat_mul(
+                    T::one(),
+                    a,
+                    &c.vv.slice(sl),
+                    T::zero(),
+                    &mut c.y.slice_mut(sl),
+                );
             }
         }
-        let (sp, surf) = self.surf.forward(p, z.view());
-        let mut smat = Array2::zeros((samples * n, n));
+        self.surf.forward(p, c.z.view(), &mut c.surf);
+        ensure(&mut c.surface, samples * n, n);
         for smp in 0..samples {
             let mut u = smp * pairs;
             for i in 0..n {
                 for j in i..n {
-                    smat[[smp * n + i, j]] = sp[[u, 0]];
-                    smat[[smp * n + j, i]] = sp[[u, 0]];
+                    let v = c.surf.y[[u, 0]];
+                    c.surface[[smp * n + i, j]] = v;
+                    c.surface[[smp * n + j, i]] = v;
                     u += 1;
                 }
             }
         }
-        let mut o = self.out.forward(p, y.view());
-        for mut block in o.exact_chunks_mut((n, 2)) {
-            block += &vert_bias;
+        self.out.forward(p, c.y.view(), &mut c.verts);
+        for mut block in c.verts.exact_chunks_mut((n, 2)) {
+            Zip::from(&mut block)
+                .and(&vert_bias)
+                .for_each(|o, &b| *o = (*o + b).tanh());
         }
-        let verts = o.mapv(|v| v.tanh());
-        (
-            verts.clone(),
-            smat,
-            GeometryHeadCache {
-                ln,
-                xn,
-                q,
-                vv,
-                probs,
-                y,
-                surf,
-                verts,
-                samples,
-            },
-        )
     }
 
     /// Backward from `∂L/∂vertices` (samples·n × 2) and `∂L/∂S` (samples·n × n); returns
     /// `∂L/∂x`.
-    pub fn backward<T: Real>(
+    pub fn backward<'c, T: Real>(
         &self,
         p: &[T],
         g: &mut [T],
-        c: &GeometryHeadCache<T>,
+        c: &'c mut GeometryHeadCache<T>,
         dverts: ArrayView2<T>,
         ds: ArrayView2<T>,
-    ) -> Array2<T> {
+    ) -> ArrayView2<'c, T> {
         let samples = c.samples;
         let n = c.q.nrows() / samples;
         let d = c.q.ncols();
         let dk = d / self.heads;
         let scale = T::of(1.0 / (dk as f64).sqrt());
         // tanh' = 1 − v²
-        let mut dout = dverts.to_owned();
-        ndarray::Zip::from(&mut dout)
+        ensure(&mut c.dout, samples * n, 2);
+        Zip::from(&mut c.dout)
+            .and(&dverts)
             .and(&c.verts)
-            .for_each(|g, &v| *g *= T::one() - v * v);
-        let dy = self.out.backward(p, g, c.y.view(), dout.view());
+            .for_each(|o, &g, &v| *o = g * (T::one() - v * v));
+        self.out
+            .backward(p, g, c.y.view(), c.dout.view(), &mut c.dy);
         // S path: S_ij = S_ji = S'_u for the pair u = (i ≤ j).
         let pairs = n * (n + 1) / 2;
-        let mut dsp = Array2::zeros((samples * pairs, 1));
+        ensure(&mut c.dsp, samples * pairs, 1);
         for smp in 0..samples {
             let dsb = ds.slice(s![smp * n..(smp + 1) * n, ..]);
             let mut u = smp * pairs;
             for i in 0..n {
                 for j in i..n {
-                    dsp[[u, 0]] = if i == j {
+                    c.dsp[[u, 0]] = if i == j {
                         dsb[[i, i]]
                     } else {
                         dsb[[i, j]] + dsb[[j, i]]
@@ -195,37 +205,39 @@ impl GeometryHead {
                 }
             }
         }
-        let dz = self.surf.backward(p, g, &c.surf, dsp.view());
-        let mut dq = Array2::zeros((samples * n, d));
-        let mut dvv = Array2::zeros((samples * n, d));
+        self.surf
+            .backward(p, g, &mut c.surf, c.z.view(), c.dsp.view());
+        ensure(&mut c.dq, samples * n, d);
+        ensure(&mut c.dvv, samples * n, d);
+        ensure(&mut c.da, n, n);
         for smp in 0..samples {
             let rows = smp * n..(smp + 1) * n;
             for h in 0..self.heads {
                 let sl = s![rows.clone(), h * dk..(h + 1) * dk];
                 let ph = &c.probs[smp * self.heads + h];
-                let dyh = dy.slice(sl);
-                general_mat_mul(T::one(), &ph.t(), &dyh, T::zero(), &mut dvv.slice_mut(sl));
-                let dp = dyh.dot(&c.vv.slice(sl).t());
-                let mut da = softmax_rows_backward(ph.view(), dp.view());
+                let dyh = c.dy.slice(sl);
+                general_mat_mul(T::one(), &ph.t(), &dyh, T::zero(), &mut c.dvv.slice_mut(sl));
+                general_mat_mul(T::one(), &dyh, &c.vv.slice(sl).t(), T::zero(), &mut c.da);
+                softmax_rows_backward(ph.view(), c.da.view_mut());
                 let mut u = smp * pairs;
                 for i in 0..n {
                     for j in i..n {
-                        da[[i, j]] += dz[[u, h]];
+                        c.da[[i, j]] += c.surf.dx[[u, h]];
                         u += 1;
                     }
                 }
-                let sym = &da + &da.t();
-                general_mat_mul(
-                    scale,
-                    &sym,
-                    &c.q.slice(sl),
-                    T::zero(),
-                    &mut dq.slice_mut(sl),
-                );
+                // dQ_h = (D_h + D_hᵀ) Q_h / √d_k as two products, so no symmetric copy.
+                let qh = c.q.slice(sl);
+                let mut dqh = c.dq.slice_mut(sl);
+                general_mat_mul(scale, &c.da, &qh, T::zero(), &mut dqh);
+                general_mat_mul(scale, &c.da.t(), &qh, T::one(), &mut dqh);
             }
         }
-        let mut dxn = self.qk.backward(p, g, c.xn.view(), dq.view());
-        dxn += &self.v.backward(p, g, c.xn.view(), dvv.view());
-        self.ln.backward(p, g, &c.ln, dxn.view())
+        self.qk
+            .backward(p, g, c.ln.y.view(), c.dq.view(), &mut c.dxn);
+        self.v.backward_params(g, c.ln.y.view(), c.dvv.view());
+        self.v.backward_input(p, c.dvv.view(), &mut c.dxn, true);
+        self.ln.backward(p, g, &mut c.ln, c.dxn.view());
+        c.ln.dx.view()
     }
 }

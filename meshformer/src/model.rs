@@ -3,6 +3,7 @@
 
 use crate::geometry_head::{GeometryHead, GeometryHeadCache};
 use crate::layers::blocks::{DecoderBlock, DecoderBlockCache, EncoderBlock, EncoderBlockCache};
+use crate::layers::ensure;
 use crate::layers::layer_norm::{LayerNorm, LayerNormCache};
 use crate::layers::linear::Linear;
 use crate::params::{Layout, mat};
@@ -176,24 +177,56 @@ pub struct Model {
     vert_bias: Array2<f64>,
 }
 
-/// Everything the backward pass needs from one sample's forward pass.
-#[derive(Debug, Clone)]
+/// Everything the backward pass needs from a batch's forward pass, and the buffers of the
+/// backward pass itself. Keep one per worker and pass it to every step: buffers are
+/// reallocated only when the batch size changes.
+#[derive(Debug, Clone, Default)]
 pub struct ForwardCache<T> {
     patches: Array2<T>,
+    x0: Array2<T>,
     enc: Vec<EncoderBlockCache<T>>,
     enc_ln: LayerNormCache<T>,
-    mem: Array2<T>,
+    feats: Array2<T>,
+    vert_bias: Array2<T>,
+    q0: Array2<T>,
+    q: Array2<T>,
     dec: Vec<DecoderBlockCache<T>>,
     dec_ln: LayerNormCache<T>,
-    /// The geometry head's cache.
+    /// The geometry head's cache (vertices and surface matrices of the batch).
     pub head: GeometryHeadCache<T>,
     samples: usize,
+    dmem: Array2<T>,
+    dq0: Array2<T>,
 }
 
 impl<T> ForwardCache<T> {
     /// Decoder block caches (for attention pictures).
     pub fn decoder(&self) -> &[DecoderBlockCache<T>] {
         &self.dec
+    }
+    /// Samples of the last forward pass.
+    pub fn samples(&self) -> usize {
+        self.samples
+    }
+}
+
+impl<T: Real> ForwardCache<T> {
+    /// Vertices of sample `s` of the last forward pass (n × 2).
+    pub fn vertices(&self, s: usize) -> ArrayView2<'_, T> {
+        let n = self.head.verts.nrows() / self.samples.max(1);
+        self.head.verts.slice(ndarray::s![s * n..(s + 1) * n, ..])
+    }
+    /// Surface matrix of sample `s` of the last forward pass (n × n).
+    pub fn surface(&self, s: usize) -> ArrayView2<'_, T> {
+        let n = self.head.surface.ncols();
+        self.head.surface.slice(ndarray::s![s * n..(s + 1) * n, ..])
+    }
+    /// Sample `s` of the last forward pass as an owned output.
+    pub fn output(&self, s: usize) -> MeshOutput<T> {
+        MeshOutput {
+            vertices: self.vertices(s).to_owned(),
+            surface: self.surface(s).to_owned(),
+        }
     }
 }
 
@@ -368,110 +401,116 @@ impl Model {
 
     /// Forward pass of one image (`image²` values in [0, 1]): a batch of one.
     pub fn forward<T: Real>(&self, p: &[T], image: &[f32]) -> (MeshOutput<T>, ForwardCache<T>) {
-        let (mut out, cache) = self.forward_batch(p, &[image]);
-        (out.remove(0), cache)
+        let mut cache = ForwardCache::default();
+        self.forward_into(p, &[image], &mut cache);
+        (cache.output(0), cache)
     }
 
-    /// Forward pass of several images at once. Their tokens are stacked row-wise so every
-    /// linear layer runs as one GEMM over the whole batch (the attention itself stays per
-    /// sample); the result equals running [`Model::forward`] on each image.
+    /// Forward pass of several images, each output owned.
     pub fn forward_batch<T: Real>(
         &self,
         p: &[T],
         images: &[&[f32]],
     ) -> (Vec<MeshOutput<T>>, ForwardCache<T>) {
+        let mut cache = ForwardCache::default();
+        self.forward_into(p, images, &mut cache);
+        let outs = (0..images.len()).map(|s| cache.output(s)).collect();
+        (outs, cache)
+    }
+
+    /// Forward pass of several images at once into a reused cache (read the outputs with
+    /// [`ForwardCache::vertices`] and [`ForwardCache::surface`]). The images' tokens are
+    /// stacked row-wise so every linear layer runs as one GEMM over the whole batch (the
+    /// attention itself stays per sample); the result equals running [`Model::forward`] on
+    /// each image.
+    pub fn forward_into<T: Real>(&self, p: &[T], images: &[&[f32]], c: &mut ForwardCache<T>) {
         let samples = images.len();
         let d = self.config.hidden;
         let tokens = (self.config.image / self.config.patch).pow(2);
         let ps2 = self.config.patch * self.config.patch;
-        let mut patches = Array2::zeros((samples * tokens, ps2));
-        for (img, block) in images.iter().zip(patches.exact_chunks_mut((tokens, ps2))) {
+        c.samples = samples;
+        ensure(&mut c.patches, samples * tokens, ps2);
+        for (img, block) in images.iter().zip(c.patches.exact_chunks_mut((tokens, ps2))) {
             self.patches_into(img, block);
         }
-        let mut x = self.patch_embed.forward(p, patches.view());
+        self.patch_embed.forward(p, c.patches.view(), &mut c.x0);
         let pos = mat(p, self.pos, tokens, d);
-        for mut block in x.exact_chunks_mut((tokens, d)) {
+        for mut block in c.x0.exact_chunks_mut((tokens, d)) {
             block += &pos;
         }
-        let mut enc = Vec::with_capacity(self.enc.len());
-        for b in &self.enc {
-            let (y, c) = b.forward(p, x.view(), samples);
-            x = y;
-            enc.push(c);
+        c.enc.resize_with(self.enc.len(), Default::default);
+        for (i, b) in self.enc.iter().enumerate() {
+            let (prev, rest) = c.enc.split_at_mut(i);
+            let x = prev.last().map_or(c.x0.view(), |pc| pc.out.view());
+            b.forward(p, x, samples, &mut rest[0]);
         }
-        let (mem, enc_ln) = self.enc_ln.forward(p, x.view());
+        let x = c.enc.last().map_or(c.x0.view(), |pc| pc.out.view());
+        self.enc_ln.forward(p, x, &mut c.enc_ln);
         // The queries do not depend on the image: embed them once, then tile.
-        let feats = self.features.mapv(T::of);
-        let q0 = self.query_embed.forward(p, feats.view());
-        let nv = q0.nrows();
-        let mut q = Array2::zeros((samples * nv, d));
-        for mut block in q.exact_chunks_mut((nv, d)) {
-            block.assign(&q0);
+        if c.feats.dim() != self.features.dim() {
+            c.feats = self.features.mapv(T::of);
+            c.vert_bias = self.vert_bias.mapv(T::of);
         }
-        let mut dec = Vec::with_capacity(self.dec.len());
-        for b in &self.dec {
-            let (y, c) = b.forward(p, q.view(), mem.view(), samples);
-            q = y;
-            dec.push(c);
+        self.query_embed.forward(p, c.feats.view(), &mut c.q0);
+        let nv = c.q0.nrows();
+        ensure(&mut c.q, samples * nv, d);
+        for mut block in c.q.exact_chunks_mut((nv, d)) {
+            block.assign(&c.q0);
         }
-        let (yq, dec_ln) = self.dec_ln.forward(p, q.view());
-        let vb = self.vert_bias.mapv(T::of);
-        let (vertices, surface, head) = self.head.forward(p, yq.view(), vb.view(), samples);
-        let outs = (0..samples)
-            .map(|smp| {
-                let rows = ndarray::s![smp * nv..(smp + 1) * nv, ..];
-                MeshOutput {
-                    vertices: vertices.slice(rows).to_owned(),
-                    surface: surface.slice(rows).to_owned(),
-                }
-            })
-            .collect();
-        (
-            outs,
-            ForwardCache {
-                patches,
-                enc,
-                enc_ln,
-                mem,
-                dec,
-                dec_ln,
-                head,
-                samples,
-            },
-        )
+        c.dec.resize_with(self.dec.len(), Default::default);
+        for (i, b) in self.dec.iter().enumerate() {
+            let (prev, rest) = c.dec.split_at_mut(i);
+            let x = prev.last().map_or(c.q.view(), |pc| pc.out.view());
+            b.forward(p, x, c.enc_ln.y.view(), samples, &mut rest[0]);
+        }
+        let x = c.dec.last().map_or(c.q.view(), |pc| pc.out.view());
+        self.dec_ln.forward(p, x, &mut c.dec_ln);
+        self.head.forward(
+            p,
+            c.dec_ln.y.view(),
+            c.vert_bias.view(),
+            samples,
+            &mut c.head,
+        );
     }
 
-    /// Backward of a batch from `∂L/∂vertices` (samples·n × 2) and `∂L/∂S` (samples·n × n),
-    /// the per-sample gradients stacked in the order of the forward's images; adds into
-    /// `grads`.
+    /// Backward of the last [`Model::forward_into`] from `∂L/∂vertices` (samples·n × 2) and
+    /// `∂L/∂S` (samples·n × n), the per-sample gradients stacked in the order of the
+    /// forward's images; adds into `grads`.
     pub fn backward<T: Real>(
         &self,
         p: &[T],
         grads: &mut [T],
-        c: &ForwardCache<T>,
+        c: &mut ForwardCache<T>,
         dverts: ArrayView2<T>,
         dsurface: ArrayView2<T>,
     ) {
-        let dyq = self.head.backward(p, grads, &c.head, dverts, dsurface);
-        let mut dq = self.dec_ln.backward(p, grads, &c.dec_ln, dyq.view());
-        let mut dmem = Array2::zeros(c.mem.raw_dim());
-        for (b, bc) in self.dec.iter().zip(&c.dec).rev() {
-            dq = b.backward(p, grads, bc, dq.view(), &mut dmem);
+        let dyq = self.head.backward(p, grads, &mut c.head, dverts, dsurface);
+        self.dec_ln.backward(p, grads, &mut c.dec_ln, dyq);
+        ensure(&mut c.dmem, c.enc_ln.y.nrows(), c.enc_ln.y.ncols());
+        c.dmem.fill(T::zero());
+        for i in (0..self.dec.len()).rev() {
+            let (head, tail) = c.dec.split_at_mut(i + 1);
+            let dy = tail.first().map_or(c.dec_ln.dx.view(), |nc| nc.dx.view());
+            self.dec[i].backward(p, grads, &mut head[i], c.enc_ln.y.view(), dy, &mut c.dmem);
         }
+        let dq = c.dec.first().map_or(c.dec_ln.dx.view(), |fc| fc.dx.view());
         // The tiled query embedding: its gradient is the sum over samples.
-        let nv = self.features.nrows();
-        let mut dq0 = Array2::zeros((nv, dq.ncols()));
+        let nv = c.q0.nrows();
+        ensure(&mut c.dq0, nv, dq.ncols());
+        c.dq0.fill(T::zero());
         for block in dq.exact_chunks((nv, dq.ncols())) {
-            dq0 += &block;
+            c.dq0 += &block;
         }
-        let feats = self.features.mapv(T::of);
-        let _ = self
-            .query_embed
-            .backward(p, grads, feats.view(), dq0.view());
-        let mut dx = self.enc_ln.backward(p, grads, &c.enc_ln, dmem.view());
-        for (b, bc) in self.enc.iter().zip(&c.enc).rev() {
-            dx = b.backward(p, grads, bc, dx.view());
+        self.query_embed
+            .backward_params(grads, c.feats.view(), c.dq0.view());
+        self.enc_ln.backward(p, grads, &mut c.enc_ln, c.dmem.view());
+        for i in (0..self.enc.len()).rev() {
+            let (head, tail) = c.enc.split_at_mut(i + 1);
+            let dy = tail.first().map_or(c.enc_ln.dx.view(), |nc| nc.dx.view());
+            self.enc[i].backward(p, grads, &mut head[i], dy);
         }
+        let dx = c.enc.first().map_or(c.enc_ln.dx.view(), |fc| fc.dx.view());
         let tokens = dx.nrows() / c.samples;
         let d = dx.ncols();
         for block in dx.exact_chunks((tokens, d)) {
@@ -482,9 +521,8 @@ impl Model {
                 *gp += *v;
             }
         }
-        let _ = self
-            .patch_embed
-            .backward(p, grads, c.patches.view(), dx.view());
+        self.patch_embed
+            .backward_params(grads, c.patches.view(), dx);
     }
 }
 

@@ -3,12 +3,15 @@
 //! the render size; and its backward into the vertices and S.
 
 use crate::error::Error;
+use crate::layers::ensure;
 use crate::model::{ForwardCache, MeshOutput, Model};
 use crate::real::Real;
-use ndarray::{Array2, s};
+use ndarray::{Array2, ArrayView2, ArrayViewMut2, s};
 use serde::{Deserialize, Serialize};
 use soft_delaunay::{CandidateSet, FaceScores, ScoreOptions};
-use soft_raster::{DistanceMode, SoftOptions, SoftRaster, resample_bilinear, soft_iou_backward};
+use soft_raster::{
+    DistanceMode, SoftOptions, SoftRaster, resample_bilinear_into, soft_iou_backward,
+};
 
 /// Geometry settings of the loss.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -83,6 +86,8 @@ pub struct Workspace {
     d_vs: Vec<[f64; 2]>,
     d_logits: Vec<f64>,
     d_surface: Vec<f64>,
+    src: Vec<f64>,
+    target: Vec<f64>,
 }
 
 impl Workspace {
@@ -98,6 +103,8 @@ impl Workspace {
             d_vs: Vec::new(),
             d_logits: Vec::new(),
             d_surface: Vec::new(),
+            src: Vec::new(),
+            target: Vec::new(),
         })
     }
 
@@ -128,27 +135,44 @@ pub struct SampleStats {
 
 /// The target of an image: the input upsampled (bilinear, half-pixel centres) to the render size.
 pub fn target_of(image: &[f32], side: usize, render: usize) -> Result<Vec<f64>, Error> {
-    let src: Vec<f64> = image.iter().map(|&v| v as f64).collect();
-    Ok(resample_bilinear(&src, side, side, render, render)?)
+    let (mut src, mut out) = (Vec::new(), Vec::new());
+    target_into(image, side, render, &mut src, &mut out)?;
+    Ok(out)
 }
 
-/// Loss forward of one sample given the model output: returns its stats; the render and
-/// scores stay in `ws` for [`loss_backward`].
+/// [`target_of`] into reused buffers (`src` holds the image in f64).
+fn target_into(
+    image: &[f32],
+    side: usize,
+    render: usize,
+    src: &mut Vec<f64>,
+    out: &mut Vec<f64>,
+) -> Result<(), Error> {
+    src.clear();
+    src.extend(image.iter().map(|&v| v as f64));
+    Ok(resample_bilinear_into(
+        src, side, side, render, render, out,
+    )?)
+}
+
+/// Loss forward of one sample given the model output (vertices n × 2, S n × n): returns its
+/// stats; the render and scores stay in `ws` for [`loss_backward`].
 pub fn loss_forward<T: Real>(
-    out: &MeshOutput<T>,
+    vertices: ArrayView2<T>,
+    surface: ArrayView2<T>,
     target: &[f64],
     cfg: &LossConfig,
     ws: &mut Workspace,
 ) -> Result<SampleStats, Error> {
     ws.points.clear();
     ws.points.extend(
-        out.vertices
+        vertices
             .rows()
             .into_iter()
             .map(|r| [r[0].f64(), r[1].f64()]),
     );
     ws.surface.clear();
-    ws.surface.extend(out.surface.iter().map(|v| v.f64()));
+    ws.surface.extend(surface.iter().map(|v| v.f64()));
     ws.scores.compute(&ws.points, &ws.surface, cfg.scores())?;
     let faces = ws.scores.triangulation.faces().len();
     ws.raster
@@ -182,6 +206,21 @@ pub fn loss_backward<T: Real>(
     ws: &mut Workspace,
 ) -> Result<(Array2<T>, Array2<T>), Error> {
     let n = ws.points.len();
+    let (mut dv, mut ds) = (Array2::zeros((n, 2)), Array2::zeros((n, n)));
+    loss_backward_into(target, scale, cfg, ws, dv.view_mut(), ds.view_mut())?;
+    Ok((dv, ds))
+}
+
+/// [`loss_backward`] into given (n × 2) and (n × n) views.
+pub fn loss_backward_into<T: Real>(
+    target: &[f64],
+    scale: f64,
+    cfg: &LossConfig,
+    ws: &mut Workspace,
+    mut dv: ArrayViewMut2<T>,
+    mut ds: ArrayViewMut2<T>,
+) -> Result<(), Error> {
+    let n = ws.points.len();
     let npix = target.len();
     ws.d_image.resize(npix, 0.0);
     soft_iou_backward(ws.raster.image(), target, scale, &mut ws.d_image)?;
@@ -205,9 +244,13 @@ pub fn loss_backward<T: Real>(
             }
         }
     }
-    let dv = Array2::from_shape_fn((n, 2), |(i, c)| T::of(ws.d_vr[i][c] + ws.d_vs[i][c]));
-    let ds = Array2::from_shape_fn((n, n), |(i, j)| T::of(ws.d_surface[i * n + j]));
-    Ok((dv, ds))
+    for ((i, c), v) in dv.indexed_iter_mut() {
+        *v = T::of(ws.d_vr[i][c] + ws.d_vs[i][c]);
+    }
+    for (v, &d) in ds.iter_mut().zip(&ws.d_surface) {
+        *v = T::of(d);
+    }
+    Ok(())
 }
 
 /// Forward, loss and backward of one sample; adds `scale·∂IoU/∂params` into `grads`.
@@ -221,16 +264,26 @@ pub fn sample_step<T: Real>(
     cfg: &LossConfig,
     ws: &mut Workspace,
 ) -> Result<SampleStats, Error> {
-    let (out, cache): (MeshOutput<T>, ForwardCache<T>) = model.forward(params, image);
-    let stats = loss_forward(&out, target, cfg, ws)?;
+    let (out, mut cache): (MeshOutput<T>, ForwardCache<T>) = model.forward(params, image);
+    let stats = loss_forward(out.vertices.view(), out.surface.view(), target, cfg, ws)?;
     let (dv, ds) = loss_backward::<T>(target, scale, cfg, ws)?;
-    model.backward(params, grads, &cache, dv.view(), ds.view());
+    model.backward(params, grads, &mut cache, dv.view(), ds.view());
     Ok(stats)
+}
+
+/// The model-side buffers of [`batch_step`], reused across steps.
+#[derive(Debug, Clone, Default)]
+pub struct StepBuffers<T> {
+    /// Activations and gradients of the model.
+    pub model: ForwardCache<T>,
+    dverts: Array2<T>,
+    dsurface: Array2<T>,
 }
 
 /// [`sample_step`] over several images (each `side × side`) at once: one batched model
 /// forward, the loss of each sample against its upsampled input, one batched backward.
-/// Adds `scale·Σ ∂IoU/∂params` into `grads`.
+/// Adds `scale·Σ ∂IoU/∂params` into `grads`. With the same batch size every step, it
+/// allocates nothing in steady state: every buffer lives in `ws` and `bufs`.
 pub fn batch_step<T: Real>(
     model: &Model,
     params: &[T],
@@ -240,19 +293,42 @@ pub fn batch_step<T: Real>(
     scale: f64,
     cfg: &LossConfig,
     ws: &mut Workspace,
-) -> Result<Vec<SampleStats>, Error> {
-    let (outs, cache): (Vec<MeshOutput<T>>, ForwardCache<T>) = model.forward_batch(params, images);
+    bufs: &mut StepBuffers<T>,
+    stats: &mut Vec<SampleStats>,
+) -> Result<(), Error> {
+    model.forward_into(params, images, &mut bufs.model);
     let n = model.config.vertices();
-    let mut dv = Array2::zeros((images.len() * n, 2));
-    let mut ds = Array2::zeros((images.len() * n, n));
-    let mut stats = Vec::with_capacity(images.len());
-    for (smp, (img, out)) in images.iter().zip(&outs).enumerate() {
-        let target = target_of(img, side, cfg.render)?;
-        stats.push(loss_forward(out, &target, cfg, ws)?);
-        let (dvs, dss) = loss_backward::<T>(&target, scale, cfg, ws)?;
-        dv.slice_mut(s![smp * n..(smp + 1) * n, ..]).assign(&dvs);
-        ds.slice_mut(s![smp * n..(smp + 1) * n, ..]).assign(&dss);
-    }
-    model.backward(params, grads, &cache, dv.view(), ds.view());
-    Ok(stats)
+    ensure(&mut bufs.dverts, images.len() * n, 2);
+    ensure(&mut bufs.dsurface, images.len() * n, n);
+    let mut target = std::mem::take(&mut ws.target);
+    let mut src = std::mem::take(&mut ws.src);
+    let mut run = || -> Result<(), Error> {
+        for (smp, img) in images.iter().enumerate() {
+            target_into(img, side, cfg.render, &mut src, &mut target)?;
+            let (v, sm) = (bufs.model.vertices(smp), bufs.model.surface(smp));
+            stats.push(loss_forward(v, sm, &target, cfg, ws)?);
+            let rows = s![smp * n..(smp + 1) * n, ..];
+            loss_backward_into(
+                &target,
+                scale,
+                cfg,
+                ws,
+                bufs.dverts.slice_mut(rows),
+                bufs.dsurface.slice_mut(rows),
+            )?;
+        }
+        Ok(())
+    };
+    let r = run();
+    ws.target = target;
+    ws.src = src;
+    r?;
+    model.backward(
+        params,
+        grads,
+        &mut bufs.model,
+        bufs.dverts.view(),
+        bufs.dsurface.view(),
+    );
+    Ok(())
 }

@@ -7,7 +7,6 @@
 
 use crate::error::Error;
 use crate::eval::{PredictedMesh, mesh_from};
-use crate::model::MeshOutput;
 use crate::pipeline::{LossConfig, Workspace, loss_backward, loss_forward, target_of};
 use ndarray::Array2;
 
@@ -81,11 +80,7 @@ pub fn refine(
     for _ in 0..cfg.steps {
         let v = Array2::from_shape_fn((n, 2), |(i, c)| o[2 * i + c].tanh());
         let s = Array2::from_shape_fn((n, n), |(i, j)| 0.5 * (p[i * n + j] + p[j * n + i]));
-        let out = MeshOutput {
-            vertices: v.clone(),
-            surface: s,
-        };
-        loss_forward(&out, &target, loss, &mut ws)?;
+        loss_forward(v.view(), s.view(), &target, loss, &mut ws)?;
         let (dv, ds) = loss_backward::<f64>(&target, -1.0, loss, &mut ws)?;
         for i in 0..n {
             for c in 0..2 {

@@ -14,7 +14,7 @@ use crate::error::Error;
 use crate::eval::{EvalReport, evaluate};
 use crate::model::{Model, ModelConfig};
 use crate::optim::{AdamW, AdamWConfig, Schedule};
-use crate::pipeline::{LossConfig, SampleStats, Workspace, batch_step};
+use crate::pipeline::{LossConfig, SampleStats, StepBuffers, Workspace, batch_step};
 
 /// Samples a worker runs through the model at once (stacked into one GEMM per layer).
 pub const CHUNK: usize = 16;
@@ -106,6 +106,7 @@ pub struct StepStats {
 
 struct Worker {
     ws: Workspace,
+    bufs: StepBuffers<f32>,
     grads: Vec<f32>,
 }
 
@@ -158,6 +159,7 @@ impl Trainer {
             .map(|_| {
                 Ok(Worker {
                     ws: Workspace::new(&config.loss)?,
+                    bufs: StepBuffers::default(),
                     grads: vec![0.0; n],
                 })
             })
@@ -255,7 +257,7 @@ impl Trainer {
                     let mut stats = Vec::with_capacity(imgs.len());
                     // Chunks bound the activations a worker holds at once.
                     for chunk in imgs.chunks(CHUNK) {
-                        stats.extend(batch_step(
+                        batch_step(
                             model,
                             params,
                             &mut worker.grads,
@@ -264,7 +266,9 @@ impl Trainer {
                             scale,
                             &cfg.loss,
                             &mut worker.ws,
-                        )?);
+                            &mut worker.bufs,
+                            &mut stats,
+                        )?;
                     }
                     Ok(stats)
                 })

@@ -1,13 +1,15 @@
 //! Every layer's backward against central finite differences in f64, over random shapes and
 //! values: parameters and inputs, with L = Σ w ⊙ y for a fixed dense weight w.
 
-use meshformer::geometry_head::GeometryHead;
-use meshformer::layers::attention::Attention;
-use meshformer::layers::blocks::{DecoderBlock, EncoderBlock};
+use meshformer::geometry_head::{GeometryHead, GeometryHeadCache};
+use meshformer::layers::attention::{Attention, AttentionCache};
+use meshformer::layers::blocks::{
+    DecoderBlock, DecoderBlockCache, EncoderBlock, EncoderBlockCache,
+};
 use meshformer::layers::gelu::{gelu_backward, gelu_forward};
-use meshformer::layers::layer_norm::LayerNorm;
+use meshformer::layers::layer_norm::{LayerNorm, LayerNormCache};
 use meshformer::layers::linear::Linear;
-use meshformer::layers::mlp::Mlp;
+use meshformer::layers::mlp::{Mlp, MlpCache};
 use meshformer::params::Layout;
 use ndarray::Array2;
 use proptest::prelude::*;
@@ -73,30 +75,31 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(12))]
 
     #[test]
-    fn linear(n in 1usize..6, din in 1usize..7, dout in 1usize..7, seed in 0u64..1000) {
+    fn linear(n in 1usize..6, din in 1usize..14, dout in 1usize..14, seed in 0u64..1000) {
         let mut l = Layout::default();
         let lin = Linear::new(&mut l, "lin", din, dout);
         let p = values(l.len(), seed, 0.7);
         check(&p, &[mat(n, din, seed + 1)],
-            &|p, x| lin.forward(p, x[0].view()),
-            &|p, g, x, dy| vec![lin.backward(p, g, x[0].view(), dy.view())])?;
+            &|p, x| { let mut y = Array2::zeros((0, 0)); lin.forward(p, x[0].view(), &mut y); y },
+            &|p, g, x, dy| { let mut dx = Array2::zeros((0, 0)); lin.backward(p, g, x[0].view(), dy.view(), &mut dx); vec![dx] })?;
     }
 
     #[test]
-    fn layer_norm(n in 1usize..6, d in 2usize..9, seed in 0u64..1000) {
+    fn layer_norm(n in 1usize..6, d in 2usize..21, seed in 0u64..1000) {
+        // Widths past 8 and 16 reach the eight-lane reductions and their remainders.
         let mut l = Layout::default();
         let ln = LayerNorm::new(&mut l, "ln", d);
         let p = values(l.len(), seed, 1.0);
         check(&p, &[mat(n, d, seed + 1)],
-            &|p, x| ln.forward(p, x[0].view()).0,
-            &|p, g, x, dy| { let (_, c) = ln.forward(p, x[0].view()); vec![ln.backward(p, g, &c, dy.view())] })?;
+            &|p, x| { let mut c = LayerNormCache::default(); ln.forward(p, x[0].view(), &mut c); c.y },
+            &|p, g, x, dy| { let mut c = LayerNormCache::default(); ln.forward(p, x[0].view(), &mut c); ln.backward(p, g, &mut c, dy.view()); vec![c.dx] })?;
     }
 
     #[test]
     fn gelu(n in 1usize..6, d in 1usize..9, seed in 0u64..1000) {
         check(&[], &[mat(n, d, seed).mapv(|v| v * 3.0)],
-            &|_, x| gelu_forward(x[0].view()),
-            &|_, _, x, dy| vec![gelu_backward(x[0].view(), dy.view())])?;
+            &|_, x| { let mut y = Array2::zeros((0, 0)); gelu_forward(x[0].view(), &mut y); y },
+            &|_, _, x, dy| { let mut dx = Array2::zeros((0, 0)); gelu_backward(x[0].view(), dy.view(), &mut dx); vec![dx] })?;
     }
 
     #[test]
@@ -105,30 +108,40 @@ proptest! {
         let m = Mlp::new(&mut l, "mlp", din, hid, dout);
         let p = values(l.len(), seed, 0.8);
         check(&p, &[mat(n, din, seed + 1)],
-            &|p, x| m.forward(p, x[0].view()).0,
-            &|p, g, x, dy| { let (_, c) = m.forward(p, x[0].view()); vec![m.backward(p, g, &c, dy.view())] })?;
+            &|p, x| { let mut c = MlpCache::default(); m.forward(p, x[0].view(), &mut c); c.y },
+            &|p, g, x, dy| { let mut c = MlpCache::default(); m.forward(p, x[0].view(), &mut c); m.backward(p, g, &mut c, x[0].view(), dy.view()); vec![c.dx] })?;
     }
 
     #[test]
-    fn attention_cross(n in 1usize..5, m in 1usize..6, samples in 1usize..3, heads in 1usize..3, dk in 1usize..4, seed in 0u64..1000) {
+    fn attention_cross(n in 1usize..5, m in 1usize..20, samples in 1usize..3, heads in 1usize..3, dk in 1usize..4, seed in 0u64..1000) {
         let d = heads * dk;
         let mut l = Layout::default();
         let a = Attention::new(&mut l, "attn", d, heads);
         let p = values(l.len(), seed, 0.8);
         check(&p, &[mat(samples * n, d, seed + 1), mat(samples * m, d, seed + 2)],
-            &|p, x| a.forward(p, x[0].view(), x[1].view(), samples).0,
-            &|p, g, x, dy| { let (_, c) = a.forward(p, x[0].view(), x[1].view(), samples); let (dx, dm) = a.backward(p, g, &c, dy.view()); vec![dx, dm] })?;
+            &|p, x| { let mut c = AttentionCache::default(); a.forward(p, x[0].view(), Some(x[1].view()), samples, &mut c); c.out },
+            &|p, g, x, dy| {
+                let mut c = AttentionCache::default();
+                a.forward(p, x[0].view(), Some(x[1].view()), samples, &mut c);
+                a.backward(p, g, &mut c, x[0].view(), Some(x[1].view()), dy.view());
+                vec![c.dx, c.dmem]
+            })?;
     }
 
     #[test]
-    fn attention_self(n in 1usize..6, samples in 1usize..3, heads in 1usize..3, dk in 1usize..4, seed in 0u64..1000) {
+    fn attention_self(n in 1usize..12, samples in 1usize..3, heads in 1usize..3, dk in 1usize..4, seed in 0u64..1000) {
         let d = heads * dk;
         let mut l = Layout::default();
         let a = Attention::new(&mut l, "attn", d, heads);
         let p = values(l.len(), seed, 0.8);
         check(&p, &[mat(samples * n, d, seed + 1)],
-            &|p, x| a.forward(p, x[0].view(), x[0].view(), samples).0,
-            &|p, g, x, dy| { let (_, c) = a.forward(p, x[0].view(), x[0].view(), samples); let (dx, dm) = a.backward(p, g, &c, dy.view()); vec![dx + dm] })?;
+            &|p, x| { let mut c = AttentionCache::default(); a.forward(p, x[0].view(), None, samples, &mut c); c.out },
+            &|p, g, x, dy| {
+                let mut c = AttentionCache::default();
+                a.forward(p, x[0].view(), None, samples, &mut c);
+                a.backward(p, g, &mut c, x[0].view(), None, dy.view());
+                vec![c.dx]
+            })?;
     }
 
     #[test]
@@ -138,8 +151,13 @@ proptest! {
         let b = EncoderBlock::new(&mut l, "enc", d, heads, hid);
         let p = values(l.len(), seed, 0.8);
         check(&p, &[mat(samples * n, d, seed + 1)],
-            &|p, x| b.forward(p, x[0].view(), samples).0,
-            &|p, g, x, dy| { let (_, c) = b.forward(p, x[0].view(), samples); vec![b.backward(p, g, &c, dy.view())] })?;
+            &|p, x| { let mut c = EncoderBlockCache::default(); b.forward(p, x[0].view(), samples, &mut c); c.out },
+            &|p, g, x, dy| {
+                let mut c = EncoderBlockCache::default();
+                b.forward(p, x[0].view(), samples, &mut c);
+                b.backward(p, g, &mut c, dy.view());
+                vec![c.dx]
+            })?;
     }
 
     #[test]
@@ -149,17 +167,18 @@ proptest! {
         let b = DecoderBlock::new(&mut l, "dec", d, heads, hid);
         let p = values(l.len(), seed, 0.8);
         check(&p, &[mat(samples * n, d, seed + 1), mat(samples * m, d, seed + 2)],
-            &|p, x| b.forward(p, x[0].view(), x[1].view(), samples).0,
+            &|p, x| { let mut c = DecoderBlockCache::default(); b.forward(p, x[0].view(), x[1].view(), samples, &mut c); c.out },
             &|p, g, x, dy| {
-                let (_, c) = b.forward(p, x[0].view(), x[1].view(), samples);
+                let mut c = DecoderBlockCache::default();
+                b.forward(p, x[0].view(), x[1].view(), samples, &mut c);
                 let mut dm = Array2::zeros(x[1].raw_dim());
-                let dx = b.backward(p, g, &c, dy.view(), &mut dm);
-                vec![dx, dm]
+                b.backward(p, g, &mut c, x[1].view(), dy.view(), &mut dm);
+                vec![c.dx, dm]
             })?;
     }
 
     #[test]
-    fn geometry_head(n in 2usize..6, samples in 1usize..3, heads in 1usize..3, dk in 1usize..4, hid in 1usize..5, seed in 0u64..1000) {
+    fn geometry_head(n in 2usize..11, samples in 1usize..3, heads in 1usize..3, dk in 1usize..4, hid in 1usize..5, seed in 0u64..1000) {
         // Both outputs at once: y = [vertices | S] (n × (2 + n)).
         let d = heads * dk;
         let mut l = Layout::default();
@@ -168,12 +187,13 @@ proptest! {
         let bias = mat(n, 2, seed + 3).mapv(|v| v * 0.5);
         let joined = |v: Array2<f64>, s: Array2<f64>| ndarray::concatenate(ndarray::Axis(1), &[v.view(), s.view()]).unwrap();
         check(&p, &[mat(samples * n, d, seed + 1)],
-            &|p, x| { let (v, s, _) = h.forward(p, x[0].view(), bias.view(), samples); joined(v, s) },
+            &|p, x| { let mut c = GeometryHeadCache::default(); h.forward(p, x[0].view(), bias.view(), samples, &mut c); joined(c.verts, c.surface) },
             &|p, g, x, dy| {
-                let (_, _, c) = h.forward(p, x[0].view(), bias.view(), samples);
+                let mut c = GeometryHeadCache::default();
+                h.forward(p, x[0].view(), bias.view(), samples, &mut c);
                 let dv = dy.slice(ndarray::s![.., 0..2]).to_owned();
                 let ds = dy.slice(ndarray::s![.., 2..]).to_owned();
-                vec![h.backward(p, g, &c, dv.view(), ds.view())]
+                vec![h.backward(p, g, &mut c, dv.view(), ds.view()).to_owned()]
             })?;
     }
 }

@@ -4,7 +4,7 @@
 
 use meshformer::model::{Model, ModelConfig};
 use meshformer::pipeline::{
-    LossConfig, Workspace, batch_step, loss_forward, sample_step, target_of,
+    LossConfig, StepBuffers, Workspace, batch_step, loss_forward, sample_step, target_of,
 };
 
 fn digit_like_image() -> Vec<f32> {
@@ -27,7 +27,7 @@ fn loss(
     ws: &mut Workspace,
 ) -> f64 {
     let (out, _) = model.forward(p, image);
-    let s = loss_forward(&out, target, cfg, ws).unwrap();
+    let s = loss_forward(out.vertices.view(), out.surface.view(), target, cfg, ws).unwrap();
     1.0 - s.iou + cfg.quality * (1.0 - s.shape)
 }
 
@@ -126,17 +126,26 @@ fn a_batch_equals_its_samples_one_by_one() {
     };
     let mut ws = Workspace::new(&cfg).unwrap();
     let mut batched = vec![0.0; params.len()];
-    let stats = batch_step(
-        &model,
-        &params,
-        &mut batched,
-        &views,
-        28,
-        -1.0,
-        &cfg,
-        &mut ws,
-    )
-    .unwrap();
+    let mut bufs = StepBuffers::default();
+    let mut stats = Vec::new();
+    // Twice through the same buffers: the second step must not see the first's state.
+    for _ in 0..2 {
+        batched.fill(0.0);
+        stats.clear();
+        batch_step(
+            &model,
+            &params,
+            &mut batched,
+            &views,
+            28,
+            -1.0,
+            &cfg,
+            &mut ws,
+            &mut bufs,
+            &mut stats,
+        )
+        .unwrap();
+    }
     let mut summed = vec![0.0; params.len()];
     for (img, st) in views.iter().zip(&stats) {
         let target = target_of(img, 28, cfg.render).unwrap();

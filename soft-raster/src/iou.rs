@@ -72,6 +72,20 @@ pub fn resample_bilinear(
     dw: usize,
     dh: usize,
 ) -> Result<Vec<f64>, RasterError> {
+    let mut out = Vec::with_capacity(dw * dh);
+    resample_bilinear_into(src, sw, sh, dw, dh, &mut out)?;
+    Ok(out)
+}
+
+/// [`resample_bilinear`] into a reused buffer (cleared first).
+pub fn resample_bilinear_into(
+    src: &[f64],
+    sw: usize,
+    sh: usize,
+    dw: usize,
+    dh: usize,
+    out: &mut Vec<f64>,
+) -> Result<(), RasterError> {
     crate::validate_size(sw, sh)?;
     crate::validate_size(dw, dh)?;
     if src.len() != sw * sh {
@@ -87,7 +101,7 @@ pub fn resample_bilinear(
         let i1 = (i0 + 1).min(s - 1);
         (i0, i1, x - i0 as f64)
     };
-    let mut out = Vec::with_capacity(dw * dh);
+    out.clear();
     for r in 0..dh {
         let (r0, r1, fr) = axis(r, sh, dh);
         for c in 0..dw {
@@ -97,7 +111,7 @@ pub fn resample_bilinear(
             out.push(top * (1.0 - fr) + bot * fr);
         }
     }
-    Ok(out)
+    Ok(())
 }
 
 #[cfg(test)]

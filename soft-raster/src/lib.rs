@@ -49,7 +49,7 @@ mod soft;
 
 pub use error::RasterError;
 pub use hard::{hard_coverage, hard_mask};
-pub use iou::{IOU_EPS, resample_bilinear, soft_iou, soft_iou_backward};
+pub use iou::{IOU_EPS, resample_bilinear, resample_bilinear_into, soft_iou, soft_iou_backward};
 pub use picture::{Rgba, Style, draw_mesh};
 pub use soft::{
     DistanceMode, MeshGrad, SoftMesh, SoftOptions, SoftRaster, backward_batch, forward_batch,

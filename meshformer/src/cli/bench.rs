@@ -5,7 +5,7 @@ use clap::Args;
 use meshformer::Error;
 use meshformer::data::{Split, load_mnist};
 use meshformer::eval::predict_batch;
-use meshformer::model::{Model, ModelConfig};
+use meshformer::model::{ForwardCache, Model, ModelConfig};
 use meshformer::train::CHUNK;
 use meshformer::train::{TrainConfig, Trainer};
 use rayon::prelude::*;
@@ -81,11 +81,11 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
             pool.install(|| {
                 (0..batch.count.div_ceil(CHUNK))
                     .into_par_iter()
-                    .try_for_each(|c| {
+                    .try_for_each_init(ForwardCache::default, |cache, c| {
                         let imgs: Vec<&[f32]> = (c * CHUNK..((c + 1) * CHUNK).min(batch.count))
                             .map(|i| batch.image(i))
                             .collect();
-                        for m in predict_batch(&model, &params, &imgs)? {
+                        for m in predict_batch(&model, &params, &imgs, cache)? {
                             soft_raster::hard_mask(&m.vertices, &m.faces, None, 28, 28)?;
                         }
                         Ok::<(), Error>(())

@@ -4,8 +4,8 @@
 //! blocks of `m` memory rows; the projections run once over all rows (one GEMM each) and the
 //! attention itself runs per sample and head, so samples never see each other.
 //!
-//! Per sample and head `h`: `P_h = softmax(Q_h K_hᵀ / √d_k)`, `Y_h = P_h V_h`; `y = concat_h(Y_h) W_oᵀ + b_o`.
-//! Backward per head, with `dY_h` from the output projection:
+//! Per sample and head `h`: `P_h = softmax(Q_h K_hᵀ / √d_k)`, `Y_h = P_h V_h`;
+//! `y = concat_h(Y_h) W_oᵀ + b_o`. Backward per head, with `dY_h` from the output projection:
 //!
 //! ```text
 //! dV_h = P_hᵀ dY_h
@@ -15,10 +15,11 @@
 //! ```
 
 use super::linear::Linear;
+use super::{ensure, lane_sum};
 use crate::params::Layout;
 use crate::real::Real;
 use ndarray::linalg::general_mat_mul;
-use ndarray::{Array2, ArrayView2, Axis, s};
+use ndarray::{Array2, ArrayView2, ArrayViewMut2, Axis, s};
 
 /// Multi-head attention with separate q, k, v, o projections.
 #[derive(Debug, Clone)]
@@ -30,41 +31,66 @@ pub struct Attention {
     heads: usize,
 }
 
-/// Cached activations.
-#[derive(Debug, Clone)]
+/// Activations and gradients of an attention layer.
+#[derive(Debug, Clone, Default)]
 pub struct AttentionCache<T> {
-    x: Array2<T>,
-    mem: Array2<T>,
     q: Array2<T>,
     k: Array2<T>,
     v: Array2<T>,
     /// Attention probabilities, one (n × m) block per sample and head, sample-major
     /// (`probs[s·heads + h]`).
     pub probs: Vec<Array2<T>>,
-    samples: usize,
     y: Array2<T>,
+    /// Output.
+    pub out: Array2<T>,
+    samples: usize,
+    dy: Array2<T>,
+    dq: Array2<T>,
+    dk: Array2<T>,
+    dv: Array2<T>,
+    dp: Array2<T>,
+    /// Gradient of the queries' input (for self-attention: of the one input).
+    pub dx: Array2<T>,
+    /// Gradient of the memory (cross-attention only).
+    pub dmem: Array2<T>,
 }
 
-/// Row-wise softmax in place.
+/// Row-wise softmax in place (rows of a standard-layout matrix).
 pub(crate) fn softmax_rows<T: Real>(z: &mut Array2<T>) {
-    for mut row in z.axis_iter_mut(Axis(0)) {
-        let m = row.iter().fold(T::neg_infinity(), |a, &b| a.max(b));
-        row.mapv_inplace(|v| (v - m).fast_exp());
-        let s = row.sum();
-        row /= s;
+    let m = z.ncols();
+    let flat = z.as_slice_mut().expect("buffers are standard layout");
+    for row in flat.chunks_exact_mut(m.max(1)) {
+        // Max over eight lanes, so the reduction vectorises.
+        let mut lanes = [T::neg_infinity(); 8];
+        let chunks = row.chunks_exact(8);
+        let rest = chunks.remainder();
+        for ch in chunks {
+            for k in 0..8 {
+                lanes[k] = lanes[k].max(ch[k]);
+            }
+        }
+        let mx = lanes
+            .iter()
+            .chain(rest)
+            .fold(T::neg_infinity(), |a, &b| a.max(b));
+        for v in row.iter_mut() {
+            *v = (*v - mx).fast_exp();
+        }
+        let inv = T::one() / lane_sum(row, |v| v);
+        for v in row.iter_mut() {
+            *v *= inv;
+        }
     }
 }
 
-/// Softmax backward: `dZ = P ⊙ (dP − rowsum(dP ⊙ P))`.
-pub(crate) fn softmax_rows_backward<T: Real>(p: ArrayView2<T>, dp: ArrayView2<T>) -> Array2<T> {
-    let mut dz = dp.to_owned();
-    for (mut row, prow) in dz.axis_iter_mut(Axis(0)).zip(p.axis_iter(Axis(0))) {
+/// Softmax backward in place: `dP` becomes `dZ = P ⊙ (dP − rowsum(dP ⊙ P))`.
+pub(crate) fn softmax_rows_backward<T: Real>(p: ArrayView2<T>, mut dp: ArrayViewMut2<T>) {
+    for (mut row, prow) in dp.axis_iter_mut(Axis(0)).zip(p.axis_iter(Axis(0))) {
         let dot = row.iter().zip(prow.iter()).map(|(&a, &b)| a * b).sum::<T>();
         for (v, &pv) in row.iter_mut().zip(prow.iter()) {
             *v = pv * (*v - dot);
         }
     }
-    dz
 }
 
 impl Attention {
@@ -81,98 +107,110 @@ impl Attention {
     }
 
     /// Attention of queries `x` (samples·n × d) over `mem` (samples·m × d), sample by
-    /// sample; `mem = x` for self-attention.
+    /// sample; `mem = None` is self-attention (`mem = x`). The output lands in `c.out`.
     pub fn forward<T: Real>(
         &self,
         p: &[T],
         x: ArrayView2<T>,
-        mem: ArrayView2<T>,
+        mem: Option<ArrayView2<T>>,
         samples: usize,
-    ) -> (Array2<T>, AttentionCache<T>) {
+        c: &mut AttentionCache<T>,
+    ) {
+        let mem = mem.unwrap_or(x);
         let (n, m) = (x.nrows() / samples, mem.nrows() / samples);
         debug_assert_eq!((n * samples, m * samples), (x.nrows(), mem.nrows()));
-        let q = self.q.forward(p, x);
-        let k = self.k.forward(p, mem);
-        let v = self.v.forward(p, mem);
-        let d = q.ncols();
+        self.q.forward(p, x, &mut c.q);
+        self.k.forward(p, mem, &mut c.k);
+        self.v.forward(p, mem, &mut c.v);
+        let d = c.q.ncols();
         let dk = d / self.heads;
         let scale = T::of(1.0 / (dk as f64).sqrt());
-        let mut y = Array2::zeros((x.nrows(), d));
-        let mut probs = Vec::with_capacity(samples * self.heads);
+        ensure(&mut c.y, x.nrows(), d);
+        c.probs
+            .resize_with(samples * self.heads, || Array2::zeros((0, 0)));
+        c.samples = samples;
         for smp in 0..samples {
             let (rq, rm) = (smp * n..(smp + 1) * n, smp * m..(smp + 1) * m);
             for h in 0..self.heads {
                 let cols = h * dk..(h + 1) * dk;
-                let mut z = q
-                    .slice(s![rq.clone(), cols.clone()])
-                    .dot(&k.slice(s![rm.clone(), cols.clone()]).t());
-                z *= scale;
-                softmax_rows(&mut z);
+                let (sq, sm) = (s![rq.clone(), cols.clone()], s![rm.clone(), cols]);
+                let z = &mut c.probs[smp * self.heads + h];
+                ensure(z, n, m);
+                general_mat_mul(scale, &c.q.slice(sq), &c.k.slice(sm).t(), T::zero(), z);
+                softmax_rows(z);
                 general_mat_mul(
                     T::one(),
-                    &z,
-                    &v.slice(s![rm.clone(), cols.clone()]),
+                    z,
+                    &c.v.slice(sm),
                     T::zero(),
-                    &mut y.slice_mut(s![rq.clone(), cols]),
+                    &mut c.y.slice_mut(sq),
                 );
-                probs.push(z);
             }
         }
-        let out = self.o.forward(p, y.view());
-        (
-            out,
-            AttentionCache {
-                x: x.to_owned(),
-                mem: mem.to_owned(),
-                q,
-                k,
-                v,
-                probs,
-                samples,
-                y,
-            },
-        )
+        self.o.forward(p, c.y.view(), &mut c.out);
     }
 
-    /// Backward; returns `(dx, dmem)` (add them for self-attention).
+    /// Backward given the forward's inputs. The gradient of `x` lands in `c.dx`; that of
+    /// `mem` in `c.dmem`, or, for self-attention (`mem = None`), is added into `c.dx` too.
     pub fn backward<T: Real>(
         &self,
         p: &[T],
         g: &mut [T],
-        c: &AttentionCache<T>,
+        c: &mut AttentionCache<T>,
+        x: ArrayView2<T>,
+        mem: Option<ArrayView2<T>>,
         dout: ArrayView2<T>,
-    ) -> (Array2<T>, Array2<T>) {
-        let dy = self.o.backward(p, g, c.y.view(), dout);
+    ) {
+        self.o.backward(p, g, c.y.view(), dout, &mut c.dy);
         let d = c.q.ncols();
         let dk = d / self.heads;
         let scale = T::of(1.0 / (dk as f64).sqrt());
-        let mut dq = Array2::zeros(c.q.raw_dim());
-        let mut dkm = Array2::zeros(c.k.raw_dim());
-        let mut dv = Array2::zeros(c.v.raw_dim());
-        let (n, m) = (c.q.nrows() / c.samples, c.k.nrows() / c.samples);
+        let (rows_q, rows_m) = (c.q.nrows(), c.k.nrows());
+        ensure(&mut c.dq, rows_q, d);
+        ensure(&mut c.dk, rows_m, d);
+        ensure(&mut c.dv, rows_m, d);
+        let (n, m) = (rows_q / c.samples, rows_m / c.samples);
+        ensure(&mut c.dp, n, m);
         for smp in 0..c.samples {
             let (rq, rm) = (smp * n..(smp + 1) * n, smp * m..(smp + 1) * m);
             for h in 0..self.heads {
                 let cols = h * dk..(h + 1) * dk;
-                let (sq, sm) = (s![rq.clone(), cols.clone()], s![rm.clone(), cols.clone()]);
+                let (sq, sm) = (s![rq.clone(), cols.clone()], s![rm.clone(), cols]);
                 let ph = &c.probs[smp * self.heads + h];
-                let dyh = dy.slice(sq);
-                general_mat_mul(T::one(), &ph.t(), &dyh, T::zero(), &mut dv.slice_mut(sm));
-                let dp = dyh.dot(&c.v.slice(sm).t());
-                let dz = softmax_rows_backward(ph.view(), dp.view());
-                general_mat_mul(scale, &dz, &c.k.slice(sm), T::zero(), &mut dq.slice_mut(sq));
+                let dyh = c.dy.slice(sq);
+                general_mat_mul(T::one(), &ph.t(), &dyh, T::zero(), &mut c.dv.slice_mut(sm));
+                general_mat_mul(T::one(), &dyh, &c.v.slice(sm).t(), T::zero(), &mut c.dp);
+                softmax_rows_backward(ph.view(), c.dp.view_mut());
+                let dz = &c.dp;
+                general_mat_mul(
+                    scale,
+                    dz,
+                    &c.k.slice(sm),
+                    T::zero(),
+                    &mut c.dq.slice_mut(sq),
+                );
                 general_mat_mul(
                     scale,
                     &dz.t(),
                     &c.q.slice(sq),
                     T::zero(),
-                    &mut dkm.slice_mut(sm),
+                    &mut c.dk.slice_mut(sm),
                 );
             }
         }
-        let dx = self.q.backward(p, g, c.x.view(), dq.view());
-        let mut dmem = self.k.backward(p, g, c.mem.view(), dkm.view());
-        dmem += &self.v.backward(p, g, c.mem.view(), dv.view());
-        (dx, dmem)
+        self.q.backward(p, g, x, c.dq.view(), &mut c.dx);
+        match mem {
+            None => {
+                self.k.backward_params(g, x, c.dk.view());
+                self.k.backward_input(p, c.dk.view(), &mut c.dx, true);
+                self.v.backward_params(g, x, c.dv.view());
+                self.v.backward_input(p, c.dv.view(), &mut c.dx, true);
+            }
+            Some(mem) => {
+                self.k.backward(p, g, mem, c.dk.view(), &mut c.dmem);
+                self.v.backward_params(g, mem, c.dv.view());
+                self.v.backward_input(p, c.dv.view(), &mut c.dmem, true);
+            }
+        }
     }
 }

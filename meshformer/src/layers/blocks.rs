@@ -2,14 +2,25 @@
 //!
 //! Encoder: `x₁ = x + Attn(LN₁ x)`, `x₂ = x₁ + MLP(LN₂ x₁)`.
 //! Decoder: `x₁ = x + SelfAttn(LN₁ x)`, `x₂ = x₁ + CrossAttn(LN₂ x₁, mem)`,
-//! `x₃ = x₂ + MLP(LN₃ x₂)`. Backward follows the residual sums in reverse.
+//! `x₃ = x₂ + MLP(LN₃ x₂)`. Backward follows the residual sums in reverse: the gradient of
+//! each residual input is the output gradient plus the branch's input gradient.
 
 use super::attention::{Attention, AttentionCache};
+use super::ensure;
 use super::layer_norm::{LayerNorm, LayerNormCache};
 use super::mlp::{Mlp, MlpCache};
 use crate::params::Layout;
 use crate::real::Real;
-use ndarray::{Array2, ArrayView2};
+use ndarray::{Array2, ArrayView2, Zip};
+
+/// `out = a + b`, reusing `out`.
+fn add_into<T: Real>(out: &mut Array2<T>, a: ArrayView2<T>, b: ArrayView2<T>) {
+    ensure(out, a.nrows(), a.ncols());
+    Zip::from(out)
+        .and(&a)
+        .and(&b)
+        .for_each(|o, &x, &y| *o = x + y);
+}
 
 /// Encoder block.
 #[derive(Debug, Clone)]
@@ -20,13 +31,19 @@ pub struct EncoderBlock {
     mlp: Mlp,
 }
 
-/// Encoder block cache.
-#[derive(Debug, Clone)]
+/// Activations and gradients of an encoder block.
+#[derive(Debug, Clone, Default)]
 pub struct EncoderBlockCache<T> {
     ln1: LayerNormCache<T>,
     attn: AttentionCache<T>,
+    x1: Array2<T>,
     ln2: LayerNormCache<T>,
     mlp: MlpCache<T>,
+    /// Output.
+    pub out: Array2<T>,
+    dx1: Array2<T>,
+    /// Input gradient (after backward).
+    pub dx: Array2<T>,
 }
 
 impl EncoderBlock {
@@ -45,42 +62,38 @@ impl EncoderBlock {
         [&self.ln1, &self.ln2]
     }
 
-    /// Forward over `samples` stacked blocks of tokens.
+    /// Forward over `samples` stacked blocks of tokens; the output lands in `c.out`.
     pub fn forward<T: Real>(
         &self,
         p: &[T],
         x: ArrayView2<T>,
         samples: usize,
-    ) -> (Array2<T>, EncoderBlockCache<T>) {
-        let (h, ln1) = self.ln1.forward(p, x);
-        let (a, attn) = self.attn.forward(p, h.view(), h.view(), samples);
-        let x1 = &x + &a;
-        let (h2, ln2) = self.ln2.forward(p, x1.view());
-        let (m, mlp) = self.mlp.forward(p, h2.view());
-        (
-            &x1 + &m,
-            EncoderBlockCache {
-                ln1,
-                attn,
-                ln2,
-                mlp,
-            },
-        )
+        c: &mut EncoderBlockCache<T>,
+    ) {
+        self.ln1.forward(p, x, &mut c.ln1);
+        self.attn
+            .forward(p, c.ln1.y.view(), None, samples, &mut c.attn);
+        add_into(&mut c.x1, x, c.attn.out.view());
+        self.ln2.forward(p, c.x1.view(), &mut c.ln2);
+        self.mlp.forward(p, c.ln2.y.view(), &mut c.mlp);
+        add_into(&mut c.out, c.x1.view(), c.mlp.y.view());
     }
 
-    /// Backward; returns `dx`.
+    /// Backward; the input gradient lands in `c.dx`.
     pub fn backward<T: Real>(
         &self,
         p: &[T],
         g: &mut [T],
-        c: &EncoderBlockCache<T>,
+        c: &mut EncoderBlockCache<T>,
         dy: ArrayView2<T>,
-    ) -> Array2<T> {
-        let dh2 = self.mlp.backward(p, g, &c.mlp, dy);
-        let dx1 = &dy + &self.ln2.backward(p, g, &c.ln2, dh2.view());
-        let (dq, dkv) = self.attn.backward(p, g, &c.attn, dx1.view());
-        let dh = dq + dkv;
-        &dx1 + &self.ln1.backward(p, g, &c.ln1, dh.view())
+    ) {
+        self.mlp.backward(p, g, &mut c.mlp, c.ln2.y.view(), dy);
+        self.ln2.backward(p, g, &mut c.ln2, c.mlp.dx.view());
+        add_into(&mut c.dx1, dy, c.ln2.dx.view());
+        self.attn
+            .backward(p, g, &mut c.attn, c.ln1.y.view(), None, c.dx1.view());
+        self.ln1.backward(p, g, &mut c.ln1, c.attn.dx.view());
+        add_into(&mut c.dx, c.dx1.view(), c.ln1.dx.view());
     }
 }
 
@@ -95,17 +108,25 @@ pub struct DecoderBlock {
     mlp: Mlp,
 }
 
-/// Decoder block cache.
-#[derive(Debug, Clone)]
+/// Activations and gradients of a decoder block.
+#[derive(Debug, Clone, Default)]
 pub struct DecoderBlockCache<T> {
     ln1: LayerNormCache<T>,
     /// Self-attention cache (its probabilities are drawn by `meshformer attention`).
     pub self_attn: AttentionCache<T>,
+    x1: Array2<T>,
     ln2: LayerNormCache<T>,
     /// Cross-attention cache.
     pub cross_attn: AttentionCache<T>,
+    x2: Array2<T>,
     ln3: LayerNormCache<T>,
     mlp: MlpCache<T>,
+    /// Output.
+    pub out: Array2<T>,
+    dx2: Array2<T>,
+    dx1: Array2<T>,
+    /// Input gradient (after backward).
+    pub dx: Array2<T>,
 }
 
 impl DecoderBlock {
@@ -126,51 +147,57 @@ impl DecoderBlock {
         [&self.ln1, &self.ln2, &self.ln3]
     }
 
-    /// Forward over queries `x` with encoder output `mem`, both `samples` stacked blocks.
+    /// Forward over queries `x` with encoder output `mem`, both `samples` stacked blocks;
+    /// the output lands in `c.out`.
     pub fn forward<T: Real>(
         &self,
         p: &[T],
         x: ArrayView2<T>,
         mem: ArrayView2<T>,
         samples: usize,
-    ) -> (Array2<T>, DecoderBlockCache<T>) {
-        let (h1, ln1) = self.ln1.forward(p, x);
-        let (a1, self_attn) = self.self_attn.forward(p, h1.view(), h1.view(), samples);
-        let x1 = &x + &a1;
-        let (h2, ln2) = self.ln2.forward(p, x1.view());
-        let (a2, cross_attn) = self.cross_attn.forward(p, h2.view(), mem, samples);
-        let x2 = &x1 + &a2;
-        let (h3, ln3) = self.ln3.forward(p, x2.view());
-        let (m, mlp) = self.mlp.forward(p, h3.view());
-        (
-            &x2 + &m,
-            DecoderBlockCache {
-                ln1,
-                self_attn,
-                ln2,
-                cross_attn,
-                ln3,
-                mlp,
-            },
-        )
+        c: &mut DecoderBlockCache<T>,
+    ) {
+        self.ln1.forward(p, x, &mut c.ln1);
+        self.self_attn
+            .forward(p, c.ln1.y.view(), None, samples, &mut c.self_attn);
+        add_into(&mut c.x1, x, c.self_attn.out.view());
+        self.ln2.forward(p, c.x1.view(), &mut c.ln2);
+        self.cross_attn
+            .forward(p, c.ln2.y.view(), Some(mem), samples, &mut c.cross_attn);
+        add_into(&mut c.x2, c.x1.view(), c.cross_attn.out.view());
+        self.ln3.forward(p, c.x2.view(), &mut c.ln3);
+        self.mlp.forward(p, c.ln3.y.view(), &mut c.mlp);
+        add_into(&mut c.out, c.x2.view(), c.mlp.y.view());
     }
 
-    /// Backward; returns `dx` and adds the gradient of `mem` into `dmem`.
+    /// Backward given the forward's `mem`; the input gradient lands in `c.dx` and the
+    /// gradient of `mem` is added into `dmem`.
     pub fn backward<T: Real>(
         &self,
         p: &[T],
         g: &mut [T],
-        c: &DecoderBlockCache<T>,
+        c: &mut DecoderBlockCache<T>,
+        mem: ArrayView2<T>,
         dy: ArrayView2<T>,
         dmem: &mut Array2<T>,
-    ) -> Array2<T> {
-        let dh3 = self.mlp.backward(p, g, &c.mlp, dy);
-        let dx2 = &dy + &self.ln3.backward(p, g, &c.ln3, dh3.view());
-        let (dh2, dm) = self.cross_attn.backward(p, g, &c.cross_attn, dx2.view());
-        *dmem += &dm;
-        let dx1 = &dx2 + &self.ln2.backward(p, g, &c.ln2, dh2.view());
-        let (dq, dkv) = self.self_attn.backward(p, g, &c.self_attn, dx1.view());
-        let dh1 = dq + dkv;
-        &dx1 + &self.ln1.backward(p, g, &c.ln1, dh1.view())
+    ) {
+        self.mlp.backward(p, g, &mut c.mlp, c.ln3.y.view(), dy);
+        self.ln3.backward(p, g, &mut c.ln3, c.mlp.dx.view());
+        add_into(&mut c.dx2, dy, c.ln3.dx.view());
+        self.cross_attn.backward(
+            p,
+            g,
+            &mut c.cross_attn,
+            c.ln2.y.view(),
+            Some(mem),
+            c.dx2.view(),
+        );
+        *dmem += &c.cross_attn.dmem;
+        self.ln2.backward(p, g, &mut c.ln2, c.cross_attn.dx.view());
+        add_into(&mut c.dx1, c.dx2.view(), c.ln2.dx.view());
+        self.self_attn
+            .backward(p, g, &mut c.self_attn, c.ln1.y.view(), None, c.dx1.view());
+        self.ln1.backward(p, g, &mut c.ln1, c.self_attn.dx.view());
+        add_into(&mut c.dx, c.dx1.view(), c.ln1.dx.view());
     }
 }

@@ -1,8 +1,12 @@
 //! Layer normalisation over the last axis: `y = γ ⊙ (x − μ)/√(σ² + ε) + β`.
+//!
+//! Backward: `dγ += Σ dy⊙x̂`, `dβ += Σ dy`, and
+//! `dx = rstd·(dx̂ − mean(dx̂) − x̂·mean(dx̂⊙x̂))` with `dx̂ = dy⊙γ`.
 
+use super::{ensure, lane_dot, lane_sum};
 use crate::params::Layout;
 use crate::real::Real;
-use ndarray::{Array1, Array2, ArrayView2, Axis};
+use ndarray::{Array2, ArrayView2};
 
 const LN_EPS: f64 = 1e-5;
 
@@ -14,11 +18,15 @@ pub struct LayerNorm {
     d: usize,
 }
 
-/// What the backward pass needs: normalised inputs and reciprocal standard deviations.
-#[derive(Debug, Clone)]
+/// Activations and gradients of a layer norm.
+#[derive(Debug, Clone, Default)]
 pub struct LayerNormCache<T> {
     xhat: Array2<T>,
-    rstd: Array1<T>,
+    rstd: Vec<T>,
+    /// Output.
+    pub y: Array2<T>,
+    /// Input gradient (after backward).
+    pub dx: Array2<T>,
 }
 
 impl LayerNorm {
@@ -34,59 +42,76 @@ impl LayerNorm {
         self.gamma
     }
 
-    /// Forward.
-    pub fn forward<T: Real>(&self, p: &[T], x: ArrayView2<T>) -> (Array2<T>, LayerNormCache<T>) {
-        let d = T::of(self.d as f64);
-        let mut xhat = x.to_owned();
-        let mut rstd = Array1::zeros(x.nrows());
-        for (mut row, r) in xhat.axis_iter_mut(Axis(0)).zip(rstd.iter_mut()) {
-            let mean = row.sum() / d;
-            row -= mean;
-            let var = row.iter().map(|&v| v * v).sum::<T>() / d;
+    /// Forward: the output lands in `c.y`.
+    pub fn forward<T: Real>(&self, p: &[T], x: ArrayView2<T>, c: &mut LayerNormCache<T>) {
+        let d = self.d;
+        let inv_d = T::of(1.0 / d as f64);
+        let n = x.nrows();
+        ensure(&mut c.xhat, n, d);
+        ensure(&mut c.y, n, d);
+        c.rstd.resize(n, T::zero());
+        let x = x.as_standard_layout();
+        let gamma = &p[self.gamma..self.gamma + d];
+        let beta = &p[self.beta..self.beta + d];
+        let rows = flat(&x)
+            .chunks_exact(d)
+            .zip(flat_mut(&mut c.xhat).chunks_exact_mut(d))
+            .zip(flat_mut(&mut c.y).chunks_exact_mut(d))
+            .zip(c.rstd.iter_mut());
+        for (((xr, xh), yr), r) in rows {
+            let mean = lane_sum(xr, |v| v) * inv_d;
+            let var = lane_sum(xr, |v| (v - mean) * (v - mean)) * inv_d;
             *r = T::one() / (var + T::of(LN_EPS)).sqrt();
-            row *= *r;
+            for k in 0..d {
+                xh[k] = (xr[k] - mean) * *r;
+                yr[k] = xh[k] * gamma[k] + beta[k];
+            }
         }
-        let gamma = ndarray::ArrayView1::from(&p[self.gamma..self.gamma + self.d]);
-        let beta = ndarray::ArrayView1::from(&p[self.beta..self.beta + self.d]);
-        let y = &xhat * &gamma + beta;
-        (y, LayerNormCache { xhat, rstd })
     }
 
-    /// Backward: `dγ += Σ dy⊙x̂`, `dβ += Σ dy`, and
-    /// `dx = rstd·(dx̂ − mean(dx̂) − x̂·mean(dx̂⊙x̂))` with `dx̂ = dy⊙γ`.
+    /// Backward: accumulates `dγ`, `dβ`; the input gradient lands in `c.dx`.
     pub fn backward<T: Real>(
         &self,
         p: &[T],
         g: &mut [T],
-        c: &LayerNormCache<T>,
+        c: &mut LayerNormCache<T>,
         dy: ArrayView2<T>,
-    ) -> Array2<T> {
-        let d = T::of(self.d as f64);
-        let gamma = ndarray::ArrayView1::from(&p[self.gamma..self.gamma + self.d]);
-        for (gg, s) in g[self.gamma..self.gamma + self.d]
-            .iter_mut()
-            .zip((&dy * &c.xhat).sum_axis(Axis(0)))
-        {
-            *gg += s;
-        }
-        for (gb, s) in g[self.beta..self.beta + self.d]
-            .iter_mut()
-            .zip(dy.sum_axis(Axis(0)))
-        {
-            *gb += s;
-        }
-        let mut dx = &dy * &gamma;
-        for ((mut row, xh), &r) in dx
-            .axis_iter_mut(Axis(0))
-            .zip(c.xhat.axis_iter(Axis(0)))
-            .zip(c.rstd.iter())
-        {
-            let m1 = row.sum() / d;
-            let m2 = row.iter().zip(xh.iter()).map(|(&a, &b)| a * b).sum::<T>() / d;
-            for (v, &xv) in row.iter_mut().zip(xh.iter()) {
-                *v = r * (*v - m1 - xv * m2);
+    ) {
+        let d = self.d;
+        let inv_d = T::of(1.0 / d as f64);
+        let gamma = &p[self.gamma..self.gamma + d];
+        ensure(&mut c.dx, dy.nrows(), d);
+        let dy = dy.as_standard_layout();
+        // β is registered right after γ.
+        debug_assert_eq!(self.beta, self.gamma + d);
+        let (gg, gb) = g[self.gamma..self.beta + d].split_at_mut(d);
+        let rows = flat(&dy)
+            .chunks_exact(d)
+            .zip(flat(&c.xhat).chunks_exact(d))
+            .zip(flat_mut(&mut c.dx).chunks_exact_mut(d))
+            .zip(c.rstd.iter());
+        for (((dyr, xh), dxr), &r) in rows {
+            for k in 0..d {
+                gg[k] += dyr[k] * xh[k];
+                gb[k] += dyr[k];
+                // dx̂ = dy⊙γ, kept in dx until the means are known.
+                dxr[k] = dyr[k] * gamma[k];
+            }
+            let m1 = lane_sum(dxr, |v| v) * inv_d;
+            let m2 = lane_dot(dxr, xh) * inv_d;
+            for k in 0..d {
+                dxr[k] = r * (dxr[k] - m1 - xh[k] * m2);
             }
         }
-        dx
     }
+}
+
+/// The elements of a standard-layout array.
+fn flat<T>(a: &ndarray::ArrayRef2<T>) -> &[T] {
+    a.as_slice().expect("buffers are standard layout")
+}
+
+/// The elements of a standard-layout array, mutably.
+fn flat_mut<T>(a: &mut ndarray::ArrayRef2<T>) -> &mut [T] {
+    a.as_slice_mut().expect("buffers are standard layout")
 }

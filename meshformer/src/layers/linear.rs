@@ -1,9 +1,12 @@
 //! Linear layer `y = x Wᵀ + b`, W of shape (out × in).
+//!
+//! Backward: `dW += dyᵀ x`, `db += Σ_rows dy`, `dx = dy W`.
 
+use super::ensure;
 use crate::params::{Layout, mat, mat_mut};
 use crate::real::Real;
 use ndarray::linalg::general_mat_mul;
-use ndarray::{Array2, ArrayView2, Axis};
+use ndarray::{Array2, ArrayView1, ArrayView2};
 
 /// A linear layer: offsets of its weight and bias in the parameter buffer.
 #[derive(Debug, Clone)]
@@ -33,35 +36,59 @@ impl Linear {
         self.b
     }
 
-    /// `y = x Wᵀ + b` for `x` of shape (n × din).
-    pub fn forward<T: Real>(&self, p: &[T], x: ArrayView2<T>) -> Array2<T> {
+    /// `y = x Wᵀ + b` for `x` of shape (n × din), written into `y`.
+    pub fn forward<T: Real>(&self, p: &[T], x: ArrayView2<T>, y: &mut Array2<T>) {
+        ensure(y, x.nrows(), self.dout);
         let w = mat(p, self.w, self.dout, self.din);
-        let mut y = Array2::zeros((x.nrows(), self.dout));
-        general_mat_mul(T::one(), &x, &w.t(), T::zero(), &mut y);
-        let b = ndarray::ArrayView1::from(&p[self.b..self.b + self.dout]);
-        y += &b;
-        y
+        let b = &p[self.b..self.b + self.dout];
+        general_mat_mul(T::one(), &x, &w.t(), T::zero(), y);
+        *y += &ArrayView1::from(b);
     }
 
-    /// Backward: `dW += dyᵀ x`, `db += Σ_rows dy`; returns `dx = dy W`.
+    /// The parameter half of backward: `dW += dyᵀ x`, `db += Σ_rows dy`.
+    pub fn backward_params<T: Real>(&self, g: &mut [T], x: ArrayView2<T>, dy: ArrayView2<T>) {
+        {
+            let mut dw = mat_mut(g, self.w, self.dout, self.din);
+            general_mat_mul(T::one(), &dy.t(), &x, T::one(), &mut dw);
+        }
+        // Row by row: the rows are contiguous, the columns are not.
+        let gb = &mut g[self.b..self.b + self.dout];
+        for row in dy.rows() {
+            for (a, &v) in gb.iter_mut().zip(row.iter()) {
+                *a += v;
+            }
+        }
+    }
+
+    /// The input half of backward: `dx = dy W`, or `dx += dy W` when `accumulate`
+    /// (then `dx` must already have the input's shape).
+    pub fn backward_input<T: Real>(
+        &self,
+        p: &[T],
+        dy: ArrayView2<T>,
+        dx: &mut Array2<T>,
+        accumulate: bool,
+    ) {
+        let beta = if accumulate {
+            T::one()
+        } else {
+            ensure(dx, dy.nrows(), self.din);
+            T::zero()
+        };
+        let w = mat(p, self.w, self.dout, self.din);
+        general_mat_mul(T::one(), &dy, &w, beta, dx);
+    }
+
+    /// Both halves: accumulates `dW`, `db` and writes `dx = dy W`.
     pub fn backward<T: Real>(
         &self,
         p: &[T],
         g: &mut [T],
         x: ArrayView2<T>,
         dy: ArrayView2<T>,
-    ) -> Array2<T> {
-        {
-            let mut dw = mat_mut(g, self.w, self.dout, self.din);
-            general_mat_mul(T::one(), &dy.t(), &x, T::one(), &mut dw);
-        }
-        for (gb, s) in g[self.b..self.b + self.dout]
-            .iter_mut()
-            .zip(dy.sum_axis(Axis(0)))
-        {
-            *gb += s;
-        }
-        let w = mat(p, self.w, self.dout, self.din);
-        dy.dot(&w)
+        dx: &mut Array2<T>,
+    ) {
+        self.backward_params(g, x, dy);
+        self.backward_input(p, dy, dx, false);
     }
 }

@@ -15,12 +15,17 @@ pub struct Mlp {
     pub fc2: Linear,
 }
 
-/// Cached activations.
-#[derive(Debug, Clone)]
+/// Activations and gradients of an MLP.
+#[derive(Debug, Clone, Default)]
 pub struct MlpCache<T> {
-    x: Array2<T>,
     h: Array2<T>,
     a: Array2<T>,
+    /// Output.
+    pub y: Array2<T>,
+    da: Array2<T>,
+    dh: Array2<T>,
+    /// Input gradient (after backward).
+    pub dx: Array2<T>,
 }
 
 impl Mlp {
@@ -32,31 +37,24 @@ impl Mlp {
         }
     }
 
-    /// Forward.
-    pub fn forward<T: Real>(&self, p: &[T], x: ArrayView2<T>) -> (Array2<T>, MlpCache<T>) {
-        let h = self.fc1.forward(p, x);
-        let a = gelu_forward(h.view());
-        let y = self.fc2.forward(p, a.view());
-        (
-            y,
-            MlpCache {
-                x: x.to_owned(),
-                h,
-                a,
-            },
-        )
+    /// Forward: the output lands in `c.y`.
+    pub fn forward<T: Real>(&self, p: &[T], x: ArrayView2<T>, c: &mut MlpCache<T>) {
+        self.fc1.forward(p, x, &mut c.h);
+        gelu_forward(c.h.view(), &mut c.a);
+        self.fc2.forward(p, c.a.view(), &mut c.y);
     }
 
-    /// Backward; returns `dx`.
+    /// Backward given the forward's input `x`; the input gradient lands in `c.dx`.
     pub fn backward<T: Real>(
         &self,
         p: &[T],
         g: &mut [T],
-        c: &MlpCache<T>,
+        c: &mut MlpCache<T>,
+        x: ArrayView2<T>,
         dy: ArrayView2<T>,
-    ) -> Array2<T> {
-        let da = self.fc2.backward(p, g, c.a.view(), dy);
-        let dh = gelu_backward(c.h.view(), da.view());
-        self.fc1.backward(p, g, c.x.view(), dh.view())
+    ) {
+        self.fc2.backward(p, g, c.a.view(), dy, &mut c.da);
+        gelu_backward(c.h.view(), c.da.view(), &mut c.dh);
+        self.fc1.backward(p, g, x, c.dh.view(), &mut c.dx);
     }
 }
