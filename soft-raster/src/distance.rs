@@ -30,19 +30,27 @@ pub(crate) struct Prepared {
     v: [[f64; 2]; 3],
     e: [[f64; 2]; 3],
     inv_len2: [f64; 3],
+    /// Unit outward normals of the edges (zero for a zero-length edge).
+    n: [[f64; 2]; 3],
 }
 
 impl Prepared {
     pub(crate) fn new(v: [[f64; 2]; 3]) -> Self {
         let mut e = [[0.0; 2]; 3];
         let mut inv_len2 = [0.0; 3];
+        let mut n = [[0.0; 2]; 3];
         for i in 0..3 {
             let b = v[(i + 1) % 3];
             e[i] = [b[0] - v[i][0], b[1] - v[i][1]];
             let l2 = e[i][0] * e[i][0] + e[i][1] * e[i][1];
-            inv_len2[i] = if l2 > 0.0 { 1.0 / l2 } else { 0.0 };
+            if l2 > 0.0 {
+                inv_len2[i] = 1.0 / l2;
+                // Inside is where J(e)·w > 0 with J(e) = (−e_y, e_x), so outward is (e_y, −e_x)/|e|.
+                let len = l2.sqrt();
+                n[i] = [e[i][1] / len, -e[i][0] / len];
+            }
         }
-        Prepared { v, e, inv_len2 }
+        Prepared { v, e, inv_len2, n }
     }
 
     /// Signed distance from `p` to the boundary (negative inside) and the nearest feature;
@@ -99,37 +107,30 @@ impl Prepared {
     }
 }
 
-/// Gradient of the signed distance with respect to the triangle's three vertices, given the
-/// nearest feature found by [`Prepared::distance`]. Returns `∂d/∂v[0..3]`.
-#[inline]
-pub(crate) fn signed_distance_grad(v: &[[f64; 2]; 3], p: [f64; 2], n: &Nearest) -> [[f64; 2]; 3] {
-    let mut g = [[0.0; 2]; 3];
-    let i = n.edge;
-    let j = (i + 1) % 3;
-    let a = v[i];
-    let b = v[j];
-    let ex = b[0] - a[0];
-    let ey = b[1] - a[1];
-    let len = (ex * ex + ey * ey).sqrt();
-    if n.t > 0.0 && n.t < 1.0 && len > 0.0 {
-        // Outward unit normal of a positively oriented edge: inside is where J(e)·w > 0,
-        // J(e) = (−e_y, e_x), so outward is (e_y, −e_x)/|e|.
-        let nx = ey / len;
-        let ny = -ex / len;
-        g[i] = [-(1.0 - n.t) * nx, -(1.0 - n.t) * ny];
-        g[j] = [-n.t * nx, -n.t * ny];
-    } else {
-        let k = if n.t >= 1.0 { j } else { i };
-        let q = v[k];
-        let dx = q[0] - p[0];
-        let dy = q[1] - p[1];
-        let dist = (dx * dx + dy * dy).sqrt();
-        if dist > 0.0 {
-            let s = if n.d < 0.0 { -1.0 } else { 1.0 };
-            g[k] = [s * dx / dist, s * dy / dist];
+impl Prepared {
+    /// Gradient of the signed distance with respect to the triangle's three vertices, given
+    /// the nearest feature found by [`Prepared::distance`]. Returns `∂d/∂v[0..3]`.
+    #[inline]
+    pub(crate) fn distance_grad(&self, p: [f64; 2], near: &Nearest) -> [[f64; 2]; 3] {
+        let mut g = [[0.0; 2]; 3];
+        let i = near.edge;
+        let j = (i + 1) % 3;
+        if near.t > 0.0 && near.t < 1.0 && self.inv_len2[i] > 0.0 {
+            let [nx, ny] = self.n[i];
+            g[i] = [-(1.0 - near.t) * nx, -(1.0 - near.t) * ny];
+            g[j] = [-near.t * nx, -near.t * ny];
+        } else {
+            // The nearest point is the vertex q, at distance |d| from p.
+            let k = if near.t >= 1.0 { j } else { i };
+            let q = self.v[k];
+            let dist = near.d.abs();
+            if dist > 0.0 {
+                let s = if near.d < 0.0 { -1.0 } else { 1.0 } / dist;
+                g[k] = [s * (q[0] - p[0]), s * (q[1] - p[1])];
+            }
         }
+        g
     }
-    g
 }
 
 #[cfg(test)]
@@ -138,6 +139,10 @@ mod tests {
 
     fn signed_distance(v: &[[f64; 2]; 3], p: [f64; 2]) -> Nearest {
         Prepared::new(*v).distance(p)
+    }
+
+    fn signed_distance_grad(v: &[[f64; 2]; 3], p: [f64; 2], n: &Nearest) -> [[f64; 2]; 3] {
+        Prepared::new(*v).distance_grad(p, n)
     }
 
     fn tri() -> [[f64; 2]; 3] {

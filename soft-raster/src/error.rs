@@ -32,7 +32,7 @@ pub enum RasterError {
         vertices: usize,
     },
     /// Width or height is zero (or too large to address).
-    #[error("image size {width}x{height} is not valid (both must be in 1..=65536)")]
+    #[error("image size {width}x{height} is not valid (both must be in 1..=65535)")]
     InvalidImageSize {
         /// Requested width.
         width: usize,

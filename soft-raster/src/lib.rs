@@ -70,8 +70,9 @@ pub fn pixel_center(row: usize, col: usize, width: usize, height: usize) -> Poin
     ]
 }
 
+/// Sides up to 65535 so rows, columns (u16) and pixel indices (u32) fit their types.
 pub(crate) fn validate_size(width: usize, height: usize) -> Result<(), RasterError> {
-    if width == 0 || height == 0 || width > 65536 || height > 65536 {
+    if width == 0 || height == 0 || width > 65535 || height > 65535 {
         return Err(RasterError::InvalidImageSize { width, height });
     }
     Ok(())

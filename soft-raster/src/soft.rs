@@ -38,7 +38,7 @@
 //! gradient (its area, and so its inside, is empty; near-degenerate faces are rendered
 //! normally).
 
-use crate::distance::{Nearest, Prepared, signed_distance_grad};
+use crate::distance::{Nearest, Prepared};
 use crate::error::RasterError;
 use crate::{Face, Point, pixel_center, validate_mesh, validate_size};
 
@@ -99,15 +99,12 @@ impl SoftOptions {
     }
 }
 
-/// Numerically stable logistic function.
+/// Numerically stable logistic function: one `exp` of `−|x|` (never overflows), one division.
 #[inline]
 pub fn sigmoid(x: f64) -> f64 {
-    if x >= 0.0 {
-        1.0 / (1.0 + (-x).exp())
-    } else {
-        let e = x.exp();
-        e / (1.0 + e)
-    }
+    let e = (-x.abs()).exp();
+    let s = 1.0 / (1.0 + e);
+    if x >= 0.0 { s } else { e * s }
 }
 
 /// One kept (face, pixel) pair, with what the backward pass needs.
@@ -115,10 +112,27 @@ pub fn sigmoid(x: f64) -> f64 {
 struct Frag {
     pixel: u32,
     face: u32,
+    /// Row and column of the pixel, so backward finds its centre without a division.
+    row: u16,
+    col: u16,
+    /// Nearest edge (see [`Nearest`]).
+    edge: u32,
     alpha: f64,
     /// Soft coverage `sigmoid(−d/σ)`.
     cover: f64,
-    near: Nearest,
+    /// Signed distance and projection parameter of the nearest feature.
+    d: f64,
+    t: f64,
+}
+
+impl Frag {
+    fn near(&self) -> Nearest {
+        Nearest {
+            d: self.d,
+            edge: self.edge as usize,
+            t: self.t,
+        }
+    }
 }
 
 /// A soft rasterizer with its reusable buffers: call [`SoftRaster::forward`], read the
@@ -139,7 +153,13 @@ pub struct SoftRaster {
     start: Vec<u32>,
     cursor: Vec<u32>,
     image: Vec<f64>,
+    /// Per-pixel running products (transmittance, then suffix products in backward).
+    run: Vec<f64>,
+    /// Per-pair prefix products in backward.
     scratch: Vec<f64>,
+    /// Pixel-centre coordinates of each column and row.
+    xs: Vec<f64>,
+    ys: Vec<f64>,
     visited: usize,
     has_forward: bool,
 }
@@ -159,7 +179,14 @@ impl SoftRaster {
             start: Vec::new(),
             cursor: Vec::new(),
             image: Vec::new(),
+            run: Vec::new(),
             scratch: Vec::new(),
+            xs: (0..opts.width)
+                .map(|c| pixel_center(0, c, opts.width, opts.height)[0])
+                .collect(),
+            ys: (0..opts.height)
+                .map(|r| pixel_center(r, 0, opts.width, opts.height)[1])
+                .collect(),
             visited: 0,
             has_forward: false,
         })
@@ -220,6 +247,7 @@ impl SoftRaster {
 
         let eps = self.opts.epsilon;
         let sigma = self.opts.sigma;
+        let inv_sigma = 1.0 / sigma;
         for (k, face) in self.oriented.iter().enumerate() {
             let Some(f) = face else { continue };
             let g = self.gates[k];
@@ -232,23 +260,27 @@ impl SoftRaster {
                 vertices[f[2] as usize],
             ];
             let tri = Prepared::new(v);
-            // Growth beyond which α < ε (see module docs).
-            let grow = if eps > 0.0 {
-                let dcut = sigma * (g / eps - 1.0).ln();
-                match self.opts.distance {
-                    DistanceMode::Euclidean => dcut.max(0.0),
-                    DistanceMode::SignedSquared => dcut.max(0.0).sqrt(),
-                }
+            // α ≥ ε ⇔ sigmoid(−D/σ) ≥ ε/g ⇔ D ≤ σ·ln(g/ε − 1) = D_cut, with D the distance
+            // in the mode's units; the growth of the bounding box is D_cut as a length.
+            let dcut = if eps > 0.0 {
+                sigma * (g / eps - 1.0).ln()
             } else {
                 f64::INFINITY
             };
+            let grow = match self.opts.distance {
+                DistanceMode::Euclidean => dcut.max(0.0),
+                DistanceMode::SignedSquared => dcut.max(0.0).sqrt(),
+            };
+            // Pairs clearly past the cutoff skip the exponential; the exact test on α below
+            // decides the rest, so rounding at the threshold is the same as without the skip.
+            let skip = dcut + 1e-9 * (1.0 + dcut.abs());
             let (r0, r1) = pixel_range(
                 v[0][1].min(v[1][1]).min(v[2][1]) - grow,
                 v[0][1].max(v[1][1]).max(v[2][1]) + grow,
                 h,
             );
             for r in r0..r1 {
-                let y = -1.0 + (2 * r + 1) as f64 / h as f64;
+                let y = self.ys[r];
                 // Columns within `grow` of the triangle's part in the band y ± grow.
                 let Some((x0, x1)) = tri.band_span(y - grow, y + grow) else {
                     continue;
@@ -256,25 +288,57 @@ impl SoftRaster {
                 let (c0, c1) = pixel_range(x0 - grow, x1 + grow, w);
                 self.visited += c1 - c0;
                 for c in c0..c1 {
-                    let p = [-1.0 + (2 * c + 1) as f64 / w as f64, y];
+                    let p = [self.xs[c], y];
                     let near = tri.distance(p);
                     let d = coverage_distance(self.opts.distance, near.d);
-                    let cover = sigmoid(-d / sigma);
+                    if d > skip {
+                        continue;
+                    }
+                    let cover = sigmoid(-d * inv_sigma);
                     let alpha = g * cover;
                     if alpha >= eps && alpha > 0.0 {
                         self.raw.push(Frag {
                             pixel: (r * w + c) as u32,
                             face: k as u32,
+                            row: r as u16,
+                            col: c as u16,
+                            edge: near.edge as u32,
                             alpha,
                             cover,
-                            near,
+                            d: near.d,
+                            t: near.t,
                         });
                     }
                 }
             }
         }
 
-        // Counting sort of the pairs by pixel; within a pixel, faces stay in index order.
+        // The pairs stay in face order: the products below and in backward only need each
+        // pixel's pairs in a fixed order, whatever it is. The per-pixel limit sorts them by
+        // pixel first.
+        if let Some(k) = self.opts.max_faces_per_pixel {
+            self.sort_by_pixel(npix);
+            self.keep_largest(k, npix);
+        } else {
+            std::mem::swap(&mut self.raw, &mut self.frags);
+        }
+
+        // Transmittance ∏(1 − α) per pixel, then I = 1 − transmittance.
+        self.image.clear();
+        self.image.resize(npix, 1.0);
+        for f in &self.frags {
+            self.image[f.pixel as usize] *= 1.0 - f.alpha;
+        }
+        for v in &mut self.image {
+            *v = 1.0 - *v;
+        }
+        self.has_forward = true;
+        Ok(&self.image)
+    }
+
+    /// Counting sort of the pairs by pixel into `frags`; within a pixel, faces stay in index
+    /// order. Leaves each pixel's range in `start`.
+    fn sort_by_pixel(&mut self, npix: usize) {
         self.start.clear();
         self.start.resize(npix + 1, 0);
         for f in &self.raw {
@@ -284,20 +348,7 @@ impl SoftRaster {
             self.start[i + 1] += self.start[i];
         }
         self.frags.clear();
-        self.frags.resize(
-            self.raw.len(),
-            Frag {
-                pixel: 0,
-                face: 0,
-                alpha: 0.0,
-                cover: 0.0,
-                near: Nearest {
-                    d: 0.0,
-                    edge: 0,
-                    t: 0.0,
-                },
-            },
-        );
+        self.frags.extend_from_slice(&self.raw);
         self.cursor.clear();
         self.cursor.extend_from_slice(&self.start[..npix]);
         for f in &self.raw {
@@ -305,22 +356,6 @@ impl SoftRaster {
             self.frags[*slot as usize] = *f;
             *slot += 1;
         }
-        if let Some(k) = self.opts.max_faces_per_pixel {
-            self.keep_largest(k, npix);
-        }
-
-        self.image.clear();
-        self.image.resize(npix, 0.0);
-        for px in 0..npix {
-            let (s, e) = (self.start[px] as usize, self.start[px + 1] as usize);
-            let mut transmit = 1.0;
-            for f in &self.frags[s..e] {
-                transmit *= 1.0 - f.alpha;
-            }
-            self.image[px] = 1.0 - transmit;
-        }
-        self.has_forward = true;
-        Ok(&self.image)
     }
 
     /// Keeps, per pixel, the `k` pairs with the largest α (ties to the lower face index).
@@ -362,48 +397,56 @@ impl SoftRaster {
         check_len("d_logits", self.logits.len(), d_logits.len())?;
         d_vertices.fill([0.0; 2]);
         d_logits.fill(0.0);
-        let (w, h) = (self.opts.width, self.opts.height);
-        let sigma = self.opts.sigma;
-        for px in 0..npix {
-            let (s, e) = (self.start[px] as usize, self.start[px + 1] as usize);
+        let inv_sigma = 1.0 / self.opts.sigma;
+        // Π_k = ∏_{m≠k}(1 − α_m) = prefix_k · suffix_k over each pixel's pairs in list order:
+        // prefixes in a forward sweep, suffixes in the reverse sweep, one running product per
+        // pixel each (no division by 1 − α_k).
+        let n = self.frags.len();
+        self.scratch.clear();
+        self.scratch.resize(n, 0.0);
+        self.run.clear();
+        self.run.resize(npix, 1.0);
+        for (pre, f) in self.scratch.iter_mut().zip(&self.frags) {
+            let r = &mut self.run[f.pixel as usize];
+            *pre = *r;
+            *r *= 1.0 - f.alpha;
+        }
+        self.run.fill(1.0);
+        let mut prepared_face = usize::MAX;
+        let mut prepared = Prepared::new([[0.0; 2]; 3]);
+        for (f, &prefix) in self.frags.iter().zip(&self.scratch).rev() {
+            let px = f.pixel as usize;
+            let suffix = self.run[px];
+            self.run[px] *= 1.0 - f.alpha;
             let gi = d_image[px];
-            if s == e || gi == 0.0 {
+            if gi == 0.0 {
                 continue;
             }
-            // suffix[j] = ∏_{i>j} (1 − α_i)
-            self.scratch.clear();
-            self.scratch.resize(e - s, 1.0);
-            for j in (0..e - s - 1).rev() {
-                self.scratch[j] = self.scratch[j + 1] * (1.0 - self.frags[s + j + 1].alpha);
+            let d_alpha = gi * prefix * suffix;
+            let k = f.face as usize;
+            let Some(tri) = self.oriented[k] else {
+                continue;
+            };
+            let g = self.gates[k];
+            let (near, pk) = (f.near(), f.cover);
+            d_logits[k] += d_alpha * g * (1.0 - g) * pk;
+            let mut d_d = -d_alpha * g * pk * (1.0 - pk) * inv_sigma;
+            if self.opts.distance == DistanceMode::SignedSquared {
+                // D = d·|d| ⇒ ∂D/∂d = 2|d|.
+                d_d *= 2.0 * near.d.abs();
             }
-            let p = pixel_center(px / w, px % w, w, h);
-            let mut prefix = 1.0;
-            for j in 0..e - s {
-                let f = self.frags[s + j];
-                let d_alpha = gi * prefix * self.scratch[j];
-                prefix *= 1.0 - f.alpha;
-                let k = f.face as usize;
-                let tri = self.oriented[k].expect("only non-degenerate faces are rendered");
-                let g = self.gates[k];
-                let v = [
-                    self.vertices[tri[0] as usize],
-                    self.vertices[tri[1] as usize],
-                    self.vertices[tri[2] as usize],
-                ];
-                let (near, pk) = (f.near, f.cover);
-                d_logits[k] += d_alpha * g * (1.0 - g) * pk;
-                let mut d_d = -d_alpha * g * pk * (1.0 - pk) / sigma;
-                if self.opts.distance == DistanceMode::SignedSquared {
-                    // D = d·|d| ⇒ ∂D/∂d = 2|d|.
-                    d_d *= 2.0 * near.d.abs();
+            if d_d != 0.0 {
+                // Pairs come face by face: prepare each face once.
+                if prepared_face != k {
+                    prepared = Prepared::new(tri.map(|i| self.vertices[i as usize]));
+                    prepared_face = k;
                 }
-                if d_d != 0.0 {
-                    let gv = signed_distance_grad(&v, p, &near);
-                    for (c, vi) in tri.iter().enumerate() {
-                        let dv = &mut d_vertices[*vi as usize];
-                        dv[0] += d_d * gv[c][0];
-                        dv[1] += d_d * gv[c][1];
-                    }
+                let p = [self.xs[f.col as usize], self.ys[f.row as usize]];
+                let gv = prepared.distance_grad(p, &near);
+                for (c, vi) in tri.iter().enumerate() {
+                    let dv = &mut d_vertices[*vi as usize];
+                    dv[0] += d_d * gv[c][0];
+                    dv[1] += d_d * gv[c][1];
                 }
             }
         }
