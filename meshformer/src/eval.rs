@@ -43,6 +43,7 @@ pub fn predict_batch(
     cache: &mut ForwardCache<f32>,
 ) -> Result<Vec<PredictedMesh>, Error> {
     model.forward_into(params, images, cache);
+    model.surface_full(params, cache);
     (0..images.len())
         .map(|s| {
             let points = cache

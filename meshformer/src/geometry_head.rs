@@ -15,12 +15,17 @@
 //! the template `t` enters as a residual inside the tanh, scaled by κ = 0.95 so it stays
 //! off the tanh's asymptotes: the mesh starts as the template and the head learns offsets.
 //!
-//! **S.** The MLP runs once per unordered pair i ≤ j (half the work) and is mirrored, so S is
-//! exactly symmetric. Its output layer is initialised (weight ×0.1, bias −1) so every face
+//! **S on demand.** S is a function of pairs: `S_ij` needs only `A_h[i,j] = Q_h[i]·Q_h[j]/√d_k`
+//! for every head. So the forward pass computes the vertices, and S is evaluated separately
+//! for a list of unordered pairs i ≤ j ([`GeometryHead::surface`]): every pair for a full
+//! matrix (inference, [`GeometryHead::surface_full`]), or only the edges of the candidate
+//! triangles during training — about 250 of the 3,321 pairs of a 9 × 9 template, and the
+//! surface scores read nothing else. One value per unordered pair makes S exactly
+//! symmetric. The S-MLP's output layer is initialised (weight ×0.1, bias −1) so every face
 //! starts invisible (s_surf ≈ −3); without it training never learns to switch faces off.
 //!
-//! Backward: with `D_h` the total gradient reaching `A_h` (softmax path, plus the S path on
-//! the upper triangle), `dQ_h = (D_h + D_hᵀ) Q_h / √d_k`.
+//! Backward: with `D_h` the total gradient reaching `A_h` (softmax path, plus the S path at
+//! the evaluated pairs), `dQ_h = (D_h + D_hᵀ) Q_h / √d_k`.
 
 use crate::layers::attention::{softmax_rows, softmax_rows_backward};
 use crate::layers::ensure;
@@ -44,6 +49,17 @@ pub struct GeometryHead {
     heads: usize,
 }
 
+/// One unordered vertex pair `i ≤ j` of one sample of a batch, where S is evaluated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub struct SurfacePair {
+    /// Sample of the batch.
+    pub sample: u32,
+    /// First vertex (`i ≤ j`).
+    pub i: u32,
+    /// Second vertex.
+    pub j: u32,
+}
+
 /// Activations and gradients of the head.
 #[derive(Debug, Clone, Default)]
 pub struct GeometryHeadCache<T> {
@@ -54,17 +70,21 @@ pub struct GeometryHeadCache<T> {
     /// `meshformer attention`.
     pub probs: Vec<Array2<T>>,
     y: Array2<T>,
-    /// A on the upper triangle, one row per pair i ≤ j (sample-major), one column per head.
+    /// Pairs of the last [`GeometryHead::surface`] call, and their A (one column per head).
+    pairs: Vec<SurfacePair>,
     z: Array2<T>,
     surf: MlpCache<T>,
-    /// Surface matrices, one n × n block per sample (samples·n × n).
+    /// S-path gradients reaching A, recorded by [`GeometryHead::surface_backward`] until
+    /// [`GeometryHead::backward`]: pairs and one row of heads each.
+    s_pairs: Vec<SurfacePair>,
+    s_dz: Vec<T>,
+    /// Surface matrices from [`GeometryHead::surface_full`], one n × n block per sample.
     pub surface: Array2<T>,
     /// Vertices (samples·n × 2).
     pub verts: Array2<T>,
     samples: usize,
     dout: Array2<T>,
     dy: Array2<T>,
-    dsp: Array2<T>,
     dq: Array2<T>,
     dvv: Array2<T>,
     da: Array2<T>,
@@ -96,8 +116,8 @@ impl GeometryHead {
     }
 
     /// Forward over `samples` stacked blocks of `n` tokens: vertices (samples·n × 2) land in
-    /// `c.verts`, S (one n × n block per sample) in `c.surface`. `vert_bias` is `atanh(κ·t)`
-    /// (n × 2), the same for every sample.
+    /// `c.verts`. `vert_bias` is `atanh(κ·t)` (n × 2), the same for every sample. S is
+    /// evaluated afterwards, on the pairs wanted, by [`GeometryHead::surface`].
     pub fn forward<T: Real>(
         &self,
         p: &[T],
@@ -113,12 +133,12 @@ impl GeometryHead {
         let d = c.q.ncols();
         let dk = d / self.heads;
         let scale = T::of(1.0 / (dk as f64).sqrt());
-        let pairs = n * (n + 1) / 2;
-        ensure(&mut c.z, samples * pairs, self.heads);
         ensure(&mut c.y, samples * n, d);
         c.probs
             .resize_with(samples * self.heads, || Array2::zeros((0, 0)));
         c.samples = samples;
+        c.s_pairs.clear();
+        c.s_dz.clear();
         for smp in 0..samples {
             let rows = smp * n..(smp + 1) * n;
             for h in 0..self.heads {
@@ -127,34 +147,8 @@ impl GeometryHead {
                 let a = &mut c.probs[smp * self.heads + h];
                 ensure(a, n, n);
                 general_mat_mul(scale, &qh, &qh.t(), T::zero(), a);
-                let mut u = smp * pairs;
-                for i in 0..n {
-                    for j in i..n {
-                        c.z[[u, h]] = a[[i, j]];
-                        u += 1;
-                    }
-                }
                 softmax_rows(a);
-                general_mat_mul(
-                    T::one(),
-                    a,
-                    &c.vv.slice(sl),
-                    T::zero(),
-                    &mut c.y.slice_mut(sl),
-                );
-            }
-        }
-        self.surf.forward(p, c.z.view(), &mut c.surf);
-        ensure(&mut c.surface, samples * n, n);
-        for smp in 0..samples {
-            let mut u = smp * pairs;
-            for i in 0..n {
-                for j in i..n {
-                    let v = c.surf.y[[u, 0]];
-                    c.surface[[smp * n + i, j]] = v;
-                    c.surface[[smp * n + j, i]] = v;
-                    u += 1;
-                }
+                general_mat_mul(T::one(), a, &c.vv.slice(sl), T::zero(), &mut c.y.slice_mut(sl));
             }
         }
         self.out.forward(p, c.y.view(), &mut c.verts);
@@ -165,15 +159,98 @@ impl GeometryHead {
         }
     }
 
-    /// Backward from `∂L/∂vertices` (samples·n × 2) and `∂L/∂S` (samples·n × n); returns
-    /// `∂L/∂x`.
+    /// `S` at the given pairs of the last forward pass (one value per pair, in order):
+    /// `z_h = A_h[i,j] = Q_h[i]·Q_h[j]/√d_k`, then the S-MLP over the heads.
+    pub fn surface<'c, T: Real>(
+        &self,
+        p: &[T],
+        c: &'c mut GeometryHeadCache<T>,
+        pairs: &[SurfacePair],
+    ) -> &'c [T] {
+        let n = c.q.nrows() / c.samples.max(1);
+        let dk = c.q.ncols() / self.heads;
+        let scale = T::of(1.0 / (dk as f64).sqrt());
+        c.pairs.clear();
+        c.pairs.extend_from_slice(pairs);
+        ensure(&mut c.z, pairs.len(), self.heads);
+        for (mut zr, pr) in c.z.rows_mut().into_iter().zip(pairs) {
+            let qi = c.q.row(pr.sample as usize * n + pr.i as usize);
+            let qj = c.q.row(pr.sample as usize * n + pr.j as usize);
+            for (h, z) in zr.iter_mut().enumerate() {
+                let cols = s![h * dk..(h + 1) * dk];
+                *z = scale * qi.slice(cols).dot(&qj.slice(cols));
+            }
+        }
+        self.surf.forward(p, c.z.view(), &mut c.surf);
+        c.surf.y.as_slice().expect("buffers are standard layout")
+    }
+
+    /// Every pair i ≤ j of every sample: fills `c.surface` (samples·n × n, symmetric blocks).
+    pub fn surface_full<T: Real>(&self, p: &[T], c: &mut GeometryHeadCache<T>) {
+        let n = c.q.nrows() / c.samples.max(1);
+        let pairs = all_pairs(c.samples, n);
+        let mut surface = std::mem::take(&mut c.surface);
+        ensure(&mut surface, c.samples * n, n);
+        for (pr, &v) in pairs.iter().zip(self.surface(p, c, &pairs)) {
+            let base = pr.sample as usize * n;
+            surface[[base + pr.i as usize, pr.j as usize]] = v;
+            surface[[base + pr.j as usize, pr.i as usize]] = v;
+        }
+        c.surface = surface;
+    }
+
+    /// Backward of the last [`GeometryHead::surface`] call from `∂L/∂S` at its pairs
+    /// (`∂L/∂S_ij + ∂L/∂S_ji` for i < j): accumulates the S-MLP's parameter gradients and
+    /// records the gradient reaching A for [`GeometryHead::backward`].
+    pub fn surface_backward<T: Real>(
+        &self,
+        p: &[T],
+        g: &mut [T],
+        c: &mut GeometryHeadCache<T>,
+        d_pairs: &[T],
+    ) {
+        let ds = ArrayView2::from_shape((d_pairs.len(), 1), d_pairs)
+            .expect("one gradient per pair");
+        self.surf.backward(p, g, &mut c.surf, c.z.view(), ds);
+        c.s_pairs.extend_from_slice(&c.pairs);
+        c.s_dz
+            .extend_from_slice(c.surf.dx.as_slice().expect("buffers are standard layout"));
+    }
+
+    /// [`GeometryHead::surface_full`] and [`GeometryHead::surface_backward`] from a dense
+    /// `∂L/∂S` (samples·n × n).
+    pub fn surface_full_backward<T: Real>(
+        &self,
+        p: &[T],
+        g: &mut [T],
+        c: &mut GeometryHeadCache<T>,
+        ds: ArrayView2<T>,
+    ) {
+        self.surface_full(p, c);
+        let n = ds.ncols();
+        let d: Vec<T> = c
+            .pairs
+            .iter()
+            .map(|pr| {
+                let (b, i, j) = (pr.sample as usize * n, pr.i as usize, pr.j as usize);
+                if i == j {
+                    ds[[b + i, i]]
+                } else {
+                    ds[[b + i, j]] + ds[[b + j, i]]
+                }
+            })
+            .collect();
+        self.surface_backward(p, g, c, &d);
+    }
+
+    /// Backward from `∂L/∂vertices` (samples·n × 2) plus the S-path gradients recorded by
+    /// [`GeometryHead::surface_backward`] since the forward pass; returns `∂L/∂x`.
     pub fn backward<'c, T: Real>(
         &self,
         p: &[T],
         g: &mut [T],
         c: &'c mut GeometryHeadCache<T>,
         dverts: ArrayView2<T>,
-        ds: ArrayView2<T>,
     ) -> ArrayView2<'c, T> {
         let samples = c.samples;
         let n = c.q.nrows() / samples;
@@ -186,27 +263,7 @@ impl GeometryHead {
             .and(&dverts)
             .and(&c.verts)
             .for_each(|o, &g, &v| *o = g * (T::one() - v * v));
-        self.out
-            .backward(p, g, c.y.view(), c.dout.view(), &mut c.dy);
-        // S path: S_ij = S_ji = S'_u for the pair u = (i ≤ j).
-        let pairs = n * (n + 1) / 2;
-        ensure(&mut c.dsp, samples * pairs, 1);
-        for smp in 0..samples {
-            let dsb = ds.slice(s![smp * n..(smp + 1) * n, ..]);
-            let mut u = smp * pairs;
-            for i in 0..n {
-                for j in i..n {
-                    c.dsp[[u, 0]] = if i == j {
-                        dsb[[i, i]]
-                    } else {
-                        dsb[[i, j]] + dsb[[j, i]]
-                    };
-                    u += 1;
-                }
-            }
-        }
-        self.surf
-            .backward(p, g, &mut c.surf, c.z.view(), c.dsp.view());
+        self.out.backward(p, g, c.y.view(), c.dout.view(), &mut c.dy);
         ensure(&mut c.dq, samples * n, d);
         ensure(&mut c.dvv, samples * n, d);
         ensure(&mut c.da, n, n);
@@ -219,11 +276,9 @@ impl GeometryHead {
                 general_mat_mul(T::one(), &ph.t(), &dyh, T::zero(), &mut c.dvv.slice_mut(sl));
                 general_mat_mul(T::one(), &dyh, &c.vv.slice(sl).t(), T::zero(), &mut c.da);
                 softmax_rows_backward(ph.view(), c.da.view_mut());
-                let mut u = smp * pairs;
-                for i in 0..n {
-                    for j in i..n {
-                        c.da[[i, j]] += c.surf.dx[[u, h]];
-                        u += 1;
+                for (pr, dz) in c.s_pairs.iter().zip(c.s_dz.chunks_exact(self.heads)) {
+                    if pr.sample as usize == smp {
+                        c.da[[pr.i as usize, pr.j as usize]] += dz[h];
                     }
                 }
                 // dQ_h = (D_h + D_hᵀ) Q_h / √d_k as two products, so no symmetric copy.
@@ -233,6 +288,8 @@ impl GeometryHead {
                 general_mat_mul(scale, &c.da.t(), &qh, T::one(), &mut dqh);
             }
         }
+        c.s_pairs.clear();
+        c.s_dz.clear();
         self.qk
             .backward(p, g, c.ln.y.view(), c.dq.view(), &mut c.dxn);
         self.v.backward_params(g, c.ln.y.view(), c.dvv.view());
@@ -240,4 +297,17 @@ impl GeometryHead {
         self.ln.backward(p, g, &mut c.ln, c.dxn.view());
         c.ln.dx.view()
     }
+}
+
+/// Every unordered pair i ≤ j of `samples` blocks of `n` vertices.
+pub fn all_pairs(samples: usize, n: usize) -> Vec<SurfacePair> {
+    let mut out = Vec::with_capacity(samples * n * (n + 1) / 2);
+    for sample in 0..samples as u32 {
+        for i in 0..n as u32 {
+            for j in i..n as u32 {
+                out.push(SurfacePair { sample, i, j });
+            }
+        }
+    }
+    out
 }

@@ -1,7 +1,7 @@
 //! The mesh transformer (paper §3.3, Table 1): ViT encoder over 4×4 patches, a
 //! non-autoregressive decoder over a template of points, and the geometry head.
 
-use crate::geometry_head::{GeometryHead, GeometryHeadCache};
+use crate::geometry_head::{GeometryHead, GeometryHeadCache, SurfacePair};
 use crate::layers::blocks::{DecoderBlock, DecoderBlockCache, EncoderBlock, EncoderBlockCache};
 use crate::layers::ensure;
 use crate::layers::layer_norm::{LayerNorm, LayerNormCache};
@@ -216,7 +216,7 @@ impl<T: Real> ForwardCache<T> {
         let n = self.head.verts.nrows() / self.samples.max(1);
         self.head.verts.slice(ndarray::s![s * n..(s + 1) * n, ..])
     }
-    /// Surface matrix of sample `s` of the last forward pass (n × n).
+    /// Surface matrix of sample `s` (n × n), after [`Model::surface_full`].
     pub fn surface(&self, s: usize) -> ArrayView2<'_, T> {
         let n = self.head.surface.ncols();
         self.head.surface.slice(ndarray::s![s * n..(s + 1) * n, ..])
@@ -399,14 +399,14 @@ impl Model {
         }
     }
 
-    /// Forward pass of one image (`image²` values in [0, 1]): a batch of one.
+    /// Forward pass of one image (`image²` values in [0, 1]): a batch of one, with its full
+    /// surface matrix.
     pub fn forward<T: Real>(&self, p: &[T], image: &[f32]) -> (MeshOutput<T>, ForwardCache<T>) {
-        let mut cache = ForwardCache::default();
-        self.forward_into(p, &[image], &mut cache);
-        (cache.output(0), cache)
+        let (mut outs, cache) = self.forward_batch(p, &[image]);
+        (outs.remove(0), cache)
     }
 
-    /// Forward pass of several images, each output owned.
+    /// Forward pass of several images with their full surface matrices, each output owned.
     pub fn forward_batch<T: Real>(
         &self,
         p: &[T],
@@ -414,12 +414,55 @@ impl Model {
     ) -> (Vec<MeshOutput<T>>, ForwardCache<T>) {
         let mut cache = ForwardCache::default();
         self.forward_into(p, images, &mut cache);
+        self.surface_full(p, &mut cache);
         let outs = (0..images.len()).map(|s| cache.output(s)).collect();
         (outs, cache)
     }
 
-    /// Forward pass of several images at once into a reused cache (read the outputs with
-    /// [`ForwardCache::vertices`] and [`ForwardCache::surface`]). The images' tokens are
+    /// The full surface matrix of every sample of the last [`Model::forward_into`], readable
+    /// with [`ForwardCache::surface`].
+    pub fn surface_full<T: Real>(&self, p: &[T], c: &mut ForwardCache<T>) {
+        self.head.surface_full(p, &mut c.head);
+    }
+
+    /// S at the given pairs of the last [`Model::forward_into`] (see
+    /// [`GeometryHead::surface`]); follow with [`Model::surface_backward`] before the next call.
+    pub fn surface<'c, T: Real>(
+        &self,
+        p: &[T],
+        c: &'c mut ForwardCache<T>,
+        pairs: &[SurfacePair],
+    ) -> &'c [T] {
+        self.head.surface(p, &mut c.head, pairs)
+    }
+
+    /// Backward of the last [`Model::surface`] from `∂L/∂S` at its pairs; the gradient
+    /// reaches the rest of the model in [`Model::backward`].
+    pub fn surface_backward<T: Real>(
+        &self,
+        p: &[T],
+        grads: &mut [T],
+        c: &mut ForwardCache<T>,
+        d_pairs: &[T],
+    ) {
+        self.head.surface_backward(p, grads, &mut c.head, d_pairs);
+    }
+
+    /// [`Model::surface_full`] and its backward from a dense `∂L/∂S` (samples·n × n).
+    pub fn surface_full_backward<T: Real>(
+        &self,
+        p: &[T],
+        grads: &mut [T],
+        c: &mut ForwardCache<T>,
+        dsurface: ArrayView2<T>,
+    ) {
+        self.head
+            .surface_full_backward(p, grads, &mut c.head, dsurface);
+    }
+
+    /// Forward pass of several images at once into a reused cache: the vertices (read them
+    /// with [`ForwardCache::vertices`]); S follows on demand ([`Model::surface`],
+    /// [`Model::surface_full`]). The images' tokens are
     /// stacked row-wise so every linear layer runs as one GEMM over the whole batch (the
     /// attention itself stays per sample); the result equals running [`Model::forward`] on
     /// each image.
@@ -474,18 +517,17 @@ impl Model {
         );
     }
 
-    /// Backward of the last [`Model::forward_into`] from `∂L/∂vertices` (samples·n × 2) and
-    /// `∂L/∂S` (samples·n × n), the per-sample gradients stacked in the order of the
-    /// forward's images; adds into `grads`.
+    /// Backward of the last [`Model::forward_into`] from `∂L/∂vertices` (samples·n × 2, the
+    /// per-sample gradients stacked in the order of the forward's images) and the S
+    /// gradients given to [`Model::surface_backward`] since; adds into `grads`.
     pub fn backward<T: Real>(
         &self,
         p: &[T],
         grads: &mut [T],
         c: &mut ForwardCache<T>,
         dverts: ArrayView2<T>,
-        dsurface: ArrayView2<T>,
     ) {
-        let dyq = self.head.backward(p, grads, &mut c.head, dverts, dsurface);
+        let dyq = self.head.backward(p, grads, &mut c.head, dverts);
         self.dec_ln.backward(p, grads, &mut c.dec_ln, dyq);
         ensure(&mut c.dmem, c.enc_ln.y.nrows(), c.enc_ln.y.ncols());
         c.dmem.fill(T::zero());

@@ -4,7 +4,8 @@
 
 use crate::error::Error;
 use crate::layers::ensure;
-use crate::model::{ForwardCache, MeshOutput, Model};
+use crate::geometry_head::SurfacePair;
+use crate::model::{ForwardCache, Model};
 use crate::real::Real;
 use ndarray::{Array2, ArrayView2, ArrayViewMut2, s};
 use serde::{Deserialize, Serialize};
@@ -164,6 +165,19 @@ pub fn loss_forward<T: Real>(
     cfg: &LossConfig,
     ws: &mut Workspace,
 ) -> Result<SampleStats, Error> {
+    loss_geometry(vertices, cfg, ws)?;
+    ws.surface.clear();
+    ws.surface.extend(surface.iter().map(|v| v.f64()));
+    loss_render(target, ws)
+}
+
+/// The part of [`loss_forward`] that needs only the vertices: triangulation, candidates
+/// and `s_triag`. The candidates (`ws.scores().triangles`) say where S is needed.
+fn loss_geometry<T: Real>(
+    vertices: ArrayView2<T>,
+    cfg: &LossConfig,
+    ws: &mut Workspace,
+) -> Result<(), Error> {
     ws.points.clear();
     ws.points.extend(
         vertices
@@ -171,9 +185,14 @@ pub fn loss_forward<T: Real>(
             .into_iter()
             .map(|r| [r[0].f64(), r[1].f64()]),
     );
-    ws.surface.clear();
-    ws.surface.extend(surface.iter().map(|v| v.f64()));
-    ws.scores.compute(&ws.points, &ws.surface, cfg.scores())?;
+    ws.scores.compute_geometry(&ws.points, cfg.scores())?;
+    Ok(())
+}
+
+/// The rest of [`loss_forward`], with S in `ws.surface`: surface and face scores, render,
+/// soft IoU.
+fn loss_render(target: &[f64], ws: &mut Workspace) -> Result<SampleStats, Error> {
+    ws.scores.compute_surface(&ws.surface, ws.points.len())?;
     let faces = ws.scores.triangulation.faces().len();
     ws.raster
         .forward(&ws.points, &ws.scores.triangles, &ws.scores.s)?;
@@ -217,8 +236,31 @@ pub fn loss_backward_into<T: Real>(
     scale: f64,
     cfg: &LossConfig,
     ws: &mut Workspace,
-    mut dv: ArrayViewMut2<T>,
+    dv: ArrayViewMut2<T>,
     mut ds: ArrayViewMut2<T>,
+) -> Result<(), Error> {
+    loss_backward_ws(target, scale, cfg, ws)?;
+    write_dv(ws, dv);
+    for (v, &d) in ds.iter_mut().zip(&ws.d_surface) {
+        *v = T::of(d);
+    }
+    Ok(())
+}
+
+/// `∂L/∂vertices` from the workspace's raster and score gradients.
+fn write_dv<T: Real>(ws: &Workspace, mut dv: ArrayViewMut2<T>) {
+    for ((i, c), v) in dv.indexed_iter_mut() {
+        *v = T::of(ws.d_vr[i][c] + ws.d_vs[i][c]);
+    }
+}
+
+/// The loss backward into the workspace: raster and score gradients (`d_vr`, `d_vs`) and
+/// `∂L/∂S` (`d_surface`).
+fn loss_backward_ws(
+    target: &[f64],
+    scale: f64,
+    cfg: &LossConfig,
+    ws: &mut Workspace,
 ) -> Result<(), Error> {
     let n = ws.points.len();
     let npix = target.len();
@@ -244,31 +286,27 @@ pub fn loss_backward_into<T: Real>(
             }
         }
     }
-    for ((i, c), v) in dv.indexed_iter_mut() {
-        *v = T::of(ws.d_vr[i][c] + ws.d_vs[i][c]);
-    }
-    for (v, &d) in ds.iter_mut().zip(&ws.d_surface) {
-        *v = T::of(d);
-    }
     Ok(())
 }
 
-/// Forward, loss and backward of one sample; adds `scale·∂IoU/∂params` into `grads`.
+/// Forward, loss and backward of one sample (`side × side`); adds `scale·∂IoU/∂params` into
+/// `grads`. A batch of one of [`batch_step`].
 pub fn sample_step<T: Real>(
     model: &Model,
     params: &[T],
     grads: &mut [T],
     image: &[f32],
-    target: &[f64],
+    side: usize,
     scale: f64,
     cfg: &LossConfig,
     ws: &mut Workspace,
 ) -> Result<SampleStats, Error> {
-    let (out, mut cache): (MeshOutput<T>, ForwardCache<T>) = model.forward(params, image);
-    let stats = loss_forward(out.vertices.view(), out.surface.view(), target, cfg, ws)?;
-    let (dv, ds) = loss_backward::<T>(target, scale, cfg, ws)?;
-    model.backward(params, grads, &mut cache, dv.view(), ds.view());
-    Ok(stats)
+    let mut stats = Vec::with_capacity(1);
+    let mut bufs = StepBuffers::default();
+    batch_step(
+        model, params, grads, &[image], side, scale, cfg, ws, &mut bufs, &mut stats,
+    )?;
+    Ok(stats[0])
 }
 
 /// The model-side buffers of [`batch_step`], reused across steps.
@@ -277,13 +315,16 @@ pub struct StepBuffers<T> {
     /// Activations and gradients of the model.
     pub model: ForwardCache<T>,
     dverts: Array2<T>,
-    dsurface: Array2<T>,
+    pairs: Vec<SurfacePair>,
+    d_pairs: Vec<T>,
 }
 
-/// [`sample_step`] over several images (each `side × side`) at once: one batched model
-/// forward, the loss of each sample against its upsampled input, one batched backward.
-/// Adds `scale·Σ ∂IoU/∂params` into `grads`. With the same batch size every step, it
-/// allocates nothing in steady state: every buffer lives in `ws` and `bufs`.
+/// Forward, loss and backward of several images (each `side × side`) at once: one batched
+/// model forward (vertices), then per sample the triangulation and candidates, S at the
+/// candidates' edges only, the render and the loss with its backward into the vertices and
+/// those S entries; then one batched backward. Adds `scale·Σ ∂IoU/∂params` into `grads` and
+/// appends each sample's stats. With the same batch size every step it allocates nothing in
+/// steady state: every buffer lives in `ws` and `bufs`.
 pub fn batch_step<T: Real>(
     model: &Model,
     params: &[T],
@@ -299,23 +340,31 @@ pub fn batch_step<T: Real>(
     model.forward_into(params, images, &mut bufs.model);
     let n = model.config.vertices();
     ensure(&mut bufs.dverts, images.len() * n, 2);
-    ensure(&mut bufs.dsurface, images.len() * n, n);
     let mut target = std::mem::take(&mut ws.target);
     let mut src = std::mem::take(&mut ws.src);
     let mut run = || -> Result<(), Error> {
         for (smp, img) in images.iter().enumerate() {
             target_into(img, side, cfg.render, &mut src, &mut target)?;
-            let (v, sm) = (bufs.model.vertices(smp), bufs.model.surface(smp));
-            stats.push(loss_forward(v, sm, &target, cfg, ws)?);
-            let rows = s![smp * n..(smp + 1) * n, ..];
-            loss_backward_into(
-                &target,
-                scale,
-                cfg,
-                ws,
-                bufs.dverts.slice_mut(rows),
-                bufs.dsurface.slice_mut(rows),
-            )?;
+            loss_geometry(bufs.model.vertices(smp), cfg, ws)?;
+            candidate_edges(&ws.scores.triangles, smp as u32, &mut bufs.pairs);
+            let values = model.surface(params, &mut bufs.model, &bufs.pairs);
+            // Only the candidates' edges are read; the rest of S stays zero.
+            ws.surface.clear();
+            ws.surface.resize(n * n, 0.0);
+            for (pr, &v) in bufs.pairs.iter().zip(values) {
+                let (i, j) = (pr.i as usize, pr.j as usize);
+                ws.surface[i * n + j] = v.f64();
+                ws.surface[j * n + i] = v.f64();
+            }
+            stats.push(loss_render(&target, ws)?);
+            loss_backward_ws(&target, scale, cfg, ws)?;
+            write_dv(ws, bufs.dverts.slice_mut(s![smp * n..(smp + 1) * n, ..]));
+            bufs.d_pairs.clear();
+            bufs.d_pairs.extend(bufs.pairs.iter().map(|pr| {
+                let (i, j) = (pr.i as usize, pr.j as usize);
+                T::of(ws.d_surface[i * n + j] + ws.d_surface[j * n + i])
+            }));
+            model.surface_backward(params, grads, &mut bufs.model, &bufs.d_pairs);
         }
         Ok(())
     };
@@ -323,12 +372,22 @@ pub fn batch_step<T: Real>(
     ws.target = target;
     ws.src = src;
     r?;
-    model.backward(
-        params,
-        grads,
-        &mut bufs.model,
-        bufs.dverts.view(),
-        bufs.dsurface.view(),
-    );
+    model.backward(params, grads, &mut bufs.model, bufs.dverts.view());
     Ok(())
+}
+
+/// The distinct edges `i < j` of `triangles`, as pairs of sample `sample`, sorted.
+fn candidate_edges(triangles: &[[u32; 3]], sample: u32, out: &mut Vec<SurfacePair>) {
+    out.clear();
+    for t in triangles {
+        for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+            out.push(SurfacePair {
+                sample,
+                i: a.min(b),
+                j: a.max(b),
+            });
+        }
+    }
+    out.sort_unstable();
+    out.dedup();
 }

@@ -187,13 +187,19 @@ proptest! {
         let bias = mat(n, 2, seed + 3).mapv(|v| v * 0.5);
         let joined = |v: Array2<f64>, s: Array2<f64>| ndarray::concatenate(ndarray::Axis(1), &[v.view(), s.view()]).unwrap();
         check(&p, &[mat(samples * n, d, seed + 1)],
-            &|p, x| { let mut c = GeometryHeadCache::default(); h.forward(p, x[0].view(), bias.view(), samples, &mut c); joined(c.verts, c.surface) },
+            &|p, x| {
+                let mut c = GeometryHeadCache::default();
+                h.forward(p, x[0].view(), bias.view(), samples, &mut c);
+                h.surface_full(p, &mut c);
+                joined(c.verts, c.surface)
+            },
             &|p, g, x, dy| {
                 let mut c = GeometryHeadCache::default();
                 h.forward(p, x[0].view(), bias.view(), samples, &mut c);
                 let dv = dy.slice(ndarray::s![.., 0..2]).to_owned();
                 let ds = dy.slice(ndarray::s![.., 2..]).to_owned();
-                vec![h.backward(p, g, &mut c, dv.view(), ds.view()).to_owned()]
+                h.surface_full_backward(p, g, &mut c, ds.view());
+                vec![h.backward(p, g, &mut c, dv.view()).to_owned()]
             })?;
     }
 }

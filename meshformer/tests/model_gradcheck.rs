@@ -53,10 +53,7 @@ fn every_parameter_tensor_matches_finite_differences() {
     let target = target_of(&image, 28, cfg.render).unwrap();
     let mut ws = Workspace::new(&cfg).unwrap();
     let mut grads = vec![0.0; params.len()];
-    sample_step(
-        &model, &params, &mut grads, &image, &target, -1.0, &cfg, &mut ws,
-    )
-    .unwrap();
+    sample_step(&model, &params, &mut grads, &image, 28, -1.0, &cfg, &mut ws).unwrap();
     let mut worst: (f64, String) = (0.0, String::new());
     for spec in model.layout().specs() {
         // A few entries of every tensor.
@@ -148,18 +145,7 @@ fn a_batch_equals_its_samples_one_by_one() {
     }
     let mut summed = vec![0.0; params.len()];
     for (img, st) in views.iter().zip(&stats) {
-        let target = target_of(img, 28, cfg.render).unwrap();
-        let one = sample_step(
-            &model,
-            &params,
-            &mut summed,
-            img,
-            &target,
-            -1.0,
-            &cfg,
-            &mut ws,
-        )
-        .unwrap();
+        let one = sample_step(&model, &params, &mut summed, img, 28, -1.0, &cfg, &mut ws).unwrap();
         assert!((one.iou - st.iou).abs() < 1e-12);
     }
     let norm = summed.iter().map(|g| g * g).sum::<f64>().sqrt();

@@ -49,7 +49,8 @@ pub struct FaceScores {
 }
 
 impl FaceScores {
-    /// Scores the candidates of `points` with the row-major `n × n` surface matrix `surface`.
+    /// Scores the candidates of `points` with the row-major `n × n` surface matrix `surface`:
+    /// [`FaceScores::compute_geometry`] then [`FaceScores::compute_surface`].
     pub fn compute(
         &mut self,
         points: &[Point],
@@ -58,15 +59,45 @@ impl FaceScores {
     ) -> Result<(), DelaunayError> {
         let n = points.len();
         check_len("surface matrix", n * n, surface.len())?;
+        self.compute_geometry(points, opts)?;
+        self.compute_surface(surface, n)
+    }
+
+    /// The half of [`FaceScores::compute`] that needs only the points: triangulation,
+    /// candidates and `s_triag`. Afterwards [`FaceScores::triangles`] says which entries of
+    /// S the surface scores will read (the candidates' edges), so a caller can evaluate S
+    /// only there before [`FaceScores::compute_surface`].
+    pub fn compute_geometry(
+        &mut self,
+        points: &[Point],
+        opts: ScoreOptions,
+    ) -> Result<(), DelaunayError> {
         self.opts = None;
+        self.s_surf.clear();
+        self.s.clear();
         self.triangulation = triangulate(points)?;
         self.triangles = candidates(points, &self.triangulation, opts.candidates)?;
         self.inclusion.compute(points, &self.triangles, opts.k)?;
         self.s_triag.clear();
         self.s_triag.extend_from_slice(self.inclusion.scores());
+        self.opts = Some(opts);
+        Ok(())
+    }
+
+    /// The other half: `s_surf` and `s` of the candidates of the last
+    /// [`FaceScores::compute_geometry`] from the `n × n` surface matrix (only the candidates'
+    /// edges are read).
+    pub fn compute_surface(&mut self, surface: &[f64], n: usize) -> Result<(), DelaunayError> {
+        let Some(opts) = self.opts else {
+            return Err(DelaunayError::LengthMismatch {
+                what: "scores (surface before geometry)",
+                expected: 0,
+                got: 0,
+            });
+        };
+        check_len("surface matrix", n * n, surface.len())?;
         self.s_surf = surface_scores(surface, n, &self.triangles)?;
         self.s = face_scores(&self.s_triag, &self.s_surf, opts.tau)?;
-        self.opts = Some(opts);
         Ok(())
     }
 
@@ -87,6 +118,7 @@ impl FaceScores {
             });
         };
         let m = self.triangles.len();
+        check_len("scores (backward before compute_surface)", m, self.s.len())?;
         check_len("d_s", m, d_s.len())?;
         let n = points.len();
         check_len("d_surface", n * n, d_surface.len())?;
