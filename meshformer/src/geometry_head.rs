@@ -275,7 +275,7 @@ impl GeometryHead {
                 let dyh = c.dy.slice(sl);
                 general_mat_mul(T::one(), &ph.t(), &dyh, T::zero(), &mut c.dvv.slice_mut(sl));
                 general_mat_mul(T::one(), &dyh, &c.vv.slice(sl).t(), T::zero(), &mut c.da);
-                softmax_rows_backward(ph.view(), c.da.view_mut());
+                softmax_rows_backward(ph, &mut c.da);
                 for (pr, dz) in c.s_pairs.iter().zip(c.s_dz.chunks_exact(self.heads)) {
                     if pr.sample as usize == smp {
                         c.da[[pr.i as usize, pr.j as usize]] += dz[h];

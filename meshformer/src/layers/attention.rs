@@ -15,11 +15,11 @@
 //! ```
 
 use super::linear::Linear;
-use super::{ensure, lane_sum};
+use super::{ensure, lane_dot, lane_sum};
 use crate::params::Layout;
 use crate::real::Real;
 use ndarray::linalg::general_mat_mul;
-use ndarray::{Array2, ArrayView2, ArrayViewMut2, Axis, s};
+use ndarray::{Array2, ArrayView2, s};
 
 /// Multi-head attention with separate q, k, v, o projections.
 #[derive(Debug, Clone)]
@@ -83,11 +83,15 @@ pub(crate) fn softmax_rows<T: Real>(z: &mut Array2<T>) {
     }
 }
 
-/// Softmax backward in place: `dP` becomes `dZ = P ⊙ (dP − rowsum(dP ⊙ P))`.
-pub(crate) fn softmax_rows_backward<T: Real>(p: ArrayView2<T>, mut dp: ArrayViewMut2<T>) {
-    for (mut row, prow) in dp.axis_iter_mut(Axis(0)).zip(p.axis_iter(Axis(0))) {
-        let dot = row.iter().zip(prow.iter()).map(|(&a, &b)| a * b).sum::<T>();
-        for (v, &pv) in row.iter_mut().zip(prow.iter()) {
+/// Softmax backward in place: `dP` becomes `dZ = P ⊙ (dP − rowsum(dP ⊙ P))` (both
+/// standard-layout matrices of the same shape).
+pub(crate) fn softmax_rows_backward<T: Real>(p: &Array2<T>, dp: &mut Array2<T>) {
+    let m = p.ncols().max(1);
+    let pf = p.as_slice().expect("buffers are standard layout");
+    let df = dp.as_slice_mut().expect("buffers are standard layout");
+    for (row, prow) in df.chunks_exact_mut(m).zip(pf.chunks_exact(m)) {
+        let dot = lane_dot(row, prow);
+        for (v, &pv) in row.iter_mut().zip(prow) {
             *v = pv * (*v - dot);
         }
     }
@@ -180,7 +184,7 @@ impl Attention {
                 let dyh = c.dy.slice(sq);
                 general_mat_mul(T::one(), &ph.t(), &dyh, T::zero(), &mut c.dv.slice_mut(sm));
                 general_mat_mul(T::one(), &dyh, &c.v.slice(sm).t(), T::zero(), &mut c.dp);
-                softmax_rows_backward(ph.view(), c.dp.view_mut());
+                softmax_rows_backward(ph, &mut c.dp);
                 let dz = &c.dp;
                 general_mat_mul(
                     scale,

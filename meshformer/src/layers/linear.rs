@@ -51,10 +51,15 @@ impl Linear {
             let mut dw = mat_mut(g, self.w, self.dout, self.din);
             general_mat_mul(T::one(), &dy.t(), &x, T::one(), &mut dw);
         }
-        // Row by row: the rows are contiguous, the columns are not.
+        // Row by row over the flat buffer: the rows are contiguous, the columns are not.
         let gb = &mut g[self.b..self.b + self.dout];
-        for row in dy.rows() {
-            for (a, &v) in gb.iter_mut().zip(row.iter()) {
+        let dy = dy.as_standard_layout();
+        for row in dy
+            .as_slice()
+            .expect("standard layout")
+            .chunks_exact(self.dout)
+        {
+            for (a, &v) in gb.iter_mut().zip(row) {
                 *a += v;
             }
         }
