@@ -28,6 +28,21 @@ fn bench(c: &mut Criterion) {
             })
         })
     });
+    // The two halves of that step, single-threaded, to see where the time goes.
+    c.bench_function("triangulate_only_32x81_1thread", |b| {
+        b.iter(|| {
+            for p in &sets {
+                black_box(soft_delaunay::triangulate(p).unwrap());
+            }
+        })
+    });
+    c.bench_function("knn10_only_32x81_1thread", |b| {
+        b.iter(|| {
+            for p in &sets {
+                black_box(soft_delaunay::nearest_neighbours(p, 10));
+            }
+        })
+    });
     c.bench_function("delaunay_scores_fwd_bwd_32x81", |b| {
         b.iter(|| {
             use rayon::prelude::*;

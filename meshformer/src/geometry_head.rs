@@ -148,7 +148,13 @@ impl GeometryHead {
                 ensure(a, n, n);
                 general_mat_mul(scale, &qh, &qh.t(), T::zero(), a);
                 softmax_rows(a);
-                general_mat_mul(T::one(), a, &c.vv.slice(sl), T::zero(), &mut c.y.slice_mut(sl));
+                general_mat_mul(
+                    T::one(),
+                    a,
+                    &c.vv.slice(sl),
+                    T::zero(),
+                    &mut c.y.slice_mut(sl),
+                );
             }
         }
         self.out.forward(p, c.y.view(), &mut c.verts);
@@ -209,8 +215,8 @@ impl GeometryHead {
         c: &mut GeometryHeadCache<T>,
         d_pairs: &[T],
     ) {
-        let ds = ArrayView2::from_shape((d_pairs.len(), 1), d_pairs)
-            .expect("one gradient per pair");
+        let ds =
+            ArrayView2::from_shape((d_pairs.len(), 1), d_pairs).expect("one gradient per pair");
         self.surf.backward(p, g, &mut c.surf, c.z.view(), ds);
         c.s_pairs.extend_from_slice(&c.pairs);
         c.s_dz
@@ -263,7 +269,8 @@ impl GeometryHead {
             .and(&dverts)
             .and(&c.verts)
             .for_each(|o, &g, &v| *o = g * (T::one() - v * v));
-        self.out.backward(p, g, c.y.view(), c.dout.view(), &mut c.dy);
+        self.out
+            .backward(p, g, c.y.view(), c.dout.view(), &mut c.dy);
         ensure(&mut c.dq, samples * n, d);
         ensure(&mut c.dvv, samples * n, d);
         ensure(&mut c.da, n, n);

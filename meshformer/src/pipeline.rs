@@ -3,8 +3,8 @@
 //! the render size; and its backward into the vertices and S.
 
 use crate::error::Error;
-use crate::layers::ensure;
 use crate::geometry_head::SurfacePair;
+use crate::layers::ensure;
 use crate::model::{ForwardCache, Model};
 use crate::real::Real;
 use ndarray::{Array2, ArrayView2, ArrayViewMut2, s};
@@ -304,7 +304,16 @@ pub fn sample_step<T: Real>(
     let mut stats = Vec::with_capacity(1);
     let mut bufs = StepBuffers::default();
     batch_step(
-        model, params, grads, &[image], side, scale, cfg, ws, &mut bufs, &mut stats,
+        model,
+        params,
+        grads,
+        &[image],
+        side,
+        scale,
+        cfg,
+        ws,
+        &mut bufs,
+        &mut stats,
     )?;
     Ok(stats[0])
 }

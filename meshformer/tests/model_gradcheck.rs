@@ -143,6 +143,25 @@ fn a_batch_equals_its_samples_one_by_one() {
         )
         .unwrap();
     }
+    // S evaluated only at the candidates' edges gives the loss of the full matrix.
+    for ((img, out), st) in views.iter().zip(&outs).zip(&stats) {
+        let target = target_of(img, 28, cfg.render).unwrap();
+        let full = loss_forward(
+            out.vertices.view(),
+            out.surface.view(),
+            &target,
+            &cfg,
+            &mut ws,
+        )
+        .unwrap();
+        assert!(
+            (full.iou - st.iou).abs() < 1e-12,
+            "{} vs {}",
+            full.iou,
+            st.iou
+        );
+        assert_eq!(full.visible, st.visible);
+    }
     let mut summed = vec![0.0; params.len()];
     for (img, st) in views.iter().zip(&stats) {
         let one = sample_step(&model, &params, &mut summed, img, 28, -1.0, &cfg, &mut ws).unwrap();

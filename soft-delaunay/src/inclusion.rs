@@ -50,9 +50,17 @@ pub const DEGENERATE_RELATIVE_AREA: f64 = 1e-10;
 /// For each point, its `min(k, n − 1)` nearest other points, sorted by squared distance
 /// (ties to the lower index), flattened row by row.
 pub fn nearest_neighbours(points: &[Point], k: usize) -> Vec<u32> {
+    let mut out = Vec::new();
+    nearest_neighbours_into(points, k, &mut out);
+    out
+}
+
+/// [`nearest_neighbours`] into a reused buffer.
+pub fn nearest_neighbours_into(points: &[Point], k: usize, out: &mut Vec<u32>) {
     let n = points.len();
     let kk = k.min(n.saturating_sub(1));
-    let mut out = Vec::with_capacity(n * kk);
+    out.clear();
+    out.reserve(n * kk);
     let mut buf: Vec<(f64, u32)> = Vec::with_capacity(n);
     for i in 0..n {
         buf.clear();
@@ -71,7 +79,6 @@ pub fn nearest_neighbours(points: &[Point], k: usize) -> Vec<u32> {
         buf.sort_unstable_by(cmp);
         out.extend(buf.iter().map(|x| x.1));
     }
-    out
 }
 
 /// Circumcentre of `(a, b, c)` and twice its signed area `X`, or `None` when degenerate.
@@ -149,7 +156,7 @@ impl InclusionScores {
         let n = points.len();
         // Two spare neighbours, because the triangle's other corners are skipped.
         let want = k.saturating_add(2);
-        self.knn = nearest_neighbours(points, want);
+        nearest_neighbours_into(points, want, &mut self.knn);
         self.kk = want.min(n.saturating_sub(1));
         self.scores.clear();
         self.arg.clear();

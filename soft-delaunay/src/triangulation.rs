@@ -145,7 +145,11 @@ pub fn triangulate(points: &[Point]) -> Result<Triangulation, DelaunayError> {
     if vertices.len() < 3 {
         return Ok(out);
     }
-    let dt = DelaunayTriangulation::<Vertex>::bulk_load_stable(vertices).map_err(|_| {
+    // `bulk_load`, not `bulk_load_stable`: every vertex carries its input index, so the
+    // insertion order spade picks does not matter, and the stable loader (which goes
+    // through the constrained triangulation's loader) measured 1.4× slower on 81 points.
+    // Both are deterministic.
+    let dt = DelaunayTriangulation::<Vertex>::bulk_load(vertices).map_err(|_| {
         // Unreachable after validate_points; keep a typed error anyway.
         DelaunayError::InvalidValue {
             what: "point coordinates",

@@ -233,3 +233,41 @@ fn batch_matches_single() {
     one.compute(&b, &s, ScoreOptions::default()).unwrap();
     assert_eq!(out[1].s, one.s);
 }
+
+#[test]
+fn geometry_then_surface_equals_compute_and_reads_only_candidate_edges() {
+    let p: Vec<Point> = (0..30)
+        .map(|i| [((i * 37) % 17) as f64 / 17.0, ((i * 23) % 19) as f64 / 19.0])
+        .collect();
+    let n = p.len();
+    let s: Vec<f64> = (0..n * n)
+        .map(|k| {
+            let (i, j) = (k / n, k % n);
+            ((i * j) % 7) as f64 / 7.0 - 0.4 + ((i + j) % 3) as f64 * 0.1
+        })
+        .collect();
+    let mut whole = FaceScores::default();
+    whole.compute(&p, &s, ScoreOptions::default()).unwrap();
+    let mut split = FaceScores::default();
+    split.compute_geometry(&p, ScoreOptions::default()).unwrap();
+    // Keep S only on the candidates' edges: the scores must not change.
+    let mut sparse = vec![0.0; n * n];
+    for t in &split.triangles {
+        for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+            let (a, b) = (a as usize, b as usize);
+            sparse[a * n + b] = s[a * n + b];
+            sparse[b * n + a] = s[b * n + a];
+        }
+    }
+    split.compute_surface(&sparse, n).unwrap();
+    assert_eq!(whole.triangles, split.triangles);
+    assert_eq!(whole.s, split.s);
+    assert!(whole.s.iter().any(|&v| v > 0.0) && whole.s.iter().any(|&v| v < 0.0));
+    // Surface before geometry, and backward before the surface half, are errors.
+    assert!(FaceScores::default().compute_surface(&s, n).is_err());
+    let mut half = FaceScores::default();
+    half.compute_geometry(&p, ScoreOptions::default()).unwrap();
+    let d = vec![1.0; half.triangles.len()];
+    let (mut dp, mut ds) = (vec![[0.0; 2]; n], vec![0.0; n * n]);
+    assert!(half.backward(&p, &d, &mut dp, &mut ds).is_err());
+}
