@@ -180,3 +180,34 @@ fn a_batch_equals_its_samples_one_by_one() {
         "batched vs per-sample gradient: {diff} (norm {norm})"
     );
 }
+
+/// The f32 training path (fast exp/erf, f32 GEMM kernels) against the f64 reference: the
+/// same step's gradient of the small preset, at the training loss settings.
+#[test]
+fn f32_gradient_agrees_with_f64() {
+    let model = Model::new(ModelConfig::small());
+    let p64 = model.init::<f64>(0);
+    let p32: Vec<f32> = p64.iter().map(|&v| v as f32).collect();
+    let cfg = LossConfig::default();
+    let image = digit_like_image();
+    let mut ws = Workspace::new(&cfg).unwrap();
+    let mut g64 = vec![0.0f64; p64.len()];
+    sample_step(&model, &p64, &mut g64, &image, 28, -1.0, &cfg, &mut ws).unwrap();
+    let mut g32 = vec![0.0f32; p32.len()];
+    sample_step(&model, &p32, &mut g32, &image, 28, -1.0, &cfg, &mut ws).unwrap();
+    for spec in model.layout().specs() {
+        let r = spec.offset..spec.offset + spec.len();
+        let norm = g64[r.clone()].iter().map(|g| g * g).sum::<f64>().sqrt();
+        let diff = g64[r.clone()]
+            .iter()
+            .zip(&g32[r])
+            .map(|(a, &b)| (a - b as f64).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(
+            diff <= 1e-2 * norm + 1e-7,
+            "{}: |g32 − g64| = {diff:.3e}, |g64| = {norm:.3e}",
+            spec.name
+        );
+    }
+}
