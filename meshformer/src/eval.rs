@@ -5,6 +5,7 @@
 use crate::data::Images;
 use crate::error::Error;
 use crate::model::{ForwardCache, Model};
+use crate::pipeline::candidate_edges;
 use crate::train::CHUNK;
 use mesh_metrics::{
     Summary, binary_image_topology, image_agreement, knupp_shape, mesh_topology, threshold,
@@ -36,23 +37,43 @@ pub fn predict(model: &Model, params: &[f32], image: &[f32]) -> Result<Predicted
 }
 
 /// Predicts the meshes of several images with one batched forward pass into a reused cache.
+///
+/// With `full_surface` the returned `surface` is the whole matrix S; without, S is evaluated
+/// only on the edges of the Delaunay faces (all the final mesh reads) and is zero elsewhere,
+/// which spares the S-MLP about 90% of its pairs.
 pub fn predict_batch(
     model: &Model,
     params: &[f32],
     images: &[&[f32]],
     cache: &mut ForwardCache<f32>,
+    full_surface: bool,
 ) -> Result<Vec<PredictedMesh>, Error> {
     model.forward_into(params, images, cache);
-    model.surface_full(params, cache);
+    if full_surface {
+        model.surface_full(params, cache);
+    }
+    let n = model.config.vertices();
+    let mut pairs = Vec::new();
     (0..images.len())
         .map(|s| {
-            let points = cache
+            let points: Vec<[f64; 2]> = cache
                 .vertices(s)
                 .rows()
                 .into_iter()
                 .map(|r| [r[0] as f64, r[1] as f64])
                 .collect();
-            mesh_from(points, cache.surface(s).iter().map(|&v| v as f64).collect())
+            if full_surface {
+                return mesh_from(points, cache.surface(s).iter().map(|&v| v as f64).collect());
+            }
+            let tri = triangulate(&points)?;
+            candidate_edges(tri.faces(), s as u32, &mut pairs);
+            let mut surface = vec![0.0; n * n];
+            for (pr, &v) in pairs.iter().zip(model.surface(params, cache, &pairs)) {
+                let (i, j) = (pr.i as usize, pr.j as usize);
+                surface[i * n + j] = v as f64;
+                surface[j * n + i] = v as f64;
+            }
+            mesh_with_faces(points, surface, tri.faces().to_vec())
         })
         .collect()
 }
@@ -60,7 +81,15 @@ pub fn predict_batch(
 /// The final mesh of given vertices and surface matrix.
 pub fn mesh_from(vertices: Vec<[f64; 2]>, surface: Vec<f64>) -> Result<PredictedMesh, Error> {
     let tri = triangulate(&vertices)?;
-    let all_faces = tri.faces().to_vec();
+    mesh_with_faces(vertices, surface, tri.faces().to_vec())
+}
+
+/// The final mesh given the Delaunay faces of the vertices.
+fn mesh_with_faces(
+    vertices: Vec<[f64; 2]>,
+    surface: Vec<f64>,
+    all_faces: Vec<[u32; 3]>,
+) -> Result<PredictedMesh, Error> {
     let s_surf = surface_scores(&surface, vertices.len(), &all_faces)?;
     let faces = all_faces
         .iter()
@@ -187,7 +216,8 @@ pub fn evaluate_with(
             let imgs: Vec<&[f32]> = (c * CHUNK..((c + 1) * CHUNK).min(images.count))
                 .map(|i| images.image(i))
                 .collect();
-            let meshes = predict_batch(model, params, &imgs, cache)?;
+            // Refinement optimises every entry of S, so it needs the whole matrix.
+            let meshes = predict_batch(model, params, &imgs, cache, refine.is_some())?;
             imgs.iter()
                 .zip(meshes)
                 .map(|(img, mut mesh)| {

@@ -28,7 +28,7 @@
 //! the evaluated pairs), `dQ_h = (D_h + D_hᵀ) Q_h / √d_k`.
 
 use crate::layers::attention::{softmax_rows, softmax_rows_backward};
-use crate::layers::ensure;
+use crate::layers::{ensure, lane_dot};
 use crate::layers::layer_norm::{LayerNorm, LayerNormCache};
 use crate::layers::linear::Linear;
 use crate::layers::mlp::{Mlp, MlpCache};
@@ -173,35 +173,66 @@ impl GeometryHead {
         c: &'c mut GeometryHeadCache<T>,
         pairs: &[SurfacePair],
     ) -> &'c [T] {
-        let n = c.q.nrows() / c.samples.max(1);
-        let dk = c.q.ncols() / self.heads;
+        let (rows, d) = c.q.dim();
+        let n = rows / c.samples.max(1);
+        let dk = d / self.heads;
         let scale = T::of(1.0 / (dk as f64).sqrt());
         c.pairs.clear();
         c.pairs.extend_from_slice(pairs);
         ensure(&mut c.z, pairs.len(), self.heads);
-        for (mut zr, pr) in c.z.rows_mut().into_iter().zip(pairs) {
-            let qi = c.q.row(pr.sample as usize * n + pr.i as usize);
-            let qj = c.q.row(pr.sample as usize * n + pr.j as usize);
-            for (h, z) in zr.iter_mut().enumerate() {
-                let cols = s![h * dk..(h + 1) * dk];
-                *z = scale * qi.slice(cols).dot(&qj.slice(cols));
+        let q = c.q.as_slice().expect("buffers are standard layout");
+        let z = c.z.as_slice_mut().expect("buffers are standard layout");
+        for (zr, pr) in z.chunks_exact_mut(self.heads).zip(pairs) {
+            let row = |k: u32| {
+                let r = pr.sample as usize * n + k as usize;
+                &q[r * d..(r + 1) * d]
+            };
+            let (qi, qj) = (row(pr.i), row(pr.j));
+            for ((zv, a), b) in zr.iter_mut().zip(qi.chunks_exact(dk)).zip(qj.chunks_exact(dk)) {
+                *zv = scale * lane_dot(a, b);
             }
         }
+        self.run_surface_mlp(p, c)
+    }
+
+    fn run_surface_mlp<'c, T: Real>(&self, p: &[T], c: &'c mut GeometryHeadCache<T>) -> &'c [T] {
         self.surf.forward(p, c.z.view(), &mut c.surf);
         c.surf.y.as_slice().expect("buffers are standard layout")
     }
 
     /// Every pair i ≤ j of every sample: fills `c.surface` (samples·n × n, symmetric blocks).
+    /// A comes from one GEMM per sample and head here, rather than a dot product per pair.
     pub fn surface_full<T: Real>(&self, p: &[T], c: &mut GeometryHeadCache<T>) {
-        let n = c.q.nrows() / c.samples.max(1);
-        let pairs = all_pairs(c.samples, n);
+        let (samples, d) = (c.samples, c.q.ncols());
+        let n = c.q.nrows() / samples.max(1);
+        let dk = d / self.heads;
+        let scale = T::of(1.0 / (dk as f64).sqrt());
+        c.pairs = all_pairs(samples, n);
+        let per = n * (n + 1) / 2;
+        ensure(&mut c.z, samples * per, self.heads);
+        ensure(&mut c.da, n, n);
+        for smp in 0..samples {
+            for h in 0..self.heads {
+                let qh = c.q.slice(s![smp * n..(smp + 1) * n, h * dk..(h + 1) * dk]);
+                general_mat_mul(scale, &qh, &qh.t(), T::zero(), &mut c.da);
+                let mut u = smp * per;
+                for i in 0..n {
+                    for j in i..n {
+                        c.z[[u, h]] = c.da[[i, j]];
+                        u += 1;
+                    }
+                }
+            }
+        }
         let mut surface = std::mem::take(&mut c.surface);
-        ensure(&mut surface, c.samples * n, n);
-        for (pr, &v) in pairs.iter().zip(self.surface(p, c, &pairs)) {
+        ensure(&mut surface, samples * n, n);
+        let pairs = std::mem::take(&mut c.pairs);
+        for (pr, &v) in pairs.iter().zip(self.run_surface_mlp(p, c)) {
             let base = pr.sample as usize * n;
             surface[[base + pr.i as usize, pr.j as usize]] = v;
             surface[[base + pr.j as usize, pr.i as usize]] = v;
         }
+        c.pairs = pairs;
         c.surface = surface;
     }
 

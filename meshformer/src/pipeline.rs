@@ -386,7 +386,7 @@ pub fn batch_step<T: Real>(
 }
 
 /// The distinct edges `i < j` of `triangles`, as pairs of sample `sample`, sorted.
-fn candidate_edges(triangles: &[[u32; 3]], sample: u32, out: &mut Vec<SurfacePair>) {
+pub(crate) fn candidate_edges(triangles: &[[u32; 3]], sample: u32, out: &mut Vec<SurfacePair>) {
     out.clear();
     for t in triangles {
         for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {

@@ -85,7 +85,7 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
                         let imgs: Vec<&[f32]> = (c * CHUNK..((c + 1) * CHUNK).min(batch.count))
                             .map(|i| batch.image(i))
                             .collect();
-                        for m in predict_batch(&model, &params, &imgs, cache)? {
+                        for m in predict_batch(&model, &params, &imgs, cache, false)? {
                             soft_raster::hard_mask(&m.vertices, &m.faces, None, 28, 28)?;
                         }
                         Ok::<(), Error>(())
