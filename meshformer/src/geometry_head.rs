@@ -28,10 +28,10 @@
 //! the evaluated pairs), `dQ_h = (D_h + D_hᵀ) Q_h / √d_k`.
 
 use crate::layers::attention::{softmax_rows, softmax_rows_backward};
-use crate::layers::{ensure, lane_dot};
 use crate::layers::layer_norm::{LayerNorm, LayerNormCache};
 use crate::layers::linear::Linear;
 use crate::layers::mlp::{Mlp, MlpCache};
+use crate::layers::{ensure, lane_dot};
 use crate::params::Layout;
 use crate::real::Real;
 use ndarray::linalg::general_mat_mul;
@@ -188,7 +188,11 @@ impl GeometryHead {
                 &q[r * d..(r + 1) * d]
             };
             let (qi, qj) = (row(pr.i), row(pr.j));
-            for ((zv, a), b) in zr.iter_mut().zip(qi.chunks_exact(dk)).zip(qj.chunks_exact(dk)) {
+            for ((zv, a), b) in zr
+                .iter_mut()
+                .zip(qi.chunks_exact(dk))
+                .zip(qj.chunks_exact(dk))
+            {
                 *zv = scale * lane_dot(a, b);
             }
         }
