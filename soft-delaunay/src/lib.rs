@@ -13,6 +13,9 @@
 //! - [`surface_scores`] / [`face_scores`]: `s_surf = S_jk + S_kl + S_lj` and
 //!   `s = min(s_triag/τ, s_surf)`, with backward.
 //! - [`FaceScores`]: the whole chain for one point set; [`score_batch`] for many in parallel.
+//!   Its two halves can run apart ([`FaceScores::compute_geometry`], then
+//!   [`FaceScores::compute_surface`]), so a caller whose S is expensive evaluates it only on
+//!   the candidates' edges, the only entries the surface scores read.
 //!
 //! It does not render, learn, or know about images. Coordinates are `f64`; "CCW" means a
 //! positive `(b − a) × (c − a)` in the coordinates as given (with a y-down image convention
