@@ -92,6 +92,18 @@ pub enum Error {
     /// An input of the wrong size or kind.
     #[error("invalid input: {0}")]
     Invalid(String),
+    /// An image of the wrong size for the model.
+    #[error("image {index} has {got} values; the model reads {side}x{side} = {expected}")]
+    ImageSize {
+        /// Position in the batch.
+        index: usize,
+        /// Values given.
+        got: usize,
+        /// Values expected (`side²`).
+        expected: usize,
+        /// The model's image side.
+        side: usize,
+    },
     /// Training produced a non-finite loss or gradient.
     #[error("non-finite {what} at step {step}; the last good checkpoint is kept")]
     NonFinite {

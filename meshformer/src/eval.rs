@@ -32,7 +32,7 @@ pub struct PredictedMesh {
 
 /// Predicts the mesh of one image.
 pub fn predict(model: &Model, params: &[f32], image: &[f32]) -> Result<PredictedMesh, Error> {
-    let (out, _) = model.forward(params, image);
+    let (out, _) = model.forward(params, image)?;
     mesh_from(out.points(), out.surface_f64())
 }
 
@@ -48,7 +48,7 @@ pub fn predict_batch(
     cache: &mut ForwardCache<f32>,
     full_surface: bool,
 ) -> Result<Vec<PredictedMesh>, Error> {
-    model.forward_into(params, images, cache);
+    model.forward_into(params, images, cache)?;
     if full_surface {
         model.surface_full(params, cache);
     }

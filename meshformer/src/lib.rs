@@ -11,7 +11,7 @@
 //! let (images, _labels) = data::load_mnist(std::path::Path::new("data/mnist"), data::Split::Test)?;
 //! let model = Model::new(ModelConfig::small());
 //! let params = model.init::<f32>(0);
-//! let (mesh, _cache) = model.forward(&params, images.image(0));
+//! let (mesh, _cache) = model.forward(&params, images.image(0))?;
 //! assert_eq!(mesh.vertices.nrows(), 81);
 //! # Ok::<(), meshformer::Error>(())
 //! ```

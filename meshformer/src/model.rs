@@ -1,6 +1,7 @@
 //! The mesh transformer (paper §3.3, Table 1): ViT encoder over 4×4 patches, a
 //! non-autoregressive decoder over a template of points, and the geometry head.
 
+use crate::error::Error;
 use crate::geometry_head::{GeometryHead, GeometryHeadCache, SurfacePair};
 use crate::layers::blocks::{DecoderBlock, DecoderBlockCache, EncoderBlock, EncoderBlockCache};
 use crate::layers::ensure;
@@ -401,9 +402,13 @@ impl Model {
 
     /// Forward pass of one image (`image²` values in [0, 1]): a batch of one, with its full
     /// surface matrix.
-    pub fn forward<T: Real>(&self, p: &[T], image: &[f32]) -> (MeshOutput<T>, ForwardCache<T>) {
-        let (mut outs, cache) = self.forward_batch(p, &[image]);
-        (outs.remove(0), cache)
+    pub fn forward<T: Real>(
+        &self,
+        p: &[T],
+        image: &[f32],
+    ) -> Result<(MeshOutput<T>, ForwardCache<T>), Error> {
+        let (mut outs, cache) = self.forward_batch(p, &[image])?;
+        Ok((outs.remove(0), cache))
     }
 
     /// Forward pass of several images with their full surface matrices, each output owned.
@@ -411,12 +416,30 @@ impl Model {
         &self,
         p: &[T],
         images: &[&[f32]],
-    ) -> (Vec<MeshOutput<T>>, ForwardCache<T>) {
+    ) -> Result<(Vec<MeshOutput<T>>, ForwardCache<T>), Error> {
         let mut cache = ForwardCache::default();
-        self.forward_into(p, images, &mut cache);
+        self.forward_into(p, images, &mut cache)?;
         self.surface_full(p, &mut cache);
         let outs = (0..images.len()).map(|s| cache.output(s)).collect();
-        (outs, cache)
+        Ok((outs, cache))
+    }
+
+    /// Checks a batch: at least one image, each of `image²` values.
+    pub fn check_images(&self, images: &[&[f32]]) -> Result<(), Error> {
+        if images.is_empty() {
+            return Err(Error::Invalid("empty batch of images".into()));
+        }
+        let side = self.config.image;
+        let expected = side * side;
+        match images.iter().position(|im| im.len() != expected) {
+            Some(index) => Err(Error::ImageSize {
+                index,
+                got: images[index].len(),
+                expected,
+                side,
+            }),
+            None => Ok(()),
+        }
     }
 
     /// The full surface matrix of every sample of the last [`Model::forward_into`], readable
@@ -438,6 +461,9 @@ impl Model {
 
     /// Backward of the last [`Model::surface`] from `∂L/∂S` at its pairs; the gradient
     /// reaches the rest of the model in [`Model::backward`].
+    ///
+    /// # Panics
+    /// If `d_pairs` does not hold one value per pair of that call.
     pub fn surface_backward<T: Real>(
         &self,
         p: &[T],
@@ -466,7 +492,20 @@ impl Model {
     /// stacked row-wise so every linear layer runs as one GEMM over the whole batch (the
     /// attention itself stays per sample); the result equals running [`Model::forward`] on
     /// each image.
-    pub fn forward_into<T: Real>(&self, p: &[T], images: &[&[f32]], c: &mut ForwardCache<T>) {
+    pub fn forward_into<T: Real>(
+        &self,
+        p: &[T],
+        images: &[&[f32]],
+        c: &mut ForwardCache<T>,
+    ) -> Result<(), Error> {
+        self.check_images(images)?;
+        if p.len() != self.layout.len() {
+            return Err(Error::Invalid(format!(
+                "{} parameters given, the model has {}",
+                p.len(),
+                self.layout.len()
+            )));
+        }
         let samples = images.len();
         let d = self.config.hidden;
         let tokens = (self.config.image / self.config.patch).pow(2);
@@ -515,11 +554,16 @@ impl Model {
             samples,
             &mut c.head,
         );
+        Ok(())
     }
 
     /// Backward of the last [`Model::forward_into`] from `∂L/∂vertices` (samples·n × 2, the
     /// per-sample gradients stacked in the order of the forward's images) and the S
     /// gradients given to [`Model::surface_backward`] since; adds into `grads`.
+    ///
+    /// # Panics
+    /// If `dverts` is not `samples·n × 2` for the last forward pass (a programming error:
+    /// [`crate::pipeline::batch_step`] builds it from that pass).
     pub fn backward<T: Real>(
         &self,
         p: &[T],

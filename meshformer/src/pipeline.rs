@@ -346,7 +346,7 @@ pub fn batch_step<T: Real>(
     bufs: &mut StepBuffers<T>,
     stats: &mut Vec<SampleStats>,
 ) -> Result<(), Error> {
-    model.forward_into(params, images, &mut bufs.model);
+    model.forward_into(params, images, &mut bufs.model)?;
     let n = model.config.vertices();
     ensure(&mut bufs.dverts, images.len() * n, 2);
     let mut target = std::mem::take(&mut ws.target);

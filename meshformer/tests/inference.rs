@@ -29,3 +29,30 @@ fn delaunay_edges_only_equals_the_full_surface_matrix() {
     }
     assert!(visible > 0, "the check needs visible faces");
 }
+
+#[test]
+fn wrong_image_sizes_and_empty_batches_are_typed_errors() {
+    use meshformer::model::{Model, ModelConfig};
+    let model = Model::new(ModelConfig::tiny());
+    let params = model.init::<f32>(0);
+    let good = vec![0.0f32; 28 * 28];
+    let short = vec![0.0f32; 27 * 28];
+    let mut cache = ForwardCache::default();
+    let err = predict_batch(&model, &params, &[&good, &short], &mut cache, false).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            meshformer::Error::ImageSize {
+                index: 1,
+                got: 756,
+                expected: 784,
+                side: 28
+            }
+        ),
+        "{err}"
+    );
+    assert!(err.to_string().contains("image 1 has 756 values"));
+    assert!(predict_batch(&model, &params, &[], &mut cache, false).is_err());
+    assert!(model.forward(&params[1..], &good).is_err());
+    assert!(model.forward(&params, &good).is_ok());
+}

@@ -26,7 +26,7 @@ fn loss(
     cfg: &LossConfig,
     ws: &mut Workspace,
 ) -> f64 {
-    let (out, _) = model.forward(p, image);
+    let (out, _) = model.forward(p, image).unwrap();
     let s = loss_forward(out.vertices.view(), out.surface.view(), target, cfg, ws).unwrap();
     1.0 - s.iou + cfg.quality * (1.0 - s.shape)
 }
@@ -106,9 +106,9 @@ fn a_batch_equals_its_samples_one_by_one() {
     let params = model.init::<f64>(5);
     let images: Vec<Vec<f32>> = [5.0, 7.5, 10.0].iter().map(|&r| ring(r)).collect();
     let views: Vec<&[f32]> = images.iter().map(|v| v.as_slice()).collect();
-    let (outs, _) = model.forward_batch(&params, &views);
+    let (outs, _) = model.forward_batch(&params, &views).unwrap();
     for (img, out) in views.iter().zip(&outs) {
-        let (one, _) = model.forward(&params, img);
+        let (one, _) = model.forward(&params, img).unwrap();
         let dv = (&one.vertices - &out.vertices).mapv(f64::abs).sum();
         let ds = (&one.surface - &out.surface).mapv(f64::abs).sum();
         assert!(

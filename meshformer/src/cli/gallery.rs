@@ -132,7 +132,7 @@ pub fn gallery(
     let mut rows = Vec::new();
     for i in start..(start + count).min(images.count) {
         let img = images.image(i);
-        let (res, _) = model.forward(params, img);
+        let (res, _) = model.forward(params, img)?;
         let n = res.vertices.nrows();
         let s = res.surface_f64();
         let mesh = mesh_from(res.points(), s.clone())?;
@@ -164,7 +164,7 @@ pub fn run_attention(a: AttentionArgs) -> Result<(), Error> {
         )));
     }
     let img = images.image(a.index);
-    let (out, cache) = model.forward(&params, img);
+    let (out, cache) = model.forward(&params, img)?;
     let n = out.vertices.nrows();
     if a.vertex >= n {
         return Err(Error::Invalid(format!(
