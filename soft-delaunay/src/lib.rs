@@ -26,6 +26,10 @@
 //! logit, so the face score divides `s_triag` by a temperature τ (SPEC §6.2; τ = 1e-2 in
 //! the reference implementation).
 //!
+//! The triangulation uses spade's `bulk_load`, not `bulk_load_stable`: every vertex carries
+//! its input index, so the insertion order spade picks does not matter, and the stable
+//! loader measured 1.4× slower on 81 points. Both are deterministic.
+//!
 //! ## Example
 //! ```
 //! use soft_delaunay::{FaceScores, ScoreOptions, CandidateSet};
