@@ -42,6 +42,9 @@ use crate::distance::{Nearest, Prepared};
 use crate::error::RasterError;
 use crate::{Face, Point, pixel_center, validate_mesh, validate_size};
 
+/// Columns of a row whose distances are computed before their sigmoids.
+const ROW_RUN: usize = 16;
+
 /// How the distance from a pixel centre to a face enters `sigmoid(−d/σ)`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum DistanceMode {
@@ -287,27 +290,38 @@ impl SoftRaster {
                 };
                 let (c0, c1) = pixel_range(x0 - grow, x1 + grow, w);
                 self.visited += c1 - c0;
-                for c in c0..c1 {
-                    let p = [self.xs[c], y];
-                    let near = tri.distance(p);
-                    let d = coverage_distance(self.opts.distance, near.d);
-                    if d > skip {
-                        continue;
+                // Distances of a run of columns first (no calls, no stores but the run's),
+                // so consecutive pixels overlap in the pipeline; then their sigmoids.
+                let mut near_run = [Nearest {
+                    d: 0.0,
+                    edge: 0,
+                    t: 0.0,
+                }; ROW_RUN];
+                for start in (c0..c1).step_by(ROW_RUN) {
+                    let end = (start + ROW_RUN).min(c1);
+                    for (slot, c) in near_run.iter_mut().zip(start..end) {
+                        *slot = tri.distance([self.xs[c], y]);
                     }
-                    let cover = sigmoid(-d * inv_sigma);
-                    let alpha = g * cover;
-                    if alpha >= eps && alpha > 0.0 {
-                        self.raw.push(Frag {
-                            pixel: (r * w + c) as u32,
-                            face: k as u32,
-                            row: r as u16,
-                            col: c as u16,
-                            edge: near.edge as u32,
-                            alpha,
-                            cover,
-                            d: near.d,
-                            t: near.t,
-                        });
+                    for (c, &near) in (start..end).zip(near_run.iter()) {
+                        let d = coverage_distance(self.opts.distance, near.d);
+                        if d > skip {
+                            continue;
+                        }
+                        let cover = sigmoid(-d * inv_sigma);
+                        let alpha = g * cover;
+                        if alpha >= eps && alpha > 0.0 {
+                            self.raw.push(Frag {
+                                pixel: (r * w + c) as u32,
+                                face: k as u32,
+                                row: r as u16,
+                                col: c as u16,
+                                edge: near.edge as u32,
+                                alpha,
+                                cover,
+                                d: near.d,
+                                t: near.t,
+                            });
+                        }
                     }
                 }
             }

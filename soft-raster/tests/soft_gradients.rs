@@ -46,10 +46,25 @@ fn check_h(
     r.backward(&weights(), &mut dv, &mut dl).unwrap();
     for i in 0..v.len() {
         for c in 0..2 {
-            let (mut vp, mut vm) = (v.to_vec(), v.to_vec());
-            vp[i][c] += h;
-            vm[i][c] -= h;
-            let fd = (loss(opts, &vp, f, l) - loss(opts, &vm, f, l)) / (2.0 * h);
+            // The distance is not differentiable where the nearest edge switches (a medial
+            // axis). When the two one-sided differences disagree, such a kink lies within
+            // the step, and the central difference is no derivative: shrink the step (the
+            // analytic gradient is the one-sided derivative on the pixel's side).
+            let mut step = h;
+            let fd = loop {
+                let at = |dx: f64| {
+                    let mut vv = v.to_vec();
+                    vv[i][c] += dx;
+                    loss(opts, &vv, f, l)
+                };
+                let (lp, l0, lm) = (at(step), at(0.0), at(-step));
+                let (fwd, bwd) = ((lp - l0) / step, (l0 - lm) / step);
+                let smooth = (fwd - bwd).abs() <= tol * (1.0 + fwd.abs());
+                if smooth || step < h * 1e-2 {
+                    break (lp - lm) / (2.0 * step);
+                }
+                step /= 10.0;
+            };
             prop_assert!(
                 (fd - dv[i][c]).abs() <= tol * (1.0 + fd.abs()),
                 "vertex {i}.{c}: analytic {} vs fd {fd}",
