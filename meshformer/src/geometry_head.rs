@@ -27,7 +27,7 @@
 //! Backward: with `D_h` the total gradient reaching `A_h` (softmax path, plus the S path at
 //! the evaluated pairs), `dQ_h = (D_h + D_hᵀ) Q_h / √d_k`.
 
-use crate::layers::attention::{softmax_rows, softmax_rows_backward};
+use crate::layers::attention::{attend, softmax_rows_backward};
 use crate::layers::layer_norm::{LayerNorm, LayerNormCache};
 use crate::layers::linear::Linear;
 use crate::layers::mlp::{Mlp, MlpCache};
@@ -130,33 +130,19 @@ impl GeometryHead {
         self.ln.forward(p, x, &mut c.ln);
         self.qk.forward(p, c.ln.y.view(), &mut c.q);
         self.v.forward(p, c.ln.y.view(), &mut c.vv);
-        let d = c.q.ncols();
-        let dk = d / self.heads;
-        let scale = T::of(1.0 / (dk as f64).sqrt());
-        ensure(&mut c.y, samples * n, d);
-        c.probs
-            .resize_with(samples * self.heads, || Array2::zeros((0, 0)));
         c.samples = samples;
         c.s_pairs.clear();
         c.s_dz.clear();
-        for smp in 0..samples {
-            let rows = smp * n..(smp + 1) * n;
-            for h in 0..self.heads {
-                let sl = s![rows.clone(), h * dk..(h + 1) * dk];
-                let qh = c.q.slice(sl);
-                let a = &mut c.probs[smp * self.heads + h];
-                ensure(a, n, n);
-                general_mat_mul(scale, &qh, &qh.t(), T::zero(), a);
-                softmax_rows(a);
-                general_mat_mul(
-                    T::one(),
-                    a,
-                    &c.vv.slice(sl),
-                    T::zero(),
-                    &mut c.y.slice_mut(sl),
-                );
-            }
-        }
+        // Symmetric attention: the keys are the queries.
+        attend(
+            &c.q,
+            &c.q,
+            &c.vv,
+            self.heads,
+            samples,
+            &mut c.probs,
+            &mut c.y,
+        );
         self.out.forward(p, c.y.view(), &mut c.verts);
         for mut block in c.verts.exact_chunks_mut((n, 2)) {
             Zip::from(&mut block)

@@ -97,6 +97,38 @@ pub(crate) fn softmax_rows_backward<T: Real>(p: &Array2<T>, dp: &mut Array2<T>) 
     }
 }
 
+/// The attention core, per sample and head: `P_h = softmax(Q_h K_hᵀ/√d_k)` into
+/// `probs[s·heads + h]` and `Y_h = P_h V_h` into `y`. `q` is `samples·n × d`, `k` and `v`
+/// are `samples·m × d` (the geometry head passes `k = q`).
+pub(crate) fn attend<T: Real>(
+    q: &Array2<T>,
+    k: &Array2<T>,
+    v: &Array2<T>,
+    heads: usize,
+    samples: usize,
+    probs: &mut Vec<Array2<T>>,
+    y: &mut Array2<T>,
+) {
+    let d = q.ncols();
+    let (n, m) = (q.nrows() / samples, k.nrows() / samples);
+    let dk = d / heads;
+    let scale = T::of(1.0 / (dk as f64).sqrt());
+    ensure(y, q.nrows(), d);
+    probs.resize_with(samples * heads, || Array2::zeros((0, 0)));
+    for smp in 0..samples {
+        let (rq, rm) = (smp * n..(smp + 1) * n, smp * m..(smp + 1) * m);
+        for h in 0..heads {
+            let cols = h * dk..(h + 1) * dk;
+            let (sq, sm) = (s![rq.clone(), cols.clone()], s![rm.clone(), cols]);
+            let z = &mut probs[smp * heads + h];
+            ensure(z, n, m);
+            general_mat_mul(scale, &q.slice(sq), &k.slice(sm).t(), T::zero(), z);
+            softmax_rows(z);
+            general_mat_mul(T::one(), z, &v.slice(sm), T::zero(), &mut y.slice_mut(sq));
+        }
+    }
+}
+
 impl Attention {
     /// Registers `name.{q,k,v,o}` of width `d` with `heads` heads.
     pub fn new(layout: &mut Layout, name: &str, d: usize, heads: usize) -> Self {
@@ -121,36 +153,20 @@ impl Attention {
         c: &mut AttentionCache<T>,
     ) {
         let mem = mem.unwrap_or(x);
-        let (n, m) = (x.nrows() / samples, mem.nrows() / samples);
-        debug_assert_eq!((n * samples, m * samples), (x.nrows(), mem.nrows()));
+        debug_assert!(x.nrows() % samples == 0 && mem.nrows() % samples == 0);
         self.q.forward(p, x, &mut c.q);
         self.k.forward(p, mem, &mut c.k);
         self.v.forward(p, mem, &mut c.v);
-        let d = c.q.ncols();
-        let dk = d / self.heads;
-        let scale = T::of(1.0 / (dk as f64).sqrt());
-        ensure(&mut c.y, x.nrows(), d);
-        c.probs
-            .resize_with(samples * self.heads, || Array2::zeros((0, 0)));
         c.samples = samples;
-        for smp in 0..samples {
-            let (rq, rm) = (smp * n..(smp + 1) * n, smp * m..(smp + 1) * m);
-            for h in 0..self.heads {
-                let cols = h * dk..(h + 1) * dk;
-                let (sq, sm) = (s![rq.clone(), cols.clone()], s![rm.clone(), cols]);
-                let z = &mut c.probs[smp * self.heads + h];
-                ensure(z, n, m);
-                general_mat_mul(scale, &c.q.slice(sq), &c.k.slice(sm).t(), T::zero(), z);
-                softmax_rows(z);
-                general_mat_mul(
-                    T::one(),
-                    z,
-                    &c.v.slice(sm),
-                    T::zero(),
-                    &mut c.y.slice_mut(sq),
-                );
-            }
-        }
+        attend(
+            &c.q,
+            &c.k,
+            &c.v,
+            self.heads,
+            samples,
+            &mut c.probs,
+            &mut c.y,
+        );
         self.o.forward(p, c.y.view(), &mut c.out);
     }
 
