@@ -529,10 +529,9 @@ impl Model {
         let x = c.enc.last().map_or(c.x0.view(), |pc| pc.out.view());
         self.enc_ln.forward(p, x, &mut c.enc_ln);
         // The queries do not depend on the image: embed them once, then tile.
-        if c.feats.dim() != self.features.dim() {
-            c.feats = self.features.mapv(T::of);
-            c.vert_bias = self.vert_bias.mapv(T::of);
-        }
+        // In T every pass: a cache may come from another model of the same shape.
+        convert_into(&self.features, &mut c.feats);
+        convert_into(&self.vert_bias, &mut c.vert_bias);
         self.query_embed.forward(p, c.feats.view(), &mut c.q0);
         let nv = c.q0.nrows();
         ensure(&mut c.q, samples * nv, d);
@@ -610,6 +609,14 @@ impl Model {
         self.patch_embed
             .backward_params(grads, c.patches.view(), dx);
     }
+}
+
+/// `dst = src` converted to `T`, reusing `dst`.
+fn convert_into<T: Real>(src: &Array2<f64>, dst: &mut Array2<T>) {
+    ensure(dst, src.nrows(), src.ncols());
+    ndarray::Zip::from(dst)
+        .and(src)
+        .for_each(|d, &s| *d = T::of(s));
 }
 
 /// A standard normal draw (Box–Muller).

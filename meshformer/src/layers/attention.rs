@@ -153,7 +153,7 @@ impl Attention {
         c: &mut AttentionCache<T>,
     ) {
         let mem = mem.unwrap_or(x);
-        debug_assert!(x.nrows() % samples == 0 && mem.nrows() % samples == 0);
+        debug_assert!(x.nrows().is_multiple_of(samples) && mem.nrows().is_multiple_of(samples));
         self.q.forward(p, x, &mut c.q);
         self.k.forward(p, mem, &mut c.k);
         self.v.forward(p, mem, &mut c.v);
