@@ -30,6 +30,12 @@ impl Images {
         let s = self.rows * self.cols;
         &self.data[i * s..(i + 1) * s]
     }
+    /// Chunk `c` of `size` consecutive images (the last one may be shorter), as slices.
+    pub fn chunk(&self, c: usize, size: usize) -> Vec<&[f32]> {
+        (c * size..((c + 1) * size).min(self.count))
+            .map(|i| self.image(i))
+            .collect()
+    }
     /// The first `n` images (or all).
     pub fn take(&self, n: usize) -> Images {
         let n = n.min(self.count);

@@ -5,7 +5,7 @@
 use crate::data::Images;
 use crate::error::Error;
 use crate::model::{ForwardCache, Model};
-use crate::pipeline::candidate_edges;
+use crate::pipeline::{candidate_edges, scatter_pairs};
 use crate::train::CHUNK;
 use mesh_metrics::{
     Summary, binary_image_topology, image_agreement, knupp_shape, mesh_topology, threshold,
@@ -67,12 +67,13 @@ pub fn predict_batch(
             }
             let tri = triangulate(&points)?;
             candidate_edges(tri.faces(), s as u32, &mut pairs);
-            let mut surface = vec![0.0; n * n];
-            for (pr, &v) in pairs.iter().zip(model.surface(params, cache, &pairs)) {
-                let (i, j) = (pr.i as usize, pr.j as usize);
-                surface[i * n + j] = v as f64;
-                surface[j * n + i] = v as f64;
-            }
+            let mut surface = Vec::new();
+            scatter_pairs(
+                &pairs,
+                model.surface(params, cache, &pairs),
+                n,
+                &mut surface,
+            );
             mesh_with_faces(points, surface, tri.faces().to_vec())
         })
         .collect()
@@ -213,9 +214,7 @@ pub fn evaluate_with(
     let chunks: Vec<Vec<(ImageEval, Vec<f64>)>> = (0..images.count.div_ceil(CHUNK))
         .into_par_iter()
         .map_init(ForwardCache::default, |cache, c| {
-            let imgs: Vec<&[f32]> = (c * CHUNK..((c + 1) * CHUNK).min(images.count))
-                .map(|i| images.image(i))
-                .collect();
+            let imgs = images.chunk(c, CHUNK);
             // Refinement optimises every entry of S, so it needs the whole matrix.
             let meshes = predict_batch(model, params, &imgs, cache, refine.is_some())?;
             imgs.iter()

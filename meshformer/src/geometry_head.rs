@@ -197,7 +197,7 @@ impl GeometryHead {
         let n = c.q.nrows() / samples.max(1);
         let dk = d / self.heads;
         let scale = T::of(1.0 / (dk as f64).sqrt());
-        c.pairs = all_pairs(samples, n);
+        all_pairs(samples, n, &mut c.pairs);
         let per = n * (n + 1) / 2;
         ensure(&mut c.z, samples * per, self.heads);
         ensure(&mut c.da, n, n);
@@ -327,9 +327,9 @@ impl GeometryHead {
     }
 }
 
-/// Every unordered pair i ≤ j of `samples` blocks of `n` vertices.
-pub fn all_pairs(samples: usize, n: usize) -> Vec<SurfacePair> {
-    let mut out = Vec::with_capacity(samples * n * (n + 1) / 2);
+/// Every unordered pair i ≤ j of `samples` blocks of `n` vertices, into a reused buffer.
+fn all_pairs(samples: usize, n: usize, out: &mut Vec<SurfacePair>) {
+    out.clear();
     for sample in 0..samples as u32 {
         for i in 0..n as u32 {
             for j in i..n as u32 {
@@ -337,5 +337,4 @@ pub fn all_pairs(samples: usize, n: usize) -> Vec<SurfacePair> {
             }
         }
     }
-    out
 }

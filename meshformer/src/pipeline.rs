@@ -87,8 +87,6 @@ pub struct Workspace {
     d_vs: Vec<[f64; 2]>,
     d_logits: Vec<f64>,
     d_surface: Vec<f64>,
-    src: Vec<f64>,
-    target: Vec<f64>,
 }
 
 impl Workspace {
@@ -104,8 +102,6 @@ impl Workspace {
             d_vs: Vec::new(),
             d_logits: Vec::new(),
             d_surface: Vec::new(),
-            src: Vec::new(),
-            target: Vec::new(),
         })
     }
 
@@ -326,6 +322,9 @@ pub struct StepBuffers<T> {
     dverts: Array2<T>,
     pairs: Vec<SurfacePair>,
     d_pairs: Vec<T>,
+    /// The image in f64 and its upsampled target.
+    src: Vec<f64>,
+    target: Vec<f64>,
 }
 
 /// Forward, loss and backward of several images (each `side × side`) at once: one batched
@@ -349,40 +348,41 @@ pub fn batch_step<T: Real>(
     model.forward_into(params, images, &mut bufs.model)?;
     let n = model.config.vertices();
     ensure(&mut bufs.dverts, images.len() * n, 2);
-    let mut target = std::mem::take(&mut ws.target);
-    let mut src = std::mem::take(&mut ws.src);
-    let mut run = || -> Result<(), Error> {
-        for (smp, img) in images.iter().enumerate() {
-            target_into(img, side, cfg.render, &mut src, &mut target)?;
-            loss_geometry(bufs.model.vertices(smp), cfg, ws)?;
-            candidate_edges(&ws.scores.triangles, smp as u32, &mut bufs.pairs);
-            let values = model.surface(params, &mut bufs.model, &bufs.pairs);
-            // Only the candidates' edges are read; the rest of S stays zero.
-            ws.surface.clear();
-            ws.surface.resize(n * n, 0.0);
-            for (pr, &v) in bufs.pairs.iter().zip(values) {
-                let (i, j) = (pr.i as usize, pr.j as usize);
-                ws.surface[i * n + j] = v.f64();
-                ws.surface[j * n + i] = v.f64();
-            }
-            stats.push(loss_render(&target, ws)?);
-            loss_backward_ws(&target, scale, cfg, ws)?;
-            write_dv(ws, bufs.dverts.slice_mut(s![smp * n..(smp + 1) * n, ..]));
-            bufs.d_pairs.clear();
-            bufs.d_pairs.extend(bufs.pairs.iter().map(|pr| {
-                let (i, j) = (pr.i as usize, pr.j as usize);
-                T::of(ws.d_surface[i * n + j] + ws.d_surface[j * n + i])
-            }));
-            model.surface_backward(params, grads, &mut bufs.model, &bufs.d_pairs);
-        }
-        Ok(())
-    };
-    let r = run();
-    ws.target = target;
-    ws.src = src;
-    r?;
+    for (smp, img) in images.iter().enumerate() {
+        target_into(img, side, cfg.render, &mut bufs.src, &mut bufs.target)?;
+        loss_geometry(bufs.model.vertices(smp), cfg, ws)?;
+        candidate_edges(&ws.scores.triangles, smp as u32, &mut bufs.pairs);
+        let values = model.surface(params, &mut bufs.model, &bufs.pairs);
+        scatter_pairs(&bufs.pairs, values, n, &mut ws.surface);
+        stats.push(loss_render(&bufs.target, ws)?);
+        loss_backward_ws(&bufs.target, scale, cfg, ws)?;
+        write_dv(ws, bufs.dverts.slice_mut(s![smp * n..(smp + 1) * n, ..]));
+        bufs.d_pairs.clear();
+        bufs.d_pairs.extend(bufs.pairs.iter().map(|pr| {
+            let (i, j) = (pr.i as usize, pr.j as usize);
+            T::of(ws.d_surface[i * n + j] + ws.d_surface[j * n + i])
+        }));
+        model.surface_backward(params, grads, &mut bufs.model, &bufs.d_pairs);
+    }
     model.backward(params, grads, &mut bufs.model, bufs.dverts.view());
     Ok(())
+}
+
+/// A row-major `n × n` S holding `values` at `pairs` (both orders) and zero elsewhere: all
+/// the surface scores of those pairs' triangles read.
+pub(crate) fn scatter_pairs<T: Real>(
+    pairs: &[SurfacePair],
+    values: &[T],
+    n: usize,
+    out: &mut Vec<f64>,
+) {
+    out.clear();
+    out.resize(n * n, 0.0);
+    for (pr, &v) in pairs.iter().zip(values) {
+        let (i, j) = (pr.i as usize, pr.j as usize);
+        out[i * n + j] = v.f64();
+        out[j * n + i] = v.f64();
+    }
 }
 
 /// The distinct edges `i < j` of `triangles`, as pairs of sample `sample`, sorted.

@@ -82,9 +82,7 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
                 (0..batch.count.div_ceil(CHUNK))
                     .into_par_iter()
                     .try_for_each_init(ForwardCache::default, |cache, c| {
-                        let imgs: Vec<&[f32]> = (c * CHUNK..((c + 1) * CHUNK).min(batch.count))
-                            .map(|i| batch.image(i))
-                            .collect();
+                        let imgs = batch.chunk(c, CHUNK);
                         for m in predict_batch(&model, &params, &imgs, cache, false)? {
                             soft_raster::hard_mask(&m.vertices, &m.faces, None, 28, 28)?;
                         }
