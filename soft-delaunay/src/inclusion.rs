@@ -8,7 +8,11 @@
 //!
 //! ```text
 //! f(v, l) = (|o − p_l|² − |o − p_v|²) / (2 L),    L = |p_l − p_v|
+//!         = L/2 − (o − p_v)·n,                    n = (p_l − p_v) / L
 //! ```
+//!
+//! (the second form is what is evaluated: `n` and `L/2` are computed once per neighbour
+//! pair, not per triangle, and it keeps its precision when `o` is far away)
 //!
 //! and `s_triag(t) = min_{v ∈ t} min_l f(v, l)`: a signed length, `> 0` iff no considered
 //! neighbour lies inside the circumcircle (with `K = n − 1`: iff `t` is Delaunay).
@@ -60,25 +64,68 @@ pub fn nearest_neighbours_into(points: &[Point], k: usize, out: &mut Vec<u32>) {
     let n = points.len();
     let kk = k.min(n.saturating_sub(1));
     out.clear();
+    if kk == 0 {
+        return;
+    }
     out.reserve(n * kk);
-    let mut buf: Vec<(f64, u32)> = Vec::with_capacity(n);
-    for i in 0..n {
-        buf.clear();
-        for j in 0..n {
-            if j != i {
-                let dx = points[j][0] - points[i][0];
-                let dy = points[j][1] - points[i][1];
-                buf.push((dx * dx + dy * dy, j as u32));
+    // Per point, a sorted list of the `kk` best (distance, index) so far, filled by threshold
+    // insertion. It is seeded with the previous point and that point's neighbours: when index
+    // order follows space (the model's deformed grid) they are near, so the bound is tight
+    // from the start and the full scan mostly rejects with one comparison (1.2× faster than a
+    // selection over all distances at n = 81). Comparing (distance, index) pairs makes the
+    // result independent of the offer order. A NaN distance (from non-finite input) counts
+    // as infinitely far.
+    let mut best_d = vec![f64::INFINITY; kk];
+    let mut best_i = vec![u32::MAX; kk];
+    let mut offered = vec![u32::MAX; n];
+    for (i, pi) in points.iter().enumerate() {
+        best_d.fill(f64::INFINITY);
+        best_i.fill(u32::MAX);
+        let stamp = i as u32;
+        offered[i] = stamp;
+        let dist = |j: usize| {
+            let (dx, dy) = (points[j][0] - pi[0], points[j][1] - pi[1]);
+            let d = dx * dx + dy * dy;
+            if d.is_nan() { f64::INFINITY } else { d }
+        };
+        if i > 0 {
+            let prev = i - 1;
+            offered[prev] = stamp;
+            offer(dist(prev), prev as u32, &mut best_d, &mut best_i);
+            for x in prev * kk..i * kk {
+                let j = out[x] as usize;
+                if offered[j] != stamp {
+                    offered[j] = stamp;
+                    offer(dist(j), j as u32, &mut best_d, &mut best_i);
+                }
             }
         }
-        let cmp = |a: &(f64, u32), b: &(f64, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
-        if kk < buf.len() && kk > 0 {
-            buf.select_nth_unstable_by(kk - 1, cmp);
+        for j in 0..n {
+            if offered[j] != stamp {
+                offer(dist(j), j as u32, &mut best_d, &mut best_i);
+            }
         }
-        buf.truncate(kk);
-        buf.sort_unstable_by(cmp);
-        out.extend(buf.iter().map(|x| x.1));
+        out.extend_from_slice(&best_i);
     }
+}
+
+/// Inserts `(d, j)` into the sorted lists if it comes before their last entry
+/// (lexicographically), dropping that entry.
+#[inline(always)]
+fn offer(d: f64, j: u32, best_d: &mut [f64], best_i: &mut [u32]) {
+    let after = |bd: f64, bi: u32| bd > d || (bd == d && bi > j);
+    let last = best_d.len() - 1;
+    if !after(best_d[last], best_i[last]) {
+        return;
+    }
+    let mut pos = last;
+    while pos > 0 && after(best_d[pos - 1], best_i[pos - 1]) {
+        best_d[pos] = best_d[pos - 1];
+        best_i[pos] = best_i[pos - 1];
+        pos -= 1;
+    }
+    best_d[pos] = d;
+    best_i[pos] = j;
 }
 
 /// Circumcentre of `(a, b, c)` and twice its signed area `X`, or `None` when degenerate.
@@ -138,6 +185,9 @@ pub struct InclusionScores {
     arg: Vec<ArgMin>,
     knn: Vec<u32>,
     kk: usize,
+    /// Per neighbour slot `(v, l)`: the bisector's unit normal `n` and `L/2` (0 for a
+    /// duplicate of `v`), so that `f(v, l) = L/2 − (o − p_v)·n` needs no square root.
+    bisectors: Vec<([f64; 2], f64)>,
 }
 
 impl InclusionScores {
@@ -158,6 +208,11 @@ impl InclusionScores {
         let want = k.saturating_add(2);
         nearest_neighbours_into(points, want, &mut self.knn);
         self.kk = want.min(n.saturating_sub(1));
+        self.bisectors.clear();
+        for (slot, &l) in self.knn.iter().enumerate() {
+            let v = slot / self.kk;
+            self.bisectors.push(bisector(points[v], points[l as usize]));
+        }
         self.scores.clear();
         self.arg.clear();
         for t in triangles {
@@ -179,22 +234,18 @@ impl InclusionScores {
             let v = t[corner] as usize;
             let pv = points[v];
             let (x, y) = (t[(corner + 1) % 3], t[(corner + 2) % 3]);
-            let r2 = (o[0] - pv[0]).powi(2) + (o[1] - pv[1]).powi(2);
+            let u = [o[0] - pv[0], o[1] - pv[1]];
+            let slots = v * self.kk..(v + 1) * self.kk;
             let mut used = 0;
-            for &l in &self.knn[v * self.kk..(v + 1) * self.kk] {
+            for (&l, &(nrm, half)) in self.knn[slots.clone()].iter().zip(&self.bisectors[slots]) {
                 if used == k {
                     break;
                 }
-                if l == x || l == y {
-                    continue;
-                }
-                let pl = points[l as usize];
-                let len = ((pl[0] - pv[0]).powi(2) + (pl[1] - pv[1]).powi(2)).sqrt();
-                if len == 0.0 {
+                if l == x || l == y || half == 0.0 {
                     continue;
                 }
                 used += 1;
-                let f = ((o[0] - pl[0]).powi(2) + (o[1] - pl[1]).powi(2) - r2) / (2.0 * len);
+                let f = half - (u[0] * nrm[0] + u[1] * nrm[1]);
                 if f < best {
                     best = f;
                     arg = ArgMin::At {
@@ -241,10 +292,9 @@ impl InclusionScores {
             let v = t[corner as usize] as usize;
             let l = neighbour as usize;
             let (pv, pl) = (points[v], points[l]);
-            let len = ((pl[0] - pv[0]).powi(2) + (pl[1] - pv[1]).powi(2)).sqrt();
-            let n = [(pl[0] - pv[0]) / len, (pl[1] - pv[1]) / len];
-            let r2 = (o[0] - pv[0]).powi(2) + (o[1] - pv[1]).powi(2);
-            let f = ((o[0] - pl[0]).powi(2) + (o[1] - pl[1]).powi(2) - r2) / (2.0 * len);
+            let (n, half) = bisector(pv, pl);
+            let len = 2.0 * half;
+            let f = half - ((o[0] - pv[0]) * n[0] + (o[1] - pv[1]) * n[1]);
             let d_o = [g * (pv[0] - pl[0]) / len, g * (pv[1] - pl[1]) / len];
             let d_l = [
                 g * (pl[0] - o[0] - f * n[0]) / len,
@@ -262,6 +312,22 @@ impl InclusionScores {
             }
         }
         Ok(())
+    }
+}
+
+/// The bisector between `p_v` and its neighbour `p_l`: unit normal `n = (p_l − p_v)/L`
+/// towards `p_l` and `L/2`; `([0, 0], 0)` when the points coincide. With it the signed
+/// distance of the circumcentre is `f(v, l) = (|o − p_l|² − |o − p_v|²)/(2L) = L/2 − (o − p_v)·n`
+/// (expand `|o − p_l|² = |o − p_v|² − 2 (o − p_v)·(p_l − p_v) + L²`), which also keeps its
+/// precision when `o` is far away (near-degenerate triangles).
+#[inline]
+fn bisector(pv: Point, pl: Point) -> ([f64; 2], f64) {
+    let w = [pl[0] - pv[0], pl[1] - pv[1]];
+    let len = (w[0] * w[0] + w[1] * w[1]).sqrt();
+    if len == 0.0 {
+        ([0.0; 2], 0.0)
+    } else {
+        ([w[0] / len, w[1] / len], 0.5 * len)
     }
 }
 

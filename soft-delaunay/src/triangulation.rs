@@ -115,47 +115,41 @@ pub fn triangulate(points: &[Point]) -> Result<Triangulation, DelaunayError> {
             got: points.len(),
         });
     }
-    // Exact duplicates (with −0 == +0) are removed here so the mapping is explicit.
-    let key = |p: &Point| [p[0] + 0.0, p[1] + 0.0].map(f64::to_bits);
-    let mut order: Vec<u32> = (0..points.len() as u32).collect();
-    order.sort_by(|&a, &b| {
-        key(&points[a as usize])
-            .cmp(&key(&points[b as usize]))
-            .then(a.cmp(&b))
-    });
+    // Fast path: spade merges vertices at equal positions (`==`, so −0 == +0), so a
+    // triangulation with all `n` vertices proves there are no exact duplicates and the
+    // representative map is the identity. Otherwise duplicates are removed here, so the
+    // mapping is explicit, and the rest is triangulated again (rare: exact duplicates).
+    let all = (0..points.len()).map(|i| vertex(points, i)).collect();
+    let mut dt = bulk_load(all)?;
     let mut representative: Vec<u32> = (0..points.len() as u32).collect();
-    for w in 1..order.len() {
-        let (prev, cur) = (order[w - 1], order[w]);
-        if key(&points[prev as usize]) == key(&points[cur as usize]) {
-            representative[cur as usize] = representative[prev as usize];
+    if dt.num_vertices() < points.len() {
+        let key = |p: &Point| [p[0] + 0.0, p[1] + 0.0].map(f64::to_bits);
+        let mut order: Vec<u32> = (0..points.len() as u32).collect();
+        order.sort_by(|&a, &b| {
+            key(&points[a as usize])
+                .cmp(&key(&points[b as usize]))
+                .then(a.cmp(&b))
+        });
+        for w in 1..order.len() {
+            let (prev, cur) = (order[w - 1], order[w]);
+            if key(&points[prev as usize]) == key(&points[cur as usize]) {
+                representative[cur as usize] = representative[prev as usize];
+            }
         }
+        let kept = (0..points.len())
+            .filter(|&i| representative[i] == i as u32)
+            .map(|i| vertex(points, i))
+            .collect();
+        dt = bulk_load(kept)?;
     }
-    let vertices: Vec<Vertex> = (0..points.len())
-        .filter(|&i| representative[i] == i as u32)
-        .map(|i| Vertex {
-            position: Point2::new(points[i][0], points[i][1]),
-            index: i as u32,
-        })
-        .collect();
     let mut out = Triangulation {
         faces: Vec::new(),
         representative,
         interior_edges: Vec::new(),
     };
-    if vertices.len() < 3 {
+    if dt.num_vertices() < 3 {
         return Ok(out);
     }
-    // `bulk_load`, not `bulk_load_stable`: every vertex carries its input index, so the
-    // insertion order spade picks does not matter, and the stable loader (which goes
-    // through the constrained triangulation's loader) measured 1.4× slower on 81 points.
-    // Both are deterministic.
-    let dt = DelaunayTriangulation::<Vertex>::bulk_load(vertices).map_err(|_| {
-        // Unreachable after validate_points; keep a typed error anyway.
-        DelaunayError::InvalidValue {
-            what: "point coordinates",
-            value: f64::NAN,
-        }
-    })?;
     for f in dt.inner_faces() {
         let [a, b, c] = f.vertices().map(|v| v.data().index);
         out.faces.push(ccw(points, [a, b, c]));
@@ -169,6 +163,27 @@ pub fn triangulate(points: &[Point]) -> Result<Triangulation, DelaunayError> {
         }
     }
     Ok(out)
+}
+
+fn vertex(points: &[Point], i: usize) -> Vertex {
+    Vertex {
+        position: Point2::new(points[i][0], points[i][1]),
+        index: i as u32,
+    }
+}
+
+// `bulk_load`, not `bulk_load_stable`: every vertex carries its input index, so the insertion
+// order spade picks does not matter, and the stable loader (which goes through the
+// constrained triangulation's loader) measured 1.4× slower on 81 points. Both are
+// deterministic.
+fn bulk_load(vertices: Vec<Vertex>) -> Result<DelaunayTriangulation<Vertex>, DelaunayError> {
+    DelaunayTriangulation::<Vertex>::bulk_load(vertices).map_err(|_| {
+        // Unreachable after validate_points; keep a typed error anyway.
+        DelaunayError::InvalidValue {
+            what: "point coordinates",
+            value: f64::NAN,
+        }
+    })
 }
 
 /// Twice the signed area of `(a, b, c)`: positive for CCW.

@@ -67,6 +67,35 @@ proptest! {
     }
 
     #[test]
+    fn nearest_neighbours_match_a_full_sort(
+        pts in points_strategy(1..30),
+        snap in 0u32..3,
+        k in 1usize..35,
+    ) {
+        // Snapping to a coarse lattice makes exact distance ties and duplicates common.
+        let pts: Vec<Point> = match snap {
+            0 => pts,
+            s => pts.iter().map(|p| p.map(|v| (v * 2.0 * s as f64).round())).collect(),
+        };
+        let n = pts.len();
+        let kk = k.min(n - 1);
+        let got = nearest_neighbours(&pts, k);
+        prop_assert_eq!(got.len(), n * kk);
+        for i in 0..n {
+            let mut all: Vec<(f64, u32)> = (0..n)
+                .filter(|&j| j != i)
+                .map(|j| {
+                    let d = (pts[j][0] - pts[i][0]).powi(2) + (pts[j][1] - pts[i][1]).powi(2);
+                    (d, j as u32)
+                })
+                .collect();
+            all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            let want: Vec<u32> = all[..kk].iter().map(|x| x.1).collect();
+            prop_assert_eq!(&got[i * kk..(i + 1) * kk], want.as_slice(), "point {}", i);
+        }
+    }
+
+    #[test]
     fn circumcentre_jacobians_sum_to_identity(pts in points_strategy(3..4), g in (-1.0f64..1.0, -1.0f64..1.0)) {
         let (a, b, c) = (pts[0], pts[1], pts[2]);
         if let Some((o, x)) = circumcenter(a, b, c) {
