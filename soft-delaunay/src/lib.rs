@@ -28,7 +28,14 @@
 //!
 //! The triangulation uses spade's `bulk_load`, not `bulk_load_stable`: every vertex carries
 //! its input index, so the insertion order spade picks does not matter, and the stable
-//! loader measured 1.4× slower on 81 points. Both are deterministic.
+//! loader measured 1.4× slower on 81 points. Both are deterministic. Duplicates are found
+//! only when spade reports fewer vertices than points (it merges equal positions); only then
+//! is the explicit duplicate map built and the rest triangulated again.
+//!
+//! The inclusion score is evaluated as `f(v, l) = L/2 − (o − p_v)·n` with the bisector's
+//! normal `n` and `L/2` computed once per neighbour pair (equal to SPEC §1.5's
+//! `(|o − p_l|² − |o − p_v|²)/(2L)`; no square root per triangle, and no cancellation of
+//! large squares when a near-degenerate triangle's circumcentre is far away).
 //!
 //! ## Example
 //! ```
