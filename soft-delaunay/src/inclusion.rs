@@ -61,80 +61,101 @@ pub fn nearest_neighbours(points: &[Point], k: usize) -> Vec<u32> {
 
 /// [`nearest_neighbours`] into a reused buffer.
 pub fn nearest_neighbours_into(points: &[Point], k: usize, out: &mut Vec<u32>) {
-    let n = points.len();
-    let kk = k.min(n.saturating_sub(1));
-    out.clear();
-    if kk == 0 {
-        return;
-    }
-    out.reserve(n * kk);
-    // Per point, a sorted list of the `kk` best (distance, index) so far, filled by threshold
-    // insertion. It is seeded with the previous point and that point's neighbours: when index
-    // order follows space (the model's deformed grid) they are near, so after seeding the
-    // list's last distance is already a tight bound. The other points are then filtered
-    // against that bound without branches (all distances first, then a compaction), and
-    // only the few survivors are offered. Comparing (distance, index) pairs makes the result
-    // independent of the offer order. A NaN distance (from non-finite input) counts as
-    // infinitely far. 1.3× faster than a selection over all distances at n = 81.
-    let mut best_d = vec![f64::INFINITY; kk];
-    let mut best_i = vec![u32::MAX; kk];
-    let mut offered = vec![u32::MAX; n];
-    let mut dist = vec![0.0; n];
-    let mut survivors = vec![0u32; n];
-    for (i, pi) in points.iter().enumerate() {
-        for (d, p) in dist.iter_mut().zip(points) {
-            let (dx, dy) = (p[0] - pi[0], p[1] - pi[1]);
-            let v = dx * dx + dy * dy;
-            *d = if v.is_nan() { f64::INFINITY } else { v };
+    KnnScratch::default().fill(points, k, out);
+}
+
+/// The working buffers of the kNN search, kept by [`InclusionScores`] between calls.
+#[derive(Debug, Clone, Default)]
+struct KnnScratch {
+    /// The `kk` best (distance, index) pairs so far, sorted.
+    best: Vec<(f64, u32)>,
+    /// `offered[j] == i`: point `j` was already offered while searching for point `i`.
+    offered: Vec<u32>,
+    dist: Vec<f64>,
+    survivors: Vec<u32>,
+}
+
+impl KnnScratch {
+    fn fill(&mut self, points: &[Point], k: usize, out: &mut Vec<u32>) {
+        let n = points.len();
+        let kk = k.min(n.saturating_sub(1));
+        out.clear();
+        if kk == 0 {
+            return;
         }
-        best_d.fill(f64::INFINITY);
-        best_i.fill(u32::MAX);
-        let stamp = i as u32;
-        offered[i] = stamp;
-        if i > 0 {
-            let prev = i - 1;
-            offered[prev] = stamp;
-            offer(dist[prev], prev as u32, &mut best_d, &mut best_i);
-            for x in prev * kk..i * kk {
-                let j = out[x] as usize;
-                if offered[j] != stamp {
-                    offered[j] = stamp;
-                    offer(dist[j], j as u32, &mut best_d, &mut best_i);
+        out.reserve(n * kk);
+        // Per point, a sorted list of the `kk` best (distance, index) so far, filled by
+        // threshold insertion. It is seeded with the previous point and that point's
+        // neighbours: when index order follows space (the model's deformed grid) they are
+        // near, so after seeding the list's last distance is already a tight bound. The other
+        // points are then filtered against that bound without branches (all distances first,
+        // then a compaction), and only the few survivors are offered. Comparing (distance,
+        // index) pairs makes the result independent of the offer order. A NaN distance (from
+        // non-finite input) counts as infinitely far. 1.3× faster than a selection over all
+        // distances at n = 81.
+        let KnnScratch {
+            best,
+            offered,
+            dist,
+            survivors,
+        } = self;
+        offered.clear();
+        offered.resize(n, u32::MAX);
+        dist.resize(n, 0.0);
+        survivors.resize(n, 0);
+        for (i, pi) in points.iter().enumerate() {
+            for (d, p) in dist.iter_mut().zip(points) {
+                let (dx, dy) = (p[0] - pi[0], p[1] - pi[1]);
+                let v = dx * dx + dy * dy;
+                *d = if v.is_nan() { f64::INFINITY } else { v };
+            }
+            best.clear();
+            best.resize(kk, (f64::INFINITY, u32::MAX));
+            let stamp = i as u32;
+            offered[i] = stamp;
+            if i > 0 {
+                let prev = i - 1;
+                offered[prev] = stamp;
+                offer(best, (dist[prev], prev as u32));
+                for x in prev * kk..i * kk {
+                    let j = out[x] as usize;
+                    if offered[j] != stamp {
+                        offered[j] = stamp;
+                        offer(best, (dist[j], j as u32));
+                    }
                 }
             }
-        }
-        let bound = best_d[kk - 1];
-        let mut m = 0;
-        for (j, &d) in dist.iter().enumerate() {
-            survivors[m] = j as u32;
-            m += (d <= bound) as usize;
-        }
-        for &j in &survivors[..m] {
-            if offered[j as usize] != stamp {
-                offer(dist[j as usize], j, &mut best_d, &mut best_i);
+            let bound = best[kk - 1].0;
+            let mut m = 0;
+            for (j, &d) in dist.iter().enumerate() {
+                survivors[m] = j as u32;
+                m += (d <= bound) as usize;
             }
+            for &j in &survivors[..m] {
+                if offered[j as usize] != stamp {
+                    offer(best, (dist[j as usize], j));
+                }
+            }
+            out.extend(best.iter().map(|e| e.1));
         }
-        out.extend_from_slice(&best_i);
     }
 }
 
-/// Inserts `(d, j)` into the sorted lists if it comes before their last entry
-/// (lexicographically), dropping that entry.
+/// Inserts `e` into the sorted list if it comes before its last entry (lexicographically by
+/// distance, then index), dropping that entry.
 #[inline(always)]
-fn offer(d: f64, j: u32, best_d: &mut [f64], best_i: &mut [u32]) {
-    let after = |bd: f64, bi: u32| bd > d || (bd == d && bi > j);
-    let last = best_d.len() - 1;
-    if !after(best_d[last], best_i[last]) {
+fn offer(best: &mut [(f64, u32)], e: (f64, u32)) {
+    let after = |b: (f64, u32)| b.0 > e.0 || (b.0 == e.0 && b.1 > e.1);
+    let last = best.len() - 1;
+    if !after(best[last]) {
         return;
     }
     let mut pos = last;
-    while pos > 0 && after(best_d[pos - 1], best_i[pos - 1]) {
-        best_d[pos] = best_d[pos - 1];
-        best_i[pos] = best_i[pos - 1];
+    while pos > 0 && after(best[pos - 1]) {
+        best[pos] = best[pos - 1];
         pos -= 1;
     }
-    best_d[pos] = d;
-    best_i[pos] = j;
+    best[pos] = e;
 }
 
 /// Circumcentre of `(a, b, c)` and twice its signed area `X`, or `None` when degenerate.
@@ -193,6 +214,7 @@ pub struct InclusionScores {
     scores: Vec<f64>,
     arg: Vec<ArgMin>,
     knn: Vec<u32>,
+    knn_scratch: KnnScratch,
     kk: usize,
     /// Per neighbour slot `(v, l)`: the bisector's unit normal `n` and `L/2` (0 for a
     /// duplicate of `v`), so that `f(v, l) = L/2 − (o − p_v)·n` needs no square root.
@@ -215,7 +237,7 @@ impl InclusionScores {
         let n = points.len();
         // Two spare neighbours, because the triangle's other corners are skipped.
         let want = k.saturating_add(2);
-        nearest_neighbours_into(points, want, &mut self.knn);
+        self.knn_scratch.fill(points, want, &mut self.knn);
         self.kk = want.min(n.saturating_sub(1));
         self.bisectors.clear();
         for (slot, &l) in self.knn.iter().enumerate() {
@@ -304,7 +326,7 @@ impl InclusionScores {
             let (n, half) = bisector(pv, pl);
             let len = 2.0 * half;
             let f = half - ((o[0] - pv[0]) * n[0] + (o[1] - pv[1]) * n[1]);
-            let d_o = [g * (pv[0] - pl[0]) / len, g * (pv[1] - pl[1]) / len];
+            let d_o = [-g * n[0], -g * n[1]];
             let d_l = [
                 g * (pl[0] - o[0] - f * n[0]) / len,
                 g * (pl[1] - o[1] - f * n[1]) / len,
