@@ -1,4 +1,5 @@
-//! Signed distance from a point to a triangle's boundary, and its gradient.
+//! Signed distance from pixel centres to a triangle's boundary, and its gradient, for
+//! [`LANES`] centres of one pixel row at a time.
 //!
 //! The triangle is given in *positive* orientation (edge function
 //! `(v[i+1] - v[i]) × (p - v[i]) ≥ 0` inside). The distance is the minimum over the three
@@ -11,17 +12,26 @@
 //! *line*, `∂d/∂v[i] = −(1−t)·n`, `∂d/∂v[i+1] = −t·n` with `n` the unit outward normal, which
 //! stays smooth as the point crosses the edge. When it is a vertex, `∂d/∂v = sign·(v − p)/|v − p|`
 //! (zero when the point sits exactly on the vertex).
+//!
+//! **Why lanes.** Every function here works on a fixed group of [`LANES`] points with
+//! selects instead of branches, so the compiler keeps a group in vector registers (one
+//! AVX-512 register per quantity, two AVX2 ones); the rasterizer's inner loops are these
+//! functions and nothing else.
 
-/// The nearest boundary feature of a triangle for one point, enough to evaluate the
+/// Pixel centres handled together: eight f64 fill one AVX-512 register.
+pub(crate) const LANES: usize = 8;
+
+/// The nearest boundary feature of a triangle for each lane's point: enough to evaluate the
 /// gradient of the signed distance.
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct Nearest {
+pub(crate) struct DistanceLanes {
     /// Signed Euclidean distance, negative inside.
-    pub d: f64,
-    /// Edge index (0, 1, 2): the edge from `v[e]` to `v[(e+1)%3]`.
-    pub edge: usize,
-    /// Clamped projection parameter along the edge.
-    pub t: f64,
+    pub d: [f64; LANES],
+    /// Index (0, 1, 2) of the nearest edge, the one from `v[e]` to `v[(e+1)%3]`, as a float
+    /// so that it moves through the same selects as the distances.
+    pub edge: [f64; LANES],
+    /// Clamped projection parameter along that edge.
+    pub t: [f64; LANES],
 }
 
 /// A positively oriented triangle with its edges precomputed, for many distance queries.
@@ -29,6 +39,7 @@ pub(crate) struct Nearest {
 pub(crate) struct Prepared {
     v: [[f64; 2]; 3],
     e: [[f64; 2]; 3],
+    /// `1/|e|²`, zero for a zero-length edge.
     inv_len2: [f64; 3],
     /// Unit outward normals of the edges (zero for a zero-length edge).
     n: [[f64; 2]; 3],
@@ -53,35 +64,107 @@ impl Prepared {
         Prepared { v, e, inv_len2, n }
     }
 
-    /// Signed distance from `p` to the boundary (negative inside) and the nearest feature;
-    /// ties between edges go to the lowest edge index.
-    #[inline]
-    pub(crate) fn distance(&self, p: [f64; 2]) -> Nearest {
-        let mut best = f64::INFINITY;
-        let mut edge = 0;
-        let mut tbest = 0.0;
-        let mut inside = true;
+    /// Signed distance from each `(x[l], y)` to the boundary (negative inside) and the
+    /// nearest feature; ties between edges go to the lowest edge index.
+    #[inline(always)]
+    pub(crate) fn distance_lanes(&self, x: &[f64; LANES], y: f64) -> DistanceLanes {
+        let mut best = [f64::INFINITY; LANES];
+        let mut edge = [0.0; LANES];
+        let mut tbest = [0.0; LANES];
+        // Inside iff every edge function is ≥ 0, i.e. iff their minimum is.
+        let mut min_cross = [f64::INFINITY; LANES];
         for i in 0..3 {
             let [ex, ey] = self.e[i];
-            let wx = p[0] - self.v[i][0];
-            let wy = p[1] - self.v[i][1];
-            let t = ((wx * ex + wy * ey) * self.inv_len2[i]).clamp(0.0, 1.0);
-            let dx = wx - t * ex;
-            let dy = wy - t * ey;
-            let d2 = dx * dx + dy * dy;
-            if d2 < best {
-                best = d2;
-                edge = i;
-                tbest = t;
+            let il2 = self.inv_len2[i];
+            let vx = self.v[i][0];
+            let wy = y - self.v[i][1];
+            let fi = i as f64;
+            for l in 0..LANES {
+                let wx = x[l] - vx;
+                let t = (wx * ex + wy * ey) * il2;
+                // clamp(t, 0, 1) as two selects (t is never NaN: il2 is finite).
+                let t = if t > 0.0 { t } else { 0.0 };
+                let t = if t < 1.0 { t } else { 1.0 };
+                let dx = wx - t * ex;
+                let dy = wy - t * ey;
+                let d2 = dx * dx + dy * dy;
+                // Strict: an equally near later edge does not replace an earlier one.
+                let closer = d2 < best[l];
+                best[l] = if closer { d2 } else { best[l] };
+                edge[l] = if closer { fi } else { edge[l] };
+                tbest[l] = if closer { t } else { tbest[l] };
+                let cross = ex * wy - ey * wx;
+                min_cross[l] = if cross < min_cross[l] {
+                    cross
+                } else {
+                    min_cross[l]
+                };
             }
-            inside &= ex * wy - ey * wx >= 0.0;
         }
-        let dist = best.sqrt();
-        Nearest {
-            d: if inside { -dist } else { dist },
-            edge,
-            t: tbest,
+        let mut d = [0.0; LANES];
+        for l in 0..LANES {
+            let dist = best[l].sqrt();
+            d[l] = if min_cross[l] >= 0.0 { -dist } else { dist };
         }
+        DistanceLanes { d, edge, t: tbest }
+    }
+
+    /// Gradient of the signed distance of each lane's point `(x[l], y)` with respect to the
+    /// triangle's vertices, given the nearest feature from [`Prepared::distance_lanes`]:
+    /// `∂d/∂(v0x, v0y, v1x, v1y, v2x, v2y)`, one row per coordinate.
+    #[inline(always)]
+    pub(crate) fn distance_grad_lanes(
+        &self,
+        x: &[f64; LANES],
+        y: f64,
+        near: &DistanceLanes,
+    ) -> [[f64; LANES]; 6] {
+        let mut g = [[0.0; LANES]; 6];
+        for l in 0..LANES {
+            let (e, t, d) = (near.edge[l], near.t[l], near.d[l]);
+            let pick = |a: [f64; 3]| {
+                if e == 0.0 {
+                    a[0]
+                } else if e == 1.0 {
+                    a[1]
+                } else {
+                    a[2]
+                }
+            };
+            let il2 = pick(self.inv_len2);
+            let nx = pick([self.n[0][0], self.n[1][0], self.n[2][0]]);
+            let ny = pick([self.n[0][1], self.n[1][1], self.n[2][1]]);
+            // The edge's end vertex j = (e + 1) mod 3.
+            let j = if e == 2.0 { 0.0 } else { e + 1.0 };
+            let interior = (t > 0.0) & (t < 1.0) & (il2 > 0.0);
+            // Otherwise the nearest point is the vertex k, at distance |d| from p.
+            let k = if t >= 1.0 { j } else { e };
+            let dist = d.abs();
+            let sign = if d < 0.0 { -1.0 } else { 1.0 };
+            let s = if dist > 0.0 { sign / dist } else { 0.0 };
+            for m in 0..3 {
+                let mf = m as f64;
+                let w = if mf == e {
+                    -(1.0 - t)
+                } else if mf == j {
+                    -t
+                } else {
+                    0.0
+                };
+                let vert = if mf == k { s } else { 0.0 };
+                g[2 * m][l] = if interior {
+                    w * nx
+                } else {
+                    vert * (self.v[m][0] - x[l])
+                };
+                g[2 * m + 1][l] = if interior {
+                    w * ny
+                } else {
+                    vert * (self.v[m][1] - y)
+                };
+            }
+        }
+        g
     }
 
     /// The x-range covered by the triangle within the horizontal band `[y0, y1]`, if any.
@@ -107,42 +190,40 @@ impl Prepared {
     }
 }
 
-impl Prepared {
-    /// Gradient of the signed distance with respect to the triangle's three vertices, given
-    /// the nearest feature found by [`Prepared::distance`]. Returns `∂d/∂v[0..3]`.
-    #[inline]
-    pub(crate) fn distance_grad(&self, p: [f64; 2], near: &Nearest) -> [[f64; 2]; 3] {
-        let mut g = [[0.0; 2]; 3];
-        let i = near.edge;
-        let j = (i + 1) % 3;
-        if near.t > 0.0 && near.t < 1.0 && self.inv_len2[i] > 0.0 {
-            let [nx, ny] = self.n[i];
-            g[i] = [-(1.0 - near.t) * nx, -(1.0 - near.t) * ny];
-            g[j] = [-near.t * nx, -near.t * ny];
-        } else {
-            // The nearest point is the vertex q, at distance |d| from p.
-            let k = if near.t >= 1.0 { j } else { i };
-            let q = self.v[k];
-            let dist = near.d.abs();
-            if dist > 0.0 {
-                let s = if near.d < 0.0 { -1.0 } else { 1.0 } / dist;
-                g[k] = [s * (q[0] - p[0]), s * (q[1] - p[1])];
-            }
-        }
-        g
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn signed_distance(v: &[[f64; 2]; 3], p: [f64; 2]) -> Nearest {
-        Prepared::new(*v).distance(p)
+    /// Distance and gradient of one point, through lane 3 of a group whose other lanes hold
+    /// unrelated points (so lanes cannot leak into each other unnoticed).
+    fn at(v: &[[f64; 2]; 3], p: [f64; 2]) -> (DistanceLanes, [[f64; 2]; 3], usize) {
+        let pr = Prepared::new(*v);
+        let mut x: [f64; LANES] = std::array::from_fn(|l| 0.37 * l as f64 - 1.1);
+        x[3] = p[0];
+        let near = pr.distance_lanes(&x, p[1]);
+        let g = pr.distance_grad_lanes(&x, p[1], &near);
+        let grad = std::array::from_fn(|m| [g[2 * m][3], g[2 * m + 1][3]]);
+        (near, grad, 3)
     }
 
-    fn signed_distance_grad(v: &[[f64; 2]; 3], p: [f64; 2], n: &Nearest) -> [[f64; 2]; 3] {
-        Prepared::new(*v).distance_grad(p, n)
+    fn dist(v: &[[f64; 2]; 3], p: [f64; 2]) -> f64 {
+        let (near, _, l) = at(v, p);
+        near.d[l]
+    }
+
+    /// Reference: minimum distance to the three segments, sign from the three edge functions.
+    fn reference(v: &[[f64; 2]; 3], p: [f64; 2]) -> f64 {
+        let mut best = f64::INFINITY;
+        let mut inside = true;
+        for i in 0..3 {
+            let (a, b) = (v[i], v[(i + 1) % 3]);
+            let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+            let (wx, wy) = (p[0] - a[0], p[1] - a[1]);
+            let t = ((wx * ex + wy * ey) / (ex * ex + ey * ey)).clamp(0.0, 1.0);
+            best = best.min((wx - t * ex).hypot(wy - t * ey));
+            inside &= ex * wy - ey * wx >= 0.0;
+        }
+        if inside { -best } else { best }
     }
 
     fn tri() -> [[f64; 2]; 3] {
@@ -153,10 +234,39 @@ mod tests {
     #[test]
     fn sign_convention_negative_inside() {
         let v = tri();
-        assert!(signed_distance(&v, [0.2, 0.2]).d < 0.0);
-        assert!(signed_distance(&v, [1.0, 1.0]).d > 0.0);
-        assert!((signed_distance(&v, [0.5, -0.5]).d - 0.5).abs() < 1e-15);
-        assert!((signed_distance(&v, [0.1, 0.3]).d + 0.1).abs() < 1e-15);
+        assert!(dist(&v, [0.2, 0.2]) < 0.0);
+        assert!(dist(&v, [1.0, 1.0]) > 0.0);
+        assert!((dist(&v, [0.5, -0.5]) - 0.5).abs() < 1e-15);
+        assert!((dist(&v, [0.1, 0.3]) + 0.1).abs() < 1e-15);
+    }
+
+    #[test]
+    fn every_lane_matches_the_reference() {
+        let v = [[0.1, -0.2], [0.9, 0.1], [0.2, 0.8]];
+        let pr = Prepared::new(v);
+        for row in 0..20 {
+            let y = -0.6 + 0.09 * row as f64;
+            let x: [f64; LANES] = std::array::from_fn(|l| -0.4 + 0.21 * l as f64);
+            let near = pr.distance_lanes(&x, y);
+            for l in 0..LANES {
+                let r = reference(&v, [x[l], y]);
+                assert!(
+                    (near.d[l] - r).abs() < 1e-14,
+                    "({}, {y}): {} vs {r}",
+                    x[l],
+                    near.d[l]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn ties_between_edges_go_to_the_lower_index() {
+        // (−1, −1) is nearest to vertex 0, reached through edge 0 (its start, t = 0) and
+        // edge 2 (its end, t = 1) at exactly the same distance; edge 0 must win.
+        let (near, _, l) = at(&tri(), [-1.0, -1.0]);
+        assert_eq!(near.edge[l], 0.0);
+        assert_eq!(near.t[l], 0.0);
     }
 
     #[test]
@@ -176,8 +286,7 @@ mod tests {
             [0.5, -0.4],
             [0.45, 0.2],
         ] {
-            let n = signed_distance(&v, p);
-            let g = signed_distance_grad(&v, p, &n);
+            let (_, g, _) = at(&v, p);
             for k in 0..3 {
                 for c in 0..2 {
                     let h = 1e-6;
@@ -185,7 +294,7 @@ mod tests {
                     vp[k][c] += h;
                     let mut vm = v;
                     vm[k][c] -= h;
-                    let fd = (signed_distance(&vp, p).d - signed_distance(&vm, p).d) / (2.0 * h);
+                    let fd = (dist(&vp, p) - dist(&vm, p)) / (2.0 * h);
                     assert!(
                         (fd - g[k][c]).abs() < 1e-6,
                         "p {p:?} k {k} c {c}: {fd} vs {}",

@@ -21,6 +21,14 @@ pub enum RasterError {
         /// The offending value.
         value: f64,
     },
+    /// A value of the image gradient passed to backward is NaN or infinite.
+    #[error("image gradient at pixel {index} is not finite ({value})")]
+    NonFiniteImageGradient {
+        /// Index of the pixel (row-major).
+        index: usize,
+        /// The offending value.
+        value: f64,
+    },
     /// A face refers to a vertex that does not exist.
     #[error("face {face} refers to vertex {vertex}, but there are only {vertices} vertices")]
     FaceIndexOutOfRange {

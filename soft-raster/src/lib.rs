@@ -44,16 +44,17 @@ mod distance;
 mod error;
 mod hard;
 mod iou;
+mod logistic;
 mod picture;
 mod soft;
 
 pub use error::RasterError;
 pub use hard::{hard_coverage, hard_mask};
 pub use iou::{IOU_EPS, resample_bilinear, resample_bilinear_into, soft_iou, soft_iou_backward};
+pub use logistic::sigmoid;
 pub use picture::{Rgba, Style, draw_mesh};
 pub use soft::{
     DistanceMode, MeshGrad, SoftMesh, SoftOptions, SoftRaster, backward_batch, forward_batch,
-    sigmoid,
 };
 
 /// A point in normalised device coordinates, `[x, y]`.

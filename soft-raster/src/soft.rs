@@ -33,17 +33,27 @@
 //! With `max_faces_per_pixel = Some(k)`, each pixel keeps the `k` pairs with the largest `α`
 //! (ties: lower face index first); the rest contribute neither image nor gradient.
 //!
+//! # Spans and vector code
+//! Forward visits each face's rows and, within a row, groups of [`LANES`] = 8 consecutive
+//! pixels (a *span*); distance, coverage and, in backward, the gradient are computed for
+//! the whole group with the lane functions of the distance and logistic modules. A pair
+//! that is dropped (culled, past the row's visited columns, or over the face limit) stays
+//! in its span with coverage exactly 0, so `α = 0` and it contributes exactly nothing to
+//! the image or the gradients. Those loops are compiled three times — AVX-512F, AVX2, and
+//! the build's baseline — and the widest one the CPU has is chosen when the rasterizer is
+//! created; all three give bit-identical results (tested). The calls of the first two are
+//! the crate's only `unsafe` code: a `#[target_feature]` function may only be called after
+//! the CPU is known to support the feature, which the call checks right there.
+//!
 //! # Degenerate faces
 //! A face whose three vertices have exactly zero signed area renders nothing and gets zero
 //! gradient (its area, and so its inside, is empty; near-degenerate faces are rendered
 //! normally).
 
-use crate::distance::{Nearest, Prepared};
+use crate::distance::{DistanceLanes, LANES, Prepared};
 use crate::error::RasterError;
+use crate::logistic::{sigmoid, sigmoid_lanes};
 use crate::{Face, Point, pixel_center, validate_mesh, validate_size};
-
-/// Columns of a row whose distances are computed before their sigmoids.
-const ROW_RUN: usize = 16;
 
 /// How the distance from a pixel centre to a face enters `sigmoid(−d/σ)`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -102,47 +112,107 @@ impl SoftOptions {
     }
 }
 
-/// Numerically stable logistic function: one `exp` of `−|x|` (never overflows), one division.
-#[inline]
-pub fn sigmoid(x: f64) -> f64 {
-    let e = (-x.abs()).exp();
-    let s = 1.0 / (1.0 + e);
-    if x >= 0.0 { s } else { e * s }
+/// The vector extension the lane loops are compiled for; [`Isa::detect`] picks the widest
+/// the CPU has. Every choice computes bit-for-bit the same results (nothing is contracted
+/// into fused multiply–adds or reordered); only the speed differs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Isa {
+    /// AVX-512F: one 8-lane register per quantity.
+    #[cfg(target_arch = "x86_64")]
+    Avx512,
+    /// AVX2: two 4-lane registers per quantity.
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    /// Whatever the build targets (SSE2 on a default x86-64 build).
+    Baseline,
 }
 
-/// One kept (face, pixel) pair, with what the backward pass needs.
+impl Isa {
+    fn detect() -> Isa {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                return Isa::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                return Isa::Avx2;
+            }
+        }
+        Isa::Baseline
+    }
+}
+
+/// Defines `$name`, which runs `$body` compiled for `self.isa` (the lane loops of
+/// [`crate::distance`] and [`crate::logistic`] are `#[inline(always)]`, so they are
+/// compiled into each version).
+macro_rules! dispatched {
+    ($(#[$doc:meta])* fn $name:ident(&mut self $(, $arg:ident: $ty:ty)*) => $body:ident) => {
+        $(#[$doc])*
+        #[allow(unsafe_code)]
+        fn $name(&mut self $(, $arg: $ty)*) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f")]
+                fn avx512(r: &mut SoftRaster $(, $arg: $ty)*) {
+                    r.$body($($arg),*)
+                }
+                #[target_feature(enable = "avx2")]
+                fn avx2(r: &mut SoftRaster $(, $arg: $ty)*) {
+                    r.$body($($arg),*)
+                }
+                match self.isa {
+                    Isa::Avx512 if std::arch::is_x86_feature_detected!("avx512f") => {
+                        // SAFETY: the CPU supports AVX-512F (checked in the guard), the
+                        // only requirement of the `target_feature` function.
+                        return unsafe { avx512(self $(, $arg)*) };
+                    }
+                    Isa::Avx2 if std::arch::is_x86_feature_detected!("avx2") => {
+                        // SAFETY: the CPU supports AVX2 (checked in the guard).
+                        return unsafe { avx2(self $(, $arg)*) };
+                    }
+                    _ => {}
+                }
+            }
+            self.$body($($arg),*)
+        }
+    };
+}
+
+/// Up to [`LANES`] consecutive pixels of one row visited for one face, with what backward
+/// needs. Lanes whose pair is dropped (past the cutoff, past the row's visited columns, or
+/// over the per-pixel face limit) have coverage exactly 0, so `α = 0` and every term of
+/// the forward product and of the gradient that they touch is exactly zero.
 #[derive(Debug, Clone, Copy)]
-struct Frag {
-    pixel: u32,
+struct Span {
     face: u32,
-    /// Row and column of the pixel, so backward finds its centre without a division.
+    /// Pixel index (`row·width + col`) of lane 0; lane `l` is the pixel after it by `l`.
+    pixel: u32,
     row: u16,
     col: u16,
-    /// Nearest edge (see [`Nearest`]).
-    edge: u32,
-    alpha: f64,
-    /// Soft coverage `sigmoid(−d/σ)`.
-    cover: f64,
+    /// Soft coverage `sigmoid(−D/σ)`, 0 for dropped lanes.
+    cover: [f64; LANES],
     /// Signed distance and projection parameter of the nearest feature.
-    d: f64,
-    t: f64,
+    d: [f64; LANES],
+    t: [f64; LANES],
+    /// Nearest edge (see [`DistanceLanes`]).
+    edge: [u8; LANES],
 }
 
-impl Frag {
-    fn near(&self) -> Nearest {
-        Nearest {
-            d: self.d,
-            edge: self.edge as usize,
-            t: self.t,
-        }
-    }
+/// A kept pair, while the per-pixel face limit sorts them.
+#[derive(Debug, Clone, Copy)]
+struct Ranked {
+    pixel: u32,
+    face: u32,
+    alpha: f64,
+    span: u32,
+    lane: u8,
 }
 
 /// A soft rasterizer with its reusable buffers: call [`SoftRaster::forward`], read the
 /// image, then optionally [`SoftRaster::backward`] with the gradient of a loss.
 ///
-/// Memory is `O(pixels + kept face–pixel pairs)`; nothing is allocated per pixel, and the
-/// buffers are kept between calls.
+/// Memory is `O(pixels + visited face–pixel pairs)`; nothing is allocated per pixel, and
+/// the buffers are kept between calls.
 #[derive(Debug, Clone)]
 pub struct SoftRaster {
     opts: SoftOptions,
@@ -151,20 +221,25 @@ pub struct SoftRaster {
     oriented: Vec<Option<Face>>,
     logits: Vec<f64>,
     gates: Vec<f64>,
-    raw: Vec<Frag>,
-    frags: Vec<Frag>,
-    start: Vec<u32>,
-    cursor: Vec<u32>,
+    /// The visited spans, face by face and row by row within a face.
+    spans: Vec<Span>,
+    ranked: Vec<Ranked>,
     image: Vec<f64>,
-    /// Per-pixel running products (transmittance, then suffix products in backward).
+    /// Per-pixel running products (transmittance in forward, prefix then suffix products
+    /// in backward), padded by [`LANES`] so that a span's lanes past the last pixel land in
+    /// it.
     run: Vec<f64>,
-    /// Per-pair prefix products in backward.
-    scratch: Vec<f64>,
-    /// Pixel-centre coordinates of each column and row.
+    /// Per-span prefix products in backward.
+    prefix: Vec<[f64; LANES]>,
+    /// `∂L/∂I`, padded like `run`.
+    d_image: Vec<f64>,
+    /// Pixel-centre coordinates of each column (padded by [`LANES`]) and row.
     xs: Vec<f64>,
     ys: Vec<f64>,
     visited: usize,
+    kept: usize,
     has_forward: bool,
+    isa: Isa,
 }
 
 impl SoftRaster {
@@ -177,21 +252,22 @@ impl SoftRaster {
             oriented: Vec::new(),
             logits: Vec::new(),
             gates: Vec::new(),
-            raw: Vec::new(),
-            frags: Vec::new(),
-            start: Vec::new(),
-            cursor: Vec::new(),
+            spans: Vec::new(),
+            ranked: Vec::new(),
             image: Vec::new(),
             run: Vec::new(),
-            scratch: Vec::new(),
-            xs: (0..opts.width)
+            prefix: Vec::new(),
+            d_image: Vec::new(),
+            xs: (0..opts.width + LANES)
                 .map(|c| pixel_center(0, c, opts.width, opts.height)[0])
                 .collect(),
             ys: (0..opts.height)
                 .map(|r| pixel_center(r, 0, opts.width, opts.height)[1])
                 .collect(),
             visited: 0,
+            kept: 0,
             has_forward: false,
+            isa: Isa::detect(),
         })
     }
 
@@ -212,7 +288,7 @@ impl SoftRaster {
 
     /// Number of (face, pixel) pairs kept by the last forward pass.
     pub fn pair_count(&self) -> usize {
-        self.frags.len()
+        self.kept
     }
 
     /// Renders `faces` of `vertices` with one gate logit per face. Returns the image.
@@ -233,8 +309,7 @@ impl SoftRaster {
         if let Some((index, &value)) = logits.iter().enumerate().find(|(_, l)| !l.is_finite()) {
             return Err(RasterError::NonFiniteLogit { index, value });
         }
-        let (w, h) = (self.opts.width, self.opts.height);
-        let npix = w * h;
+        let npix = self.opts.width * self.opts.height;
         self.has_forward = false;
         self.vertices.clear();
         self.vertices.extend_from_slice(vertices);
@@ -245,11 +320,46 @@ impl SoftRaster {
         self.oriented.clear();
         self.oriented
             .extend(faces.iter().map(|f| orient(vertices, *f)));
-        self.raw.clear();
+        self.spans.clear();
         self.visited = 0;
+        self.kept = 0;
+        self.rasterize();
+        if let Some(k) = self.opts.max_faces_per_pixel {
+            self.keep_largest(k);
+        }
 
-        let eps = self.opts.epsilon;
-        let sigma = self.opts.sigma;
+        // Transmittance ∏(1 − α) per pixel, then I = 1 − transmittance. The spans stay in
+        // face order: a product only needs each pixel's factors in a fixed order.
+        self.run.clear();
+        self.run.resize(npix + LANES, 1.0);
+        for s in &self.spans {
+            let g = self.gates[s.face as usize];
+            let p = s.pixel as usize;
+            let (cover, run) = (s.cover, lanes_mut(&mut self.run, p));
+            // Loads before stores (copies), so the lanes go through one vector each.
+            *run = mul_one_minus(*run, g, &cover);
+        }
+        self.image.clear();
+        self.image.extend(self.run[..npix].iter().map(|t| 1.0 - t));
+        self.has_forward = true;
+        Ok(&self.image)
+    }
+
+    dispatched! {
+        /// [`SoftRaster::rasterize_lanes`] with the CPU's vector extension.
+        fn rasterize(&mut self) => rasterize_lanes
+    }
+
+    dispatched! {
+        /// [`SoftRaster::backward_lanes`] with the CPU's vector extension.
+        fn backward_spans(&mut self, d_vertices: &mut [Point], d_logits: &mut [f64]) => backward_lanes
+    }
+
+    /// The visited spans of every face, with their coverage (the forward's inner loops).
+    #[inline(always)]
+    fn rasterize_lanes(&mut self) {
+        let (w, h) = (self.opts.width, self.opts.height);
+        let (eps, sigma, mode) = (self.opts.epsilon, self.opts.sigma, self.opts.distance);
         let inv_sigma = 1.0 / sigma;
         for (k, face) in self.oriented.iter().enumerate() {
             let Some(f) = face else { continue };
@@ -257,11 +367,7 @@ impl SoftRaster {
             if eps > 0.0 && g < eps {
                 continue;
             }
-            let v = [
-                vertices[f[0] as usize],
-                vertices[f[1] as usize],
-                vertices[f[2] as usize],
-            ];
+            let v = f.map(|i| self.vertices[i as usize]);
             let tri = Prepared::new(v);
             // α ≥ ε ⇔ sigmoid(−D/σ) ≥ ε/g ⇔ D ≤ σ·ln(g/ε − 1) = D_cut, with D the distance
             // in the mode's units; the growth of the bounding box is D_cut as a length.
@@ -270,13 +376,10 @@ impl SoftRaster {
             } else {
                 f64::INFINITY
             };
-            let grow = match self.opts.distance {
+            let grow = match mode {
                 DistanceMode::Euclidean => dcut.max(0.0),
                 DistanceMode::SignedSquared => dcut.max(0.0).sqrt(),
             };
-            // Pairs clearly past the cutoff skip the exponential; the exact test on α below
-            // decides the rest, so rounding at the threshold is the same as without the skip.
-            let skip = dcut + 1e-9 * (1.0 + dcut.abs());
             let (r0, r1) = pixel_range(
                 v[0][1].min(v[1][1]).min(v[2][1]) - grow,
                 v[0][1].max(v[1][1]).max(v[2][1]) + grow,
@@ -290,108 +393,75 @@ impl SoftRaster {
                 };
                 let (c0, c1) = pixel_range(x0 - grow, x1 + grow, w);
                 self.visited += c1 - c0;
-                // Distances of a run of columns first (no calls, no stores but the run's),
-                // so consecutive pixels overlap in the pipeline; then their sigmoids.
-                let mut near_run = [Nearest {
-                    d: 0.0,
-                    edge: 0,
-                    t: 0.0,
-                }; ROW_RUN];
-                for start in (c0..c1).step_by(ROW_RUN) {
-                    let end = (start + ROW_RUN).min(c1);
-                    for (slot, c) in near_run.iter_mut().zip(start..end) {
-                        *slot = tri.distance([self.xs[c], y]);
+                for col in (c0..c1).step_by(LANES) {
+                    // `xs` is padded, so the lanes past `c1` read valid centres; they are
+                    // dropped below like culled pairs.
+                    let x: &[f64; LANES] = lanes(&self.xs, col);
+                    let near = tri.distance_lanes(x, y);
+                    let mut z = [0.0; LANES];
+                    for (z, &d) in z.iter_mut().zip(&near.d) {
+                        *z = -coverage_distance(mode, d) * inv_sigma;
                     }
-                    for (c, &near) in (start..end).zip(near_run.iter()) {
-                        let d = coverage_distance(self.opts.distance, near.d);
-                        if d > skip {
-                            continue;
-                        }
-                        let cover = sigmoid(-d * inv_sigma);
-                        let alpha = g * cover;
-                        if alpha >= eps && alpha > 0.0 {
-                            self.raw.push(Frag {
-                                pixel: (r * w + c) as u32,
-                                face: k as u32,
-                                row: r as u16,
-                                col: c as u16,
-                                edge: near.edge as u32,
-                                alpha,
-                                cover,
-                                d: near.d,
-                                t: near.t,
-                            });
-                        }
+                    let mut cover = sigmoid_lanes(&z);
+                    let live = c1 - col;
+                    for (l, c) in cover.iter_mut().enumerate() {
+                        let alpha = g * *c;
+                        let keep = l < live && alpha >= eps && alpha > 0.0;
+                        *c = if keep { *c } else { 0.0 };
+                    }
+                    let kept = cover.iter().filter(|&&c| c > 0.0).count();
+                    if kept > 0 {
+                        self.kept += kept;
+                        self.spans.push(Span {
+                            face: k as u32,
+                            pixel: (r * w + col) as u32,
+                            row: r as u16,
+                            col: col as u16,
+                            cover,
+                            d: near.d,
+                            t: near.t,
+                            edge: near.edge.map(|e| e as u8),
+                        });
                     }
                 }
             }
         }
-
-        // The pairs stay in face order: the products below and in backward only need each
-        // pixel's pairs in a fixed order, whatever it is. The per-pixel limit sorts them by
-        // pixel first.
-        if let Some(k) = self.opts.max_faces_per_pixel {
-            self.sort_by_pixel(npix);
-            self.keep_largest(k, npix);
-        } else {
-            std::mem::swap(&mut self.raw, &mut self.frags);
-        }
-
-        // Transmittance ∏(1 − α) per pixel, then I = 1 − transmittance.
-        self.image.clear();
-        self.image.resize(npix, 1.0);
-        for f in &self.frags {
-            self.image[f.pixel as usize] *= 1.0 - f.alpha;
-        }
-        for v in &mut self.image {
-            *v = 1.0 - *v;
-        }
-        self.has_forward = true;
-        Ok(&self.image)
     }
 
-    /// Counting sort of the pairs by pixel into `frags`; within a pixel, faces stay in index
-    /// order. Leaves each pixel's range in `start`.
-    fn sort_by_pixel(&mut self, npix: usize) {
-        self.start.clear();
-        self.start.resize(npix + 1, 0);
-        for f in &self.raw {
-            self.start[f.pixel as usize + 1] += 1;
-        }
-        for i in 0..npix {
-            self.start[i + 1] += self.start[i];
-        }
-        self.frags.clear();
-        self.frags.extend_from_slice(&self.raw);
-        self.cursor.clear();
-        self.cursor.extend_from_slice(&self.start[..npix]);
-        for f in &self.raw {
-            let slot = &mut self.cursor[f.pixel as usize];
-            self.frags[*slot as usize] = *f;
-            *slot += 1;
-        }
-    }
-
-    /// Keeps, per pixel, the `k` pairs with the largest α (ties to the lower face index).
-    fn keep_largest(&mut self, k: usize, npix: usize) {
-        let mut write = 0usize;
-        let mut read_start = 0usize;
-        for px in 0..npix {
-            let e = self.start[px + 1] as usize;
-            let slice = &mut self.frags[read_start..e];
-            if slice.len() > k {
-                slice.sort_by(|a, b| b.alpha.total_cmp(&a.alpha).then(a.face.cmp(&b.face)));
+    /// Keeps, per pixel, the `k` pairs with the largest α (ties to the lower face index) by
+    /// dropping the others' lanes.
+    fn keep_largest(&mut self, k: usize) {
+        self.ranked.clear();
+        for (si, s) in self.spans.iter().enumerate() {
+            let g = self.gates[s.face as usize];
+            for (l, &c) in s.cover.iter().enumerate() {
+                if c > 0.0 {
+                    self.ranked.push(Ranked {
+                        pixel: s.pixel + l as u32,
+                        face: s.face,
+                        alpha: g * c,
+                        span: si as u32,
+                        lane: l as u8,
+                    });
+                }
             }
-            let n = slice.len().min(k);
-            for i in 0..n {
-                self.frags[write + i] = self.frags[read_start + i];
-            }
-            read_start = e;
-            self.start[px] = write as u32;
-            write += n;
         }
-        self.start[npix] = write as u32;
-        self.frags.truncate(write);
+        self.ranked.sort_unstable_by(|a, b| {
+            a.pixel
+                .cmp(&b.pixel)
+                .then(b.alpha.total_cmp(&a.alpha))
+                .then(a.face.cmp(&b.face))
+        });
+        let mut rank = 0;
+        let mut pixel = u32::MAX;
+        for e in &self.ranked {
+            rank = if e.pixel == pixel { rank + 1 } else { 1 };
+            pixel = e.pixel;
+            if rank > k {
+                self.spans[e.span as usize].cover[e.lane as usize] = 0.0;
+                self.kept -= 1;
+            }
+        }
     }
 
     /// Backward pass of the last forward: given `∂L/∂I` (one value per pixel), writes
@@ -409,63 +479,136 @@ impl SoftRaster {
         check_len("d_image", npix, d_image.len())?;
         check_len("d_vertices", self.vertices.len(), d_vertices.len())?;
         check_len("d_logits", self.logits.len(), d_logits.len())?;
+        if let Some((index, &value)) = d_image.iter().enumerate().find(|(_, g)| !g.is_finite()) {
+            return Err(RasterError::NonFiniteImageGradient { index, value });
+        }
         d_vertices.fill([0.0; 2]);
         d_logits.fill(0.0);
-        let inv_sigma = 1.0 / self.opts.sigma;
-        // Π_k = ∏_{m≠k}(1 − α_m) = prefix_k · suffix_k over each pixel's pairs in list order:
-        // prefixes in a forward sweep, suffixes in the reverse sweep, one running product per
-        // pixel each (no division by 1 − α_k).
-        let n = self.frags.len();
-        self.scratch.clear();
-        self.scratch.resize(n, 0.0);
-        self.run.clear();
-        self.run.resize(npix, 1.0);
-        for (pre, f) in self.scratch.iter_mut().zip(&self.frags) {
-            let r = &mut self.run[f.pixel as usize];
-            *pre = *r;
-            *r *= 1.0 - f.alpha;
-        }
-        self.run.fill(1.0);
-        let mut prepared_face = usize::MAX;
-        let mut prepared = Prepared::new([[0.0; 2]; 3]);
-        for (f, &prefix) in self.frags.iter().zip(&self.scratch).rev() {
-            let px = f.pixel as usize;
-            let suffix = self.run[px];
-            self.run[px] *= 1.0 - f.alpha;
-            let gi = d_image[px];
-            if gi == 0.0 {
-                continue;
-            }
-            let d_alpha = gi * prefix * suffix;
-            let k = f.face as usize;
-            let Some(tri) = self.oriented[k] else {
-                continue;
-            };
-            let g = self.gates[k];
-            let (near, pk) = (f.near(), f.cover);
-            d_logits[k] += d_alpha * g * (1.0 - g) * pk;
-            let mut d_d = -d_alpha * g * pk * (1.0 - pk) * inv_sigma;
-            if self.opts.distance == DistanceMode::SignedSquared {
-                // D = d·|d| ⇒ ∂D/∂d = 2|d|.
-                d_d *= 2.0 * near.d.abs();
-            }
-            if d_d != 0.0 {
-                // Pairs come face by face: prepare each face once.
-                if prepared_face != k {
-                    prepared = Prepared::new(tri.map(|i| self.vertices[i as usize]));
-                    prepared_face = k;
-                }
-                let p = [self.xs[f.col as usize], self.ys[f.row as usize]];
-                let gv = prepared.distance_grad(p, &near);
-                for (c, vi) in tri.iter().enumerate() {
-                    let dv = &mut d_vertices[*vi as usize];
-                    dv[0] += d_d * gv[c][0];
-                    dv[1] += d_d * gv[c][1];
-                }
-            }
-        }
+        self.d_image.clear();
+        self.d_image.extend_from_slice(d_image);
+        self.d_image.resize(npix + LANES, 0.0);
+        self.backward_spans(d_vertices, d_logits);
         Ok(())
     }
+
+    /// The backward's sweeps over the spans.
+    #[inline(always)]
+    fn backward_lanes(&mut self, d_vertices: &mut [Point], d_logits: &mut [f64]) {
+        let npix = self.opts.width * self.opts.height;
+        let inv_sigma = 1.0 / self.opts.sigma;
+        let squared = self.opts.distance == DistanceMode::SignedSquared;
+        // Π_k = ∏_{m≠k}(1 − α_m) = prefix_k · suffix_k over each pixel's pairs in span order:
+        // prefixes in a forward sweep, suffixes in the reverse sweep, one running product per
+        // pixel each (no division by 1 − α_k).
+        self.run.clear();
+        self.run.resize(npix + LANES, 1.0);
+        self.prefix.clear();
+        for s in &self.spans {
+            let g = self.gates[s.face as usize];
+            let run = lanes_mut(&mut self.run, s.pixel as usize);
+            let before = *run;
+            *run = mul_one_minus(before, g, &s.cover);
+            self.prefix.push(before);
+        }
+        self.run.fill(1.0);
+        // Per face (spans come face by face): ∂L/∂logit and ∂L/∂(its three vertices), one
+        // partial sum per lane, added to the outputs when the face changes.
+        let mut face = usize::MAX;
+        let mut tri = Prepared::new([[0.0; 2]; 3]);
+        let mut d_logit = [0.0; LANES];
+        let mut d_tri = [[0.0; LANES]; 6];
+        for (s, prefix) in self.spans.iter().zip(&self.prefix).rev() {
+            let k = s.face as usize;
+            if k != face {
+                self.flush(face, &mut d_logit, &mut d_tri, d_vertices, d_logits);
+                face = k;
+                if let Some(f) = self.oriented[k] {
+                    tri = Prepared::new(f.map(|i| self.vertices[i as usize]));
+                }
+            }
+            let g = self.gates[k];
+            let p = s.pixel as usize;
+            let suffix = *lanes(&self.run, p);
+            *lanes_mut(&mut self.run, p) = mul_one_minus(suffix, g, &s.cover);
+            let gi = *lanes(&self.d_image, p);
+            let (cover, prefix, dist) = (s.cover, *prefix, s.d);
+            let mut d_d = [0.0; LANES];
+            for l in 0..LANES {
+                let pk = cover[l];
+                // ∂I/∂α_k = Π_k; ∂α/∂logit = g(1 − g)·p_k; ∂α/∂d = −g·p_k(1 − p_k)/σ.
+                let d_alpha = gi[l] * prefix[l] * suffix[l];
+                d_logit[l] += d_alpha * g * (1.0 - g) * pk;
+                let dd = -d_alpha * g * pk * (1.0 - pk) * inv_sigma;
+                // D = d·|d| ⇒ ∂D/∂d = 2|d|.
+                d_d[l] = if squared {
+                    dd * 2.0 * dist[l].abs()
+                } else {
+                    dd
+                };
+            }
+            let x = lanes(&self.xs, s.col as usize);
+            let near = DistanceLanes {
+                d: s.d,
+                edge: s.edge.map(f64::from),
+                t: s.t,
+            };
+            let gv = tri.distance_grad_lanes(x, self.ys[s.row as usize], &near);
+            for (acc, g) in d_tri.iter_mut().zip(&gv) {
+                for l in 0..LANES {
+                    acc[l] += d_d[l] * g[l];
+                }
+            }
+        }
+        self.flush(face, &mut d_logit, &mut d_tri, d_vertices, d_logits);
+    }
+
+    /// Adds one face's per-lane partial sums to the gradients and clears them.
+    fn flush(
+        &self,
+        face: usize,
+        d_logit: &mut [f64; LANES],
+        d_tri: &mut [[f64; LANES]; 6],
+        d_vertices: &mut [Point],
+        d_logits: &mut [f64],
+    ) {
+        let Some(Some(f)) = self.oriented.get(face) else {
+            return;
+        };
+        d_logits[face] += d_logit.iter().sum::<f64>();
+        for (m, &vi) in f.iter().enumerate() {
+            let dv = &mut d_vertices[vi as usize];
+            dv[0] += d_tri[2 * m].iter().sum::<f64>();
+            dv[1] += d_tri[2 * m + 1].iter().sum::<f64>();
+        }
+        *d_logit = [0.0; LANES];
+        *d_tri = [[0.0; LANES]; 6];
+    }
+}
+
+/// `run[l] · (1 − g·cover[l])`: a running product of `1 − α` over a span's lanes.
+#[inline(always)]
+fn mul_one_minus(run: [f64; LANES], g: f64, cover: &[f64; LANES]) -> [f64; LANES] {
+    let mut out = [0.0; LANES];
+    for l in 0..LANES {
+        out[l] = run[l] * (1.0 - g * cover[l]);
+    }
+    out
+}
+
+/// The [`LANES`] values of a padded buffer from `at` on.
+#[inline(always)]
+fn lanes(buf: &[f64], at: usize) -> &[f64; LANES] {
+    buf[at..at + LANES]
+        .try_into()
+        .expect("a slice of LANES elements")
+}
+
+/// [`lanes`], mutable.
+#[inline(always)]
+fn lanes_mut(buf: &mut [f64], at: usize) -> &mut [f64; LANES] {
+    (&mut buf[at..at + LANES])
+        .try_into()
+        .expect("a slice of LANES elements")
 }
 
 #[inline]
@@ -579,4 +722,75 @@ pub fn backward_batch(
             g.logits.resize(r.logits.len(), 0.0);
             r.backward(di, &mut g.vertices, &mut g.logits)
         })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Image and gradients of a few overlapping faces (some at the culling threshold, one
+    /// with a per-pixel limit) with the lane loops compiled for `isa`.
+    fn run(isa: Isa, opts: SoftOptions) -> (Vec<f64>, Vec<Point>, Vec<f64>, usize) {
+        let v = [
+            [-0.71, -0.52],
+            [0.63, -0.41],
+            [0.04, 0.77],
+            [-0.2, -0.9],
+            [0.95, 0.3],
+            [-0.93, 0.61],
+            [0.1, 0.05],
+        ];
+        let f = [[0, 1, 2], [3, 4, 6], [5, 6, 2], [0, 6, 5], [1, 4, 6]];
+        let l = [2.0, -1.0, 0.5, -7.5, 3.0];
+        let mut r = SoftRaster::new(opts).unwrap();
+        r.isa = isa;
+        let image = r.forward(&v, &f, &l).unwrap().to_vec();
+        let d_image: Vec<f64> = (0..image.len())
+            .map(|i| ((i * 7919) % 13) as f64 / 6.0 - 1.0)
+            .collect();
+        let (mut dv, mut dl) = (vec![[0.0; 2]; v.len()], vec![0.0; f.len()]);
+        r.backward(&d_image, &mut dv, &mut dl).unwrap();
+        (image, dv, dl, r.pair_count())
+    }
+
+    #[test]
+    fn every_instruction_set_gives_the_same_bits() {
+        let mut isas = vec![Isa::Baseline];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                isas.push(Isa::Avx2);
+            }
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                isas.push(Isa::Avx512);
+            }
+        }
+        for opts in [
+            SoftOptions {
+                width: 37,
+                height: 29,
+                epsilon: 1e-3,
+                ..Default::default()
+            },
+            SoftOptions {
+                width: 23,
+                height: 31,
+                sigma: 3e-3,
+                distance: DistanceMode::SignedSquared,
+                epsilon: 0.0,
+                max_faces_per_pixel: Some(2),
+            },
+        ] {
+            let base = run(Isa::Baseline, opts);
+            assert!(base.3 > 0);
+            for &isa in &isas {
+                let other = run(isa, opts);
+                assert_eq!(
+                    format!("{base:?}"),
+                    format!("{other:?}"),
+                    "{isa:?} differs from the baseline"
+                );
+            }
+        }
+    }
 }

@@ -193,6 +193,14 @@ fn bad_input_gets_typed_errors() {
         fresh.backward(&[0.0; 64], &mut [[0.0; 2]; 3], &mut [0.0]),
         Err(RasterError::NoForward)
     ));
+    fresh.forward(&v, &[[0, 1, 2]], &[0.0]).unwrap();
+    let mut d_image = [0.0; 64];
+    d_image[41] = f64::NAN;
+    let err = fresh.backward(&d_image, &mut [[0.0; 2]; 3], &mut [0.0]);
+    assert!(
+        matches!(err, Err(RasterError::NonFiniteImageGradient { index: 41, value }) if value.is_nan()),
+        "{err:?}"
+    );
     assert!(hard_mask(&v, &[[0, 1, 2]], None, 0, 4).is_err());
     // Empty meshes are fine: an empty image.
     assert!(r.forward(&[], &[], &[]).unwrap().iter().all(|&x| x == 0.0));

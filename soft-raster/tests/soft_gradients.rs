@@ -220,3 +220,32 @@ fn zero_area_faces_render_nothing_and_get_zero_gradient() {
     r.backward(&weights(), &mut dv, &mut dl).unwrap();
     assert!(dv.iter().all(|g| *g == [0.0, 0.0]) && dl[0] == 0.0);
 }
+
+#[test]
+fn per_pixel_face_limit() {
+    // Three overlapping faces with ε = 0, so every face reaches every pixel and the limit
+    // decides which pairs count. Fixed configurations rather than random ones: where two
+    // faces' α are equal at a pixel centre the kept set switches (a kink of the loss), and
+    // a random case would, rarely, put one within the finite-difference step.
+    let f = [[0, 1, 2], [3, 4, 5], [0, 4, 5]];
+    for (shift, k, l) in [
+        (0.0, 1, [2.0, -0.5, 0.7]),
+        (0.17, 1, [0.3, 1.1, -1.4]),
+        (-0.23, 2, [1.5, 0.2, -0.6]),
+        (0.09, 2, [-0.8, 2.4, 0.9]),
+    ] {
+        let v = [
+            [-0.8, -0.6],
+            [0.6, -0.5],
+            [0.0, 0.7],
+            [-0.5 + shift, -0.3],
+            [0.7, -0.2 + shift],
+            [0.1, 0.8],
+        ];
+        let o = SoftOptions {
+            max_faces_per_pixel: Some(k),
+            ..opts(DistanceMode::Euclidean, 0.1, 0.0)
+        };
+        check(o, &v, &f, &l, 2e-5).unwrap();
+    }
+}
