@@ -21,8 +21,9 @@
 /// Pixel centres handled together: eight f64 fill one AVX-512 register.
 pub(crate) const LANES: usize = 8;
 
-/// The nearest boundary feature of a triangle for each lane's point: enough to evaluate the
-/// gradient of the signed distance.
+/// The signed distance of each lane's point and its nearest edge: enough to evaluate the
+/// gradient (the projection parameter along the edge is recomputed there, bit for bit, which
+/// is cheaper than storing it for every pair).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct DistanceLanes {
     /// Signed Euclidean distance, negative inside.
@@ -30,8 +31,6 @@ pub(crate) struct DistanceLanes {
     /// Index (0, 1, 2) of the nearest edge, the one from `v[e]` to `v[(e+1)%3]`, as a float
     /// so that it moves through the same selects as the distances.
     pub edge: [f64; LANES],
-    /// Clamped projection parameter along that edge.
-    pub t: [f64; LANES],
 }
 
 /// A positively oriented triangle with its edges precomputed, for many distance queries.
@@ -43,6 +42,8 @@ pub(crate) struct Prepared {
     inv_len2: [f64; 3],
     /// Unit outward normals of the edges (zero for a zero-length edge).
     n: [[f64; 2]; 3],
+    /// `dx/dy` of each edge (0 for a horizontal one), for [`Prepared::band_span`].
+    slope: [f64; 3],
 }
 
 impl Prepared {
@@ -50,9 +51,13 @@ impl Prepared {
         let mut e = [[0.0; 2]; 3];
         let mut inv_len2 = [0.0; 3];
         let mut n = [[0.0; 2]; 3];
+        let mut slope = [0.0; 3];
         for i in 0..3 {
             let b = v[(i + 1) % 3];
             e[i] = [b[0] - v[i][0], b[1] - v[i][1]];
+            if e[i][1] != 0.0 {
+                slope[i] = e[i][0] / e[i][1];
+            }
             let l2 = e[i][0] * e[i][0] + e[i][1] * e[i][1];
             if l2 > 0.0 {
                 inv_len2[i] = 1.0 / l2;
@@ -61,7 +66,13 @@ impl Prepared {
                 n[i] = [e[i][1] / len, -e[i][0] / len];
             }
         }
-        Prepared { v, e, inv_len2, n }
+        Prepared {
+            v,
+            e,
+            inv_len2,
+            n,
+            slope,
+        }
     }
 
     /// Signed distance from each `(x[l], y)` to the boundary (negative inside) and the
@@ -70,7 +81,6 @@ impl Prepared {
     pub(crate) fn distance_lanes(&self, x: &[f64; LANES], y: f64) -> DistanceLanes {
         let mut best = [f64::INFINITY; LANES];
         let mut edge = [0.0; LANES];
-        let mut tbest = [0.0; LANES];
         // Inside iff every edge function is ≥ 0, i.e. iff their minimum is.
         let mut min_cross = [f64::INFINITY; LANES];
         for i in 0..3 {
@@ -81,10 +91,7 @@ impl Prepared {
             let fi = i as f64;
             for l in 0..LANES {
                 let wx = x[l] - vx;
-                let t = (wx * ex + wy * ey) * il2;
-                // clamp(t, 0, 1) as two selects (t is never NaN: il2 is finite).
-                let t = if t > 0.0 { t } else { 0.0 };
-                let t = if t < 1.0 { t } else { 1.0 };
+                let t = projection(wx, wy, ex, ey, il2);
                 let dx = wx - t * ex;
                 let dy = wy - t * ey;
                 let d2 = dx * dx + dy * dy;
@@ -92,7 +99,6 @@ impl Prepared {
                 let closer = d2 < best[l];
                 best[l] = if closer { d2 } else { best[l] };
                 edge[l] = if closer { fi } else { edge[l] };
-                tbest[l] = if closer { t } else { tbest[l] };
                 let cross = ex * wy - ey * wx;
                 min_cross[l] = if cross < min_cross[l] {
                     cross
@@ -106,7 +112,7 @@ impl Prepared {
             let dist = best[l].sqrt();
             d[l] = if min_cross[l] >= 0.0 { -dist } else { dist };
         }
-        DistanceLanes { d, edge, t: tbest }
+        DistanceLanes { d, edge }
     }
 
     /// Gradient of the signed distance of each lane's point `(x[l], y)` with respect to the
@@ -121,7 +127,7 @@ impl Prepared {
     ) -> [[f64; LANES]; 6] {
         let mut g = [[0.0; LANES]; 6];
         for l in 0..LANES {
-            let (e, t, d) = (near.edge[l], near.t[l], near.d[l]);
+            let (e, d) = (near.edge[l], near.d[l]);
             let pick = |a: [f64; 3]| {
                 if e == 0.0 {
                     a[0]
@@ -132,6 +138,14 @@ impl Prepared {
                 }
             };
             let il2 = pick(self.inv_len2);
+            // The same operations on the same values as in `distance_lanes`: the same t.
+            let t = projection(
+                x[l] - pick([self.v[0][0], self.v[1][0], self.v[2][0]]),
+                y - pick([self.v[0][1], self.v[1][1], self.v[2][1]]),
+                pick([self.e[0][0], self.e[1][0], self.e[2][0]]),
+                pick([self.e[0][1], self.e[1][1], self.e[2][1]]),
+                il2,
+            );
             let nx = pick([self.n[0][0], self.n[1][0], self.n[2][0]]);
             let ny = pick([self.n[0][1], self.n[1][1], self.n[2][1]]);
             // The edge's end vertex j = (e + 1) mod 3.
@@ -167,27 +181,36 @@ impl Prepared {
         g
     }
 
-    /// The x-range covered by the triangle within the horizontal band `[y0, y1]`, if any.
-    #[inline]
+    /// The x-range covered by the triangle within the horizontal band `[y0, y1]`, if any:
+    /// from the vertices inside the band and the edges' crossings of its two sides. No
+    /// division (the slopes are precomputed) and no branch: it runs once per face and row.
+    #[inline(always)]
     pub(crate) fn band_span(&self, y0: f64, y1: f64) -> Option<(f64, f64)> {
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
         for i in 0..3 {
             let a = self.v[i];
-            if a[1] >= y0 && a[1] <= y1 {
-                lo = lo.min(a[0]);
-                hi = hi.max(a[0]);
-            }
-            let b = self.v[(i + 1) % 3];
+            let inside = (a[1] >= y0) & (a[1] <= y1);
+            lo = if inside && a[0] < lo { a[0] } else { lo };
+            hi = if inside && a[0] > hi { a[0] } else { hi };
+            let by = self.v[(i + 1) % 3][1];
             for y in [y0, y1] {
-                if (a[1] - y) * (b[1] - y) < 0.0 {
-                    let x = a[0] + (y - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
-                    lo = lo.min(x);
-                    hi = hi.max(x);
-                }
+                let crosses = (a[1] - y) * (by - y) < 0.0;
+                let x = a[0] + (y - a[1]) * self.slope[i];
+                lo = if crosses && x < lo { x } else { lo };
+                hi = if crosses && x > hi { x } else { hi };
             }
         }
         (lo <= hi).then_some((lo, hi))
     }
+}
+
+/// Projection parameter of `w = p − v[i]` on edge `e = v[i+1] − v[i]`, clamped to [0, 1]
+/// (two selects; never NaN, as `1/|e|²` is finite).
+#[inline(always)]
+fn projection(wx: f64, wy: f64, ex: f64, ey: f64, inv_len2: f64) -> f64 {
+    let t = (wx * ex + wy * ey) * inv_len2;
+    let t = if t > 0.0 { t } else { 0.0 };
+    if t < 1.0 { t } else { 1.0 }
 }
 
 #[cfg(test)]
@@ -264,9 +287,11 @@ mod tests {
     fn ties_between_edges_go_to_the_lower_index() {
         // (−1, −1) is nearest to vertex 0, reached through edge 0 (its start, t = 0) and
         // edge 2 (its end, t = 1) at exactly the same distance; edge 0 must win.
-        let (near, _, l) = at(&tri(), [-1.0, -1.0]);
+        let (near, grad, l) = at(&tri(), [-1.0, -1.0]);
         assert_eq!(near.edge[l], 0.0);
-        assert_eq!(near.t[l], 0.0);
+        // Through vertex 0 only (t = 0 on edge 0), pointing from the point to the vertex.
+        let h = 1.0 / 2f64.sqrt();
+        assert_eq!(grad, [[h, h], [0.0, 0.0], [0.0, 0.0]]);
     }
 
     #[test]

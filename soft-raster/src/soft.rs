@@ -191,9 +191,8 @@ struct Span {
     col: u16,
     /// Soft coverage `sigmoid(−D/σ)`, 0 for dropped lanes.
     cover: [f64; LANES],
-    /// Signed distance and projection parameter of the nearest feature.
+    /// Signed distance to the face.
     d: [f64; LANES],
-    t: [f64; LANES],
     /// Nearest edge (see [`DistanceLanes`]).
     edge: [u8; LANES],
 }
@@ -380,6 +379,9 @@ impl SoftRaster {
                 DistanceMode::Euclidean => dcut.max(0.0),
                 DistanceMode::SignedSquared => dcut.max(0.0).sqrt(),
             };
+            // Widened a little, so that rounding in the spans below never drops a pixel that
+            // the exact test on α would keep (the extra pixels are culled by that test).
+            let grow = grow * (1.0 + 1e-12) + 1e-12;
             let (r0, r1) = pixel_range(
                 v[0][1].min(v[1][1]).min(v[2][1]) - grow,
                 v[0][1].max(v[1][1]).max(v[2][1]) + grow,
@@ -419,7 +421,6 @@ impl SoftRaster {
                             col: col as u16,
                             cover,
                             d: near.d,
-                            t: near.t,
                             edge: near.edge.map(|e| e as u8),
                         });
                     }
@@ -550,7 +551,6 @@ impl SoftRaster {
             let near = DistanceLanes {
                 d: s.d,
                 edge: s.edge.map(f64::from),
-                t: s.t,
             };
             let gv = tri.distance_grad_lanes(x, self.ys[s.row as usize], &near);
             for (acc, g) in d_tri.iter_mut().zip(&gv) {
