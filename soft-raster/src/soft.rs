@@ -322,21 +322,21 @@ impl SoftRaster {
         self.spans.clear();
         self.visited = 0;
         self.kept = 0;
+        self.run.clear();
+        self.run.resize(npix + LANES, 1.0);
+        // Transmittance ∏(1 − α) per pixel (in `run`), then I = 1 − transmittance. The spans
+        // stay in face order: a product only needs each pixel's factors in a fixed order.
+        // Without a face limit the rasterizer multiplies each span in as it goes; with one,
+        // the limit first drops lanes, and the products follow.
         self.rasterize();
         if let Some(k) = self.opts.max_faces_per_pixel {
             self.keep_largest(k);
-        }
-
-        // Transmittance ∏(1 − α) per pixel, then I = 1 − transmittance. The spans stay in
-        // face order: a product only needs each pixel's factors in a fixed order.
-        self.run.clear();
-        self.run.resize(npix + LANES, 1.0);
-        for s in &self.spans {
-            let g = self.gates[s.face as usize];
-            let p = s.pixel as usize;
-            let (cover, run) = (s.cover, lanes_mut(&mut self.run, p));
-            // Loads before stores (copies), so the lanes go through one vector each.
-            *run = mul_one_minus(*run, g, &cover);
+            for s in &self.spans {
+                let g = self.gates[s.face as usize];
+                let (cover, run) = (s.cover, lanes_mut(&mut self.run, s.pixel as usize));
+                // Loads before stores (copies), so the lanes go through one vector each.
+                *run = mul_one_minus(*run, g, &cover);
+            }
         }
         self.image.clear();
         self.image.extend(self.run[..npix].iter().map(|t| 1.0 - t));
@@ -360,6 +360,9 @@ impl SoftRaster {
         let (w, h) = (self.opts.width, self.opts.height);
         let (eps, sigma, mode) = (self.opts.epsilon, self.opts.sigma, self.opts.distance);
         let inv_sigma = 1.0 / sigma;
+        // Without a face limit every kept pair counts, so the transmittance is multiplied in
+        // right here, while the span is in registers.
+        let fused = self.opts.max_faces_per_pixel.is_none();
         for (k, face) in self.oriented.iter().enumerate() {
             let Some(f) = face else { continue };
             let g = self.gates[k];
@@ -414,6 +417,11 @@ impl SoftRaster {
                     let kept = cover.iter().filter(|&&c| c > 0.0).count();
                     if kept > 0 {
                         self.kept += kept;
+                        if fused {
+                            let p = r * w + col;
+                            *lanes_mut(&mut self.run, p) =
+                                mul_one_minus(*lanes(&self.run, p), g, &cover);
+                        }
                         self.spans.push(Span {
                             face: k as u32,
                             pixel: (r * w + col) as u32,
