@@ -21,9 +21,12 @@
 //!
 //! # Culling and its bound
 //! A (face, pixel) pair with `α < ε` is dropped. Faces with `g < ε` are skipped whole; the
-//! others visit only the pixels of their bounding box grown by the cutoff distance
-//! `d_cut = σ·ln(g/ε − 1)` (its square root in squared-distance mode), beyond which
-//! `α < ε` by monotonicity of the sigmoid. Hence, per pixel, with `m` dropped pairs:
+//! others visit, row by row, only the columns within the cutoff distance
+//! `d_cut = σ·ln(g/ε − 1)` (its square root in squared-distance mode) of the triangle's part
+//! in the band `y ± d_cut` — a superset of the pixels within `d_cut` of the triangle,
+//! widened by 1e-12 relative against rounding — since beyond `d_cut`, `α < ε` by
+//! monotonicity of the sigmoid. The exact test `α ≥ ε` then decides each visited pair.
+//! Hence, per pixel, with `m` dropped pairs:
 //! the image changes by at most `m·ε` (each dropped factor `1 − α ≥ 1 − ε`); a dropped pair's
 //! own gradient is at most `ε` for its logit and `ε/σ` for its distance; the kept pairs'
 //! gradients change by a relative factor of at most `m·ε`. `ε = 0` disables culling (every
