@@ -42,8 +42,9 @@ pub struct TrainArgs {
     /// Peak learning rate.
     #[arg(long, default_value_t = 1e-3)]
     lr: f64,
-    /// Warm-up steps.
-    #[arg(long, default_value_t = 100)]
+    /// Warm-up steps (the shipped model's 500: with the reference's 100, 2 of 4 seeds switch
+    /// every face on early and never recover; docs/screening.md).
+    #[arg(long, default_value_t = 500)]
     warmup: u64,
     /// Final learning rate as a fraction of the peak.
     #[arg(long, default_value_t = 0.0)]
@@ -96,8 +97,9 @@ pub struct TrainArgs {
     /// Also render the flipped-diagonal candidates.
     #[arg(long)]
     flips: bool,
-    /// Weight of the mesh-quality term λ·mean(1 − f_shape) over the Delaunay faces.
-    #[arg(long, default_value_t = 0.0)]
+    /// Weight of the mesh-quality term λ·mean(1 − f_shape) over the Delaunay faces (the
+    /// shipped model's 0.2 keeps faces small; 0 is the reference recipe).
+    #[arg(long, default_value_t = 0.2)]
     quality: f64,
     /// Clip the gradient's global norm (0: off).
     #[arg(long, default_value_t = 0.0)]
