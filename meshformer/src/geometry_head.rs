@@ -91,6 +91,13 @@ pub struct GeometryHeadCache<T> {
     dxn: Array2<T>,
 }
 
+impl<T> GeometryHeadCache<T> {
+    /// Number of pairs of the last [`GeometryHead::surface`] call.
+    pub fn pair_count(&self) -> usize {
+        self.pairs.len()
+    }
+}
+
 impl GeometryHead {
     /// Registers `name.{ln,qk,v,out,surf}`.
     pub fn new(

@@ -462,16 +462,39 @@ impl Model {
     /// Backward of the last [`Model::surface`] from `∂L/∂S` at its pairs; the gradient
     /// reaches the rest of the model in [`Model::backward`].
     ///
-    /// # Panics
-    /// If `d_pairs` does not hold one value per pair of that call.
+    /// # Errors
+    /// [`Error::Invalid`] if `d_pairs` does not hold one value per pair of that call, or
+    /// `p` or `grads` is not one value per parameter.
     pub fn surface_backward<T: Real>(
         &self,
         p: &[T],
         grads: &mut [T],
         c: &mut ForwardCache<T>,
         d_pairs: &[T],
-    ) {
+    ) -> Result<(), Error> {
+        self.check_parameters(p, grads)?;
+        let pairs = c.head.pair_count();
+        if d_pairs.len() != pairs {
+            return Err(Error::Invalid(format!(
+                "{} S gradients given for the {pairs} pairs of the last Model::surface",
+                d_pairs.len()
+            )));
+        }
         self.head.surface_backward(p, grads, &mut c.head, d_pairs);
+        Ok(())
+    }
+
+    /// `p` and `grads` hold one value per parameter.
+    fn check_parameters<T>(&self, p: &[T], grads: &[T]) -> Result<(), Error> {
+        for (what, len) in [("parameters", p.len()), ("gradients", grads.len())] {
+            if len != self.layout.len() {
+                return Err(Error::Invalid(format!(
+                    "{len} {what} given, the model has {}",
+                    self.layout.len()
+                )));
+            }
+        }
+        Ok(())
     }
 
     /// [`Model::surface_full`] and its backward from a dense `∂L/∂S` (samples·n × n).
@@ -481,9 +504,21 @@ impl Model {
         grads: &mut [T],
         c: &mut ForwardCache<T>,
         dsurface: ArrayView2<T>,
-    ) {
+    ) -> Result<(), Error> {
+        self.check_parameters(p, grads)?;
+        let want = (
+            c.head.verts.nrows(),
+            c.head.verts.nrows() / c.samples.max(1),
+        );
+        if dsurface.dim() != want {
+            return Err(Error::Invalid(format!(
+                "∂L/∂S is {:?}, the last forward pass needs {want:?} (samples·n × n)",
+                dsurface.dim()
+            )));
+        }
         self.head
             .surface_full_backward(p, grads, &mut c.head, dsurface);
+        Ok(())
     }
 
     /// Forward pass of several images at once into a reused cache: the vertices (read them
@@ -560,16 +595,29 @@ impl Model {
     /// per-sample gradients stacked in the order of the forward's images) and the S
     /// gradients given to [`Model::surface_backward`] since; adds into `grads`.
     ///
-    /// # Panics
-    /// If `dverts` is not `samples·n × 2` for the last forward pass (a programming error:
-    /// [`crate::pipeline::batch_step`] builds it from that pass).
+    /// # Errors
+    /// [`Error::Invalid`] if `dverts` is not `samples·n × 2` for the last forward pass, or
+    /// `p` or `grads` is not one value per parameter.
     pub fn backward<T: Real>(
         &self,
         p: &[T],
         grads: &mut [T],
         c: &mut ForwardCache<T>,
         dverts: ArrayView2<T>,
-    ) {
+    ) -> Result<(), Error> {
+        self.check_parameters(p, grads)?;
+        if c.samples == 0 {
+            return Err(Error::Invalid(
+                "Model::backward before a forward pass".into(),
+            ));
+        }
+        if dverts.dim() != c.head.verts.dim() {
+            return Err(Error::Invalid(format!(
+                "∂L/∂vertices is {:?}, the last forward pass made {:?} (samples·n × 2)",
+                dverts.dim(),
+                c.head.verts.dim()
+            )));
+        }
         let dyq = self.head.backward(p, grads, &mut c.head, dverts);
         self.dec_ln.backward(p, grads, &mut c.dec_ln, dyq);
         ensure(&mut c.dmem, c.enc_ln.y.nrows(), c.enc_ln.y.ncols());
@@ -608,6 +656,7 @@ impl Model {
         }
         self.patch_embed
             .backward_params(grads, c.patches.view(), dx);
+        Ok(())
     }
 }
 

@@ -362,10 +362,9 @@ pub fn batch_step<T: Real>(
             let (i, j) = (pr.i as usize, pr.j as usize);
             T::of(ws.d_surface[i * n + j] + ws.d_surface[j * n + i])
         }));
-        model.surface_backward(params, grads, &mut bufs.model, &bufs.d_pairs);
+        model.surface_backward(params, grads, &mut bufs.model, &bufs.d_pairs)?;
     }
-    model.backward(params, grads, &mut bufs.model, bufs.dverts.view());
-    Ok(())
+    model.backward(params, grads, &mut bufs.model, bufs.dverts.view())
 }
 
 /// A row-major `n × n` S holding `values` at `pairs` (both orders) and zero elsewhere: all

@@ -56,3 +56,64 @@ fn wrong_image_sizes_and_empty_batches_are_typed_errors() {
     assert!(model.forward(&params[1..], &good).is_err());
     assert!(model.forward(&params, &good).is_ok());
 }
+
+#[test]
+fn backward_with_wrong_shapes_is_a_typed_error() {
+    use meshformer::geometry_head::SurfacePair;
+    use meshformer::model::{Model, ModelConfig};
+    use ndarray::Array2;
+    let model = Model::new(ModelConfig::tiny());
+    let params = model.init::<f32>(0);
+    let mut grads = vec![0.0f32; params.len()];
+    let mut cache = ForwardCache::default();
+    let n = ModelConfig::tiny().vertices();
+    // Before any forward pass.
+    let dv = Array2::<f32>::zeros((n, 2));
+    assert!(
+        model
+            .backward(&params, &mut grads, &mut cache, dv.view())
+            .is_err()
+    );
+    let image = vec![0.1f32; 28 * 28];
+    model.forward_into(&params, &[&image], &mut cache).unwrap();
+    let pairs = [
+        SurfacePair {
+            sample: 0,
+            i: 0,
+            j: 1,
+        },
+        SurfacePair {
+            sample: 0,
+            i: 1,
+            j: 2,
+        },
+    ];
+    model.surface(&params, &mut cache, &pairs);
+    // One S gradient for two pairs; a short gradient buffer; ∂L/∂vertices of the wrong shape.
+    let err = model
+        .surface_backward(&params, &mut grads, &mut cache, &[1.0])
+        .unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("1 S gradients given for the 2 pairs"),
+        "{err}"
+    );
+    assert!(
+        model
+            .surface_backward(&params, &mut grads[1..], &mut cache, &[1.0, 1.0])
+            .is_err()
+    );
+    let wrong = Array2::<f32>::zeros((n + 1, 2));
+    let err = model
+        .backward(&params, &mut grads, &mut cache, wrong.view())
+        .unwrap_err();
+    assert!(err.to_string().contains("∂L/∂vertices"), "{err}");
+    // The right shapes still work.
+    model
+        .surface_backward(&params, &mut grads, &mut cache, &[1.0, 1.0])
+        .unwrap();
+    model
+        .backward(&params, &mut grads, &mut cache, dv.view())
+        .unwrap();
+    assert!(grads.iter().any(|&g| g != 0.0) && grads.iter().all(|g| g.is_finite()));
+}
