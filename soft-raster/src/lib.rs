@@ -20,7 +20,8 @@
 //! The soft rasterizer visits, per face, only the pixels within its culling distance, in
 //! groups of eight consecutive pixels of a row that are computed as vector lanes (distance,
 //! logistic function with a polynomial `exp`, and in backward the gradient), compiled for
-//! AVX-512F, AVX2 and the build's baseline and chosen at run time. All three give
+//! AVX-512F, AVX2 and the build's baseline and chosen at run time (per kernel: the
+//! forward prefers AVX2, which measured faster for it, the backward the widest). All three give
 //! bit-identical results. The two `#[target_feature]` calls, each right after the CPU
 //! check they rely on, are the crate's only `unsafe` code.
 //!

@@ -43,8 +43,9 @@
 //! that is dropped (culled, past the row's visited columns, or over the face limit) stays
 //! in its span with coverage exactly 0, so `α = 0` and it contributes exactly nothing to
 //! the image or the gradients. Those loops are compiled three times — AVX-512F, AVX2, and
-//! the build's baseline — and the widest one the CPU has is chosen when the rasterizer is
-//! created; all three give bit-identical results (tested). The calls of the first two are
+//! the build's baseline — and one is chosen per kernel when the rasterizer is created
+//! (backward: the widest the CPU has; forward: AVX2 where available, which measured faster
+//! than AVX-512F for it); all three give bit-identical results (tested). The calls of the first two are
 //! the crate's only `unsafe` code: a `#[target_feature]` function may only be called after
 //! the CPU is known to support the feature, which the call checks right there.
 //!
@@ -115,8 +116,8 @@ impl SoftOptions {
     }
 }
 
-/// The vector extension the lane loops are compiled for; [`Isa::detect`] picks the widest
-/// the CPU has. Every choice computes bit-for-bit the same results (nothing is contracted
+/// The vector extension the lane loops are compiled for, chosen per kernel when the
+/// rasterizer is created ([`Isa::forward`], [`Isa::detect`]). Every choice computes bit-for-bit the same results (nothing is contracted
 /// into fused multiply–adds or reordered); only the speed differs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Isa {
@@ -131,6 +132,18 @@ enum Isa {
 }
 
 impl Isa {
+    /// For the forward: AVX2 where the CPU has it, even with AVX-512F (on this project's
+    /// Xeon the forward ran 1.06–1.09× faster with AVX2; the backward 1.3–1.7× faster with
+    /// AVX-512F, so it takes [`Isa::detect`]).
+    fn forward() -> Isa {
+        match Isa::detect() {
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 => Isa::Avx2,
+            isa => isa,
+        }
+    }
+
+    /// The widest extension the CPU has.
     fn detect() -> Isa {
         #[cfg(target_arch = "x86_64")]
         {
@@ -145,11 +158,11 @@ impl Isa {
     }
 }
 
-/// Defines `$name`, which runs `$body` compiled for `self.isa` (the lane loops of
+/// Defines `$name`, which runs `$body` compiled for the extension in field `$isa` (the lane loops of
 /// [`crate::distance`] and [`crate::logistic`] are `#[inline(always)]`, so they are
 /// compiled into each version).
 macro_rules! dispatched {
-    ($(#[$doc:meta])* fn $name:ident(&mut self $(, $arg:ident: $ty:ty)*) => $body:ident) => {
+    ($(#[$doc:meta])* fn $name:ident(&mut self $(, $arg:ident: $ty:ty)*) => $body:ident on $isa:ident) => {
         $(#[$doc])*
         #[allow(unsafe_code)]
         fn $name(&mut self $(, $arg: $ty)*) {
@@ -163,7 +176,7 @@ macro_rules! dispatched {
                 fn avx2(r: &mut SoftRaster $(, $arg: $ty)*) {
                     r.$body($($arg),*)
                 }
-                match self.isa {
+                match self.$isa {
                     Isa::Avx512 if std::arch::is_x86_feature_detected!("avx512f") => {
                         // SAFETY: the CPU supports AVX-512F (checked in the guard), the
                         // only requirement of the `target_feature` function.
@@ -241,7 +254,8 @@ pub struct SoftRaster {
     visited: usize,
     kept: usize,
     has_forward: bool,
-    isa: Isa,
+    forward_isa: Isa,
+    backward_isa: Isa,
 }
 
 impl SoftRaster {
@@ -269,7 +283,8 @@ impl SoftRaster {
             visited: 0,
             kept: 0,
             has_forward: false,
-            isa: Isa::detect(),
+            forward_isa: Isa::forward(),
+            backward_isa: Isa::detect(),
         })
     }
 
@@ -349,12 +364,12 @@ impl SoftRaster {
 
     dispatched! {
         /// [`SoftRaster::rasterize_lanes`] with the CPU's vector extension.
-        fn rasterize(&mut self) => rasterize_lanes
+        fn rasterize(&mut self) => rasterize_lanes on forward_isa
     }
 
     dispatched! {
         /// [`SoftRaster::backward_lanes`] with the CPU's vector extension.
-        fn backward_spans(&mut self, d_vertices: &mut [Point], d_logits: &mut [f64]) => backward_lanes
+        fn backward_spans(&mut self, d_vertices: &mut [Point], d_logits: &mut [f64]) => backward_lanes on backward_isa
     }
 
     /// The visited spans of every face, with their coverage (the forward's inner loops).
@@ -754,7 +769,7 @@ mod tests {
         let f = [[0, 1, 2], [3, 4, 6], [5, 6, 2], [0, 6, 5], [1, 4, 6]];
         let l = [2.0, -1.0, 0.5, -7.5, 3.0];
         let mut r = SoftRaster::new(opts).unwrap();
-        r.isa = isa;
+        (r.forward_isa, r.backward_isa) = (isa, isa);
         let image = r.forward(&v, &f, &l).unwrap().to_vec();
         let d_image: Vec<f64> = (0..image.len())
             .map(|i| ((i * 7919) % 13) as f64 / 6.0 - 1.0)
