@@ -486,15 +486,20 @@ impl Model {
 
     /// `p` and `grads` hold one value per parameter.
     fn check_parameters<T>(&self, p: &[T], grads: &[T]) -> Result<(), Error> {
-        for (what, len) in [("parameters", p.len()), ("gradients", grads.len())] {
-            if len != self.layout.len() {
-                return Err(Error::Invalid(format!(
-                    "{len} {what} given, the model has {}",
-                    self.layout.len()
-                )));
-            }
+        self.check_len("parameters", p.len())?;
+        self.check_len("gradients", grads.len())
+    }
+
+    /// A buffer of `len` values holds one per parameter.
+    fn check_len(&self, what: &str, len: usize) -> Result<(), Error> {
+        if len == self.layout.len() {
+            Ok(())
+        } else {
+            Err(Error::Invalid(format!(
+                "{len} {what} given, the model has {}",
+                self.layout.len()
+            )))
         }
-        Ok(())
     }
 
     /// [`Model::surface_full`] and its backward from a dense `∂L/∂S` (samples·n × n).
@@ -534,13 +539,7 @@ impl Model {
         c: &mut ForwardCache<T>,
     ) -> Result<(), Error> {
         self.check_images(images)?;
-        if p.len() != self.layout.len() {
-            return Err(Error::Invalid(format!(
-                "{} parameters given, the model has {}",
-                p.len(),
-                self.layout.len()
-            )));
-        }
+        self.check_len("parameters", p.len())?;
         let samples = images.len();
         let d = self.config.hidden;
         let tokens = (self.config.image / self.config.patch).pow(2);
