@@ -201,8 +201,8 @@ macro_rules! dispatched {
 #[derive(Debug, Clone, Copy)]
 struct Span {
     face: u32,
-    /// Pixel index (`row·width + col`) of lane 0; lane `l` is the pixel after it by `l`.
-    pixel: u32,
+    /// Row and column of lane 0; lane `l` is the pixel `l` columns on (past the row's end,
+    /// the padding of the per-pixel buffers).
     row: u16,
     col: u16,
     /// Soft coverage `sigmoid(−D/σ)`, 0 for dropped lanes.
@@ -211,6 +211,14 @@ struct Span {
     d: [f64; LANES],
     /// Nearest edge (see [`DistanceLanes`]).
     edge: [u8; LANES],
+}
+
+impl Span {
+    /// Index (`row·width + col`) of lane 0's pixel in the per-pixel buffers.
+    #[inline(always)]
+    fn pixel(&self, width: usize) -> usize {
+        self.row as usize * width + self.col as usize
+    }
 }
 
 /// A kept pair, while the per-pixel face limit sorts them.
@@ -252,7 +260,6 @@ pub struct SoftRaster {
     xs: Vec<f64>,
     ys: Vec<f64>,
     visited: usize,
-    kept: usize,
     has_forward: bool,
     forward_isa: Isa,
     backward_isa: Isa,
@@ -281,7 +288,6 @@ impl SoftRaster {
                 .map(|r| pixel_center(r, 0, opts.width, opts.height)[1])
                 .collect(),
             visited: 0,
-            kept: 0,
             has_forward: false,
             forward_isa: Isa::forward(),
             backward_isa: Isa::detect(),
@@ -305,7 +311,11 @@ impl SoftRaster {
 
     /// Number of (face, pixel) pairs kept by the last forward pass.
     pub fn pair_count(&self) -> usize {
-        self.kept
+        // Kept lanes are exactly those with coverage > 0 (α = g·cover ≥ ε and > 0).
+        self.spans
+            .iter()
+            .map(|s| s.cover.iter().filter(|&&c| c > 0.0).count())
+            .sum()
     }
 
     /// Renders `faces` of `vertices` with one gate logit per face. Returns the image.
@@ -339,7 +349,6 @@ impl SoftRaster {
             .extend(faces.iter().map(|f| orient(vertices, *f)));
         self.spans.clear();
         self.visited = 0;
-        self.kept = 0;
         self.run.clear();
         self.run.resize(npix + LANES, 1.0);
         // Transmittance ∏(1 − α) per pixel (in `run`), then I = 1 − transmittance. The spans
@@ -349,12 +358,7 @@ impl SoftRaster {
         self.rasterize();
         if let Some(k) = self.opts.max_faces_per_pixel {
             self.keep_largest(k);
-            for s in &self.spans {
-                let g = self.gates[s.face as usize];
-                let (cover, run) = (s.cover, lanes_mut(&mut self.run, s.pixel as usize));
-                // Loads before stores (copies), so the lanes go through one vector each.
-                *run = mul_one_minus(*run, g, &cover);
-            }
+            self.transmittance(None);
         }
         self.image.clear();
         self.image.extend(self.run[..npix].iter().map(|t| 1.0 - t));
@@ -432,9 +436,7 @@ impl SoftRaster {
                         let keep = l < live && alpha >= eps && alpha > 0.0;
                         *c = if keep { *c } else { 0.0 };
                     }
-                    let kept = cover.iter().filter(|&&c| c > 0.0).count();
-                    if kept > 0 {
-                        self.kept += kept;
+                    if cover.iter().any(|&c| c > 0.0) {
                         if fused {
                             let p = r * w + col;
                             *lanes_mut(&mut self.run, p) =
@@ -442,7 +444,6 @@ impl SoftRaster {
                         }
                         self.spans.push(Span {
                             face: k as u32,
-                            pixel: (r * w + col) as u32,
                             row: r as u16,
                             col: col as u16,
                             cover,
@@ -458,13 +459,14 @@ impl SoftRaster {
     /// Keeps, per pixel, the `k` pairs with the largest α (ties to the lower face index) by
     /// dropping the others' lanes.
     fn keep_largest(&mut self, k: usize) {
+        let w = self.opts.width;
         self.ranked.clear();
         for (si, s) in self.spans.iter().enumerate() {
             let g = self.gates[s.face as usize];
             for (l, &c) in s.cover.iter().enumerate() {
                 if c > 0.0 {
                     self.ranked.push(Ranked {
-                        pixel: s.pixel + l as u32,
+                        pixel: (s.pixel(w) + l) as u32,
                         face: s.face,
                         alpha: g * c,
                         span: si as u32,
@@ -486,7 +488,6 @@ impl SoftRaster {
             pixel = e.pixel;
             if rank > k {
                 self.spans[e.span as usize].cover[e.lane as usize] = 0.0;
-                self.kept -= 1;
             }
         }
     }
@@ -521,7 +522,7 @@ impl SoftRaster {
     /// The backward's sweeps over the spans.
     #[inline(always)]
     fn backward_lanes(&mut self, d_vertices: &mut [Point], d_logits: &mut [f64]) {
-        let npix = self.opts.width * self.opts.height;
+        let (w, npix) = (self.opts.width, self.opts.width * self.opts.height);
         let inv_sigma = 1.0 / self.opts.sigma;
         let squared = self.opts.distance == DistanceMode::SignedSquared;
         // Π_k = ∏_{m≠k}(1 − α_m) = prefix_k · suffix_k over each pixel's pairs in span order:
@@ -529,14 +530,10 @@ impl SoftRaster {
         // pixel each (no division by 1 − α_k).
         self.run.clear();
         self.run.resize(npix + LANES, 1.0);
-        self.prefix.clear();
-        for s in &self.spans {
-            let g = self.gates[s.face as usize];
-            let run = lanes_mut(&mut self.run, s.pixel as usize);
-            let before = *run;
-            *run = mul_one_minus(before, g, &s.cover);
-            self.prefix.push(before);
-        }
+        let mut prefix = std::mem::take(&mut self.prefix);
+        prefix.clear();
+        self.transmittance(Some(&mut prefix));
+        self.prefix = prefix;
         self.run.fill(1.0);
         // Per face (spans come face by face): ∂L/∂logit and ∂L/∂(its three vertices), one
         // partial sum per lane, added to the outputs when the face changes.
@@ -554,7 +551,7 @@ impl SoftRaster {
                 }
             }
             let g = self.gates[k];
-            let p = s.pixel as usize;
+            let p = s.pixel(w);
             let suffix = *lanes(&self.run, p);
             *lanes_mut(&mut self.run, p) = mul_one_minus(suffix, g, &s.cover);
             let gi = *lanes(&self.d_image, p);
@@ -586,6 +583,23 @@ impl SoftRaster {
             }
         }
         self.flush(face, &mut d_logit, &mut d_tri, d_vertices, d_logits);
+    }
+
+    /// Multiplies every span's `1 − α` into `run` in span order, recording in `prefix` (if
+    /// given) the running product before each span: its prefix product `∏_{m before k}(1 − α_m)`.
+    #[inline(always)]
+    fn transmittance(&mut self, mut prefix: Option<&mut Vec<[f64; LANES]>>) {
+        let w = self.opts.width;
+        for s in &self.spans {
+            let g = self.gates[s.face as usize];
+            let run = lanes_mut(&mut self.run, s.pixel(w));
+            // Loads before stores (copies), so the lanes go through one vector each.
+            let before = *run;
+            *run = mul_one_minus(before, g, &s.cover);
+            if let Some(p) = prefix.as_deref_mut() {
+                p.push(before);
+            }
+        }
     }
 
     /// Adds one face's per-lane partial sums to the gradients and clears them.
