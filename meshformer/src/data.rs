@@ -255,26 +255,68 @@ pub fn area_resize(src: &[f32], sw: usize, sh: usize, dw: usize, dh: usize) -> V
     out
 }
 
+/// The side of the model's view, MNIST's frame.
+pub const VIEW_SIDE: usize = 28;
+
+/// How a native image's pixel frame maps into the model's 28×28 view: per axis,
+/// `view = (native − origin)·scale + offset`, in pixel-frame units (pixel `(r, c)` spans
+/// `[c, c + 1] × [r, r + 1]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ViewTransform {
+    /// Native pixel-frame point that maps to `offset` (the crop's corner).
+    pub origin: [f64; 2],
+    /// View pixels per native pixel, x and y.
+    pub scale: [f64; 2],
+    /// Where `origin` lands in the view.
+    pub offset: [f64; 2],
+}
+
+impl ViewTransform {
+    /// The identity (a 28×28 image is its own view).
+    pub const IDENTITY: ViewTransform = ViewTransform {
+        origin: [0.0, 0.0],
+        scale: [1.0, 1.0],
+        offset: [0.0, 0.0],
+    };
+
+    /// A view pixel-frame point in the native pixel frame.
+    pub fn to_native(&self, p: [f64; 2]) -> [f64; 2] {
+        [0, 1].map(|a| (p[a] - self.offset[a]) / self.scale[a] + self.origin[a])
+    }
+}
+
+/// The ink of a grey image (row-major, values in [0, 1]) as MNIST has it, light on dark:
+/// inverted when its border is mostly light.
+pub fn ink_image(grey: &[f32], width: usize, height: usize) -> Vec<f32> {
+    let border: Vec<f32> = (0..height)
+        .flat_map(|r| (0..width).map(move |c| (r, c)))
+        .filter(|&(r, c)| r == 0 || c == 0 || r + 1 == height || c + 1 == width)
+        .map(|(r, c)| grey[r * width + c])
+        .collect();
+    let border_mean = border.iter().sum::<f32>() / border.len().max(1) as f32;
+    if border_mean > 0.5 {
+        grey.iter().map(|v| 1.0 - v).collect()
+    } else {
+        grey.to_vec()
+    }
+}
+
 /// Brings a grey image (row-major, values in [0, 1]) into MNIST's 28×28 form, the way MNIST
 /// was made: invert it if its border is mostly light (digits are light on dark); crop to
 /// the ink (values > 0.1 of the maximum); resize with area averaging so the longer side is
 /// 20 pixels, keeping the aspect ratio; paste into a 28×28 frame so that the centre of mass
 /// lands on the frame's centre (rounded to whole pixels). A blank image gives a blank frame.
 pub fn mnist_like(grey: &[f32], width: usize, height: usize) -> Vec<f32> {
-    let mut g = grey.to_vec();
-    let border: Vec<f32> = (0..height)
-        .flat_map(|r| (0..width).map(move |c| (r, c)))
-        .filter(|&(r, c)| r == 0 || c == 0 || r + 1 == height || c + 1 == width)
-        .map(|(r, c)| g[r * width + c])
-        .collect();
-    let border_mean = border.iter().sum::<f32>() / border.len().max(1) as f32;
-    if border_mean > 0.5 {
-        g.iter_mut().for_each(|v| *v = 1.0 - *v);
-    }
+    mnist_view(&ink_image(grey, width, height), width, height).0
+}
+
+/// [`mnist_like`] of an image that is already ink-light ([`ink_image`]), with the transform
+/// from its pixel frame to the view's.
+pub fn mnist_view(g: &[f32], width: usize, height: usize) -> (Vec<f32>, ViewTransform) {
     let max = g.iter().cloned().fold(0.0f32, f32::max);
-    let mut out = vec![0f32; 28 * 28];
+    let mut out = vec![0f32; VIEW_SIDE * VIEW_SIDE];
     if max <= 0.0 {
-        return out;
+        return (out, ViewTransform::IDENTITY);
     }
     let (mut r0, mut r1, mut c0, mut c1) = (height, 0, width, 0);
     for r in 0..height {
@@ -312,39 +354,112 @@ pub fn mnist_like(grey: &[f32], width: usize, height: usize) -> Vec<f32> {
     } else {
         (nw as f64 / 2.0, nh as f64 / 2.0)
     };
-    let ox = (14.0 - cx).round() as i64;
-    let oy = (14.0 - cy).round() as i64;
+    let half = (VIEW_SIDE / 2) as f64;
+    let ox = (half - cx).round() as i64;
+    let oy = (half - cy).round() as i64;
     for r in 0..nh {
         for c in 0..nw {
             let (y, x) = (r as i64 + oy, c as i64 + ox);
-            if (0..28).contains(&y) && (0..28).contains(&x) {
-                out[y as usize * 28 + x as usize] = small[r * nw + c].clamp(0.0, 1.0);
+            if (0..VIEW_SIDE as i64).contains(&y) && (0..VIEW_SIDE as i64).contains(&x) {
+                out[y as usize * VIEW_SIDE + x as usize] = small[r * nw + c].clamp(0.0, 1.0);
             }
         }
     }
-    out
+    let transform = ViewTransform {
+        origin: [c0 as f64, r0 as f64],
+        scale: [nw as f64 / cw as f64, nh as f64 / ch as f64],
+        offset: [ox as f64, oy as f64],
+    };
+    (out, transform)
+}
+
+/// An image at its own resolution: ink intensities in [0, 1] (light ink on dark, as
+/// [`ink_image`] makes them), row-major `height × width`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NativeImage {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// `height × width` ink values.
+    pub pixels: Vec<f32>,
+}
+
+impl NativeImage {
+    /// The model's 28×28 view of the image and the transform from the image's pixel frame
+    /// into it: the image itself when it is 28×28 (MNIST's own frame), else [`mnist_view`].
+    pub fn view(&self) -> (Vec<f32>, ViewTransform) {
+        if self.width == VIEW_SIDE && self.height == VIEW_SIDE {
+            (self.pixels.clone(), ViewTransform::IDENTITY)
+        } else {
+            mnist_view(&self.pixels, self.width, self.height)
+        }
+    }
 }
 
 /// Decodes a PNG or JPEG (grey or colour) and brings it into MNIST's form ([`mnist_like`]).
 pub fn load_picture(path: &Path) -> Result<Vec<f32>, Error> {
-    let bytes = read_file(path)?;
-    decode_picture(path, &bytes)
+    Ok(load_native(path)?.view().0)
 }
 
 /// [`load_picture`] on bytes already read.
 pub fn decode_picture(path: &Path, bytes: &[u8]) -> Result<Vec<f32>, Error> {
-    let img = image::load_from_memory(bytes).map_err(|e| Error::Image {
+    Ok(decode_native(path, bytes)?.view().0)
+}
+
+/// Decodes a PNG or JPEG at its own resolution: colour to luma, transparency composited
+/// over white paper, then [`ink_image`].
+pub fn load_native(path: &Path) -> Result<NativeImage, Error> {
+    let bytes = read_file(path)?;
+    decode_native(path, &bytes)
+}
+
+/// Largest picture accepted, in pixels (16 megapixels); larger ones are refused before
+/// they are decoded into floats.
+pub const PICTURE_MAX_PIXELS: u64 = 1 << 24;
+
+/// [`load_native`] on bytes already read.
+pub fn decode_native(path: &Path, bytes: &[u8]) -> Result<NativeImage, Error> {
+    let image_error = |e: image::ImageError| Error::Image {
         path: path.into(),
         detail: e.to_string(),
-    })?;
-    let luma = img.to_luma8();
-    let (w, h) = (luma.width() as usize, luma.height() as usize);
+    };
+    let reader = || {
+        image::ImageReader::new(std::io::Cursor::new(bytes))
+            .with_guessed_format()
+            .map_err(|e| Error::Image {
+                path: path.into(),
+                detail: e.to_string(),
+            })
+    };
+    let (w, h) = reader()?.into_dimensions().map_err(image_error)?;
+    let (w, h) = (w as usize, h as usize);
     if w == 0 || h == 0 {
         return Err(Error::Image {
             path: path.into(),
             detail: "empty image".into(),
         });
     }
-    let grey: Vec<f32> = luma.as_raw().iter().map(|&v| v as f32 / 255.0).collect();
-    Ok(mnist_like(&grey, w, h))
+    if (w as u64) * (h as u64) > PICTURE_MAX_PIXELS {
+        return Err(Error::Image {
+            path: path.into(),
+            detail: format!("{w}x{h} is more than {PICTURE_MAX_PIXELS} pixels"),
+        });
+    }
+    let img = reader()?.decode().map_err(image_error)?;
+    let rgba = img.to_rgba32f();
+    let grey: Vec<f32> = rgba
+        .pixels()
+        .map(|p| {
+            let [r, g, b, a] = p.0;
+            // The image crate's luma weights (Rec. 709), as its grey conversion uses.
+            let luma = 0.2126 * r + 0.7152 * g + 0.0722 * b;
+            (a * luma + (1.0 - a)).clamp(0.0, 1.0)
+        })
+        .collect();
+    Ok(NativeImage {
+        width: w,
+        height: h,
+        pixels: ink_image(&grey, w, h),
+    })
 }

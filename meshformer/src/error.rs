@@ -118,6 +118,12 @@ pub enum Error {
     /// From the triangulation and scores.
     #[error(transparent)]
     Delaunay(#[from] soft_delaunay::DelaunayError),
+    /// From the classical mesher.
+    #[error(transparent)]
+    Contour(#[from] contour_mesh::ContourError),
+    /// From the metrics.
+    #[error(transparent)]
+    Metrics(#[from] mesh_metrics::MetricsError),
 }
 
 impl Error {

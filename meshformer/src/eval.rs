@@ -1,9 +1,10 @@
 //! Inference and evaluation the way the paper does it (§4): the final mesh is the Delaunay
 //! faces of the predicted vertices with `s_surf > 0` (eq. 3–4), hard-rasterized at the
-//! 28×28 pixel centres and compared with the input ≥ 0.5.
+//! image's own pixel centres and compared with the input ≥ 0.5.
 
-use crate::data::Images;
+use crate::data::{Images, NativeImage};
 use crate::error::Error;
+use crate::methods::{MeshSettings, Method, mesh_native, view_to_native};
 use crate::model::{ForwardCache, Model};
 use crate::pipeline::{candidate_edges, scatter_pairs};
 use crate::train::CHUNK;
@@ -110,11 +111,11 @@ fn mesh_with_faces(
 /// Per-image evaluation.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ImageEval {
-    /// Pixel accuracy at 28×28.
+    /// Pixel accuracy at the image's own resolution.
     pub accuracy: f64,
-    /// Pixel accuracy at 56×56 against the upsampled input.
+    /// Pixel accuracy at twice the resolution against the bilinearly upsampled input.
     pub accuracy_56: f64,
-    /// Intersection and union (28×28), for pooled IoU.
+    /// Intersection and union (at the image's resolution), for pooled IoU.
     pub inter: usize,
     /// Union.
     pub union: usize,
@@ -122,43 +123,47 @@ pub struct ImageEval {
     pub iou: f64,
     /// Visible faces.
     pub triangles: usize,
+    /// Vertices used by a visible face.
+    pub vertices: usize,
     /// Mesh components and holes equal the thresholded input's.
     pub genus_match: bool,
 }
 
-/// Evaluates one predicted mesh against its input; `shapes` receives the f_shape of every
-/// visible face.
+/// Evaluates one mesh (in the image's NDC) against its `width × height` input at the
+/// image's own pixel centres; `shapes` receives the f_shape of every visible face.
 pub fn evaluate_mesh(
     mesh: &PredictedMesh,
     image: &[f32],
+    width: usize,
+    height: usize,
     shapes: &mut Vec<f64>,
 ) -> Result<ImageEval, Error> {
     let gt: Vec<bool> = threshold(image, 0.5);
-    let pred = hard_mask(&mesh.vertices, &mesh.faces, None, 28, 28)?;
-    let a = image_agreement(&pred, &gt).map_err(|e| Error::Invalid(e.to_string()))?;
+    let pred = hard_mask(&mesh.vertices, &mesh.faces, None, width, height)?;
+    let a = image_agreement(&pred, &gt)?;
     let up = resample_bilinear(
         &image.iter().map(|&v| v as f64).collect::<Vec<_>>(),
-        28,
-        28,
-        56,
-        56,
+        width,
+        height,
+        2 * width,
+        2 * height,
     )?;
-    let gt56: Vec<bool> = threshold(&up, 0.5);
-    let pred56 = hard_mask(&mesh.vertices, &mesh.faces, None, 56, 56)?;
-    let a56 = image_agreement(&pred56, &gt56).map_err(|e| Error::Invalid(e.to_string()))?;
+    let gt2: Vec<bool> = threshold(&up, 0.5);
+    let pred2 = hard_mask(&mesh.vertices, &mesh.faces, None, 2 * width, 2 * height)?;
+    let a2 = image_agreement(&pred2, &gt2)?;
     for f in &mesh.faces {
         shapes.push(knupp_shape(f.map(|i| mesh.vertices[i as usize])));
     }
-    let mt = mesh_topology(mesh.vertices.len(), &mesh.faces)
-        .map_err(|e| Error::Invalid(e.to_string()))?;
-    let it = binary_image_topology(&gt, 28, 28).map_err(|e| Error::Invalid(e.to_string()))?;
+    let mt = mesh_topology(mesh.vertices.len(), &mesh.faces)?;
+    let it = binary_image_topology(&gt, width, height)?;
     Ok(ImageEval {
         accuracy: a.pixel_accuracy,
-        accuracy_56: a56.pixel_accuracy,
+        accuracy_56: a2.pixel_accuracy,
         inter: a.true_positive,
         union: a.true_positive + a.false_positive + a.false_negative,
         iou: a.iou,
         triangles: mesh.faces.len(),
+        vertices: mt.vertices,
         genus_match: mt.components == it.components && mt.holes == it.holes,
     })
 }
@@ -166,11 +171,14 @@ pub fn evaluate_mesh(
 /// Aggregate evaluation, the `meshformer eval --json` object.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EvalReport {
+    /// The mesher evaluated.
+    pub method: String,
     /// Images evaluated.
     pub images: usize,
-    /// Mean pixel accuracy at 28×28.
+    /// Mean pixel accuracy at the images' own resolution.
     pub pixel_accuracy: f64,
-    /// Mean pixel accuracy at 56×56 against the upsampled input.
+    /// Mean pixel accuracy at twice the resolution against the upsampled input (56×56 for
+    /// MNIST).
     pub pixel_accuracy_56: f64,
     /// Pooled IoU (intersection and union summed over all images).
     pub iou: f64,
@@ -178,20 +186,26 @@ pub struct EvalReport {
     pub iou_mean: f64,
     /// Median Knupp f_shape over all visible faces of all images.
     pub f_shape_median: f64,
+    /// 5th percentile of f_shape over all visible faces.
+    pub f_shape_p05: f64,
     /// Mean f_shape.
     pub f_shape_mean: f64,
     /// Mean visible faces per image.
     pub triangles_mean: f64,
+    /// Mean vertices per mesh (those used by a visible face).
+    pub vertices_mean: f64,
     /// Fraction of images whose mesh has the input's components and holes.
     pub genus_match: f64,
     /// Wall time.
     pub seconds: f64,
+    /// Wall time per image in milliseconds, all threads working (throughput, not latency).
+    pub ms_per_image: f64,
     /// The f_shape values (not serialised; for the histogram).
     #[serde(skip)]
     pub shapes: Vec<f64>,
 }
 
-/// Evaluates a model on images, in parallel over images.
+/// Evaluates a model on 28×28 images, in parallel over images.
 pub fn evaluate(model: &Model, params: &[f32], images: &Images) -> Result<EvalReport, Error> {
     evaluate_with(model, params, images, None)
 }
@@ -204,32 +218,68 @@ pub fn evaluate_with(
     images: &Images,
     refine: Option<crate::refine::RefineConfig>,
 ) -> Result<EvalReport, Error> {
-    if images.rows != 28 || images.cols != 28 {
-        return Err(Error::Invalid(format!(
-            "evaluation needs 28x28 images, got {}x{}",
-            images.rows, images.cols
-        )));
-    }
+    let mut s = MeshSettings::new(Method::Model);
+    s.steps = refine.map(|r| r.steps);
+    evaluate_method(Some((model, params)), images, &s)
+}
+
+/// Evaluates any method on images of any size, at their own resolution, in parallel.
+/// `model` is needed by [`Method::Model`] only.
+pub fn evaluate_method(
+    model: Option<(&Model, &[f32])>,
+    images: &Images,
+    settings: &MeshSettings,
+) -> Result<EvalReport, Error> {
     let t0 = std::time::Instant::now();
+    let (w, h) = (images.cols, images.rows);
+    let native = |img: &[f32]| NativeImage {
+        width: w,
+        height: h,
+        pixels: img.to_vec(),
+    };
     let chunks: Vec<Vec<(ImageEval, Vec<f64>)>> = (0..images.count.div_ceil(CHUNK))
         .into_par_iter()
         .map_init(ForwardCache::default, |cache, c| {
             let imgs = images.chunk(c, CHUNK);
-            // Refinement optimises every entry of S, so it needs the whole matrix.
-            let meshes = predict_batch(model, params, &imgs, cache, refine.is_some())?;
+            let meshes: Vec<PredictedMesh> = match (settings.method, model) {
+                (Method::Model, Some((model, params))) => {
+                    let natives: Vec<NativeImage> = imgs.iter().map(|i| native(i)).collect();
+                    let views: Vec<Vec<f32>> = natives.iter().map(|n| n.view().0).collect();
+                    let refs: Vec<&[f32]> = views.iter().map(Vec::as_slice).collect();
+                    let refine = settings.steps.filter(|&n| n > 0);
+                    // Refinement optimises every entry of S, so it needs the whole matrix.
+                    let predicted = predict_batch(model, params, &refs, cache, refine.is_some())?;
+                    predicted
+                        .into_iter()
+                        .zip(&natives)
+                        .zip(&views)
+                        .map(|((mut mesh, n), view)| {
+                            if let Some(steps) = refine {
+                                let cfg = crate::refine::RefineConfig {
+                                    steps,
+                                    ..Default::default()
+                                };
+                                mesh = crate::refine::refine(
+                                    &mesh,
+                                    view,
+                                    &crate::pipeline::LossConfig::default(),
+                                    cfg,
+                                )?;
+                            }
+                            Ok(view_to_native(mesh, n))
+                        })
+                        .collect::<Result<_, Error>>()?
+                }
+                _ => imgs
+                    .iter()
+                    .map(|i| mesh_native(&native(i), model, settings))
+                    .collect::<Result<_, Error>>()?,
+            };
             imgs.iter()
                 .zip(meshes)
-                .map(|(img, mut mesh)| {
-                    if let Some(cfg) = refine {
-                        mesh = crate::refine::refine(
-                            &mesh,
-                            img,
-                            &crate::pipeline::LossConfig::default(),
-                            cfg,
-                        )?;
-                    }
+                .map(|(img, mesh)| {
                     let mut shapes = Vec::new();
-                    let e = evaluate_mesh(&mesh, img, &mut shapes)?;
+                    let e = evaluate_mesh(&mesh, img, w, h, &mut shapes)?;
                     Ok((e, shapes))
                 })
                 .collect()
@@ -242,7 +292,9 @@ pub fn evaluate_with(
     let (inter, union) = per
         .iter()
         .fold((0, 0), |a, (e, _)| (a.0 + e.inter, a.1 + e.union));
+    let seconds = t0.elapsed().as_secs_f64();
     Ok(EvalReport {
+        method: settings.method.name().into(),
         images: per.len(),
         pixel_accuracy: per.iter().map(|(e, _)| e.accuracy).sum::<f64>() / n,
         pixel_accuracy_56: per.iter().map(|(e, _)| e.accuracy_56).sum::<f64>() / n,
@@ -253,10 +305,13 @@ pub fn evaluate_with(
         },
         iou_mean: per.iter().map(|(e, _)| e.iou).sum::<f64>() / n,
         f_shape_median: summary.as_ref().map_or(0.0, |s| s.median),
+        f_shape_p05: summary.as_ref().map_or(0.0, |s| s.quantile(0.05)),
         f_shape_mean: summary.as_ref().map_or(0.0, |s| s.mean),
         triangles_mean: per.iter().map(|(e, _)| e.triangles as f64).sum::<f64>() / n,
+        vertices_mean: per.iter().map(|(e, _)| e.vertices as f64).sum::<f64>() / n,
         genus_match: per.iter().filter(|(e, _)| e.genus_match).count() as f64 / n,
-        seconds: t0.elapsed().as_secs_f64(),
+        seconds,
+        ms_per_image: seconds * 1e3 / n,
         shapes,
     })
 }

@@ -24,12 +24,14 @@ pub mod eval;
 pub mod export;
 pub mod geometry_head;
 pub mod layers;
+pub mod methods;
 pub mod model;
 pub mod optim;
 pub mod params;
 pub mod pipeline;
 pub mod real;
 pub mod refine;
+pub mod refined;
 pub mod train;
 
 pub use error::Error;

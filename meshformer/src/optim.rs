@@ -137,3 +137,44 @@ mod tests {
         );
     }
 }
+
+/// Adam over `f64` values (β = 0.9, 0.999, ε = 1e-8, no weight decay), for the per-image
+/// optimisations (test-time refinement, the `refined` mesher).
+#[derive(Debug, Clone)]
+pub(crate) struct Adam {
+    m: Vec<f64>,
+    v: Vec<f64>,
+    t: i32,
+}
+
+impl Adam {
+    pub(crate) fn new(n: usize) -> Self {
+        Adam {
+            m: vec![0.0; n],
+            v: vec![0.0; n],
+            t: 0,
+        }
+    }
+
+    /// Takes one step on `x` against gradient `g`.
+    pub(crate) fn step(&mut self, x: &mut [f64], g: &[f64], lr: f64) {
+        let mut d = vec![0.0; x.len()];
+        self.direction(g, &mut d);
+        for (x, d) in x.iter_mut().zip(&d) {
+            *x -= lr * d;
+        }
+    }
+
+    /// Updates the moments with `g` and writes the bias-corrected step direction
+    /// `m̂/(√v̂ + ε)` (the update is `x −= lr·direction`).
+    pub(crate) fn direction(&mut self, g: &[f64], out: &mut [f64]) {
+        self.t += 1;
+        let (b1, b2, eps): (f64, f64, f64) = (0.9, 0.999, 1e-8);
+        let (c1, c2) = (1.0 - b1.powi(self.t), 1.0 - b2.powi(self.t));
+        for i in 0..g.len() {
+            self.m[i] = b1 * self.m[i] + (1.0 - b1) * g[i];
+            self.v[i] = b2 * self.v[i] + (1.0 - b2) * g[i] * g[i];
+            out[i] = (self.m[i] / c1) / ((self.v[i] / c2).sqrt() + eps);
+        }
+    }
+}

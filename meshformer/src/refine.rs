@@ -7,6 +7,7 @@
 
 use crate::error::Error;
 use crate::eval::{PredictedMesh, mesh_from};
+use crate::optim::Adam;
 use crate::pipeline::{LossConfig, Workspace, loss_backward, loss_forward, target_of};
 use ndarray::Array2;
 
@@ -28,32 +29,6 @@ impl Default for RefineConfig {
             steps: 50,
             lr_vertices: 1e-2,
             lr_surface: 5e-2,
-        }
-    }
-}
-
-struct Adam {
-    m: Vec<f64>,
-    v: Vec<f64>,
-    t: i32,
-}
-
-impl Adam {
-    fn new(n: usize) -> Self {
-        Adam {
-            m: vec![0.0; n],
-            v: vec![0.0; n],
-            t: 0,
-        }
-    }
-    fn step(&mut self, x: &mut [f64], g: &[f64], lr: f64) {
-        self.t += 1;
-        let (b1, b2, eps): (f64, f64, f64) = (0.9, 0.999, 1e-8);
-        let (c1, c2) = (1.0 - b1.powi(self.t), 1.0 - b2.powi(self.t));
-        for i in 0..x.len() {
-            self.m[i] = b1 * self.m[i] + (1.0 - b1) * g[i];
-            self.v[i] = b2 * self.v[i] + (1.0 - b2) * g[i] * g[i];
-            x[i] -= lr * (self.m[i] / c1) / ((self.v[i] / c2).sqrt() + eps);
         }
     }
 }

@@ -78,14 +78,18 @@ pub fn hard_coverage(
         if o < 0.0 {
             v.swap(1, 2);
         }
+        // The candidate range is widened by far less than a pixel: the inverse map from
+        // NDC to a pixel index rounds, and a centre exactly on the bounding box (a vertex
+        // on a row of centres) must stay a candidate; `covers` decides exactly.
+        let widen = 1e-9;
         let (c0, c1) = pixel_range(
-            v[0][0].min(v[1][0]).min(v[2][0]),
-            v[0][0].max(v[1][0]).max(v[2][0]),
+            v[0][0].min(v[1][0]).min(v[2][0]) - widen,
+            v[0][0].max(v[1][0]).max(v[2][0]) + widen,
             width,
         );
         let (r0, r1) = pixel_range(
-            v[0][1].min(v[1][1]).min(v[2][1]),
-            v[0][1].max(v[1][1]).max(v[2][1]),
+            v[0][1].min(v[1][1]).min(v[2][1]) - widen,
+            v[0][1].max(v[1][1]).max(v[2][1]) + widen,
             height,
         );
         for r in r0..r1 {

@@ -3,7 +3,8 @@
 use clap::Args;
 use meshformer::Error;
 use meshformer::data::{load_idx_images, load_pair};
-use meshformer::eval::evaluate_with;
+use meshformer::eval::evaluate_method;
+use meshformer::methods::{MeshSettings, Method};
 use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
@@ -23,9 +24,17 @@ pub struct EvalArgs {
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
-    /// Refine each mesh for N steps against its image before scoring (test-time optimisation).
-    #[arg(long, default_value_t = 0)]
-    refine: usize,
+    /// Which mesher: the transformer, the classical pipeline, or the classical mesh
+    /// optimised through the differentiable pipeline.
+    #[arg(long, value_enum, ignore_case = true, default_value_t = Method::Model)]
+    method: Method,
+    /// Steps of optimisation: test-time refinement for `model` (default 0), the quality
+    /// optimisation for `refined` (default: its tuned count).
+    #[arg(long)]
+    refine: Option<usize>,
+    /// Vertex budget of `classical` and `refined`.
+    #[arg(long, default_value_t = 81, value_parser = clap::value_parser!(u32).range(3..))]
+    max_vertices: u32,
     /// Write the f_shape histogram (paper Figure 8) to this PNG.
     #[arg(long)]
     histogram: Option<PathBuf>,
@@ -40,12 +49,17 @@ pub fn run(a: EvalArgs) -> Result<(), Error> {
         Some(n) => images.take(n),
         None => images,
     };
-    let (model, params) = super::load_model(a.model.as_ref())?;
-    let refine = (a.refine > 0).then(|| meshformer::refine::RefineConfig {
-        steps: a.refine,
-        ..Default::default()
-    });
-    let r = evaluate_with(&model, &params, &images, refine)?;
+    let mut settings = MeshSettings::new(a.method);
+    settings.steps = a.refine;
+    settings.classical = settings
+        .classical
+        .with_max_vertices(a.max_vertices as usize);
+    let r = if a.method == Method::Model {
+        let (model, params) = super::load_model(a.model.as_ref())?;
+        evaluate_method(Some((&model, &params)), &images, &settings)?
+    } else {
+        evaluate_method(None, &images, &settings)?
+    };
     if let Some(h) = &a.histogram {
         histogram_png(&r.shapes, h)?;
     }
@@ -56,17 +70,21 @@ pub fn run(a: EvalArgs) -> Result<(), Error> {
         );
     } else {
         println!(
-            "images {}\npixel accuracy {:.4} (56x56: {:.4})\nIoU {:.4} (mean per image {:.4})\nf_shape median {:.3} (mean {:.3})\ntriangles per mesh {:.1}\ngenus match {:.3}\nseconds {:.1}",
+            "method {}\nimages {}\npixel accuracy {:.4} (at twice the resolution: {:.4})\nIoU {:.4} (mean per image {:.4})\nf_shape median {:.3} (5th percentile {:.3}, mean {:.3})\ntriangles per mesh {:.1}\nvertices per mesh {:.1}\ngenus match {:.3}\nseconds {:.1} ({:.2} ms per image)",
+            r.method,
             r.images,
             r.pixel_accuracy,
             r.pixel_accuracy_56,
             r.iou,
             r.iou_mean,
             r.f_shape_median,
+            r.f_shape_p05,
             r.f_shape_mean,
             r.triangles_mean,
+            r.vertices_mean,
             r.genus_match,
-            r.seconds
+            r.seconds,
+            r.ms_per_image
         );
     }
     Ok(())

@@ -1,0 +1,115 @@
+//! What can be wrong with the input, and the limits the crate enforces.
+
+/// Largest accepted image side, in pixels.
+pub const MAX_SIDE: usize = 4096;
+/// Largest accepted pixel count (`width × height`).
+pub const MAX_PIXELS: usize = 1 << 22;
+
+/// What was wrong with the input.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ContourError {
+    /// The image has no pixels, or more than the crate's limits.
+    #[error(
+        "image size {width}x{height} is out of range (1 to {MAX_SIDE} per side, at most {MAX_PIXELS} pixels)"
+    )]
+    InvalidImageSize {
+        /// Width in pixels.
+        width: usize,
+        /// Height in pixels.
+        height: usize,
+    },
+    /// The pixel buffer does not hold `width × height` values.
+    #[error("pixels: {got} values for a {width}x{height} image, expected {expected}")]
+    PixelCount {
+        /// Width in pixels.
+        width: usize,
+        /// Height in pixels.
+        height: usize,
+        /// `width × height`.
+        expected: usize,
+        /// Values given.
+        got: usize,
+    },
+    /// A pixel value is NaN or infinite.
+    #[error("pixel {index} is not finite ({value})")]
+    NonFinitePixel {
+        /// Row-major index of the pixel.
+        index: usize,
+        /// Its value.
+        value: f64,
+    },
+    /// An option is out of its range.
+    #[error("option {name} = {value} is out of range: {expected}")]
+    InvalidOption {
+        /// The option's name.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// The accepted range, in words.
+        expected: &'static str,
+    },
+    /// The vertex budget is below what the contours need (3 per ring that must be kept).
+    #[error("a budget of {budget} vertices cannot hold {rings} contour rings (3 vertices each)")]
+    BudgetTooSmall {
+        /// The vertex budget.
+        budget: usize,
+        /// Rings that need at least 3 vertices each.
+        rings: usize,
+    },
+    /// spade refused the constraint edges (it reported them as intersecting).
+    #[error("the constrained triangulation failed: {0}")]
+    Triangulation(String),
+    /// A face refers to a vertex that does not exist.
+    #[error("face {face} refers to vertex {vertex}, but there are {vertices} vertices")]
+    FaceIndexOutOfRange {
+        /// Face index.
+        face: usize,
+        /// Vertex index held.
+        vertex: u32,
+        /// Number of vertices.
+        vertices: usize,
+    },
+}
+
+/// Checks an image's size and values.
+pub(crate) fn validate_image(
+    pixels: &[f64],
+    width: usize,
+    height: usize,
+) -> Result<(), ContourError> {
+    if width == 0
+        || height == 0
+        || width > MAX_SIDE
+        || height > MAX_SIDE
+        || width * height > MAX_PIXELS
+    {
+        return Err(ContourError::InvalidImageSize { width, height });
+    }
+    if pixels.len() != width * height {
+        return Err(ContourError::PixelCount {
+            width,
+            height,
+            expected: width * height,
+            got: pixels.len(),
+        });
+    }
+    if let Some((index, &value)) = pixels.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return Err(ContourError::NonFinitePixel { index, value });
+    }
+    Ok(())
+}
+
+/// Checks that every face index is in range.
+pub(crate) fn validate_faces(n: usize, faces: &[[u32; 3]]) -> Result<(), ContourError> {
+    for (face, f) in faces.iter().enumerate() {
+        if let Some(&vertex) = f.iter().find(|&&v| v as usize >= n) {
+            return Err(ContourError::FaceIndexOutOfRange {
+                face,
+                vertex,
+                vertices: n,
+            });
+        }
+    }
+    Ok(())
+}

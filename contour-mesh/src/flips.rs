@@ -1,0 +1,99 @@
+//! Edge flips that raise the worse of two triangles' shape.
+//!
+//! An interior edge `uv` with faces `(u, v, a)` and `(v, u, b)` is replaced by `ab` — faces
+//! `(u, b, a)` and `(b, v, a)` — when both new faces have positive area (the quad is convex),
+//! `ab` is not already an edge, and the smaller Knupp shape `f = 4√3·A/Σl²` of the pair
+//! rises. The union of the two faces is the same quad before and after, so a flip changes
+//! neither the covered region nor the boundary; every flip raises the pair's minimum, so
+//! the passes end.
+
+use crate::error::{ContourError, validate_faces};
+use crate::{Face, Point};
+use std::collections::HashMap;
+
+/// Knupp's shape `4√3·A/Σl²` with the signed area (≤ 0 for inverted or flat faces).
+pub fn shape_signed(a: Point, b: Point, c: Point) -> f64 {
+    let area2 = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+    let l2 = |p: Point, q: Point| (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2);
+    let s = l2(a, b) + l2(b, c) + l2(c, a);
+    if s > 0.0 {
+        2.0 * 3f64.sqrt() * area2 / s
+    } else {
+        0.0
+    }
+}
+
+/// Flips interior edges of `faces` (positively oriented, as [`crate::mesh_image`] gives them)
+/// while a flip raises the smaller shape of its two faces by more than `1e-9`. Returns the
+/// number of flips.
+///
+/// ```
+/// use contour_mesh::flip_for_quality;
+/// // A thin rhombus split along its long diagonal: one flip makes it two fat triangles.
+/// let v = [[0.0, 0.0], [2.0, -0.5], [4.0, 0.0], [2.0, 0.5]];
+/// let mut f = vec![[0, 1, 2], [0, 2, 3]];
+/// assert_eq!(flip_for_quality(&v, &mut f)?, 1);
+/// let mut edges: Vec<[u32; 2]> = f.iter().flat_map(|t| [[t[0], t[1]], [t[1], t[2]], [t[2], t[0]]]).map(|[a, b]| [a.min(b), a.max(b)]).collect();
+/// edges.sort();
+/// assert!(edges.windows(2).any(|w| w[0] == w[1] && w[0] == [1, 3]));
+/// # Ok::<(), contour_mesh::ContourError>(())
+/// ```
+pub fn flip_for_quality(vertices: &[Point], faces: &mut [Face]) -> Result<usize, ContourError> {
+    validate_faces(vertices.len(), faces)?;
+    let mut owner: HashMap<(u32, u32), usize> = HashMap::with_capacity(3 * faces.len());
+    for (k, f) in faces.iter().enumerate() {
+        for i in 0..3 {
+            owner.insert((f[i], f[(i + 1) % 3]), k);
+        }
+    }
+    let shape = |f: Face| {
+        shape_signed(
+            vertices[f[0] as usize],
+            vertices[f[1] as usize],
+            vertices[f[2] as usize],
+        )
+    };
+    let mut flips = 0;
+    for _pass in 0..64 {
+        let mut changed = false;
+        for k in 0..faces.len() {
+            for i in 0..3 {
+                let f1 = faces[k];
+                let (u, v, a) = (f1[i], f1[(i + 1) % 3], f1[(i + 2) % 3]);
+                let Some(&k2) = owner.get(&(v, u)) else {
+                    continue;
+                };
+                let f2 = faces[k2];
+                let j = (0..3).find(|&j| f2[j] == v).unwrap_or(0);
+                let b = f2[(j + 2) % 3];
+                if a == b || owner.contains_key(&(a, b)) || owner.contains_key(&(b, a)) {
+                    continue;
+                }
+                let (n1, n2) = ([u, b, a], [b, v, a]);
+                let (q1, q2) = (shape(n1), shape(n2));
+                if q1 <= 0.0 || q2 <= 0.0 || q1.min(q2) <= shape(f1).min(shape(f2)) + 1e-9 {
+                    continue;
+                }
+                for f in [f1, f2] {
+                    for m in 0..3 {
+                        owner.remove(&(f[m], f[(m + 1) % 3]));
+                    }
+                }
+                faces[k] = n1;
+                faces[k2] = n2;
+                for (idx, f) in [(k, n1), (k2, n2)] {
+                    for m in 0..3 {
+                        owner.insert((f[m], f[(m + 1) % 3]), idx);
+                    }
+                }
+                flips += 1;
+                changed = true;
+                break;
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    Ok(flips)
+}

@@ -1,0 +1,181 @@
+//! The pipeline: trace, simplify, constrained Delaunay with angle-limited refinement.
+
+use crate::error::{ContourError, validate_image};
+use crate::options::MeshOptions;
+use crate::simplify::{mismatched_centres, reduce_to_budget, simplify_exact};
+use crate::trace::{InkGrid, trace_rings};
+use crate::{Face, Point};
+use spade::{
+    AngleLimit, ConstrainedDelaunayTriangulation, Point2, RefinementParameters, Triangulation,
+};
+use std::collections::HashSet;
+
+/// A mesh of an image's ink, in the pixel frame (x right, y down, pixel `(r, c)` centred at
+/// `(c + 0.5, r + 0.5)`, the image covering `[0, width] × [0, height]`).
+///
+/// ```
+/// use contour_mesh::{MeshOptions, mesh_image};
+/// // A 6 × 6 image with a 4 × 4 square of ink.
+/// let px: Vec<f64> = (0..36).map(|i| if (1..5).contains(&(i / 6)) && (1..5).contains(&(i % 6)) { 1.0 } else { 0.0 }).collect();
+/// let m = mesh_image(&px, 6, 6, &MeshOptions::DEFAULT)?;
+/// assert_eq!(m.mismatched_centres, 0);
+/// assert!(m.faces.iter().all(|f| f.iter().all(|&i| (i as usize) < m.vertices.len())));
+/// # Ok::<(), contour_mesh::ContourError>(())
+/// ```
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ImageMesh {
+    /// Vertex positions; every vertex is used by a face.
+    pub vertices: Vec<Point>,
+    /// Faces, each with positive signed area in the pixel frame (`(b − a) × (c − a) > 0`).
+    pub faces: Vec<Face>,
+    /// Contour rings after simplification (outer boundaries positive, holes negative area).
+    pub rings: Vec<Vec<Point>>,
+    /// Pixel centres whose side of the contours differs from the threshold's. 0 unless the
+    /// vertex budget forced the budget pass to move centres, or dropped a ring.
+    pub mismatched_centres: usize,
+    /// Whether refinement met the angle limit everywhere before the vertex budget ran out.
+    pub refinement_complete: bool,
+}
+
+/// The simplified contours of an image's ink (module docs of [`crate`]): closed rings in the
+/// pixel frame, ink on the left, at most `opts.max_vertices` vertices in all.
+///
+/// ```
+/// use contour_mesh::{MeshOptions, contours};
+/// // One ink pixel in a 3 × 3 image: one ring around its centre (1.5, 1.5).
+/// let mut px = vec![0.0; 9];
+/// px[4] = 1.0;
+/// let rings = contours(&px, 3, 3, &MeshOptions::DEFAULT)?;
+/// assert_eq!(rings.len(), 1);
+/// assert!(rings[0].iter().all(|p| (p[0] - 1.5).abs() < 1.0 && (p[1] - 1.5).abs() < 1.0));
+/// # Ok::<(), contour_mesh::ContourError>(())
+/// ```
+pub fn contours(
+    pixels: &[f64],
+    width: usize,
+    height: usize,
+    opts: &MeshOptions,
+) -> Result<Vec<Vec<Point>>, ContourError> {
+    Ok(simplified(pixels, width, height, opts)?.0)
+}
+
+fn simplified(
+    pixels: &[f64],
+    width: usize,
+    height: usize,
+    opts: &MeshOptions,
+) -> Result<(Vec<Vec<Point>>, InkGrid), ContourError> {
+    validate_image(pixels, width, height)?;
+    opts.validate()?;
+    let grid = InkGrid::new(pixels, width, height, opts.threshold);
+    let mut rings = trace_rings(pixels, width, height, opts.threshold);
+    simplify_exact(&grid, &mut rings, opts.margin);
+    if rings.iter().map(Vec::len).sum::<usize>() > opts.max_vertices {
+        reduce_to_budget(&mut rings, opts.max_vertices);
+    }
+    Ok((rings, grid))
+}
+
+/// Meshes the ink of a row-major `height × width` grey image: threshold, contours with holes
+/// (marching squares, 8-connected ink), simplification that keeps every pixel centre on its
+/// side, constrained Delaunay triangulation of the rings with angle-limited refinement
+/// (spade), outer and hole faces removed. An image without ink gives an empty mesh.
+///
+/// ```
+/// use contour_mesh::{MeshOptions, mesh_image};
+/// // A ring of ink (a 5 × 5 square with a hole in the middle) in a 7 × 7 image.
+/// let px: Vec<f64> = (0..49)
+///     .map(|i| {
+///         let (r, c) = (i / 7, i % 7);
+///         let in_square = (1..6).contains(&r) && (1..6).contains(&c);
+///         if in_square && !(r == 3 && c == 3) { 1.0 } else { 0.0 }
+///     })
+///     .collect();
+/// let m = mesh_image(&px, 7, 7, &MeshOptions::DEFAULT)?;
+/// assert_eq!(m.rings.len(), 2); // the outer boundary and the hole
+/// assert_eq!(m.mismatched_centres, 0);
+/// // Euler: a disc with one hole has V − E + F = 0.
+/// let mut edges: Vec<(u32, u32)> = m.faces.iter()
+///     .flat_map(|f| (0..3).map(move |i| (f[i].min(f[(i + 1) % 3]), f[i].max(f[(i + 1) % 3]))))
+///     .collect();
+/// edges.sort();
+/// edges.dedup();
+/// assert_eq!(m.vertices.len() as i64 - edges.len() as i64 + m.faces.len() as i64, 0);
+/// # Ok::<(), contour_mesh::ContourError>(())
+/// ```
+pub fn mesh_image(
+    pixels: &[f64],
+    width: usize,
+    height: usize,
+    opts: &MeshOptions,
+) -> Result<ImageMesh, ContourError> {
+    let (rings, grid) = simplified(pixels, width, height, opts)?;
+    let mismatched = if rings.is_empty() && grid.ink_count() == 0 {
+        0
+    } else {
+        mismatched_centres(&grid, &rings)
+    };
+    if rings.is_empty() {
+        return Ok(ImageMesh {
+            mismatched_centres: mismatched,
+            refinement_complete: true,
+            ..ImageMesh::default()
+        });
+    }
+    let boundary: usize = rings.iter().map(Vec::len).sum();
+    let mut points = Vec::with_capacity(boundary);
+    let mut edges = Vec::with_capacity(boundary);
+    for ring in &rings {
+        let base = points.len();
+        let n = ring.len();
+        points.extend(ring.iter().map(|p| Point2::new(p[0], p[1])));
+        edges.extend((0..n).map(|i| [base + i, base + (i + 1) % n]));
+    }
+    let mut conflicts = 0usize;
+    let mut cdt: ConstrainedDelaunayTriangulation<Point2<f64>> =
+        ConstrainedDelaunayTriangulation::try_bulk_load_cdt(points, edges, |_| conflicts += 1)
+            .map_err(|e| ContourError::Triangulation(e.to_string()))?;
+    if conflicts > 0 || cdt.num_vertices() != boundary {
+        return Err(ContourError::Triangulation(format!(
+            "{conflicts} contour segments intersect or {} of {boundary} vertices coincide",
+            boundary - cdt.num_vertices().min(boundary)
+        )));
+    }
+    let params = RefinementParameters::<f64>::new()
+        .exclude_outer_faces(true)
+        .with_angle_limit(AngleLimit::from_deg(opts.angle_limit_deg))
+        .with_min_required_area(opts.min_refine_area)
+        .with_max_additional_vertices(opts.max_vertices.saturating_sub(boundary));
+    let result = cdt.refine(params);
+    let excluded: HashSet<_> = result.excluded_faces.into_iter().collect();
+    let mut index = vec![u32::MAX; cdt.num_vertices()];
+    let mut vertices = Vec::new();
+    let mut faces = Vec::new();
+    for face in cdt.inner_faces() {
+        if excluded.contains(&face.fix()) {
+            continue;
+        }
+        let mut f = [0u32; 3];
+        for (k, v) in face.vertices().iter().enumerate() {
+            let i = v.fix().index();
+            if index[i] == u32::MAX {
+                index[i] = vertices.len() as u32;
+                let p = v.position();
+                vertices.push([p.x, p.y]);
+            }
+            f[k] = index[i];
+        }
+        let [a, b, c] = f.map(|i| vertices[i as usize]);
+        if (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]) < 0.0 {
+            f.swap(1, 2);
+        }
+        faces.push(f);
+    }
+    Ok(ImageMesh {
+        vertices,
+        faces,
+        rings,
+        mismatched_centres: mismatched,
+        refinement_complete: result.refinement_complete,
+    })
+}

@@ -1,0 +1,109 @@
+//! [`MeshOptions`]: the settings of [`mesh_image`](crate::mesh_image).
+
+use crate::error::ContourError;
+
+/// Settings of [`mesh_image`](crate::mesh_image). Start from [`MeshOptions::DEFAULT`] and
+/// change fields with the `with_*` setters; [`mesh_image`](crate::mesh_image) validates them.
+///
+/// ```
+/// use contour_mesh::MeshOptions;
+/// let o = MeshOptions::DEFAULT.with_max_vertices(120).with_angle_limit(25.0);
+/// assert_eq!((o.max_vertices, o.angle_limit_deg, o.threshold), (120, 25.0, 0.5));
+/// assert_eq!(MeshOptions::default(), MeshOptions::DEFAULT);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub struct MeshOptions {
+    /// Pixels with a value `>=` this are ink. Any finite value.
+    pub threshold: f64,
+    /// Most vertices of the mesh, contour and refinement vertices together (≥ 3).
+    pub max_vertices: usize,
+    /// Refinement inserts vertices until every inner angle is at least this (degrees, in
+    /// [0, 34]; 0 disables angle refinement). Above about 30° refinement may not terminate
+    /// and stops only at the vertex budget.
+    pub angle_limit_deg: f64,
+    /// Least distance, in pixels, kept between a simplified contour and any pixel centre
+    /// (in [0, 0.07]; the traced contour itself keeps at least 0.07).
+    pub margin: f64,
+    /// Triangles smaller than this (in square pixels, ≥ 0) are not refined further, so the
+    /// budget is not spent on slivers between nearly touching contours.
+    pub min_refine_area: f64,
+}
+
+impl MeshOptions {
+    /// Threshold 0.5, 81 vertices (the 9 × 9 template's count), a 20° angle limit, a margin
+    /// of 0.05 pixels, no refinement of triangles under 0.5 square pixels.
+    pub const DEFAULT: MeshOptions = MeshOptions {
+        threshold: 0.5,
+        max_vertices: 81,
+        angle_limit_deg: 20.0,
+        margin: 0.05,
+        min_refine_area: 0.5,
+    };
+
+    /// With another ink threshold.
+    pub fn with_threshold(mut self, threshold: f64) -> Self {
+        self.threshold = threshold;
+        self
+    }
+
+    /// With another vertex budget.
+    pub fn with_max_vertices(mut self, max_vertices: usize) -> Self {
+        self.max_vertices = max_vertices;
+        self
+    }
+
+    /// With another minimum angle for refinement, in degrees.
+    pub fn with_angle_limit(mut self, degrees: f64) -> Self {
+        self.angle_limit_deg = degrees;
+        self
+    }
+
+    /// With another clearance between contour and pixel centres, in pixels.
+    pub fn with_margin(mut self, margin: f64) -> Self {
+        self.margin = margin;
+        self
+    }
+
+    /// With another smallest refined triangle area, in square pixels.
+    pub fn with_min_refine_area(mut self, area: f64) -> Self {
+        self.min_refine_area = area;
+        self
+    }
+
+    pub(crate) fn validate(&self) -> Result<(), ContourError> {
+        let bad = |name, value, expected| {
+            Err(ContourError::InvalidOption {
+                name,
+                value,
+                expected,
+            })
+        };
+        if !self.threshold.is_finite() {
+            return bad("threshold", self.threshold, "a finite number");
+        }
+        if self.max_vertices < 3 {
+            return bad("max_vertices", self.max_vertices as f64, "at least 3");
+        }
+        if !(0.0..=34.0).contains(&self.angle_limit_deg) {
+            return bad("angle_limit_deg", self.angle_limit_deg, "0 to 34 degrees");
+        }
+        if !(0.0..=0.07).contains(&self.margin) {
+            return bad("margin", self.margin, "0 to 0.07 pixels");
+        }
+        if !(self.min_refine_area >= 0.0 && self.min_refine_area.is_finite()) {
+            return bad(
+                "min_refine_area",
+                self.min_refine_area,
+                "a finite number >= 0",
+            );
+        }
+        Ok(())
+    }
+}
+
+impl Default for MeshOptions {
+    fn default() -> Self {
+        MeshOptions::DEFAULT
+    }
+}

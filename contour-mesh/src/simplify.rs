@@ -1,0 +1,364 @@
+//! Simplification of the traced rings that keeps every pixel centre on its side.
+//!
+//! **Exact pass.** A chain of ring vertices `v_a … v_b` may be replaced by the straight
+//! shortcut `v_a v_b` when
+//! 1. every cell of the centre grid whose interior the shortcut crosses has its ink
+//!    corners at least `margin` to the shortcut's left and its background corners at least
+//!    `margin` to its right (so the shortcut separates ink from background wherever it
+//!    goes, and never passes through a saddle cell, where no straight line can);
+//! 2. the shortcut touches no other segment of any ring (rings stay simple and disjoint);
+//! 3. no other ring, and no other part of its own ring, lies inside the loop formed by the
+//!    chain and the shortcut (a ring always encloses a centre, so a swallowed ring would
+//!    move centres across).
+//!
+//! Between two such separators no centre can lie without a contour between them, and 2–3
+//! exclude contours there, so the pass changes the side of no centre. Each ring is walked
+//! greedily from its leftmost vertex, taking the farthest shortcut each time.
+//!
+//! **Budget pass.** If the rings still hold more vertices than the budget, vertices are
+//! removed one at a time, each time the one whose removal moves the fewest centres across
+//! (the centres strictly inside the triangle it cuts off, then its area), never making
+//! segments touch. A ring down to 3 vertices is dropped whole only if nothing else can go.
+
+use crate::Point;
+use crate::trace::{InkGrid, ring_area};
+
+/// Orientation of `c` relative to `a → b`: positive when `c` is to the left, exact sign.
+#[inline]
+fn orient(a: Point, b: Point, c: Point) -> f64 {
+    robust::orient2d(
+        robust::Coord { x: a[0], y: a[1] },
+        robust::Coord { x: b[0], y: b[1] },
+        robust::Coord { x: c[0], y: c[1] },
+    )
+}
+
+fn on_segment(a: Point, b: Point, p: Point) -> bool {
+    p[0] >= a[0].min(b[0])
+        && p[0] <= a[0].max(b[0])
+        && p[1] >= a[1].min(b[1])
+        && p[1] <= a[1].max(b[1])
+}
+
+/// Whether closed segments `pq` and `rs` share any point (exact predicates).
+pub(crate) fn segments_touch(p: Point, q: Point, r: Point, s: Point) -> bool {
+    let (o1, o2) = (orient(p, q, r), orient(p, q, s));
+    let (o3, o4) = (orient(r, s, p), orient(r, s, q));
+    if ((o1 > 0.0 && o2 < 0.0) || (o1 < 0.0 && o2 > 0.0))
+        && ((o3 > 0.0 && o4 < 0.0) || (o3 < 0.0 && o4 > 0.0))
+    {
+        return true;
+    }
+    (o1 == 0.0 && on_segment(p, q, r))
+        || (o2 == 0.0 && on_segment(p, q, s))
+        || (o3 == 0.0 && on_segment(r, s, p))
+        || (o4 == 0.0 && on_segment(r, s, q))
+}
+
+/// Winding number of the closed polygon `poly` around `p`.
+pub(crate) fn winding(poly: impl Iterator<Item = Point> + Clone, p: Point) -> i32 {
+    let mut w = 0;
+    let mut it = poly.clone();
+    let Some(first) = it.next() else { return 0 };
+    let mut prev = first;
+    for q in it.chain(std::iter::once(first)) {
+        if prev[1] <= p[1] {
+            if q[1] > p[1] && orient(prev, q, p) > 0.0 {
+                w += 1;
+            }
+        } else if q[1] <= p[1] && orient(prev, q, p) < 0.0 {
+            w -= 1;
+        }
+        prev = q;
+    }
+    w
+}
+
+/// Criterion 1 of the module docs for the shortcut `a → b` (pixel frame).
+pub(crate) fn separates(grid: &InkGrid, a: Point, b: Point, margin: f64) -> bool {
+    let (ax, ay, bx, by) = (a[0] + 0.5, a[1] + 0.5, b[0] + 0.5, b[1] + 0.5);
+    let (dx, dy) = (bx - ax, by - ay);
+    let len = dx.hypot(dy);
+    if len == 0.0 {
+        return false;
+    }
+    let need = margin * len;
+    let side_ok = |x: i64, y: i64| -> bool {
+        let cross = dx * (y as f64 - ay) - dy * (x as f64 - ax);
+        if grid.at(x, y) {
+            cross > need
+        } else {
+            cross < -need
+        }
+    };
+    let (xmin, xmax) = (ax.min(bx), ax.max(bx));
+    let c0 = xmin.floor() as i64;
+    let c1 = (xmax.ceil() as i64 - 1).max(c0);
+    for c in c0..=c1 {
+        let (lo, hi) = (xmin.max(c as f64), xmax.min(c as f64 + 1.0));
+        if dx != 0.0 && hi <= lo {
+            continue;
+        }
+        let (ylo, yhi) = if dx == 0.0 {
+            (ay.min(by), ay.max(by))
+        } else {
+            let y_at = |x: f64| ay + (x - ax) / dx * dy;
+            let (y0, y1) = (y_at(lo), y_at(hi));
+            (y0.min(y1), y0.max(y1))
+        };
+        let r0 = ylo.floor() as i64;
+        let r1 = (yhi.ceil() as i64 - 1).max(r0);
+        for r in r0..=r1 {
+            if dy != 0.0 && yhi.min(r as f64 + 1.0) <= ylo.max(r as f64) {
+                continue;
+            }
+            if !(side_ok(c, r) && side_ok(c + 1, r) && side_ok(c + 1, r + 1) && side_ok(c, r + 1)) {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+/// The segments of every ring but `skip`, for crossing tests.
+fn other_segments(rings: &[Vec<Point>], skip: usize) -> Vec<[Point; 2]> {
+    rings
+        .iter()
+        .enumerate()
+        .filter(|&(i, _)| i != skip)
+        .flat_map(|(_, r)| (0..r.len()).map(move |k| [r[k], r[(k + 1) % r.len()]]))
+        .collect()
+}
+
+fn touches_any(segs: &[[Point; 2]], a: Point, b: Point) -> bool {
+    let (xmin, xmax) = (a[0].min(b[0]), a[0].max(b[0]));
+    let (ymin, ymax) = (a[1].min(b[1]), a[1].max(b[1]));
+    segs.iter().any(|s| {
+        s[0][0].max(s[1][0]) >= xmin
+            && s[0][0].min(s[1][0]) <= xmax
+            && s[0][1].max(s[1][1]) >= ymin
+            && s[0][1].min(s[1][1]) <= ymax
+            && segments_touch(a, b, s[0], s[1])
+    })
+}
+
+/// The exact pass over every ring (module docs). Rings keep their orientation.
+pub(crate) fn simplify_exact(grid: &InkGrid, rings: &mut [Vec<Point>], margin: f64) {
+    for ri in 0..rings.len() {
+        let others = other_segments(rings, ri);
+        let probes: Vec<Point> = rings
+            .iter()
+            .enumerate()
+            .filter(|&(i, _)| i != ri)
+            .map(|(_, r)| r[0])
+            .collect();
+        let ring = &rings[ri];
+        let n = ring.len();
+        if n <= 3 {
+            continue;
+        }
+        // Start at the leftmost (then topmost) vertex, which any simplification keeps
+        // cheaply: it is a convex corner of the ring's hull.
+        let s = (0..n)
+            .min_by(|&i, &j| {
+                ring[i][0]
+                    .total_cmp(&ring[j][0])
+                    .then(ring[i][1].total_cmp(&ring[j][1]))
+            })
+            .unwrap_or(0);
+        let v = |i: usize| ring[(s + i) % n];
+        let mut kept: Vec<usize> = vec![0];
+        let mut a = 0usize;
+        while a < n {
+            let mut best = a + 1;
+            let mut j = a + 2;
+            while j <= n {
+                if j == n && kept.len() < 3 {
+                    break;
+                }
+                if !shortcut_ok(grid, margin, &v, n, &kept, a, j, &others, &probes) {
+                    break;
+                }
+                best = j;
+                j += 1;
+            }
+            if best == n {
+                break;
+            }
+            kept.push(best);
+            a = best;
+        }
+        let new: Vec<Point> = kept.iter().map(|&i| v(i)).collect();
+        if new.len() >= 3 {
+            rings[ri] = new;
+        }
+    }
+}
+
+/// Criteria 1–3 for replacing original vertices `a+1 … j−1` of the ring `v` (indices
+/// relative to the start; `kept` are the vertices kept before `a`, all `≤ a`).
+fn shortcut_ok(
+    grid: &InkGrid,
+    margin: f64,
+    v: &impl Fn(usize) -> Point,
+    n: usize,
+    kept: &[usize],
+    a: usize,
+    j: usize,
+    others: &[[Point; 2]],
+    probes: &[Point],
+) -> bool {
+    let (pa, pb) = (v(a), v(j % n));
+    if !separates(grid, pa, pb, margin) || touches_any(others, pa, pb) {
+        return false;
+    }
+    // Own ring after the replacement: the kept chain up to a, then the original from j
+    // back round to the start; segments sharing an endpoint with the shortcut are skipped.
+    let mut own: Vec<[Point; 2]> = kept.windows(2).map(|w| [v(w[0]), v(w[1])]).collect();
+    own.extend((j..n).map(|k| [v(k), v((k + 1) % n)]));
+    own.retain(|s| s[0] != pa && s[1] != pa && s[0] != pb && s[1] != pb);
+    if touches_any(&own, pa, pb) {
+        return false;
+    }
+    // Criterion 3: no other ring, nor the rest of this one, inside the loop chain + shortcut.
+    let chain = (a..=j).map(|i| v(i % n));
+    let rest = (j + 1 < n)
+        .then(|| v(j + 1))
+        .into_iter()
+        .chain((kept.len() >= 2).then(|| v(kept[kept.len() - 2])));
+    if probes
+        .iter()
+        .copied()
+        .chain(rest)
+        .any(|p| winding(chain.clone(), p) != 0)
+    {
+        return false;
+    }
+    true
+}
+
+/// Centres strictly inside triangle `t` (pixel frame), counted on the grid.
+fn centres_inside(t: [Point; 3]) -> usize {
+    let o = orient(t[0], t[1], t[2]);
+    if o == 0.0 {
+        return 0;
+    }
+    let s = o.signum();
+    let xmin = t.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min);
+    let xmax = t.iter().map(|p| p[0]).fold(f64::NEG_INFINITY, f64::max);
+    let ymin = t.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
+    let ymax = t.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max);
+    let mut count = 0;
+    // Centres in the pixel frame are at k + 0.5.
+    let (c0, c1) = ((xmin - 0.5).ceil() as i64, (xmax - 0.5).floor() as i64);
+    let (r0, r1) = ((ymin - 0.5).ceil() as i64, (ymax - 0.5).floor() as i64);
+    for r in r0..=r1 {
+        for c in c0..=c1 {
+            let p = [c as f64 + 0.5, r as f64 + 0.5];
+            if s * orient(t[0], t[1], p) > 0.0
+                && s * orient(t[1], t[2], p) > 0.0
+                && s * orient(t[2], t[0], p) > 0.0
+            {
+                count += 1;
+            }
+        }
+    }
+    count
+}
+
+/// The budget pass (module docs): at most `budget` vertices in all rings.
+pub(crate) fn reduce_to_budget(rings: &mut Vec<Vec<Point>>, budget: usize) {
+    let total = |rings: &Vec<Vec<Point>>| rings.iter().map(Vec::len).sum::<usize>();
+    let cost_of = |ring: &[Point], k: usize| -> (usize, f64) {
+        let n = ring.len();
+        let t = [ring[(k + n - 1) % n], ring[k], ring[(k + 1) % n]];
+        (centres_inside(t), orient(t[0], t[1], t[2]).abs())
+    };
+    let mut costs: Vec<Vec<Option<(usize, f64)>>> = rings
+        .iter()
+        .map(|r| (0..r.len()).map(|k| Some(cost_of(r, k))).collect())
+        .collect();
+    while total(rings) > budget {
+        let mut best: Option<(usize, usize, (usize, f64))> = None;
+        for (ri, r) in rings.iter().enumerate() {
+            if r.len() <= 3 {
+                continue;
+            }
+            for (k, c) in costs[ri].iter().enumerate() {
+                if let Some(c) = *c
+                    && best.is_none_or(|(_, _, b)| (c.0, c.1) < (b.0, b.1))
+                {
+                    best = Some((ri, k, c));
+                }
+            }
+        }
+        let Some((ri, k, _)) = best else {
+            // Only triangles (or blocked vertices) left: drop the ring of smallest area.
+            let Some(ri) = (0..rings.len()).min_by(|&a, &b| {
+                ring_area(&rings[a])
+                    .abs()
+                    .total_cmp(&ring_area(&rings[b]).abs())
+            }) else {
+                return;
+            };
+            rings.remove(ri);
+            costs.remove(ri);
+            continue;
+        };
+        let n = rings[ri].len();
+        let (p, q) = (rings[ri][(k + n - 1) % n], rings[ri][(k + 1) % n]);
+        let mut segs = other_segments(rings, ri);
+        let r = &rings[ri];
+        for m in 0..n {
+            let (s0, s1) = (r[m], r[(m + 1) % n]);
+            if s0 != p && s1 != p && s0 != q && s1 != q && s0 != r[k] && s1 != r[k] {
+                segs.push([s0, s1]);
+            }
+        }
+        if touches_any(&segs, p, q) {
+            costs[ri][k] = None;
+            continue;
+        }
+        rings[ri].remove(k);
+        costs[ri].remove(k);
+        let n = rings[ri].len();
+        let (kp, kn) = ((k + n - 1) % n, k % n);
+        costs[ri][kp] = Some(cost_of(&rings[ri], kp));
+        costs[ri][kn] = Some(cost_of(&rings[ri], kn));
+    }
+}
+
+/// Number of pixel centres of the `width × height` image whose side of the rings (even–odd)
+/// differs from the grid's ink.
+pub(crate) fn mismatched_centres(grid: &InkGrid, rings: &[Vec<Point>]) -> usize {
+    let (w, h) = (grid.wp - 2, grid.hp - 2);
+    let mut xs: Vec<f64> = Vec::new();
+    let mut wrong = 0;
+    for r in 0..h {
+        let y = r as f64 + 0.5;
+        xs.clear();
+        for ring in rings {
+            let n = ring.len();
+            for k in 0..n {
+                let (a, b) = (ring[k], ring[(k + 1) % n]);
+                if (a[1] <= y) != (b[1] <= y) {
+                    xs.push(a[0] + (y - a[1]) / (b[1] - a[1]) * (b[0] - a[0]));
+                }
+            }
+        }
+        xs.sort_by(f64::total_cmp);
+        let mut inside = false;
+        let mut next = 0;
+        for c in 0..w {
+            let x = c as f64 + 0.5;
+            while next < xs.len() && xs[next] < x {
+                inside = !inside;
+                next += 1;
+            }
+            if inside != grid.at(c as i64 + 1, r as i64 + 1) {
+                wrong += 1;
+            }
+        }
+    }
+    wrong
+}

@@ -1,0 +1,176 @@
+//! The three ways `mesh` and `eval` turn an image into a mesh, at the image's own resolution.
+//!
+//! - [`Method::Model`]: the transformer reads the image's 28×28 view ([`NativeImage::view`]),
+//!   the mesh is its Delaunay faces with `s_surf > 0`, mapped back onto the image (and, with
+//!   a step count, refined against the view first: [`crate::refine`]).
+//! - [`Method::Classical`]: contour-mesh on the image itself: threshold, contours with
+//!   holes, pixel-exact simplification, constrained Delaunay with a 20° angle limit.
+//! - [`Method::Refined`]: the classical mesh improved through the differentiable pipeline
+//!   ([`crate::refined`]): same coverage, better triangles.
+//!
+//! Every mesh comes back in the image's NDC (x right, y down, the image covering
+//! `[-1, 1]²`), with the vertex budget [`MeshSettings::max_vertices`].
+
+use crate::data::{NativeImage, VIEW_SIDE};
+use crate::error::Error;
+use crate::eval::PredictedMesh;
+use crate::model::Model;
+use crate::refined::{RefinedConfig, refine_mesh};
+use contour_mesh::{MeshOptions, mesh_image};
+use serde::{Deserialize, Serialize};
+
+/// Which mesher.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// The transformer's prediction (the paper's method).
+    #[default]
+    Model,
+    /// The classical mesh made exact and well shaped by optimisation.
+    Refined,
+    /// Threshold, trace, simplify, constrained Delaunay with refinement.
+    Classical,
+}
+
+impl Method {
+    /// The name used on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Model => "model",
+            Method::Refined => "refined",
+            Method::Classical => "classical",
+        }
+    }
+}
+
+/// Settings of every method; each reads its part.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeshSettings {
+    /// Which method.
+    pub method: Method,
+    /// Steps of test-time refinement for `model` (0: none), or of optimisation for
+    /// `refined` (`None`: its default).
+    pub steps: Option<usize>,
+    /// Classical meshing options (the start of `refined`), including the vertex budget.
+    pub classical: MeshOptions,
+    /// The `refined` optimisation.
+    pub refined: RefinedConfig,
+}
+
+impl MeshSettings {
+    /// Defaults of `method`.
+    pub fn new(method: Method) -> Self {
+        MeshSettings {
+            method,
+            steps: None,
+            classical: MeshOptions::DEFAULT,
+            refined: RefinedConfig::DEFAULT,
+        }
+    }
+
+    /// The vertex budget of the classical and refined methods.
+    pub fn max_vertices(&self) -> usize {
+        self.classical.max_vertices
+    }
+}
+
+/// A pixel-frame point of a `width × height` image in its NDC.
+pub fn pixel_to_ndc(p: [f64; 2], width: usize, height: usize) -> [f64; 2] {
+    [
+        -1.0 + 2.0 * p[0] / width as f64,
+        -1.0 + 2.0 * p[1] / height as f64,
+    ]
+}
+
+/// A mesh whose every face is visible (no surface matrix).
+fn plain_mesh(vertices: Vec<[f64; 2]>, faces: Vec<[u32; 3]>) -> PredictedMesh {
+    PredictedMesh {
+        s_surf: vec![1.0; faces.len()],
+        all_faces: faces.clone(),
+        faces,
+        vertices,
+        surface: Vec::new(),
+    }
+}
+
+/// The thresholded image (`>= 0.5`) the metrics and the refined method compare against.
+pub fn ink_mask(image: &NativeImage, threshold: f64) -> Vec<bool> {
+    image
+        .pixels
+        .iter()
+        .map(|&v| v as f64 >= threshold)
+        .collect()
+}
+
+/// Meshes `image` with `classical` or `refined` (the methods that need no model).
+pub fn mesh_geometric(image: &NativeImage, s: &MeshSettings) -> Result<PredictedMesh, Error> {
+    let (w, h) = (image.width, image.height);
+    let px: Vec<f64> = image.pixels.iter().map(|&v| v as f64).collect();
+    let m = mesh_image(&px, w, h, &s.classical)?;
+    let (vertices, faces) = match s.method {
+        Method::Refined => {
+            let cfg = match s.steps {
+                Some(n) => s.refined.with_steps(n),
+                None => s.refined,
+            };
+            let mask = ink_mask(image, s.classical.threshold);
+            let (v, f, _) = refine_mesh(&m.vertices, &m.faces, &mask, w, h, &cfg)?;
+            (v, f)
+        }
+        _ => (m.vertices, m.faces),
+    };
+    let vertices = vertices.iter().map(|&p| pixel_to_ndc(p, w, h)).collect();
+    Ok(plain_mesh(vertices, faces))
+}
+
+/// Maps a mesh predicted on the 28×28 view of `image` onto the image's own NDC.
+pub fn view_to_native(mesh: PredictedMesh, image: &NativeImage) -> PredictedMesh {
+    let (_, t) = image.view();
+    if t == crate::data::ViewTransform::IDENTITY
+        && image.width == VIEW_SIDE
+        && image.height == VIEW_SIDE
+    {
+        return mesh;
+    }
+    let side = VIEW_SIDE as f64;
+    let vertices = mesh
+        .vertices
+        .iter()
+        .map(|p| {
+            let view_px = [(p[0] + 1.0) * side / 2.0, (p[1] + 1.0) * side / 2.0];
+            pixel_to_ndc(t.to_native(view_px), image.width, image.height)
+        })
+        .collect();
+    PredictedMesh { vertices, ..mesh }
+}
+
+/// Meshes one image with any method (`model` needs the model and its parameters).
+pub fn mesh_native(
+    image: &NativeImage,
+    model: Option<(&Model, &[f32])>,
+    s: &MeshSettings,
+) -> Result<PredictedMesh, Error> {
+    match s.method {
+        Method::Classical | Method::Refined => mesh_geometric(image, s),
+        Method::Model => {
+            let Some((model, params)) = model else {
+                return Err(Error::Invalid("the model method needs a model".into()));
+            };
+            let (view, _) = image.view();
+            let mut mesh = crate::eval::predict(model, params, &view)?;
+            if let Some(steps) = s.steps.filter(|&n| n > 0) {
+                let cfg = crate::refine::RefineConfig {
+                    steps,
+                    ..Default::default()
+                };
+                mesh = crate::refine::refine(
+                    &mesh,
+                    &view,
+                    &crate::pipeline::LossConfig::default(),
+                    cfg,
+                )?;
+            }
+            Ok(view_to_native(mesh, image))
+        }
+    }
+}
