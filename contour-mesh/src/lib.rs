@@ -21,8 +21,10 @@
 //! not, [`ImageMesh::mismatched_centres`] says how many centres moved.
 //!
 //! - [`mesh_image`]: the whole pipeline; [`contours`]: its first half.
-//! - [`flip_for_quality`]: edge flips that raise the worse shape of two triangles, for
-//!   callers that move vertices afterwards.
+//! - [`flip_for_quality`]: edge flips that raise the worse shape of two triangles, and
+//!   [`clearance_penalty`]: a differentiable penalty (with its gradient) that holds a
+//!   boundary away from pixel centres — the pieces for callers that move vertices to
+//!   improve a mesh without giving up a pixel.
 //!
 //! ## Example
 //! ```
@@ -42,6 +44,7 @@
 //! ```
 #![deny(missing_docs)]
 
+mod clearance;
 mod error;
 mod flips;
 mod mesh;
@@ -49,6 +52,7 @@ mod options;
 mod simplify;
 mod trace;
 
+pub use clearance::{boundary_edges, clearance_penalty};
 pub use error::{ContourError, MAX_PIXELS, MAX_SIDE};
 pub use flips::{flip_for_quality, shape_signed};
 pub use mesh::{ImageMesh, contours, mesh_image};

@@ -106,18 +106,22 @@ pub fn ink_mask(image: &NativeImage, threshold: f64) -> Vec<bool> {
 pub fn mesh_geometric(image: &NativeImage, s: &MeshSettings) -> Result<PredictedMesh, Error> {
     let (w, h) = (image.width, image.height);
     let px: Vec<f64> = image.pixels.iter().map(|&v| v as f64).collect();
-    let m = mesh_image(&px, w, h, &s.classical)?;
     let (vertices, faces) = match s.method {
         Method::Refined => {
             let cfg = match s.steps {
                 Some(n) => s.refined.with_steps(n),
                 None => s.refined,
             };
+            let start = s.classical.with_angle_limit(cfg.start_angle_deg);
+            let m = mesh_image(&px, w, h, &start)?;
             let mask = ink_mask(image, s.classical.threshold);
             let (v, f, _) = refine_mesh(&m.vertices, &m.faces, &mask, w, h, &cfg)?;
             (v, f)
         }
-        _ => (m.vertices, m.faces),
+        _ => {
+            let m = mesh_image(&px, w, h, &s.classical)?;
+            (m.vertices, m.faces)
+        }
     };
     let vertices = vertices.iter().map(|&p| pixel_to_ndc(p, w, h)).collect();
     Ok(plain_mesh(vertices, faces))

@@ -1,35 +1,43 @@
-//! The `refined` mesher: the classical mesh, then vertex motion and edge flips through the
-//! differentiable pipeline until the triangles are well shaped, without giving up a pixel.
+//! The `refined` mesher: the classical mesh, then vertex motion and edge flips driven by a
+//! differentiable loss until the triangles are well shaped, without giving up a pixel.
 //!
 //! Loss over the vertex positions `x` (pixel frame), faces fixed between flips:
 //!
 //! ```text
-//! L(x) = w_c · Σ_p (I_p(x) − T_p)²  +  w_q · mean_f (1/q_f(x) − 1)
+//! L(x) = w_q · mean_f (1/q_f(x) − 1)  +  w_c · Σ_{c, e : d < m} ((m − d(c, e))/m)²
 //! ```
 //!
-//! - `I` is the soft silhouette of the faces (soft-raster, gates ≈ 1, σ in pixels) at the
-//!   image's own resolution and `T` the thresholded image: the term holds the boundary
-//!   away from every pixel centre, on its side.
-//! - `q_f` is Knupp's shape of face `f` (mesh-metrics' `knupp_shape_grad`); `1/q − 1`, the
-//!   condition number less one, is a barrier that grows without bound as a face flattens.
+//! - `q_f` is Knupp's shape of face `f` (mesh-metrics' `knupp_shape_grad`, its gradient
+//!   next to it); `1/q − 1`, the condition number less one, grows without bound as a face
+//!   flattens, so it is also a barrier against inversion.
+//! - The second term is contour-mesh's `clearance_penalty` over the boundary edges `e` and
+//!   the pixel centres `c` near the boundary: it holds the boundary at least `m` pixels
+//!   from every centre, so boundary vertices may slide along the silhouette but not across
+//!   a centre.
 //!
-//! Gradients: `∂L/∂x = w_c · 2(I − T) · ∂I/∂x` from the rasterizer's backward (NDC scaled to
-//! pixels by `2/W`, `2/H`) plus `−w_q/|F| · ∂q/∂x / q²`. Adam steps with a cosine-decayed
-//! rate; a step that would invert a face is halved until it does not. Every few steps,
-//! interior edges are flipped where that raises the worse shape of their two faces
+//! Gradient: `∂L/∂x = −w_q/|F| · ∂q/∂x / q² + w_c · ∂P/∂x`. Adam steps with a
+//! cosine-decayed rate. A step is taken only if no face inverts, no more centres disagree
+//! with the threshold than at the start and no centre is covered twice (hard raster at the
+//! image's pixel centres); otherwise it is halved, up to six times, then skipped. Every few
+//! steps, interior edges are flipped where that raises the worse shape of their two faces
 //! (contour-mesh's `flip_for_quality`, which leaves the covered region unchanged).
 //!
-//! **Guarantee.** Every `check_every` steps the mesh is hard-rasterized at the image's pixel
-//! centres. A state counts only if no more centres disagree with the threshold than in the
-//! start and no centre is covered twice (no fold); the result is the counted state with the
-//! smallest quality term, the start included. Faces are never added or removed and flips
-//! keep the edge graph manifold, so components and holes are the start's.
+//! **Why not the soft silhouette.** Rendering the faces with the soft rasterizer and
+//! comparing with the image was the first loss tried: the soft union of two faces is
+//! `1 − (1 − ½)² = ¾` on their shared edge, so the coverage term pulls every *interior*
+//! edge apart and made the triangles worse (190 of 200 test digits kept their start). The
+//! clearance term acts on the boundary only.
+//!
+//! **Guarantee.** Every state taken satisfies the step test above, so the result covers
+//! the same centres as the start (tolerance: none), has no folds, and — faces never added
+//! or removed, flips keeping the edge graph manifold — the start's components and holes.
+//! The result is the state with the smallest quality term seen.
 
 use crate::error::Error;
 use crate::optim::Adam;
-use contour_mesh::{Face, flip_for_quality, shape_signed};
+use contour_mesh::{Face, boundary_edges, clearance_penalty, flip_for_quality, shape_signed};
 use mesh_metrics::knupp_shape_grad;
-use soft_raster::{SoftOptions, SoftRaster, hard_coverage};
+use soft_raster::hard_coverage;
 
 /// Settings of [`refine_mesh`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -39,28 +47,30 @@ pub struct RefinedConfig {
     pub steps: usize,
     /// Peak step length in pixels (Adam's rate), decayed by a cosine to a tenth.
     pub lr: f64,
-    /// Soft-raster temperature in pixels.
-    pub sigma_px: f64,
-    /// Weight `w_c` of the coverage term.
-    pub coverage_weight: f64,
+    /// Clearance `m` between the boundary and the pixel centres, in pixels.
+    pub margin: f64,
+    /// Weight `w_c` of the clearance term.
+    pub clearance_weight: f64,
     /// Weight `w_q` of the quality term.
     pub quality_weight: f64,
-    /// Steps between edge-flip passes.
+    /// Steps between edge-flip passes (and between updates of the centres near the
+    /// boundary).
     pub flip_every: usize,
-    /// Steps between hard checks (and candidate results).
-    pub check_every: usize,
+    /// Angle limit of the classical mesh the optimisation starts from (degrees): higher
+    /// than the classical method's 20°, since the optimisation repairs what it leaves.
+    pub start_angle_deg: f64,
 }
 
 impl RefinedConfig {
-    /// The tuned defaults (see the performance page for how they were measured).
+    /// The tuned defaults (docs/performance.md has the sweep).
     pub const DEFAULT: RefinedConfig = RefinedConfig {
         steps: 150,
         lr: 0.05,
-        sigma_px: 0.25,
-        coverage_weight: 1.0,
+        margin: 0.15,
+        clearance_weight: 0.3,
         quality_weight: 1.0,
         flip_every: 10,
-        check_every: 10,
+        start_angle_deg: 30.0,
     };
 
     /// With another number of steps.
@@ -79,14 +89,17 @@ impl Default for RefinedConfig {
 /// What [`refine_mesh`] did.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct RefinedStats {
-    /// Centres on the wrong side at the start.
+    /// Centres on the wrong side at the start (and, by the guarantee, at most that many in
+    /// the result).
     pub start_mismatch: usize,
-    /// Centres on the wrong side in the result.
-    pub mismatch: usize,
-    /// Step whose state was kept (0: the start).
-    pub kept_step: usize,
+    /// Steps taken (not skipped).
+    pub steps_taken: usize,
     /// Edge flips in all.
     pub flips: usize,
+    /// Quality term `mean (1/q − 1)` at the start and in the result.
+    pub quality_start: f64,
+    /// See `quality_start`.
+    pub quality_end: f64,
 }
 
 fn to_ndc(x: &[[f64; 2]], width: usize, height: usize) -> Vec<[f64; 2]> {
@@ -100,17 +113,16 @@ fn to_ndc(x: &[[f64; 2]], width: usize, height: usize) -> Vec<[f64; 2]> {
         .collect()
 }
 
-/// Quality term `mean_f (1/q_f − 1)` and, when `grad` is given, its gradient added to it.
+/// Quality term `w · mean_f (1/q_f − 1)`, its gradient added into `grad` when given.
 fn quality(x: &[[f64; 2]], faces: &[Face], weight: f64, grad: Option<&mut [[f64; 2]]>) -> f64 {
     let n = faces.len().max(1) as f64;
     let mut total = 0.0;
-    let mut g = grad;
+    let mut grad = grad;
     for f in faces {
-        let t = f.map(|i| x[i as usize]);
-        let (q, dq) = knupp_shape_grad(t);
+        let (q, dq) = knupp_shape_grad(f.map(|i| x[i as usize]));
         let q = q.max(1e-9);
         total += 1.0 / q - 1.0;
-        if let Some(g) = g.as_deref_mut() {
+        if let Some(g) = grad.as_deref_mut() {
             let s = -weight / (n * q * q);
             for k in 0..3 {
                 g[f[k] as usize][0] += s * dq[k][0];
@@ -139,10 +151,38 @@ fn hard_check(
     Ok((wrong, folds))
 }
 
+/// Pixel centres (pixel frame) within `reach` of a boundary edge's bounding box.
+fn centres_near(
+    x: &[[f64; 2]],
+    edges: &[[u32; 2]],
+    reach: f64,
+    width: usize,
+    height: usize,
+) -> Vec<[f64; 2]> {
+    let mut near = vec![false; width * height];
+    for e in edges {
+        let (a, b) = (x[e[0] as usize], x[e[1] as usize]);
+        let range = |lo: f64, hi: f64, n: usize| {
+            let l = (lo - reach - 0.5).ceil().max(0.0) as usize;
+            let h = ((hi + reach - 0.5).floor().max(-1.0) + 1.0).min(n as f64) as usize;
+            l..h.max(l)
+        };
+        for r in range(a[1].min(b[1]), a[1].max(b[1]), height) {
+            for c in range(a[0].min(b[0]), a[0].max(b[0]), width) {
+                near[r * width + c] = true;
+            }
+        }
+    }
+    (0..width * height)
+        .filter(|&k| near[k])
+        .map(|k| [(k % width) as f64 + 0.5, (k / width) as f64 + 0.5])
+        .collect()
+}
+
 /// Improves the triangles of a mesh of `mask` (row-major `height × width`, the thresholded
 /// image) by the optimisation of the module docs. `vertices` are in the pixel frame and
 /// `faces` positively oriented, as contour-mesh returns them. Returns the new vertices and
-/// faces (same count, some flipped) and what happened.
+/// faces (same counts, some flipped) and what happened.
 pub fn refine_mesh(
     vertices: &[[f64; 2]],
     faces: &[Face],
@@ -160,51 +200,47 @@ pub fn refine_mesh(
     let mut x = vertices.to_vec();
     let mut faces = faces.to_vec();
     let (start_mismatch, start_folds) = hard_check(&x, &faces, mask, width, height)?;
+    let q0 = quality(&x, &faces, 1.0, None);
     let mut stats = RefinedStats {
         start_mismatch,
-        mismatch: start_mismatch,
+        quality_start: q0,
+        quality_end: q0,
         ..RefinedStats::default()
     };
     if faces.is_empty() || cfg.steps == 0 {
         return Ok((x, faces, stats));
     }
-    let side = width.max(height) as f64;
-    let mut raster = SoftRaster::new(SoftOptions {
-        width,
-        height,
-        sigma: cfg.sigma_px * 2.0 / side,
-        ..SoftOptions::default()
-    })?;
-    let target: Vec<f64> = mask.iter().map(|&m| if m { 1.0 } else { 0.0 }).collect();
-    let logits = vec![12.0; faces.len()];
+    let edges = boundary_edges(x.len(), &faces)?;
     let n = x.len();
     let mut adam = Adam::new(2 * n);
-    let mut best = (quality(&x, &faces, 1.0, None), x.clone(), faces.clone());
+    let mut best = (q0, x.clone(), faces.clone());
     let (mut g, mut dir) = (vec![0.0; 2 * n], vec![0.0; 2 * n]);
-    let mut d_image = vec![0.0; width * height];
-    let mut d_ndc = vec![[0.0; 2]; n];
-    let mut d_logits = vec![0.0; faces.len()];
-    let mut gq = vec![[0.0; 2]; n];
-    let (sx, sy) = (2.0 / width as f64, 2.0 / height as f64);
+    let mut grad = vec![[0.0; 2]; n];
+    let mut centres = Vec::new();
     for step in 0..cfg.steps {
-        if cfg.flip_every > 0 && step % cfg.flip_every == 0 {
-            stats.flips += flip_for_quality(&x, &mut faces)?;
+        if step % cfg.flip_every.max(1) == 0 {
+            if cfg.flip_every > 0 {
+                stats.flips += flip_for_quality(&x, &mut faces)?;
+            }
+            centres = centres_near(&x, &edges, cfg.margin + 1.5, width, height);
         }
-        let ndc = to_ndc(&x, width, height);
-        let image = raster.forward(&ndc, &faces, &logits)?;
-        for ((d, i), t) in d_image.iter_mut().zip(image).zip(&target) {
-            *d = cfg.coverage_weight * 2.0 * (i - t);
-        }
-        raster.backward(&d_image, &mut d_ndc, &mut d_logits)?;
-        gq.fill([0.0; 2]);
-        quality(&x, &faces, cfg.quality_weight, Some(&mut gq));
+        grad.fill([0.0; 2]);
+        quality(&x, &faces, cfg.quality_weight, Some(&mut grad));
+        clearance_penalty(
+            &x,
+            &edges,
+            &centres,
+            cfg.margin,
+            cfg.clearance_weight,
+            Some(&mut grad),
+        )?;
         for i in 0..n {
-            g[2 * i] = d_ndc[i][0] * sx + gq[i][0];
-            g[2 * i + 1] = d_ndc[i][1] * sy + gq[i][1];
+            g[2 * i] = grad[i][0];
+            g[2 * i + 1] = grad[i][1];
         }
         adam.direction(&g, &mut dir);
         let progress = step as f64 / cfg.steps as f64;
-        let mut lr = cfg.lr * (0.1 + 0.9 * 0.5 * (1.0 + (std::f64::consts::PI * progress).cos()));
+        let mut lr = cfg.lr * (0.1 + 0.45 * (1.0 + (std::f64::consts::PI * progress).cos()));
         for _ in 0..6 {
             let proposal: Vec<[f64; 2]> = (0..n)
                 .map(|i| {
@@ -222,21 +258,27 @@ pub fn refine_mesh(
                 ) <= 1e-3
             });
             if !inverted {
-                x = proposal;
-                break;
+                let (wrong, folds) = hard_check(&proposal, &faces, mask, width, height)?;
+                if wrong <= start_mismatch && folds <= start_folds {
+                    x = proposal;
+                    stats.steps_taken += 1;
+                    break;
+                }
             }
             lr *= 0.5;
         }
-        let last = step + 1 == cfg.steps;
-        if last || (cfg.check_every > 0 && (step + 1) % cfg.check_every == 0) {
-            let (wrong, folds) = hard_check(&x, &faces, mask, width, height)?;
-            let q = quality(&x, &faces, 1.0, None);
-            if wrong <= start_mismatch && folds <= start_folds && q < best.0 {
-                best = (q, x.clone(), faces.clone());
-                stats.kept_step = step + 1;
-                stats.mismatch = wrong;
-            }
+        let q = quality(&x, &faces, 1.0, None);
+        if q < best.0 {
+            best = (q, x.clone(), faces.clone());
         }
     }
+    // Flips after the last motion, kept if they help (they never change the coverage).
+    let mut last = best.2.clone();
+    flip_for_quality(&best.1, &mut last)?;
+    let q = quality(&best.1, &last, 1.0, None);
+    if q < best.0 {
+        best = (q, best.1, last);
+    }
+    stats.quality_end = best.0;
     Ok((best.1, best.2, stats))
 }
