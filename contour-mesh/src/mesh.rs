@@ -70,8 +70,9 @@ fn simplified(
     let grid = InkGrid::new(pixels, width, height, opts.threshold);
     let mut rings = trace_rings(pixels, width, height, opts.threshold);
     simplify_exact(&grid, &mut rings, opts.margin);
-    if rings.iter().map(Vec::len).sum::<usize>() > opts.max_vertices {
-        reduce_to_budget(&mut rings, opts.max_vertices);
+    let budget = opts.boundary_budget();
+    if rings.iter().map(Vec::len).sum::<usize>() > budget {
+        reduce_to_budget(&mut rings, budget);
     }
     Ok((rings, grid))
 }

@@ -28,6 +28,11 @@ pub struct MeshOptions {
     /// Triangles smaller than this (in square pixels, ≥ 0) are not refined further, so the
     /// budget is not spent on slivers between nearly touching contours.
     pub min_refine_area: f64,
+    /// Share of `max_vertices` the contours may keep, in (0, 1]: when the pixel-exact
+    /// contours need more, the budget pass reduces them to this share, leaving the rest for
+    /// refinement (fewer, longer contour segments and better triangles, for a few centres
+    /// moved across).
+    pub boundary_share: f64,
 }
 
 impl MeshOptions {
@@ -39,6 +44,7 @@ impl MeshOptions {
         angle_limit_deg: 20.0,
         margin: 0.05,
         min_refine_area: 0.5,
+        boundary_share: 0.8,
     };
 
     /// With another ink threshold.
@@ -71,6 +77,17 @@ impl MeshOptions {
         self
     }
 
+    /// With another share of the budget for the contours.
+    pub fn with_boundary_share(mut self, share: f64) -> Self {
+        self.boundary_share = share;
+        self
+    }
+
+    /// Vertices the contours may keep: `boundary_share × max_vertices`, at least 3.
+    pub fn boundary_budget(&self) -> usize {
+        ((self.boundary_share * self.max_vertices as f64).floor() as usize).max(3)
+    }
+
     pub(crate) fn validate(&self) -> Result<(), ContourError> {
         let bad = |name, value, expected| {
             Err(ContourError::InvalidOption {
@@ -97,6 +114,9 @@ impl MeshOptions {
                 self.min_refine_area,
                 "a finite number >= 0",
             );
+        }
+        if !(self.boundary_share > 0.0 && self.boundary_share <= 1.0) {
+            return bad("boundary_share", self.boundary_share, "in (0, 1]");
         }
         Ok(())
     }

@@ -255,6 +255,25 @@ pub fn area_resize(src: &[f32], sw: usize, sh: usize, dw: usize, dh: usize) -> V
     out
 }
 
+/// Every image resampled bilinearly to `factor` times its rows and columns (half-pixel
+/// centres, values kept in [0, 1]).
+pub fn upsample(images: &Images, factor: usize) -> Result<Images, Error> {
+    let (rows, cols) = (images.rows * factor, images.cols * factor);
+    let mut data = Vec::with_capacity(images.count * rows * cols);
+    let mut out = Vec::new();
+    for i in 0..images.count {
+        let src: Vec<f64> = images.image(i).iter().map(|&v| v as f64).collect();
+        soft_raster::resample_bilinear_into(&src, images.cols, images.rows, cols, rows, &mut out)?;
+        data.extend(out.iter().map(|&v| v.clamp(0.0, 1.0) as f32));
+    }
+    Ok(Images {
+        count: images.count,
+        rows,
+        cols,
+        data,
+    })
+}
+
 /// The side of the model's view, MNIST's frame.
 pub const VIEW_SIDE: usize = 28;
 

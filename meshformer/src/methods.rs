@@ -112,7 +112,10 @@ pub fn mesh_geometric(image: &NativeImage, s: &MeshSettings) -> Result<Predicted
                 Some(n) => s.refined.with_steps(n),
                 None => s.refined,
             };
-            let start = s.classical.with_angle_limit(cfg.start_angle_deg);
+            let start = s
+                .classical
+                .with_angle_limit(cfg.start_angle_deg)
+                .with_boundary_share(cfg.start_boundary_share);
             let m = mesh_image(&px, w, h, &start)?;
             let mask = ink_mask(image, s.classical.threshold);
             let (v, f, _) = refine_mesh(&m.vertices, &m.faces, &mask, w, h, &cfg)?;

@@ -59,6 +59,11 @@ pub struct RefinedConfig {
     /// Angle limit of the classical mesh the optimisation starts from (degrees): higher
     /// than the classical method's 20°, since the optimisation repairs what it leaves.
     pub start_angle_deg: f64,
+    /// Share of the vertex budget the start's contours may keep (contour-mesh's
+    /// `boundary_share`): below the classical method's 0.8, so that where the budget binds
+    /// (large images) the optimisation has interior vertices to work with. MNIST digits
+    /// never need that many, so there it changes nothing.
+    pub start_boundary_share: f64,
 }
 
 impl RefinedConfig {
@@ -71,6 +76,7 @@ impl RefinedConfig {
         quality_weight: 1.0,
         flip_every: 10,
         start_angle_deg: 30.0,
+        start_boundary_share: 0.7,
     };
 
     /// With another number of steps.

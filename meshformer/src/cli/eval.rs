@@ -35,6 +35,10 @@ pub struct EvalArgs {
     /// Vertex budget of `classical` and `refined`.
     #[arg(long, default_value_t = 81, value_parser = clap::value_parser!(u32).range(3..))]
     max_vertices: u32,
+    /// Upsample every image bilinearly by this factor first (metrics at the new size): how
+    /// the methods do on larger images with the same vertex budget.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=16))]
+    upsample: u32,
     /// Write the f_shape histogram (paper Figure 8) to this PNG.
     #[arg(long)]
     histogram: Option<PathBuf>,
@@ -48,6 +52,11 @@ pub fn run(a: EvalArgs) -> Result<(), Error> {
     let images = match a.limit {
         Some(n) => images.take(n),
         None => images,
+    };
+    let images = if a.upsample > 1 {
+        meshformer::data::upsample(&images, a.upsample as usize)?
+    } else {
+        images
     };
     let mut settings = MeshSettings::new(a.method);
     settings.steps = a.refine;
