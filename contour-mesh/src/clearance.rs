@@ -16,13 +16,14 @@ use crate::error::{ContourError, validate_faces};
 use crate::{Face, Point};
 
 /// The edges of `faces` that belong to exactly one face, each as its face lists it (so the
-/// mesh lies to its left when faces are positively oriented).
+/// mesh lies to its left when faces are positively oriented), sorted by their unordered
+/// vertex pair.
 ///
 /// ```
 /// use contour_mesh::boundary_edges;
 /// // Two triangles of a square: four boundary edges, the diagonal is interior.
 /// let e = boundary_edges(4, &[[0, 1, 2], [0, 2, 3]])?;
-/// assert_eq!(e, vec![[0, 1], [1, 2], [2, 3], [3, 0]]);
+/// assert_eq!(e, vec![[0, 1], [3, 0], [1, 2], [2, 3]]);
 /// # Ok::<(), contour_mesh::ContourError>(())
 /// ```
 pub fn boundary_edges(n_vertices: usize, faces: &[Face]) -> Result<Vec<[u32; 2]>, ContourError> {

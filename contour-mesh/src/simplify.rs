@@ -18,7 +18,7 @@
 //! **Budget pass.** If the rings still hold more vertices than the budget, vertices are
 //! removed one at a time, each time the one whose removal moves the fewest centres across
 //! (the centres strictly inside the triangle it cuts off, then its area), never making
-//! segments touch. A ring down to 3 vertices is dropped whole only if nothing else can go.
+//! segments touch and never passing within the margin of a centre. A ring down to 3 vertices is dropped whole only if nothing else can go.
 
 use crate::Point;
 use crate::trace::{InkGrid, ring_area};
@@ -76,6 +76,19 @@ pub(crate) fn winding(poly: impl Iterator<Item = Point> + Clone, p: Point) -> i3
 
 /// Criterion 1 of the module docs for the shortcut `a → b` (pixel frame).
 pub(crate) fn separates(grid: &InkGrid, a: Point, b: Point, margin: f64) -> bool {
+    corners_ok(grid, a, b, margin, true)
+}
+
+/// Whether every centre at the corners of the cells `a → b` crosses is at least `margin`
+/// from its line (either side): the budget pass's segments never pass through a centre,
+/// so which side a centre is on never depends on a tie rule.
+pub(crate) fn clear_of_centres(grid: &InkGrid, a: Point, b: Point, margin: f64) -> bool {
+    corners_ok(grid, a, b, margin, false)
+}
+
+/// The corners of the cells the segment `a → b` crosses, each checked: with `sides`, ink
+/// at least `margin` to the left and background to the right; without, `margin` away.
+fn corners_ok(grid: &InkGrid, a: Point, b: Point, margin: f64, sides: bool) -> bool {
     let (ax, ay, bx, by) = (a[0] + 0.5, a[1] + 0.5, b[0] + 0.5, b[1] + 0.5);
     let (dx, dy) = (bx - ax, by - ay);
     let len = dx.hypot(dy);
@@ -85,7 +98,9 @@ pub(crate) fn separates(grid: &InkGrid, a: Point, b: Point, margin: f64) -> bool
     let need = margin * len;
     let side_ok = |x: i64, y: i64| -> bool {
         let cross = dx * (y as f64 - ay) - dy * (x as f64 - ax);
-        if grid.at(x, y) {
+        if !sides {
+            cross.abs() > need
+        } else if grid.at(x, y) {
             cross > need
         } else {
             cross < -need
@@ -267,7 +282,12 @@ fn centres_inside(t: [Point; 3]) -> usize {
 }
 
 /// The budget pass (module docs): at most `budget` vertices in all rings.
-pub(crate) fn reduce_to_budget(rings: &mut Vec<Vec<Point>>, budget: usize) {
+pub(crate) fn reduce_to_budget(
+    grid: &InkGrid,
+    rings: &mut Vec<Vec<Point>>,
+    budget: usize,
+    margin: f64,
+) {
     let total = |rings: &Vec<Vec<Point>>| rings.iter().map(Vec::len).sum::<usize>();
     let cost_of = |ring: &[Point], k: usize| -> (usize, f64) {
         let n = ring.len();
@@ -315,7 +335,7 @@ pub(crate) fn reduce_to_budget(rings: &mut Vec<Vec<Point>>, budget: usize) {
                 segs.push([s0, s1]);
             }
         }
-        if touches_any(&segs, p, q) {
+        if !clear_of_centres(grid, p, q, margin.max(1e-6)) || touches_any(&segs, p, q) {
             costs[ri][k] = None;
             continue;
         }

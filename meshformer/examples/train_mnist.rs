@@ -5,7 +5,7 @@
 //! cargo run --release -p meshformer --example train_mnist -- [minutes, default 3]
 //! ```
 
-use meshformer::data::{Split, load_mnist};
+use meshformer::data::{Split, VIEW_SIDE, load_mnist};
 use meshformer::eval::predict;
 use meshformer::export::{to_png, to_svg};
 use meshformer::model::ModelConfig;
@@ -62,11 +62,11 @@ fn main() -> Result<(), meshformer::Error> {
         };
         write(
             format!("example_{i}.svg"),
-            to_svg(&mesh, test.image(i)).into_bytes(),
+            to_svg(&mesh, test.image(i), VIEW_SIDE, VIEW_SIDE).into_bytes(),
         )?;
         write(
             format!("example_{i}.png"),
-            to_png(&mesh, test.image(i), 12)?,
+            to_png(&mesh, test.image(i), VIEW_SIDE, VIEW_SIDE, 12)?,
         )?;
     }
     println!("wrote meshes/example_{{0..3}}.{{svg,png}}");

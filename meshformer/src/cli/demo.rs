@@ -4,7 +4,7 @@
 use clap::Args;
 use meshformer::Error;
 use meshformer::checkpoint::write_atomic;
-use meshformer::data::{Split, load_mnist};
+use meshformer::data::{Split, VIEW_SIDE, load_mnist};
 use meshformer::eval::{evaluate, predict};
 use meshformer::export::{to_json, to_png, to_svg};
 use std::path::PathBuf;
@@ -50,15 +50,15 @@ pub fn run(a: DemoArgs) -> Result<(), Error> {
         let mesh = predict(&model, &params, img)?;
         write_atomic(
             &a.out.join(format!("digit_{i}.svg")),
-            to_svg(&mesh, img).as_bytes(),
+            to_svg(&mesh, img, VIEW_SIDE, VIEW_SIDE).as_bytes(),
         )?;
         write_atomic(
             &a.out.join(format!("digit_{i}.png")),
-            &to_png(&mesh, img, 12)?,
+            &to_png(&mesh, img, VIEW_SIDE, VIEW_SIDE, 12)?,
         )?;
         write_atomic(
             &a.out.join(format!("digit_{i}.json")),
-            to_json(&mesh).as_bytes(),
+            to_json(&mesh, VIEW_SIDE, VIEW_SIDE).as_bytes(),
         )?;
     }
     super::gallery::gallery(&model, &params, &subset, 0, 6, &a.out.join("gallery.png"))?;

@@ -3,7 +3,7 @@
 use clap::Args;
 use meshformer::Error;
 use meshformer::checkpoint::write_atomic;
-use meshformer::data::load_idx_images;
+use meshformer::data::{VIEW_SIDE, load_idx_images};
 use meshformer::eval::mesh_from;
 use meshformer::export::picture;
 use soft_raster::Rgba;
@@ -145,7 +145,7 @@ pub fn gallery(
         rows.push(vec![
             input,
             heat(&s, n, side, true),
-            picture(&mesh, img, SCALE)?,
+            picture(&mesh, img, VIEW_SIDE, VIEW_SIDE, SCALE)?,
         ]);
     }
     if rows.is_empty() {
@@ -213,7 +213,7 @@ pub fn run_attention(a: AttentionArgs) -> Result<(), Error> {
     }
     let verts = out.points();
     let mesh = mesh_from(verts.clone(), out.surface_f64())?;
-    let base = picture(&mesh, img, SCALE)?;
+    let base = picture(&mesh, img, VIEW_SIDE, VIEW_SIDE, SCALE)?;
     let dots = draw_dots(&base, &verts, &selfw, a.vertex)?;
     write_atomic(&a.out, &grid(&[vec![overlay, dots]]).to_png()?)?;
     println!(

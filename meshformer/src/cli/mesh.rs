@@ -3,36 +3,48 @@
 use clap::Args;
 use meshformer::Error;
 use meshformer::checkpoint::write_atomic;
-use meshformer::data::{load_idx_images, load_picture};
-use meshformer::eval::predict;
-use meshformer::export::{to_json, to_obj, to_png, to_svg};
-use meshformer::pipeline::LossConfig;
-use meshformer::refine::{RefineConfig, refine};
+use meshformer::data::{NativeImage, load_idx_images, load_native};
+use meshformer::export::Format;
+use meshformer::methods::{MeshSettings, Method, ink_mask, mesh_native};
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
 pub struct MeshArgs {
-    /// Images: PNG/JPEG files (brought into MNIST's 28×28 form) or IDX image files.
+    /// Images: PNG/JPEG files or IDX image files (raw or gzipped), meshed at their own
+    /// resolution.
     #[arg(required = true)]
     images: Vec<PathBuf>,
     /// Output directory.
     #[arg(long, default_value = "meshes")]
     out: PathBuf,
-    /// Comma-separated formats: svg, png, obj, json.
-    #[arg(long, default_value = "svg,png,obj,json", value_delimiter = ',')]
-    format: Vec<String>,
-    /// Model file (default: the shipped model).
+    /// Comma-separated formats.
+    #[arg(long, value_enum, ignore_case = true, value_delimiter = ',', default_values_t = Format::ALL)]
+    format: Vec<Format>,
+    /// Which mesher: the transformer, the classical pipeline, or the classical mesh
+    /// optimised through the differentiable pipeline.
+    #[arg(long, value_enum, ignore_case = true, default_value_t = Method::Model)]
+    method: Method,
+    /// Model file for `--method model` (default: the shipped model).
     #[arg(long)]
     model: Option<PathBuf>,
-    /// Steps of per-image refinement of the predicted vertices and S (0: none).
-    #[arg(long, default_value_t = 0)]
-    refine: usize,
+    /// Steps of optimisation: test-time refinement for `model` (default 0), the quality
+    /// optimisation for `refined` (default: its tuned count).
+    #[arg(long)]
+    refine: Option<usize>,
+    /// Vertex budget of `classical` and `refined`.
+    #[arg(long, default_value_t = 81, value_parser = clap::value_parser!(u32).range(3..))]
+    max_vertices: u32,
     /// At most this many images from each IDX file.
-    #[arg(long, default_value_t = 16)]
-    limit: usize,
-    /// Picture pixels per image pixel in PNG output.
-    #[arg(long, default_value_t = 12)]
-    scale: u32,
+    #[arg(long, default_value_t = 16, value_parser = clap::value_parser!(u64).range(1..))]
+    limit: u64,
+    /// Picture pixels per image pixel in PNG output (default: about 336 pixels on the
+    /// long side).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=64))]
+    scale: Option<u32>,
+    /// Overwrite output files that already exist.
+    #[arg(long)]
+    force: bool,
 }
 
 fn is_idx(path: &Path) -> Result<bool, Error> {
@@ -46,75 +58,124 @@ fn is_idx(path: &Path) -> Result<bool, Error> {
         path: path.into(),
         source: e,
     })?;
-    // Gzip (an IDX .gz) or a raw IDX header (two zero bytes, type 0x08).
-    Ok(n >= 2
-        && ((head[0] == 0x1f && head[1] == 0x8b)
-            || (n == 4 && head[0] == 0 && head[1] == 0 && head[2] == 8)))
+    // Gzip (an IDX .gz) or an IDX header (two zero bytes, then the type byte).
+    Ok(n >= 2 && ((head[0] == 0x1f && head[1] == 0x8b) || (head[0] == 0 && head[1] == 0)))
 }
 
-pub fn run(a: MeshArgs) -> Result<(), Error> {
-    for f in &a.format {
-        if !["svg", "png", "obj", "json"].contains(&f.as_str()) {
-            return Err(Error::Invalid(format!(
-                "unknown format {f:?} (svg, png, obj, json)"
-            )));
-        }
-    }
-    let (model, params) = super::load_model(a.model.as_ref())?;
-    let mut jobs: Vec<(String, Vec<f32>)> = Vec::new();
+/// The inputs as (output name, source, image); names are checked for collisions.
+fn load_jobs(a: &MeshArgs) -> Result<Vec<(String, PathBuf, NativeImage)>, Error> {
+    let mut jobs = Vec::new();
     for path in &a.images {
         let stem = path
+            .file_name()
+            .and_then(|s| s.to_str())
+            .unwrap_or("image")
+            .trim_end_matches(".gz")
+            .trim_end_matches("-idx3-ubyte")
+            .trim_end_matches(".idx3-ubyte");
+        let stem = Path::new(stem)
             .file_stem()
             .and_then(|s| s.to_str())
             .unwrap_or("image")
-            .trim_end_matches(".idx3-ubyte")
             .to_string();
         if is_idx(path)? {
             let im = load_idx_images(path)?;
-            if im.rows != 28 || im.cols != 28 {
-                return Err(Error::Invalid(format!(
-                    "{}: images are {}x{}, expected 28x28",
-                    path.display(),
-                    im.rows,
-                    im.cols
-                )));
-            }
-            for i in 0..im.count.min(a.limit) {
-                jobs.push((format!("{stem}_{i}"), im.image(i).to_vec()));
+            for i in 0..im.count.min(a.limit as usize) {
+                let image = NativeImage {
+                    width: im.cols,
+                    height: im.rows,
+                    pixels: im.image(i).to_vec(),
+                };
+                jobs.push((format!("{stem}_{i}"), path.clone(), image));
             }
         } else {
-            jobs.push((stem, load_picture(path)?));
+            jobs.push((stem, path.clone(), load_native(path)?));
         }
     }
-    std::fs::create_dir_all(&a.out).map_err(|e| Error::Io {
-        path: a.out.clone(),
-        source: e,
-    })?;
-    for (name, img) in &jobs {
-        let mut mesh = predict(&model, &params, img)?;
-        if a.refine > 0 {
-            let cfg = RefineConfig {
-                steps: a.refine,
-                ..RefineConfig::default()
-            };
-            mesh = refine(&mesh, img, &LossConfig::default(), cfg)?;
+    let mut seen: HashMap<&str, &Path> = HashMap::new();
+    for (name, src, _) in &jobs {
+        if let Some(first) = seen.insert(name, src) {
+            return Err(Error::Invalid(format!(
+                "{} and {} would both write {name}.*: rename one or mesh them into different --out directories",
+                first.display(),
+                src.display()
+            )));
         }
-        for f in &a.format {
-            let path = a.out.join(format!("{name}.{f}"));
-            let bytes = match f.as_str() {
-                "svg" => to_svg(&mesh, img).into_bytes(),
-                "png" => to_png(&mesh, img, a.scale)?,
-                "obj" => to_obj(&mesh).into_bytes(),
-                _ => to_json(&mesh).into_bytes(),
-            };
+    }
+    Ok(jobs)
+}
+
+pub fn run(a: MeshArgs) -> Result<(), Error> {
+    let jobs = load_jobs(&a)?;
+    let mut formats = a.format.clone();
+    formats.dedup();
+    // Every file this run would write, checked before anything is written.
+    if !a.force {
+        for (name, _, _) in &jobs {
+            for f in &formats {
+                let p = a.out.join(format!("{name}.{}", f.extension()));
+                if p.exists() {
+                    return Err(Error::Invalid(format!(
+                        "{} exists; pass --force to overwrite it",
+                        p.display()
+                    )));
+                }
+            }
+        }
+    }
+    let loaded = if a.method == Method::Model {
+        Some(super::load_model(a.model.as_ref())?)
+    } else {
+        None
+    };
+    let model = loaded.as_ref().map(|(m, p)| (m, p.as_slice()));
+    let mut settings = MeshSettings::new(a.method);
+    settings.steps = a.refine;
+    settings.classical = settings
+        .classical
+        .with_max_vertices(a.max_vertices as usize);
+    for (name, src, image) in &jobs {
+        let mesh = if ink_mask(image, settings.classical.threshold)
+            .iter()
+            .any(|&b| b)
+        {
+            mesh_native(image, model, &settings)?
+        } else {
+            eprintln!(
+                "warning: {}: no pixel reaches the ink threshold {}: writing an empty mesh",
+                src.display(),
+                settings.classical.threshold
+            );
+            meshformer::eval::PredictedMesh {
+                vertices: Vec::new(),
+                faces: Vec::new(),
+                all_faces: Vec::new(),
+                s_surf: Vec::new(),
+                surface: Vec::new(),
+            }
+        };
+        let scale = a
+            .scale
+            .unwrap_or_else(|| (336 / image.width.max(image.height).max(1)).clamp(1, 64) as u32);
+        for f in &formats {
+            let path = a.out.join(format!("{name}.{}", f.extension()));
+            let bytes = f.encode(&mesh, &image.pixels, image.width, image.height, scale)?;
             write_atomic(&path, &bytes)?;
         }
         println!(
-            "{name}: {} vertices, {} visible faces",
+            "{name}: {}x{} image, {} vertices, {} faces ({})",
+            image.width,
+            image.height,
             mesh.vertices.len(),
-            mesh.faces.len()
+            mesh.faces.len(),
+            a.method.name()
         );
     }
-    println!("wrote {} meshes to {}", jobs.len(), a.out.display());
+    let n = jobs.len();
+    println!(
+        "wrote {n} mesh{} to {}",
+        if n == 1 { "" } else { "es" },
+        a.out.display()
+    );
     Ok(())
 }

@@ -1,0 +1,226 @@
+//! The classical mesher against independent checks: mesh-metrics' topology of the mesh and
+//! of the thresholded image, soft-raster's exact hard raster at the pixel centres.
+
+use contour_mesh::{ContourError, ImageMesh, MeshOptions, mesh_image};
+use mesh_metrics::{binary_image_topology, mesh_topology};
+use proptest::prelude::*;
+
+/// Everything a mesh of `px` must satisfy; `exact` also asks for every centre on its side.
+fn check(px: &[f64], w: usize, h: usize, m: &ImageMesh, opts: &MeshOptions, exact: bool) {
+    let mask: Vec<bool> = px.iter().map(|&v| v >= opts.threshold).collect();
+    assert!(
+        m.vertices.len() <= opts.max_vertices,
+        "{} vertices",
+        m.vertices.len()
+    );
+    for p in &m.vertices {
+        assert!(
+            (0.0..=w as f64).contains(&p[0]) && (0.0..=h as f64).contains(&p[1]),
+            "{p:?}"
+        );
+    }
+    for f in &m.faces {
+        let [a, b, c] = f.map(|i| m.vertices[i as usize]);
+        let area2 = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+        assert!(area2 > 0.0, "face {f:?} has signed area {area2}");
+    }
+    let t = mesh_topology(m.vertices.len(), &m.faces).unwrap();
+    assert_eq!(t.non_manifold_edges, 0);
+    assert_eq!(t.non_manifold_vertices, 0, "bowtie vertices");
+    assert_eq!(t.vertices, m.vertices.len(), "unused vertices");
+    let ndc: Vec<[f64; 2]> = m
+        .vertices
+        .iter()
+        .map(|p| [-1.0 + 2.0 * p[0] / w as f64, -1.0 + 2.0 * p[1] / h as f64])
+        .collect();
+    let cover = soft_raster::hard_coverage(&ndc, &m.faces, None, w, h).unwrap();
+    assert!(cover.iter().all(|&c| c <= 1), "overlapping faces");
+    let wrong = cover
+        .iter()
+        .zip(&mask)
+        .filter(|(c, m)| (**c > 0) != **m)
+        .count();
+    assert_eq!(
+        wrong, m.mismatched_centres,
+        "the mesh and the rings disagree"
+    );
+    if exact {
+        assert_eq!(wrong, 0);
+        let it = binary_image_topology(&mask, w, h).unwrap();
+        assert_eq!((t.components, t.holes), (it.components, it.holes));
+    }
+}
+
+/// Random images: discs and bars (blobs) or independent noise (saddles everywhere).
+fn image() -> impl Strategy<Value = (usize, usize, Vec<f64>)> {
+    (4usize..24, 4usize..24, any::<u64>(), 0u8..3).prop_map(|(w, h, seed, kind)| {
+        let mut s = seed | 1;
+        let mut rnd = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut px = vec![0.0; w * h];
+        match kind {
+            0 => {
+                for v in px.iter_mut() {
+                    *v = if rnd() < 0.4 {
+                        rnd() * 0.5 + 0.5
+                    } else {
+                        rnd() * 0.5
+                    };
+                }
+            }
+            _ => {
+                for _ in 0..1 + (rnd() * 5.0) as usize {
+                    let (cx, cy, r) = (rnd() * w as f64, rnd() * h as f64, 0.5 + rnd() * 5.0);
+                    let ring = kind == 2 && rnd() < 0.5;
+                    for y in 0..h {
+                        for x in 0..w {
+                            let d = ((x as f64 + 0.5 - cx).powi(2) + (y as f64 + 0.5 - cy).powi(2))
+                                .sqrt();
+                            let v = if ring {
+                                (1.0 - (d - r).abs()).max(0.0)
+                            } else {
+                                (r - d + 0.5).clamp(0.0, 1.0)
+                            };
+                            px[y * w + x] = f64::max(px[y * w + x], v);
+                        }
+                    }
+                }
+            }
+        }
+        (w, h, px)
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    /// With room for every contour vertex: pixel-exact, manifold, positively oriented,
+    /// inside the frame, with the image's components and holes.
+    #[test]
+    fn unbounded_meshes_are_exact_and_manifold((w, h, px) in image()) {
+        let opts = MeshOptions::DEFAULT.with_max_vertices(100_000).with_boundary_share(1.0);
+        let m = mesh_image(&px, w, h, &opts).unwrap();
+        check(&px, w, h, &m, &opts, true);
+    }
+
+    /// Under the default budget: every invariant but exactness, and the mismatch reported
+    /// truthfully.
+    #[test]
+    fn budgeted_meshes_keep_the_invariants((w, h, px) in image(), budget in 3usize..90) {
+        let opts = MeshOptions::DEFAULT.with_max_vertices(budget);
+        let m = mesh_image(&px, w, h, &opts).unwrap();
+        check(&px, w, h, &m, &opts, false);
+    }
+}
+
+fn from_rows(rows: &[&str]) -> (usize, usize, Vec<f64>) {
+    let w = rows[0].len();
+    let px = rows
+        .iter()
+        .flat_map(|r| r.bytes().map(|b| if b == b'#' { 1.0 } else { 0.0 }))
+        .collect();
+    (w, rows.len(), px)
+}
+
+#[test]
+fn special_shapes_mesh_with_their_topology() {
+    let cases: &[(&str, &[&str], usize, i64)] = &[
+        ("one pixel", &["...", ".#.", "..."], 1, 0),
+        ("touching every border", &["###", "#.#", "###"], 1, 1),
+        (
+            "diagonal one-pixel stroke",
+            &["#...", ".#..", "..#.", "...#"],
+            1,
+            0,
+        ),
+        (
+            "two shapes meeting at a corner",
+            &["##..", "##..", "..##", "..##"],
+            1,
+            0,
+        ),
+        (
+            "a blob inside a hole",
+            &[
+                "#######", "#.....#", "#.###.#", "#.###.#", "#.###.#", "#.....#", "#######",
+            ],
+            2,
+            1,
+        ),
+        ("a ring of diagonal contacts", &[".#.", "#.#", ".#."], 1, 1),
+    ];
+    for (what, rows, components, holes) in cases {
+        let (w, h, px) = from_rows(rows);
+        let m = mesh_image(&px, w, h, &MeshOptions::DEFAULT).unwrap();
+        check(&px, w, h, &m, &MeshOptions::DEFAULT, true);
+        let t = mesh_topology(m.vertices.len(), &m.faces).unwrap();
+        assert_eq!((t.components, t.holes), (*components, *holes), "{what}");
+    }
+}
+
+#[test]
+fn an_empty_image_gives_an_empty_mesh() {
+    let m = mesh_image(&[0.0; 12], 4, 3, &MeshOptions::DEFAULT).unwrap();
+    assert!(m.vertices.is_empty() && m.faces.is_empty() && m.rings.is_empty());
+    assert_eq!(m.mismatched_centres, 0);
+}
+
+#[test]
+fn bad_input_is_refused_with_a_reason() {
+    let o = MeshOptions::DEFAULT;
+    assert!(matches!(
+        mesh_image(&[], 0, 0, &o),
+        Err(ContourError::InvalidImageSize { .. })
+    ));
+    assert!(matches!(
+        mesh_image(&[0.0; 5], 2, 3, &o),
+        Err(ContourError::PixelCount {
+            expected: 6,
+            got: 5,
+            ..
+        })
+    ));
+    assert!(matches!(
+        mesh_image(&[0.0, f64::NAN], 2, 1, &o),
+        Err(ContourError::NonFinitePixel { index: 1, .. })
+    ));
+    // Over the size limit: refused before anything is allocated.
+    assert!(matches!(
+        mesh_image(&[0.0; 4], 5000, 5000, &o),
+        Err(ContourError::InvalidImageSize { .. })
+    ));
+    for bad in [
+        o.with_max_vertices(2),
+        o.with_angle_limit(40.0),
+        o.with_threshold(f64::INFINITY),
+        o.with_margin(0.5),
+        o.with_boundary_share(0.0),
+    ] {
+        let e = mesh_image(&[1.0; 4], 2, 2, &bad).unwrap_err();
+        assert!(matches!(e, ContourError::InvalidOption { .. }), "{e}");
+        assert!(e.to_string().contains("out of range"));
+    }
+}
+
+#[test]
+fn the_budget_binds_and_says_what_moved() {
+    // A 40 × 40 checkerboard of 2 × 2 blocks needs far more than 20 vertices.
+    let (w, h) = (40, 40);
+    let px: Vec<f64> = (0..w * h)
+        .map(|i| {
+            if ((i % w) / 4 + (i / w) / 4) % 2 == 0 {
+                1.0
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let opts = MeshOptions::DEFAULT.with_max_vertices(20);
+    let m = mesh_image(&px, w, h, &opts).unwrap();
+    check(&px, w, h, &m, &opts, false);
+    assert!(m.mismatched_centres > 0);
+}
