@@ -60,6 +60,7 @@ fn bad_input_is_a_message_and_a_non_zero_exit() {
         ]),
         "3 labels",
     );
+    // Inputs are read before the model, so the unreadable image is what is reported.
     fails_with(
         &meshformer(&[
             "mesh",
@@ -67,7 +68,7 @@ fn bad_input_is_a_message_and_a_non_zero_exit() {
             "--model",
             &d("corrupt.safetensors"),
         ]),
-        "bad checkpoint",
+        "notes.txt: cannot read image",
     );
     fails_with(
         &meshformer(&[
@@ -178,5 +179,5 @@ fn train_then_mesh_and_eval_a_tiny_model() {
         "--model",
         m,
     ]);
-    fails_with(&out, "unknown format");
+    fails_with(&out, "invalid value 'bmp'");
 }

@@ -205,3 +205,22 @@ fn bad_input_gets_typed_errors() {
     // Empty meshes are fine: an empty image.
     assert!(r.forward(&[], &[], &[]).unwrap().iter().all(|&x| x == 0.0));
 }
+
+/// Two faces sharing an edge that runs along a row of pixel centres, with vertices computed
+/// the way a pixel-frame mesh is converted to NDC (`−1 + y/14`): the mapped bounding box of
+/// the lower face starts a rounding error past the row, and the centres on the edge must
+/// still be covered exactly once.
+#[test]
+fn centres_on_a_shared_edge_along_a_row_are_covered_once() {
+    let ndc = |x: f64, y: f64| [-1.0 + x / 14.0, -1.0 + y / 14.0];
+    let v = vec![
+        ndc(6.958_695_650_432_04, 14.5),
+        ndc(8.722_561_001_322_237, 14.5),
+        ndc(7.5, 12.011_764_660_127_024),
+        ndc(7.254_437_846_939_361, 16.5),
+    ];
+    let faces = [[1, 0, 2], [0, 1, 3]];
+    let count = soft_raster::hard_coverage(&v, &faces, None, 28, 28).unwrap();
+    assert_eq!(count[14 * 28 + 7], 1);
+    assert_eq!(count[14 * 28 + 8], 1);
+}

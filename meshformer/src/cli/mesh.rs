@@ -67,16 +67,10 @@ fn load_jobs(a: &MeshArgs) -> Result<Vec<(String, PathBuf, NativeImage)>, Error>
     let mut jobs = Vec::new();
     for path in &a.images {
         let stem = path
-            .file_name()
-            .and_then(|s| s.to_str())
-            .unwrap_or("image")
-            .trim_end_matches(".gz")
-            .trim_end_matches("-idx3-ubyte")
-            .trim_end_matches(".idx3-ubyte");
-        let stem = Path::new(stem)
             .file_stem()
             .and_then(|s| s.to_str())
             .unwrap_or("image")
+            .trim_end_matches(".idx3-ubyte")
             .to_string();
         if is_idx(path)? {
             let im = load_idx_images(path)?;
