@@ -72,7 +72,7 @@ fn simplified(
     simplify_exact(&grid, &mut rings, opts.margin);
     let budget = opts.boundary_budget();
     if rings.iter().map(Vec::len).sum::<usize>() > budget {
-        reduce_to_budget(&grid, &mut rings, budget, opts.margin);
+        reduce_to_budget(&grid, &mut rings, budget);
     }
     Ok((rings, grid))
 }

@@ -18,7 +18,7 @@
 //! **Budget pass.** If the rings still hold more vertices than the budget, vertices are
 //! removed one at a time, each time the one whose removal moves the fewest centres across
 //! (the centres strictly inside the triangle it cuts off, then its area), never making
-//! segments touch and never passing within the margin of a centre. A ring down to 3 vertices is dropped whole only if nothing else can go.
+//! segments touch and never running through a centre. A ring down to 3 vertices is dropped whole only if nothing else can go.
 
 use crate::Point;
 use crate::trace::{InkGrid, ring_area};
@@ -281,13 +281,14 @@ fn centres_inside(t: [Point; 3]) -> usize {
     count
 }
 
+/// Least distance, in pixels, between a budget-pass segment and any centre: far above
+/// rounding, far below anything visible. It only rules out segments that run exactly
+/// through centres (two crossings on one row of centres), whose side would then depend on
+/// how a consumer rounds.
+const TIE_CLEARANCE: f64 = 1e-6;
+
 /// The budget pass (module docs): at most `budget` vertices in all rings.
-pub(crate) fn reduce_to_budget(
-    grid: &InkGrid,
-    rings: &mut Vec<Vec<Point>>,
-    budget: usize,
-    margin: f64,
-) {
+pub(crate) fn reduce_to_budget(grid: &InkGrid, rings: &mut Vec<Vec<Point>>, budget: usize) {
     let total = |rings: &Vec<Vec<Point>>| rings.iter().map(Vec::len).sum::<usize>();
     let cost_of = |ring: &[Point], k: usize| -> (usize, f64) {
         let n = ring.len();
@@ -335,7 +336,7 @@ pub(crate) fn reduce_to_budget(
                 segs.push([s0, s1]);
             }
         }
-        if !clear_of_centres(grid, p, q, margin.max(1e-6)) || touches_any(&segs, p, q) {
+        if !clear_of_centres(grid, p, q, TIE_CLEARANCE) || touches_any(&segs, p, q) {
             costs[ri][k] = None;
             continue;
         }
