@@ -1,0 +1,53 @@
+#![no_main]
+//! The classical mesher on arbitrary small images and budgets, checked by independent
+//! means: soft-raster's exact hard raster at the pixel centres and mesh-metrics' topology
+//! of the mesh and of the thresholded image.
+use contour_mesh::{MeshOptions, mesh_image};
+use libfuzzer_sys::fuzz_target;
+use mesh_metrics::{binary_image_topology, mesh_topology};
+
+fuzz_target!(|data: &[u8]| {
+    if data.len() < 3 {
+        return;
+    }
+    let w = (data[0] % 16) as usize + 1;
+    let budget = (data[1] as usize % 120).max(3);
+    let px: Vec<f64> = data[2..].iter().map(|&b| b as f64 / 255.0).collect();
+    let h = px.len() / w;
+    if h == 0 {
+        return;
+    }
+    let px = &px[..w * h];
+    let exact = data[1] >= 128;
+    let opts = if exact {
+        MeshOptions::DEFAULT.with_max_vertices(100_000).with_boundary_share(1.0)
+    } else {
+        MeshOptions::DEFAULT.with_max_vertices(budget)
+    };
+    let m = mesh_image(px, w, h, &opts).expect("valid input meshes");
+    assert!(m.vertices.len() <= opts.max_vertices);
+    let ndc: Vec<[f64; 2]> = m
+        .vertices
+        .iter()
+        .map(|p| {
+            assert!((0.0..=w as f64).contains(&p[0]) && (0.0..=h as f64).contains(&p[1]));
+            [-1.0 + 2.0 * p[0] / w as f64, -1.0 + 2.0 * p[1] / h as f64]
+        })
+        .collect();
+    for f in &m.faces {
+        let [a, b, c] = f.map(|i| m.vertices[i as usize]);
+        assert!((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]) > 0.0);
+    }
+    let cover = soft_raster::hard_coverage(&ndc, &m.faces, None, w, h).unwrap();
+    assert!(cover.iter().all(|&c| c <= 1), "faces overlap");
+    let mask: Vec<bool> = px.iter().map(|&v| v >= 0.5).collect();
+    let wrong = cover.iter().zip(&mask).filter(|(c, m)| (**c > 0) != **m).count();
+    assert_eq!(wrong, m.mismatched_centres);
+    let t = mesh_topology(m.vertices.len(), &m.faces).unwrap();
+    assert_eq!(t.non_manifold_edges + t.non_manifold_vertices, 0);
+    if exact {
+        assert_eq!(wrong, 0);
+        let it = binary_image_topology(&mask, w, h).unwrap();
+        assert_eq!((t.components, t.holes), (it.components, it.holes));
+    }
+});
