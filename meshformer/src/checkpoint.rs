@@ -49,7 +49,10 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    std::fs::create_dir_all(dir).map_err(|e| Error::CreateDir {
+        path: dir.into(),
+        source: e,
+    })?;
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
     let tmp: PathBuf = dir.join(format!(".{name}.{}.tmp", std::process::id()));
     let result = (|| {
@@ -67,6 +70,19 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
         let _ = std::fs::remove_file(&tmp);
         Error::io(path, e)
     })
+}
+
+/// The `.json` description written beside a model file: `model.safetensors` →
+/// `model.json`; any other name gets `.json` appended (`x.safetensors.bak` →
+/// `x.safetensors.bak.json`), so it can never land on an unrelated file's name.
+pub fn sidecar(path: &Path) -> PathBuf {
+    if path.extension().is_some_and(|e| e == "safetensors") {
+        path.with_extension("json")
+    } else {
+        let mut name = path.as_os_str().to_owned();
+        name.push(".json");
+        PathBuf::from(name)
+    }
 }
 
 /// Saves parameters (and optionally AdamW moments) with their description.
@@ -128,7 +144,7 @@ pub fn save(
         detail: e.to_string(),
     })?;
     write_atomic(path, &bytes)?;
-    write_atomic(&path.with_extension("json"), json.as_bytes())
+    write_atomic(&sidecar(path), json.as_bytes())
 }
 
 /// Loads a checkpoint or model file, checking every tensor against the described layout.

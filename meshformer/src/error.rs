@@ -112,6 +112,23 @@ pub enum Error {
         /// "loss" or "gradient".
         what: &'static str,
     },
+    /// An output directory could not be created (often: a file of that name exists).
+    #[error("cannot create the directory {path}: {source} (is there a file of that name?)")]
+    CreateDir {
+        /// The directory.
+        path: PathBuf,
+        /// What the system said.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Training stopped on Ctrl-C or SIGTERM after writing a checkpoint.
+    #[error("interrupted at step {step}: checkpoint written to {path}; --resume continues")]
+    Interrupted {
+        /// The last completed step.
+        step: u64,
+        /// The checkpoint.
+        path: PathBuf,
+    },
     /// From the rasterizer.
     #[error(transparent)]
     Raster(#[from] soft_raster::RasterError),

@@ -1,6 +1,6 @@
 //! The `meshformer` command line: train, evaluate, mesh images, draw figures, benchmark.
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use meshformer::Error;
 use std::process::ExitCode;
 
@@ -37,24 +37,36 @@ enum Command {
     Export {
         /// Training checkpoint.
         checkpoint: std::path::PathBuf,
-        /// Model file to write.
+        /// Model file to write (its description goes beside it as .json).
         out: std::path::PathBuf,
+        /// Overwrite the model file and its description if they exist.
+        #[arg(long)]
+        force: bool,
     },
     /// Time training steps and inference; print one JSON object.
     Bench(cli::bench::BenchArgs),
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let matches = Cli::command().get_matches();
+    let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+    let train_matches = matches
+        .subcommand_matches("train")
+        .cloned()
+        .unwrap_or_default();
     let r: Result<(), Error> = match cli.command {
         Command::Demo(a) => cli::demo::run(a),
-        Command::Train(a) => cli::train::run(a),
+        Command::Train(a) => cli::train::run(a, &train_matches),
         Command::Eval(a) => cli::eval::run(a),
         Command::Mesh(a) => cli::mesh::run(a),
         Command::Gallery(a) => cli::gallery::run(a),
         Command::Attention(a) => cli::gallery::run_attention(a),
         Command::Params => cli::params(),
-        Command::Export { checkpoint, out } => cli::export(&checkpoint, &out),
+        Command::Export {
+            checkpoint,
+            out,
+            force,
+        } => cli::export(&checkpoint, &out, force),
         Command::Bench(a) => cli::bench::run(a),
     };
     match r {

@@ -13,8 +13,43 @@ use ndarray::{Array2, ArrayView2};
 use rand::{RngExt, SeedableRng, rngs::StdRng};
 use serde::{Deserialize, Serialize};
 
+/// The architecture presets: every list of presets (the command line's choices, `params`,
+/// error messages) reads this one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Preset {
+    /// A few thousand parameters, for tests and examples.
+    Tiny,
+    /// The shipped model's architecture.
+    Small,
+    /// The paper's architecture.
+    Paper,
+}
+
+impl Preset {
+    /// Every preset, smallest first.
+    pub const ALL: [Preset; 3] = [Preset::Tiny, Preset::Small, Preset::Paper];
+
+    /// Its name (as in checkpoints and on the command line).
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Tiny => "tiny",
+            Preset::Small => "small",
+            Preset::Paper => "paper",
+        }
+    }
+
+    /// Its architecture.
+    pub fn config(self) -> ModelConfig {
+        match self {
+            Preset::Tiny => ModelConfig::tiny(),
+            Preset::Small => ModelConfig::small(),
+            Preset::Paper => ModelConfig::paper(),
+        }
+    }
+}
+
 /// Template of the decoder's query points and of the initial mesh.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Template {
     /// n × n square grid over [-1, 1]².
@@ -123,12 +158,10 @@ impl ModelConfig {
 
     /// A preset by name (`paper`, `small`, `tiny`).
     pub fn preset(name: &str) -> Option<Self> {
-        match name {
-            "paper" => Some(Self::paper()),
-            "small" => Some(Self::small()),
-            "tiny" => Some(Self::tiny()),
-            _ => None,
-        }
+        Preset::ALL
+            .into_iter()
+            .find(|p| p.name() == name)
+            .map(Preset::config)
     }
 
     /// Number of vertices.

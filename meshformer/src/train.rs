@@ -51,6 +51,10 @@ pub struct TrainConfig {
     /// Rescale the gradient to at most this global norm (0: off).
     #[serde(default)]
     pub clip: f64,
+    /// Where the training images came from, as the command line gave them (recorded so
+    /// that `--resume` reads the same data); `None` for runs made through the library.
+    #[serde(default)]
+    pub data: Option<String>,
 }
 
 impl TrainConfig {
@@ -69,7 +73,25 @@ impl TrainConfig {
             threads: 2,
             train_n: 10_000,
             clip: 0.0,
+            data: None,
         }
+    }
+
+    /// The shipped model's recipe, `meshformer train`'s defaults: the reference recipe with
+    /// a 500-step warm-up and the mesh-quality term at λ = 0.2 (docs/screening.md: with the
+    /// reference's 100 and 0, seeds fall into the few-huge-faces basin).
+    pub fn shipped(model: ModelConfig) -> Self {
+        let mut c = Self::recipe(model);
+        c.warmup = 500;
+        c.loss.quality = 0.2;
+        c
+    }
+
+    /// The warm-up actually used for `steps` steps: at most a fifth of the run, so a short
+    /// run still reaches its peak rate (a 500-step warm-up in a 300-step run would end at
+    /// a tenth of the rate, with no visible faces).
+    pub fn effective_warmup(warmup: u64, steps: u64) -> u64 {
+        warmup.min(steps / 5)
     }
 
     /// The learning-rate schedule.
@@ -199,6 +221,14 @@ impl Trainer {
             step: state.step,
         };
         Self::assemble(state.config, ck.model, ck.params, opt)
+    }
+
+    /// The same run on another number of worker threads (the batch is split differently,
+    /// so results match the old count's up to float rounding).
+    pub fn with_threads(self, threads: usize) -> Result<Self, Error> {
+        let mut config = self.config;
+        config.threads = threads;
+        Self::assemble(config, self.model, self.params, self.opt)
     }
 
     /// Writes a checkpoint atomically.

@@ -84,7 +84,7 @@ fn bad_input_is_a_message_and_a_non_zero_exit() {
     );
     fails_with(
         &meshformer(&["train", "--preset", "huge", "--out", &d("run2")]),
-        "unknown preset",
+        "invalid value 'huge' for '--preset <PRESET>'",
     );
     // A run directory that cannot be created (its parent is a file).
     fails_with(

@@ -19,8 +19,8 @@ pub struct EvalArgs {
     #[arg(long)]
     model: Option<PathBuf>,
     /// Only the first N images.
-    #[arg(long)]
-    limit: Option<usize>,
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    limit: Option<u64>,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -50,7 +50,7 @@ pub fn run(a: EvalArgs) -> Result<(), Error> {
         None => load_idx_images(&super::resolve(&a.images))?,
     };
     let images = match a.limit {
-        Some(n) => images.take(n),
+        Some(n) => images.take(n as usize),
         None => images,
     };
     let images = if a.upsample > 1 {

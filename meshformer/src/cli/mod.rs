@@ -8,7 +8,7 @@ pub mod mesh;
 pub mod train;
 
 use meshformer::Error;
-use meshformer::model::{Model, ModelConfig};
+use meshformer::model::Model;
 use std::path::PathBuf;
 
 /// The shipped model, used when `--model` is not given.
@@ -42,15 +42,36 @@ pub fn load_model(path: Option<&PathBuf>) -> Result<(Model, Vec<f32>), Error> {
 
 /// `meshformer export`: a training checkpoint → a model file (parameters and architecture,
 /// no optimiser state), with its training description kept in the metadata.
-pub fn export(checkpoint: &std::path::Path, out: &std::path::Path) -> Result<(), Error> {
+pub fn export(
+    checkpoint: &std::path::Path,
+    out: &std::path::Path,
+    force: bool,
+) -> Result<(), Error> {
+    let sidecar = meshformer::checkpoint::sidecar(out);
+    if !force {
+        for p in [out, sidecar.as_path()] {
+            if p.exists() {
+                return Err(Error::Invalid(format!(
+                    "{} exists; pass --force to overwrite it",
+                    p.display()
+                )));
+            }
+        }
+    }
     let ck = meshformer::checkpoint::load(checkpoint)?;
     meshformer::checkpoint::save(out, &ck.model, &ck.params, None, ck.meta.train)?;
-    println!("wrote {} ({} parameters)", out.display(), ck.params.len());
+    println!(
+        "wrote {} and {} ({} parameters)",
+        out.display(),
+        sidecar.display(),
+        ck.params.len()
+    );
     Ok(())
 }
 
 pub fn params() -> Result<(), Error> {
-    for c in [ModelConfig::paper(), ModelConfig::small()] {
+    for p in meshformer::model::Preset::ALL {
+        let c = p.config();
         let m = Model::new(c.clone());
         println!("{:<6} {:>10} parameters", c.name, m.parameter_count());
     }
@@ -71,5 +92,53 @@ pub fn rgba_of(pm: &tiny_skia::Pixmap) -> soft_raster::Rgba {
         width: pm.width(),
         height: pm.height(),
         data,
+    }
+}
+
+/// Clap value parsers for numeric flags: each names its range, and clap names the flag.
+pub mod ranges {
+    fn number(s: &str) -> Result<f64, String> {
+        let v: f64 = s.parse().map_err(|_| format!("{s:?} is not a number"))?;
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(format!("{s} is not finite"))
+        }
+    }
+    /// A finite number > 0.
+    pub fn positive(s: &str) -> Result<f64, String> {
+        let v = number(s)?;
+        if v > 0.0 {
+            Ok(v)
+        } else {
+            Err(format!("{v} must be > 0"))
+        }
+    }
+    /// A finite number ≥ 0.
+    pub fn non_negative(s: &str) -> Result<f64, String> {
+        let v = number(s)?;
+        if v >= 0.0 {
+            Ok(v)
+        } else {
+            Err(format!("{v} must be >= 0"))
+        }
+    }
+    /// A number in [0, 1).
+    pub fn unit_open(s: &str) -> Result<f64, String> {
+        let v = number(s)?;
+        if (0.0..1.0).contains(&v) {
+            Ok(v)
+        } else {
+            Err(format!("{v} must be in [0, 1)"))
+        }
+    }
+    /// A number in [0, 1].
+    pub fn unit(s: &str) -> Result<f64, String> {
+        let v = number(s)?;
+        if (0.0..=1.0).contains(&v) {
+            Ok(v)
+        } else {
+            Err(format!("{v} must be in [0, 1]"))
+        }
     }
 }

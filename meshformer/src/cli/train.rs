@@ -1,20 +1,37 @@
 //! `meshformer train`.
+//!
+//! Defaults come from [`TrainConfig::shipped`] (one source). A run directory holding a run
+//! is refused unless `--resume` (continue it; step limits, evaluation cadence, logging and
+//! threads may change, and a larger `--steps`/`--epochs` extends the cosine schedule) or
+//! `--force` (start over). On `--resume`, a flag that defines the run (preset, data, rates,
+//! loss settings) is accepted only with the run's own value and refused otherwise, by name.
+//! Ctrl-C or SIGTERM writes a checkpoint at the end of the current step and exits non-zero;
+//! a second Ctrl-C aborts at once.
 
-use clap::Args;
+use super::ranges::{non_negative, positive, unit, unit_open};
+use clap::builder::TypedValueParser;
+use clap::parser::ValueSource;
+use clap::{ArgMatches, Args};
 use indicatif::{ProgressBar, ProgressStyle};
 use meshformer::Error;
 use meshformer::data::{Split, load_mnist, load_pair};
-use meshformer::model::ModelConfig;
+use meshformer::model::{Preset, Template};
 use meshformer::train::{RunDir, TrainConfig, Trainer, append_jsonl};
 use serde_json::json;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
+
+/// The defaults: the shipped recipe on the small preset.
+fn shipped() -> TrainConfig {
+    TrainConfig::shipped(Preset::Small.config())
+}
 
 #[derive(Args, Debug)]
 pub struct TrainArgs {
-    /// Architecture preset: small or paper.
-    #[arg(long, default_value = "small")]
-    preset: String,
+    /// Architecture preset.
+    #[arg(long, value_enum, ignore_case = true, default_value_t = Preset::Small)]
+    preset: Preset,
     /// MNIST directory (IDX gz files).
     #[arg(long, default_value = "data/mnist")]
     data: PathBuf,
@@ -25,157 +42,336 @@ pub struct TrainArgs {
     #[arg(long)]
     train_labels: Option<PathBuf>,
     /// Samples per step.
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = shipped().batch, value_parser = clap::value_parser!(u32).range(1..).map(|v| v as usize))]
     batch: usize,
     /// Total steps (the cosine schedule ends here).
-    #[arg(long, default_value_t = 6000)]
+    #[arg(long, default_value_t = shipped().steps, value_parser = clap::value_parser!(u64).range(1..))]
     steps: u64,
     /// Epochs over the training subset instead of --steps.
-    #[arg(long, conflicts_with = "steps")]
+    #[arg(long, conflicts_with = "steps", value_parser = positive, allow_negative_numbers = true)]
     epochs: Option<f64>,
     /// Stop after this many minutes (a checkpoint is written; --resume continues).
-    #[arg(long)]
+    #[arg(long, value_parser = positive, allow_negative_numbers = true)]
     minutes: Option<f64>,
     /// Stop (with a checkpoint) after this step, keeping the schedule of --steps.
-    #[arg(long)]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     stop_after: Option<u64>,
     /// Peak learning rate.
-    #[arg(long, default_value_t = 1e-3)]
+    #[arg(long, default_value_t = shipped().lr, value_parser = positive, allow_negative_numbers = true)]
     lr: f64,
-    /// Warm-up steps (the shipped model's 500: with the reference's 100, 2 of 4 seeds switch
-    /// every face on early and never recover; docs/screening.md).
-    #[arg(long, default_value_t = 500)]
+    /// Warm-up steps, at most a fifth of the run unless given (docs/screening.md: with the
+    /// reference's 100, 2 of 4 seeds switch every face on early and never recover).
+    #[arg(long, default_value_t = shipped().warmup)]
     warmup: u64,
     /// Final learning rate as a fraction of the peak.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = shipped().final_lr_frac, value_parser = unit, allow_negative_numbers = true)]
     final_lr_frac: f64,
     /// AdamW β₁.
-    #[arg(long, default_value_t = 0.9)]
+    #[arg(long, default_value_t = shipped().adamw.beta1, value_parser = unit_open, allow_negative_numbers = true)]
     beta1: f64,
     /// AdamW β₂.
-    #[arg(long, default_value_t = 0.98)]
+    #[arg(long, default_value_t = shipped().adamw.beta2, value_parser = unit_open, allow_negative_numbers = true)]
     beta2: f64,
     /// AdamW decoupled weight decay.
-    #[arg(long, default_value_t = 0.01)]
+    #[arg(long, default_value_t = shipped().adamw.weight_decay, value_parser = non_negative, allow_negative_numbers = true)]
     weight_decay: f64,
     /// Seed (initialisation and batches).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = shipped().seed)]
     seed: u64,
     /// Worker threads.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = shipped().threads, value_parser = clap::value_parser!(u32).range(1..=256).map(|v| v as usize))]
     threads: usize,
     /// Train on the first N images (0: all).
-    #[arg(long, default_value_t = 10_000)]
+    #[arg(long, default_value_t = shipped().train_n)]
     train_n: usize,
     /// Evaluate on the first N test images every --eval-every steps.
-    #[arg(long, default_value_t = 250)]
+    #[arg(long, default_value_t = 250, value_parser = clap::value_parser!(u32).range(1..).map(|v| v as usize))]
     eval_n: usize,
     /// Steps between evaluations (0: never).
     #[arg(long, default_value_t = 500)]
     eval_every: u64,
     /// Steps between checkpoints.
-    #[arg(long, default_value_t = 250)]
+    #[arg(long, default_value_t = 250, value_parser = clap::value_parser!(u64).range(1..))]
     checkpoint_every: u64,
     /// Steps between log lines when not on a terminal.
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u64).range(1..))]
     log_every: u64,
     /// Run directory (checkpoint.safetensors, metrics.jsonl, curve.png).
     #[arg(long, default_value = "runs/train")]
     out: PathBuf,
     /// Continue the run in --out from its checkpoint.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "force")]
     resume: bool,
+    /// Start over in an --out that holds a run, replacing it.
+    #[arg(long)]
+    force: bool,
     /// Temperature τ of s_triag.
-    #[arg(long, default_value_t = 1e-2)]
+    #[arg(long, default_value_t = shipped().loss.tau, value_parser = positive, allow_negative_numbers = true)]
     tau: f64,
     /// Rasterizer distance temperature γ_d.
-    #[arg(long, default_value_t = 1e-2)]
+    #[arg(long, default_value_t = shipped().loss.sigma, value_parser = positive, allow_negative_numbers = true)]
     sigma: f64,
     /// Neighbourhood size K of the inclusion score.
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = shipped().loss.k, value_parser = clap::value_parser!(u32).range(1..=64).map(|v| v as usize))]
     k: usize,
     /// Also render the flipped-diagonal candidates.
     #[arg(long)]
     flips: bool,
     /// Weight of the mesh-quality term λ·mean(1 − f_shape) over the Delaunay faces (the
     /// shipped model's 0.2 keeps faces small; 0 is the reference recipe).
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, default_value_t = shipped().loss.quality, value_parser = non_negative, allow_negative_numbers = true)]
     quality: f64,
     /// Clip the gradient's global norm (0: off).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = shipped().clip, value_parser = non_negative, allow_negative_numbers = true)]
     clip: f64,
     /// Initial bias of the S-MLP output (faces start at opacity sigmoid(3·bias)).
-    #[arg(long, default_value_t = -1.0)]
+    #[arg(long, default_value_t = shipped().model.surf_bias, allow_negative_numbers = true)]
     surf_bias: f64,
-    /// Template: hex or grid.
-    #[arg(long, default_value = "hex")]
-    template: String,
+    /// Template of the query points.
+    #[arg(long, value_enum, ignore_case = true, default_value_t = Template::Hex)]
+    template: Template,
 }
 
-pub fn run(a: TrainArgs) -> Result<(), Error> {
+/// Signals received: the first asks for a checkpoint at the next step boundary, the second
+/// exits at once.
+static SIGNALS: AtomicUsize = AtomicUsize::new(0);
+
+fn install_signal_handler() {
+    // Installing twice (a second `run` in one process) fails harmlessly: the first handler
+    // stays and reads the same counter.
+    let _ = ctrlc::set_handler(|| {
+        if SIGNALS.fetch_add(1, Ordering::SeqCst) == 0 {
+            eprintln!(
+                "\ninterrupted: writing a checkpoint at the end of this step (again to abort now)"
+            );
+        } else {
+            eprintln!("\naborted; the last checkpoint on disk is intact");
+            std::process::exit(130);
+        }
+    });
+}
+
+/// The data source as recorded in the run: the training IDX pair, or the MNIST directory.
+fn data_source(a: &TrainArgs) -> String {
+    match (&a.train_images, &a.train_labels) {
+        (Some(i), Some(l)) => format!("idx:{}|{}", i.display(), l.display()),
+        _ => format!("mnist:{}", a.data.display()),
+    }
+}
+
+/// The flags that define a run, with their value in this invocation and in the run.
+fn defining_flags(a: &TrainArgs, c: &TrainConfig) -> Vec<(&'static str, String, String)> {
+    vec![
+        ("preset", a.preset.name().into(), c.model.name.clone()),
+        ("batch", a.batch.to_string(), c.batch.to_string()),
+        ("lr", a.lr.to_string(), c.lr.to_string()),
+        ("warmup", a.warmup.to_string(), c.warmup.to_string()),
+        (
+            "final_lr_frac",
+            a.final_lr_frac.to_string(),
+            c.final_lr_frac.to_string(),
+        ),
+        ("beta1", a.beta1.to_string(), c.adamw.beta1.to_string()),
+        ("beta2", a.beta2.to_string(), c.adamw.beta2.to_string()),
+        (
+            "weight_decay",
+            a.weight_decay.to_string(),
+            c.adamw.weight_decay.to_string(),
+        ),
+        ("seed", a.seed.to_string(), c.seed.to_string()),
+        ("train_n", a.train_n.to_string(), c.train_n.to_string()),
+        ("tau", a.tau.to_string(), c.loss.tau.to_string()),
+        ("sigma", a.sigma.to_string(), c.loss.sigma.to_string()),
+        ("k", a.k.to_string(), c.loss.k.to_string()),
+        ("flips", a.flips.to_string(), c.loss.flips.to_string()),
+        ("quality", a.quality.to_string(), c.loss.quality.to_string()),
+        ("clip", a.clip.to_string(), c.clip.to_string()),
+        (
+            "surf_bias",
+            a.surf_bias.to_string(),
+            c.model.surf_bias.to_string(),
+        ),
+        (
+            "template",
+            format!("{:?}", a.template).to_lowercase(),
+            format!("{:?}", c.model.template).to_lowercase(),
+        ),
+    ]
+}
+
+fn steps_for_epochs(epochs: f64, train_n: usize, count: usize, batch: usize) -> u64 {
+    let n = if train_n == 0 {
+        count
+    } else {
+        train_n.min(count)
+    };
+    ((epochs * n as f64) / batch as f64).ceil().max(1.0) as u64
+}
+
+pub fn run(a: TrainArgs, m: &ArgMatches) -> Result<(), Error> {
+    let given = |id: &str| m.value_source(id) == Some(ValueSource::CommandLine);
     let dir = RunDir(a.out.clone());
-    std::fs::create_dir_all(&dir.0).map_err(|e| Error::Io {
-        path: dir.0.clone(),
-        source: e,
-    })?;
-    let (train, _) = match (&a.train_images, &a.train_labels) {
-        (Some(i), Some(l)) => load_pair(i, l)?,
-        _ => load_mnist(&super::resolve(&a.data), Split::Train)?,
+    let holds_run = dir.checkpoint().exists() || dir.log().exists();
+    if holds_run && !a.resume && !a.force {
+        return Err(Error::Invalid(format!(
+            "{} holds a run ({}); pass --resume to continue it or --force to start over",
+            dir.0.display(),
+            if dir.checkpoint().exists() {
+                "checkpoint.safetensors"
+            } else {
+                "metrics.jsonl"
+            }
+        )));
+    }
+    if a.resume && !dir.checkpoint().exists() {
+        return Err(Error::Invalid(format!(
+            "--resume: {} has no checkpoint to continue",
+            dir.0.display()
+        )));
+    }
+    // Everything is checked before the run directory is touched.
+    let resumed = if a.resume {
+        let t = Trainer::resume(&dir.checkpoint())?;
+        let mut refused: Vec<String> = defining_flags(&a, &t.config)
+            .into_iter()
+            .filter(|(id, now, run)| given(id) && now != run)
+            .map(|(id, now, run)| format!("--{} {now} (the run has {run})", id.replace('_', "-")))
+            .collect();
+        if let Some(recorded) = &t.config.data {
+            let source = data_source(&a);
+            if (given("data") || given("train_images")) && &source != recorded {
+                refused.push(format!(
+                    "the training data {source} (the run has {recorded})"
+                ));
+            }
+        }
+        if !refused.is_empty() {
+            return Err(Error::Invalid(format!(
+                "--resume continues the run as it was defined; refused: {}. Start a new run in another --out (or --force) to change them",
+                refused.join(", ")
+            )));
+        }
+        Some(t)
+    } else {
+        None
+    };
+    let source = resumed
+        .as_ref()
+        .and_then(|t| t.config.data.clone())
+        .unwrap_or_else(|| data_source(&a));
+    let (train, _) = match source.strip_prefix("idx:").and_then(|s| s.split_once('|')) {
+        Some((i, l)) => load_pair(i.as_ref(), l.as_ref())?,
+        None => load_mnist(
+            &super::resolve(
+                source
+                    .strip_prefix("mnist:")
+                    .unwrap_or("data/mnist")
+                    .as_ref(),
+            ),
+            Split::Train,
+        )?,
     };
     let (test, _) = load_mnist(&super::resolve(&a.data), Split::Test)?;
     let eval_set = test.take(a.eval_n);
-    let mut trainer = if a.resume {
-        let t = Trainer::resume(&dir.checkpoint())?;
-        eprintln!(
-            "resumed {} at step {}",
-            dir.checkpoint().display(),
-            t.opt.step
-        );
-        t
-    } else {
-        let mut model = ModelConfig::preset(&a.preset).ok_or_else(|| {
-            Error::Invalid(format!("unknown preset {:?} (small, paper)", a.preset))
-        })?;
-        model.template = match a.template.as_str() {
-            "hex" => meshformer::model::Template::Hex,
-            "grid" => meshformer::model::Template::Grid,
-            t => {
-                return Err(Error::Invalid(format!(
-                    "unknown template {t:?} (hex, grid)"
-                )));
+    let mut trainer = match resumed {
+        Some(mut t) => {
+            let run_steps = t.config.steps;
+            let wanted = match a.epochs {
+                Some(e) => Some(steps_for_epochs(
+                    e,
+                    t.config.train_n,
+                    train.count,
+                    t.config.batch,
+                )),
+                None => given("steps").then_some(a.steps),
+            };
+            if let Some(n) = wanted {
+                if n < t.opt.step {
+                    return Err(Error::Invalid(format!(
+                        "--steps {n} is below the run's completed step {}",
+                        t.opt.step
+                    )));
+                }
+                t.config.steps = n;
             }
-        };
-        model.surf_bias = a.surf_bias;
-        let mut cfg = TrainConfig::recipe(model);
-        cfg.clip = a.clip;
-        cfg.batch = a.batch;
-        cfg.train_n = a.train_n;
-        let n = if a.train_n == 0 {
-            train.count
-        } else {
-            a.train_n.min(train.count)
-        };
-        cfg.steps = match a.epochs {
-            Some(e) => ((e * n as f64) / a.batch as f64).ceil().max(1.0) as u64,
-            None => a.steps,
-        };
-        cfg.lr = a.lr;
-        cfg.warmup = a.warmup;
-        cfg.final_lr_frac = a.final_lr_frac;
-        cfg.adamw.beta1 = a.beta1;
-        cfg.adamw.beta2 = a.beta2;
-        cfg.adamw.weight_decay = a.weight_decay;
-        cfg.seed = a.seed;
-        cfg.threads = a.threads;
-        cfg.loss.tau = a.tau;
-        cfg.loss.sigma = a.sigma;
-        cfg.loss.k = a.k;
-        cfg.loss.flips = a.flips;
-        cfg.loss.quality = a.quality;
-        let _ = std::fs::remove_file(dir.log());
-        Trainer::new(cfg)?
+            if given("threads") && a.threads != t.config.threads {
+                t = t.with_threads(a.threads)?;
+            }
+            eprintln!(
+                "resumed {} at step {} of {}{}",
+                dir.checkpoint().display(),
+                t.opt.step,
+                t.config.steps,
+                if t.config.steps != run_steps {
+                    format!(" (was {run_steps}; the cosine schedule now ends there)")
+                } else {
+                    String::new()
+                }
+            );
+            t
+        }
+        None => {
+            let mut model = a.preset.config();
+            model.template = a.template;
+            model.surf_bias = a.surf_bias;
+            let mut cfg = TrainConfig::shipped(model);
+            cfg.clip = a.clip;
+            cfg.batch = a.batch;
+            cfg.train_n = a.train_n;
+            cfg.steps = match a.epochs {
+                Some(e) => steps_for_epochs(e, a.train_n, train.count, a.batch),
+                None => a.steps,
+            };
+            cfg.lr = a.lr;
+            cfg.warmup = if given("warmup") {
+                if a.warmup >= cfg.steps {
+                    eprintln!(
+                        "warning: --warmup {} is not below --steps {}: the rate never reaches its peak",
+                        a.warmup, cfg.steps
+                    );
+                }
+                a.warmup
+            } else {
+                let w = TrainConfig::effective_warmup(a.warmup, cfg.steps);
+                if w < a.warmup {
+                    eprintln!(
+                        "note: warm-up shortened from {} to {w} steps (a fifth of the run) so the rate reaches its peak",
+                        a.warmup
+                    );
+                }
+                w
+            };
+            cfg.final_lr_frac = a.final_lr_frac;
+            cfg.adamw.beta1 = a.beta1;
+            cfg.adamw.beta2 = a.beta2;
+            cfg.adamw.weight_decay = a.weight_decay;
+            cfg.seed = a.seed;
+            cfg.threads = a.threads;
+            cfg.loss.tau = a.tau;
+            cfg.loss.sigma = a.sigma;
+            cfg.loss.k = a.k;
+            cfg.loss.flips = a.flips;
+            cfg.loss.quality = a.quality;
+            cfg.data = Some(source.clone());
+            let t = Trainer::new(cfg)?;
+            std::fs::create_dir_all(&dir.0).map_err(|e| Error::Io {
+                path: dir.0.clone(),
+                source: e,
+            })?;
+            // --force (or an empty directory): the old log goes with the old run.
+            let _ = std::fs::remove_file(dir.log());
+            t
+        }
     };
     let total = trainer.config.steps;
+    if trainer.opt.step >= total {
+        println!(
+            "the run in {} is complete at step {total}; pass a larger --steps to extend it",
+            dir.0.display()
+        );
+        return Ok(());
+    }
+    install_signal_handler();
     let pb = ProgressBar::new(total);
     pb.set_style(
         ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} [{elapsed_precise} eta {eta}]")
@@ -213,9 +409,10 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
         if !tty && (s.step % a.log_every == 0 || s.step == 1) {
             eprintln!("step {}/{} {msg} {:.0}s", s.step, total, secs);
         }
+        let interrupted = SIGNALS.load(Ordering::SeqCst) > 0;
         let stop = a.minutes.is_some_and(|m| secs >= m * 60.0)
             || a.stop_after.is_some_and(|n| s.step >= n);
-        if a.eval_every > 0 && (s.step % a.eval_every == 0 || s.step == total) {
+        if a.eval_every > 0 && !interrupted && (s.step % a.eval_every == 0 || s.step == total) {
             let r = trainer.evaluate(&eval_set)?;
             append_jsonl(
                 &dir.log(),
@@ -239,19 +436,31 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
                 eprintln!("{line}");
             }
         }
-        if s.step % a.checkpoint_every == 0 || s.step == total || stop {
+        if s.step % a.checkpoint_every == 0 || s.step == total || stop || interrupted {
             trainer.save(&dir.checkpoint())?;
             super::eval::curve_png(&dir.log(), &dir.curve())?;
         }
+        if interrupted {
+            pb.abandon();
+            return Err(Error::Interrupted {
+                step: s.step,
+                path: dir.checkpoint(),
+            });
+        }
         if stop {
-            pb.abandon_with_message(format!(
-                "stopped after {} minutes at step {}",
-                a.minutes.unwrap_or(0.0),
-                s.step
-            ));
+            pb.abandon_with_message(format!("stopped at step {}", s.step));
+            println!(
+                "stopped at step {} of {total}: checkpoint written to {}; --resume continues",
+                s.step,
+                dir.checkpoint().display()
+            );
             return Ok(());
         }
     }
     pb.finish();
+    println!(
+        "finished step {total}: checkpoint written to {}",
+        dir.checkpoint().display()
+    );
     Ok(())
 }
