@@ -24,9 +24,7 @@ fn main() -> Result<(), meshformer::Error> {
 
     // The recipe: faces start invisible, AdamW 1e-3 with warm-up and cosine decay, and a
     // small mesh-quality term that keeps the faces small and well shaped.
-    let mut config = TrainConfig::recipe(ModelConfig::small());
-    config.warmup = 500;
-    config.loss.quality = 0.2;
+    let mut config = TrainConfig::shipped(ModelConfig::small());
     config.steps = (minutes * 60.0 * 250.0 / config.batch as f64) as u64; // ~250 samples/s
     let mut trainer = Trainer::new(config)?;
 

@@ -264,3 +264,25 @@ fn an_idx_file_with_a_bad_magic_is_reported_as_such_by_mesh() {
         "bad IDX magic",
     );
 }
+
+#[test]
+fn pictures_are_never_overwritten_without_force() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("g.png");
+    std::fs::write(&out, b"mine").unwrap();
+    let o = out.to_string_lossy().into_owned();
+    for args in [
+        vec!["gallery", "--count", "1", "--out", &o],
+        vec!["attention", "--out", &o],
+        vec!["eval", "--limit", "1", "--histogram", &o],
+    ] {
+        fails_with(&meshformer(&args), "exists; pass --force");
+        assert_eq!(std::fs::read(&out).unwrap(), b"mine");
+    }
+    assert!(
+        meshformer(&["gallery", "--count", "1", "--out", &o, "--force"])
+            .status
+            .success()
+    );
+    assert_ne!(std::fs::read(&out).unwrap(), b"mine");
+}

@@ -2,10 +2,12 @@
 //! batch 256 for each preset, plus peak resident memory.
 
 use clap::Args;
+use clap::builder::TypedValueParser;
 use meshformer::Error;
 use meshformer::data::{Split, load_mnist};
 use meshformer::eval::predict_batch;
-use meshformer::model::{ForwardCache, Model, ModelConfig};
+use meshformer::model::Preset;
+use meshformer::model::{ForwardCache, Model};
 use meshformer::train::CHUNK;
 use meshformer::train::{TrainConfig, Trainer};
 use rayon::prelude::*;
@@ -15,19 +17,19 @@ use std::time::Instant;
 #[derive(Args, Debug)]
 pub struct BenchArgs {
     /// Presets to time.
-    #[arg(long, default_value = "small,paper", value_delimiter = ',')]
-    presets: Vec<String>,
+    #[arg(long, value_enum, ignore_case = true, value_delimiter = ',', default_values_t = [Preset::Small, Preset::Paper])]
+    presets: Vec<Preset>,
     /// Timed repetitions (the median is reported).
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..).map(|v| v as usize))]
     reps: usize,
     /// Worker threads.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..).map(|v| v as usize))]
     threads: usize,
     /// Training batch.
-    #[arg(long, default_value_t = 32)]
+    #[arg(long, default_value_t = 32, value_parser = clap::value_parser!(u32).range(1..).map(|v| v as usize))]
     train_batch: usize,
     /// Inference batch.
-    #[arg(long, default_value_t = 256)]
+    #[arg(long, default_value_t = 256, value_parser = clap::value_parser!(u32).range(1..).map(|v| v as usize))]
     infer_batch: usize,
     /// Print one JSON object (otherwise a table).
     #[arg(long)]
@@ -57,9 +59,8 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
         .build()
         .map_err(|e| Error::Invalid(e.to_string()))?;
     let mut out = serde_json::Map::new();
-    for name in &a.presets {
-        let cfg = ModelConfig::preset(name)
-            .ok_or_else(|| Error::Invalid(format!("unknown preset {name:?}")))?;
+    for preset in &a.presets {
+        let (cfg, name) = (preset.config(), preset.name());
         let mut tc = TrainConfig::recipe(cfg.clone());
         tc.batch = a.train_batch;
         tc.threads = a.threads;
@@ -98,7 +99,7 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
         }
         let infer_s = median(it);
         out.insert(
-            name.clone(),
+            name.to_string(),
             json!({"train_step_s": train_step_s, "train_batch": a.train_batch,
                    "infer_samples_per_s": batch.count as f64 / infer_s, "infer_batch": batch.count,
                    "parameters": model.parameter_count()}),

@@ -2,6 +2,7 @@
 //! numbers, a few meshes and a gallery — offline, on a fresh clone.
 
 use clap::Args;
+use clap::builder::TypedValueParser;
 use meshformer::Error;
 use meshformer::checkpoint::write_atomic;
 use meshformer::data::{Split, VIEW_SIDE, load_mnist};
@@ -12,7 +13,7 @@ use std::path::PathBuf;
 #[derive(Args, Debug)]
 pub struct DemoArgs {
     /// Evaluate on the first N test images.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u32).range(1..).map(|v| v as usize))]
     images: usize,
     /// Output directory.
     #[arg(long, default_value = "demo")]

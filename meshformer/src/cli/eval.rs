@@ -42,9 +42,15 @@ pub struct EvalArgs {
     /// Write the f_shape histogram (paper Figure 8) to this PNG.
     #[arg(long)]
     histogram: Option<PathBuf>,
+    /// Overwrite the histogram if it exists.
+    #[arg(long)]
+    force: bool,
 }
 
 pub fn run(a: EvalArgs) -> Result<(), Error> {
+    if let Some(h) = &a.histogram {
+        super::refuse_overwrite(h, a.force)?;
+    }
     let images = match &a.labels {
         Some(l) => load_pair(&super::resolve(&a.images), l)?.0,
         None => load_idx_images(&super::resolve(&a.images))?,

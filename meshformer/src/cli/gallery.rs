@@ -1,6 +1,7 @@
 //! `meshformer gallery` (paper Figure 6) and `meshformer attention` (Figure 5).
 
 use clap::Args;
+use clap::builder::TypedValueParser;
 use meshformer::Error;
 use meshformer::checkpoint::write_atomic;
 use meshformer::data::{VIEW_SIDE, load_idx_images};
@@ -15,7 +16,7 @@ pub struct GalleryArgs {
     #[arg(long, default_value = "data/mnist/t10k-images-idx3-ubyte.gz")]
     images: PathBuf,
     /// How many images (one row each).
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=256).map(|v| v as usize))]
     count: usize,
     /// First image index.
     #[arg(long, default_value_t = 0)]
@@ -26,6 +27,9 @@ pub struct GalleryArgs {
     /// Output PNG.
     #[arg(long, default_value = "gallery.png")]
     out: PathBuf,
+    /// Overwrite the output if it exists.
+    #[arg(long)]
+    force: bool,
 }
 
 #[derive(Args, Debug)]
@@ -45,6 +49,9 @@ pub struct AttentionArgs {
     /// Output PNG.
     #[arg(long, default_value = "attention.png")]
     out: PathBuf,
+    /// Overwrite the output if it exists.
+    #[arg(long)]
+    force: bool,
 }
 
 const SCALE: u32 = 8;
@@ -109,6 +116,7 @@ fn heat(m: &[f64], n: usize, side: u32, symmetric: bool) -> Rgba {
 }
 
 pub fn run(a: GalleryArgs) -> Result<(), Error> {
+    super::refuse_overwrite(&a.out, a.force)?;
     let (model, params) = super::load_model(a.model.as_ref())?;
     let images = load_idx_images(&super::resolve(&a.images))?;
     gallery(&model, &params, &images, a.start, a.count, &a.out)?;
@@ -155,6 +163,7 @@ pub fn gallery(
 }
 
 pub fn run_attention(a: AttentionArgs) -> Result<(), Error> {
+    super::refuse_overwrite(&a.out, a.force)?;
     let (model, params) = super::load_model(a.model.as_ref())?;
     let images = load_idx_images(&super::resolve(&a.images))?;
     if a.index >= images.count {

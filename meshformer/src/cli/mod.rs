@@ -29,6 +29,17 @@ pub fn resolve(p: &std::path::Path) -> PathBuf {
     p.to_path_buf()
 }
 
+/// An output that exists is an error unless `force`.
+pub fn refuse_overwrite(path: &std::path::Path, force: bool) -> Result<(), Error> {
+    if path.exists() && !force {
+        return Err(Error::Invalid(format!(
+            "{} exists; pass --force to overwrite it",
+            path.display()
+        )));
+    }
+    Ok(())
+}
+
 /// Loads a model file (shipped model by default).
 pub fn load_model(path: Option<&PathBuf>) -> Result<(Model, Vec<f32>), Error> {
     let p = resolve(
@@ -48,16 +59,8 @@ pub fn export(
     force: bool,
 ) -> Result<(), Error> {
     let sidecar = meshformer::checkpoint::sidecar(out);
-    if !force {
-        for p in [out, sidecar.as_path()] {
-            if p.exists() {
-                return Err(Error::Invalid(format!(
-                    "{} exists; pass --force to overwrite it",
-                    p.display()
-                )));
-            }
-        }
-    }
+    refuse_overwrite(out, force)?;
+    refuse_overwrite(&sidecar, force)?;
     let ck = meshformer::checkpoint::load(checkpoint)?;
     meshformer::checkpoint::save(out, &ck.model, &ck.params, None, ck.meta.train)?;
     println!(
