@@ -53,7 +53,7 @@ fn peak_rss() -> Option<u64> {
 }
 
 pub fn run(a: BenchArgs) -> Result<(), Error> {
-    let (images, _) = load_mnist(&super::resolve(&a.data), Split::Test)?;
+    let (images, _) = load_mnist(&super::vendored(&a.data)?, Split::Test)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(a.threads)
         .build()

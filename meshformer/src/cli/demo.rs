@@ -26,7 +26,7 @@ pub struct DemoArgs {
 pub fn run(a: DemoArgs) -> Result<(), Error> {
     let (model, params) = super::load_model(a.model.as_ref())?;
     let (test, _) = load_mnist(
-        &super::resolve(std::path::Path::new("data/mnist")),
+        &super::vendored(std::path::Path::new("data/mnist"))?,
         Split::Test,
     )?;
     let subset = test.take(a.images);

@@ -52,8 +52,8 @@ pub fn run(a: EvalArgs) -> Result<(), Error> {
         super::refuse_overwrite(h, a.force)?;
     }
     let images = match &a.labels {
-        Some(l) => load_pair(&super::resolve(&a.images), l)?.0,
-        None => load_idx_images(&super::resolve(&a.images))?,
+        Some(l) => load_pair(&super::vendored(&a.images)?, l)?.0,
+        None => load_idx_images(&super::vendored(&a.images)?)?,
     };
     let images = match a.limit {
         Some(n) => images.take(n as usize),

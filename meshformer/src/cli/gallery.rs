@@ -118,7 +118,7 @@ fn heat(m: &[f64], n: usize, side: u32, symmetric: bool) -> Rgba {
 pub fn run(a: GalleryArgs) -> Result<(), Error> {
     super::refuse_overwrite(&a.out, a.force)?;
     let (model, params) = super::load_model(a.model.as_ref())?;
-    let images = load_idx_images(&super::resolve(&a.images))?;
+    let images = load_idx_images(&super::vendored(&a.images)?)?;
     gallery(&model, &params, &images, a.start, a.count, &a.out)?;
     println!(
         "wrote {} (rows: input | surface matrix S | mesh)",
@@ -165,7 +165,7 @@ pub fn gallery(
 pub fn run_attention(a: AttentionArgs) -> Result<(), Error> {
     super::refuse_overwrite(&a.out, a.force)?;
     let (model, params) = super::load_model(a.model.as_ref())?;
-    let images = load_idx_images(&super::resolve(&a.images))?;
+    let images = load_idx_images(&super::vendored(&a.images)?)?;
     if a.index >= images.count {
         return Err(Error::Invalid(format!(
             "image {} out of range (0..{})",

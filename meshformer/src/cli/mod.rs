@@ -40,15 +40,39 @@ pub fn refuse_overwrite(path: &std::path::Path, force: bool) -> Result<(), Error
     Ok(())
 }
 
-/// Loads a model file (shipped model by default).
+/// The shipped model, built into the binary so that an installed `meshformer` works from
+/// any directory (it is under 1 MB).
+const SHIPPED_MODEL: &[u8] = include_bytes!("../../../models/meshformer-small.safetensors");
+
+/// Loads a model file; without `--model`, the shipped model (from the clone when run there,
+/// else the copy built into the binary).
 pub fn load_model(path: Option<&PathBuf>) -> Result<(Model, Vec<f32>), Error> {
-    let p = resolve(
-        &path
-            .cloned()
-            .unwrap_or_else(|| PathBuf::from(DEFAULT_MODEL)),
-    );
-    let ck = meshformer::checkpoint::load(&p)?;
+    let ck = match path {
+        Some(p) => meshformer::checkpoint::load(p)?,
+        None => {
+            let p = resolve(std::path::Path::new(DEFAULT_MODEL));
+            if p.exists() {
+                meshformer::checkpoint::load(&p)?
+            } else {
+                meshformer::checkpoint::parse(std::path::Path::new(DEFAULT_MODEL), SHIPPED_MODEL)?
+            }
+        }
+    };
     Ok((ck.model, ck.params))
+}
+
+/// A data path resolved as [`resolve`] does; when it is the vendored `data/mnist/...` and
+/// absent (an installed binary away from its clone), a message saying where the data lives.
+pub fn vendored(p: &std::path::Path) -> Result<PathBuf, Error> {
+    let r = resolve(p);
+    if r.exists() || !p.starts_with("data/mnist") {
+        // A path of the user's own: the loader's error names it if it is missing.
+        return Ok(r);
+    }
+    Err(Error::Invalid(format!(
+        "{} not found: the MNIST files are vendored in the source repository's data/mnist; run from a clone, or pass the files' paths (--images/--data)",
+        p.display()
+    )))
 }
 
 /// `meshformer export`: a training checkpoint → a model file (parameters and architecture,

@@ -262,16 +262,16 @@ pub fn run(a: TrainArgs, m: &ArgMatches) -> Result<(), Error> {
     let (train, _) = match source.strip_prefix("idx:").and_then(|s| s.split_once('|')) {
         Some((i, l)) => load_pair(i.as_ref(), l.as_ref())?,
         None => load_mnist(
-            &super::resolve(
+            &super::vendored(
                 source
                     .strip_prefix("mnist:")
                     .unwrap_or("data/mnist")
                     .as_ref(),
-            ),
+            )?,
             Split::Train,
         )?,
     };
-    let (test, _) = load_mnist(&super::resolve(&a.data), Split::Test)?;
+    let (test, _) = load_mnist(&super::vendored(&a.data)?, Split::Test)?;
     let eval_set = test.take(a.eval_n);
     let mut trainer = match resumed {
         Some(mut t) => {
