@@ -14,10 +14,7 @@ fn bench(c: &mut Criterion) {
         .map(|i| if (i / 56 + i % 56) % 7 < 3 { 1.0 } else { 0.0 })
         .collect();
     for (name, eps) in [("culled_eps1e-4", 1e-4), ("dense_eps0", 0.0)] {
-        let opts = SoftOptions {
-            epsilon: eps,
-            ..SoftOptions::default()
-        };
+        let opts = SoftOptions::DEFAULT.with_epsilon(eps);
         let mut rasters: Vec<SoftRaster> =
             (0..32).map(|_| SoftRaster::new(opts).unwrap()).collect();
         let views: Vec<SoftMesh> = meshes

@@ -34,18 +34,16 @@ fuzz_target!(|data: &[u8]| {
     let logits: Vec<f64> = (0..nf)
         .map(|k| floats.get(2 * nv + k).copied().unwrap_or(0.0))
         .collect();
-    let opts = SoftOptions {
-        width: (head[2] % 24) as usize,
-        height: (head[3] % 24) as usize + 1,
-        sigma: if head[2] & 1 == 0 { 0.02 } else { 1e-4 },
-        distance: if head[3] & 1 == 0 {
+    let opts = SoftOptions::DEFAULT
+        .with_size((head[2] % 24) as usize, (head[3] % 24) as usize + 1)
+        .with_sigma(if head[2] & 1 == 0 { 0.02 } else { 1e-4 })
+        .with_distance(if head[3] & 1 == 0 {
             DistanceMode::Euclidean
         } else {
             DistanceMode::SignedSquared
-        },
-        epsilon: if head[0] & 0x80 == 0 { 1e-4 } else { 0.0 },
-        max_faces_per_pixel: if head[1] & 0x80 == 0 { None } else { Some(2) },
-    };
+        })
+        .with_epsilon(if head[0] & 0x80 == 0 { 1e-4 } else { 0.0 })
+        .with_max_faces_per_pixel(if head[1] & 0x80 == 0 { None } else { Some(2) });
     let _ = hard_coverage(&vertices, &faces, None, opts.width, opts.height);
     let Ok(mut r) = SoftRaster::new(opts) else {
         return;

@@ -36,11 +36,10 @@ fuzz_target!(|data: &[u8]| {
     let surface = vec![0.25; n * n];
     for candidates in [CandidateSet::Delaunay, CandidateSet::DelaunayAndFlips] {
         let mut fs = FaceScores::default();
-        let opts = ScoreOptions {
-            candidates,
-            k: 6,
-            tau: 1e-2,
-        };
+        let opts = ScoreOptions::DEFAULT
+            .with_candidates(candidates)
+            .with_k(6)
+            .with_tau(1e-2);
         if fs.compute(&pts, &surface, opts).is_err() {
             continue;
         }

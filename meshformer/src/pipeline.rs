@@ -52,26 +52,23 @@ impl Default for LossConfig {
 impl LossConfig {
     /// The rasterizer options.
     pub fn raster(&self) -> SoftOptions {
-        SoftOptions {
-            width: self.render,
-            height: self.render,
-            sigma: self.sigma,
-            distance: DistanceMode::Euclidean,
-            epsilon: self.epsilon,
-            max_faces_per_pixel: None,
-        }
+        SoftOptions::DEFAULT
+            .with_size(self.render, self.render)
+            .with_sigma(self.sigma)
+            .with_distance(DistanceMode::Euclidean)
+            .with_epsilon(self.epsilon)
+            .with_max_faces_per_pixel(None)
     }
     /// The score options.
     pub fn scores(&self) -> ScoreOptions {
-        ScoreOptions {
-            candidates: if self.flips {
+        ScoreOptions::DEFAULT
+            .with_candidates(if self.flips {
                 CandidateSet::DelaunayAndFlips
             } else {
                 CandidateSet::Delaunay
-            },
-            k: self.k,
-            tau: self.tau,
-        }
+            })
+            .with_k(self.k)
+            .with_tau(self.tau)
     }
 }
 

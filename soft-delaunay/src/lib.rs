@@ -45,7 +45,7 @@
 //! let n = points.len();
 //! let surface = vec![1.0; n * n]; // every edge votes "surface"
 //! let mut fs = FaceScores::default();
-//! let opts = ScoreOptions { candidates: CandidateSet::DelaunayAndFlips, k: 3, tau: 1e-2 };
+//! let opts = ScoreOptions::DEFAULT.with_candidates(CandidateSet::DelaunayAndFlips).with_k(3);
 //! fs.compute(&points, &surface, opts)?;
 //! assert_eq!(fs.triangulation.faces().len(), 2);
 //! // Delaunay faces score > 0, the flipped pair < 0.

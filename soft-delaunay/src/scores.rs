@@ -7,8 +7,16 @@ use crate::surface::{face_scores, face_scores_backward, surface_scores, surface_
 use crate::triangulation::{CandidateSet, Triangulation, candidates, triangulate};
 use crate::{Point, Triangle};
 
-/// Options of [`FaceScores::compute`].
+/// Options of [`FaceScores::compute`]. Start from [`ScoreOptions::DEFAULT`] and change
+/// fields with the `with_*` setters; `compute` validates them.
+///
+/// ```
+/// use soft_delaunay::{CandidateSet, ScoreOptions};
+/// let o = ScoreOptions::DEFAULT.with_candidates(CandidateSet::Delaunay).with_k(6);
+/// assert_eq!((o.candidates, o.k, o.tau), (CandidateSet::Delaunay, 6, 1e-2));
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
 pub struct ScoreOptions {
     /// Which triangles are scored.
     pub candidates: CandidateSet,
@@ -18,14 +26,36 @@ pub struct ScoreOptions {
     pub tau: f64,
 }
 
-impl Default for ScoreOptions {
+impl ScoreOptions {
     /// Delaunay + flipped diagonals, K = 8, τ = 1e-2.
+    pub const DEFAULT: ScoreOptions = ScoreOptions {
+        candidates: CandidateSet::DelaunayAndFlips,
+        k: 8,
+        tau: 1e-2,
+    };
+
+    /// With another candidate set.
+    pub fn with_candidates(mut self, candidates: CandidateSet) -> Self {
+        self.candidates = candidates;
+        self
+    }
+
+    /// With another neighbourhood size K.
+    pub fn with_k(mut self, k: usize) -> Self {
+        self.k = k;
+        self
+    }
+
+    /// With another temperature τ.
+    pub fn with_tau(mut self, tau: f64) -> Self {
+        self.tau = tau;
+        self
+    }
+}
+
+impl Default for ScoreOptions {
     fn default() -> Self {
-        ScoreOptions {
-            candidates: CandidateSet::DelaunayAndFlips,
-            k: 8,
-            tau: 1e-2,
-        }
+        ScoreOptions::DEFAULT
     }
 }
 

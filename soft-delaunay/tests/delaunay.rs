@@ -140,7 +140,7 @@ proptest! {
             let (a, b) = (r.min(c) as u64, r.max(c) as u64);
             (((a * 7919 + b * 104729 + seed) % 1000) as f64 / 1000.0 - 0.5) * 0.02
         }).collect();
-        let opts = ScoreOptions { candidates: CandidateSet::Delaunay, k: 6, tau: 1e-2 };
+        let opts = ScoreOptions::DEFAULT.with_candidates(CandidateSet::Delaunay).with_k(6);
         let mut fs = FaceScores::default();
         fs.compute(&pts, &smat, opts).unwrap();
         let tris = fs.triangles.clone();

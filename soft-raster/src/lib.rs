@@ -32,7 +32,7 @@
 //! let vertices = [[-0.5, -0.5], [0.5, -0.5], [0.0, 0.5]];
 //! let faces = [[0, 1, 2]];
 //! let logits = [4.0]; // gate sigmoid(4) ≈ 0.98
-//! let mut raster = SoftRaster::new(SoftOptions { width: 16, height: 16, ..Default::default() })?;
+//! let mut raster = SoftRaster::new(SoftOptions::DEFAULT.with_size(16, 16))?;
 //! let image = raster.forward(&vertices, &faces, &logits)?.to_vec();
 //! assert!(image[8 * 16 + 8] > 0.9 && image[0] < 1e-3);
 //!

@@ -74,8 +74,18 @@ impl Rgba {
     }
 }
 
-/// Colours and sizes of a mesh picture.
+/// Colours and sizes of a mesh picture. Start from [`Style::DEFAULT`] and change fields
+/// with the `with_*` setters.
+///
+/// ```
+/// use soft_raster::Style;
+/// let s = Style::DEFAULT.with_fill([0, 128, 255, 200]).with_hidden_edge(None);
+/// assert_eq!(s.fill, [0, 128, 255, 200]);
+/// assert_eq!(s.hidden_edge, None);
+/// assert_eq!(s.line_width, Style::DEFAULT.line_width);
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
 pub struct Style {
     /// Fill of visible faces (RGBA).
     pub fill: [u8; 4],
@@ -87,14 +97,43 @@ pub struct Style {
     pub line_width: f32,
 }
 
+impl Style {
+    /// Translucent orange faces, yellow edges, faint blue hidden edges, 1-pixel lines.
+    pub const DEFAULT: Style = Style {
+        fill: [230, 90, 40, 150],
+        edge: [255, 230, 80, 255],
+        hidden_edge: Some([90, 140, 255, 110]),
+        line_width: 1.0,
+    };
+
+    /// With another face fill.
+    pub fn with_fill(mut self, rgba: [u8; 4]) -> Self {
+        self.fill = rgba;
+        self
+    }
+
+    /// With another edge colour.
+    pub fn with_edge(mut self, rgba: [u8; 4]) -> Self {
+        self.edge = rgba;
+        self
+    }
+
+    /// With another hidden-edge colour (`None`: hidden faces are not drawn).
+    pub fn with_hidden_edge(mut self, rgba: Option<[u8; 4]>) -> Self {
+        self.hidden_edge = rgba;
+        self
+    }
+
+    /// With another line width in picture pixels.
+    pub fn with_line_width(mut self, width: f32) -> Self {
+        self.line_width = width;
+        self
+    }
+}
+
 impl Default for Style {
     fn default() -> Self {
-        Style {
-            fill: [230, 90, 40, 150],
-            edge: [255, 230, 80, 255],
-            hidden_edge: Some([90, 140, 255, 110]),
-            line_width: 1.0,
-        }
+        Style::DEFAULT
     }
 }
 

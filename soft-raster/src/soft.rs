@@ -69,8 +69,19 @@ pub enum DistanceMode {
     SignedSquared,
 }
 
-/// Options of the soft rasterizer.
+/// Options of the soft rasterizer. Start from [`SoftOptions::DEFAULT`] and change fields
+/// with the `with_*` setters; [`SoftRaster::new`] validates them.
+///
+/// ```
+/// use soft_raster::{DistanceMode, SoftOptions, SoftRaster};
+/// let o = SoftOptions::DEFAULT.with_size(32, 24).with_sigma(5e-3).with_epsilon(0.0);
+/// assert_eq!((o.width, o.height, o.sigma, o.epsilon), (32, 24, 5e-3, 0.0));
+/// assert_eq!(o.distance, DistanceMode::Euclidean);
+/// assert!(SoftRaster::new(o).is_ok());
+/// assert!(SoftRaster::new(o.with_sigma(0.0)).is_err());
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
 pub struct SoftOptions {
     /// Image width in pixels.
     pub width: usize,
@@ -86,17 +97,52 @@ pub struct SoftOptions {
     pub max_faces_per_pixel: Option<usize>,
 }
 
-impl Default for SoftOptions {
+impl SoftOptions {
     /// 56×56, Euclidean distance with σ = 1e-2, ε = 1e-4, no per-pixel limit.
+    pub const DEFAULT: SoftOptions = SoftOptions {
+        width: 56,
+        height: 56,
+        sigma: 1e-2,
+        distance: DistanceMode::Euclidean,
+        epsilon: 1e-4,
+        max_faces_per_pixel: None,
+    };
+
+    /// With another image size.
+    pub fn with_size(mut self, width: usize, height: usize) -> Self {
+        self.width = width;
+        self.height = height;
+        self
+    }
+
+    /// With another distance temperature σ.
+    pub fn with_sigma(mut self, sigma: f64) -> Self {
+        self.sigma = sigma;
+        self
+    }
+
+    /// With another distance mode.
+    pub fn with_distance(mut self, distance: DistanceMode) -> Self {
+        self.distance = distance;
+        self
+    }
+
+    /// With another culling threshold ε (0 disables culling).
+    pub fn with_epsilon(mut self, epsilon: f64) -> Self {
+        self.epsilon = epsilon;
+        self
+    }
+
+    /// With a per-pixel face limit (`None`: all faces).
+    pub fn with_max_faces_per_pixel(mut self, limit: Option<usize>) -> Self {
+        self.max_faces_per_pixel = limit;
+        self
+    }
+}
+
+impl Default for SoftOptions {
     fn default() -> Self {
-        SoftOptions {
-            width: 56,
-            height: 56,
-            sigma: 1e-2,
-            distance: DistanceMode::Euclidean,
-            epsilon: 1e-4,
-            max_faces_per_pixel: None,
-        }
+        SoftOptions::DEFAULT
     }
 }
 
@@ -806,20 +852,13 @@ mod tests {
             }
         }
         for opts in [
-            SoftOptions {
-                width: 37,
-                height: 29,
-                epsilon: 1e-3,
-                ..Default::default()
-            },
-            SoftOptions {
-                width: 23,
-                height: 31,
-                sigma: 3e-3,
-                distance: DistanceMode::SignedSquared,
-                epsilon: 0.0,
-                max_faces_per_pixel: Some(2),
-            },
+            SoftOptions::DEFAULT.with_size(37, 29).with_epsilon(1e-3),
+            SoftOptions::DEFAULT
+                .with_size(23, 31)
+                .with_sigma(3e-3)
+                .with_distance(DistanceMode::SignedSquared)
+                .with_epsilon(0.0)
+                .with_max_faces_per_pixel(Some(2)),
         ] {
             let base = run(Isa::Baseline, opts);
             assert!(base.3 > 0);

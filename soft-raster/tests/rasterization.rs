@@ -6,14 +6,11 @@ use soft_raster::{
 };
 
 fn opts(w: usize, h: usize, eps: f64) -> SoftOptions {
-    SoftOptions {
-        width: w,
-        height: h,
-        sigma: 0.03,
-        distance: DistanceMode::Euclidean,
-        epsilon: eps,
-        max_faces_per_pixel: None,
-    }
+    SoftOptions::DEFAULT
+        .with_size(w, h)
+        .with_sigma(0.03)
+        .with_distance(DistanceMode::Euclidean)
+        .with_epsilon(eps)
 }
 
 fn random_mesh(seed: u64, n: usize) -> (Vec<[f64; 2]>, Vec<[u32; 3]>, Vec<f64>) {

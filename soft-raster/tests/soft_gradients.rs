@@ -87,14 +87,11 @@ fn check_h(
 }
 
 fn opts(mode: DistanceMode, sigma: f64, epsilon: f64) -> SoftOptions {
-    SoftOptions {
-        width: W,
-        height: H,
-        sigma,
-        distance: mode,
-        epsilon,
-        max_faces_per_pixel: None,
-    }
+    SoftOptions::DEFAULT
+        .with_size(W, H)
+        .with_sigma(sigma)
+        .with_distance(mode)
+        .with_epsilon(epsilon)
 }
 
 fn coord() -> impl Strategy<Value = f64> {
@@ -242,10 +239,7 @@ fn per_pixel_face_limit() {
             [0.7, -0.2 + shift],
             [0.1, 0.8],
         ];
-        let o = SoftOptions {
-            max_faces_per_pixel: Some(k),
-            ..opts(DistanceMode::Euclidean, 0.1, 0.0)
-        };
+        let o = opts(DistanceMode::Euclidean, 0.1, 0.0).with_max_faces_per_pixel(Some(k));
         check(o, &v, &f, &l, 2e-5).unwrap();
     }
 }
