@@ -1,5 +1,5 @@
 //! Soft rasterizer forward + backward (with the soft IoU loss) of 32 meshes of 140 faces at
-//! 56×56: the set-up of ../shared/peer `bench.py --only raster`.
+//! 56×56: the same set-up as the PyTorch reference benchmark's raster case (docs/performance.md).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use meshformer_benches::raster_meshes;

@@ -1,4 +1,5 @@
-//! Inputs shared by the criterion benches: the same set-ups as ../shared/peer's bench.py.
+//! Inputs shared by the criterion benches: the set-ups of the PyTorch reference benchmark that
+//! docs/performance.md compares against.
 
 /// A small deterministic generator (SplitMix64), so benches need no RNG dependency.
 #[derive(Debug, Clone)]

@@ -11,7 +11,7 @@
 //!
 //! **Vertex parametrisation (deviation).** The literal head `tanh(Linear(softmax(A)V))`
 //! collapses all vertices onto one point at initialisation (softmax(A) is nearly uniform, so
-//! every token receives the same average; ../shared/peer RESULTS.md). As in the reference,
+//! every token receives the same average; measured on the PyTorch reference). As in the reference,
 //! the template `t` enters as a residual inside the tanh, scaled by κ = 0.95 so it stays
 //! off the tanh's asymptotes: the mesh starts as the template and the head learns offsets.
 //!

@@ -58,7 +58,8 @@ pub struct TrainConfig {
 }
 
 impl TrainConfig {
-    /// The reference recipe (../shared/peer/RECIPE.md, run r8) for a model.
+    /// The PyTorch reference's recipe for a model: batch 16, 6,000 steps on the first 10,000
+    /// training images, AdamW 1e-3 with a 100-step warm-up and cosine decay, no quality term.
     pub fn recipe(model: ModelConfig) -> Self {
         TrainConfig {
             model,

@@ -1,5 +1,6 @@
-//! The Delaunay inclusion score `s_triag` (Rakotosaona et al. 2021, SPEC §1.5–1.6, paper
-//! eq. 1–4) and its closed-form backward (SPEC §1.8).
+//! The Delaunay inclusion score `s_triag` (Rakotosaona et al. 2021, *Differentiable Surface
+//! Triangulation*, §3; eq. 1–4 of *Learning 2D Triangular Meshes from Images with
+//! Transformers*) and its closed-form backward, derived below.
 //!
 //! For a triangle `t = (a, b, c)` with circumcentre `o`, and each corner `v ∈ t`, the
 //! reduced Voronoi cell of `v` is bounded by the bisectors between `v` and its `K` nearest

@@ -23,7 +23,7 @@
 //!
 //! ## Deviation from the paper
 //! The paper takes `s = min(s_triag, s_surf)`. Here `s_triag` is a length and `s_surf` a
-//! logit, so the face score divides `s_triag` by a temperature τ (SPEC §6.2; τ = 1e-2 in
+//! logit, so the face score divides `s_triag` by a temperature τ (τ = 1e-2 in
 //! the reference implementation).
 //!
 //! The triangulation uses spade's `bulk_load`, not `bulk_load_stable`: every vertex carries
@@ -33,7 +33,7 @@
 //! is the explicit duplicate map built and the rest triangulated again.
 //!
 //! The inclusion score is evaluated as `f(v, l) = L/2 − (o − p_v)·n` with the bisector's
-//! normal `n` and `L/2` computed once per neighbour pair (equal to SPEC §1.5's
+//! normal `n` and `L/2` computed once per neighbour pair (equal to the textbook form's
 //! `(|o − p_l|² − |o − p_v|²)/(2L)`; no square root per triangle, and no cancellation of
 //! large squares when a near-degenerate triangle's circumcentre is far away).
 //!
