@@ -62,3 +62,8 @@ pub use options::MeshOptions;
 pub type Point = [f64; 2];
 /// A triangle as three vertex indices.
 pub type Face = [u32; 3];
+
+/// The README's examples, compiled and run as doc tests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

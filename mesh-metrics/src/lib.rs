@@ -71,3 +71,8 @@ pub enum MetricsError {
         vertices: usize,
     },
 }
+
+/// The README's examples, compiled and run as doc tests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

@@ -81,3 +81,8 @@ pub use triangulation::{
 pub type Point = [f64; 2];
 /// A triangle as three point indices.
 pub type Triangle = [u32; 3];
+
+/// The README's examples, compiled and run as doc tests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

@@ -111,3 +111,8 @@ pub(crate) fn validate_mesh(vertices: &[Point], faces: &[Face]) -> Result<(), Ra
     }
     Ok(())
 }
+
+/// The README's examples, compiled and run as doc tests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;
