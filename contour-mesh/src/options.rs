@@ -38,6 +38,12 @@ pub struct MeshOptions {
 impl MeshOptions {
     /// Threshold 0.5, 81 vertices (the 9 × 9 template's count), a 20° angle limit, a margin
     /// of 0.05 pixels, no refinement of triangles under 0.5 square pixels.
+    ///
+    /// ```
+    /// use contour_mesh::MeshOptions;
+    /// let d = MeshOptions::DEFAULT;
+    /// assert_eq!((d.threshold, d.max_vertices, d.angle_limit_deg), (0.5, 81, 20.0));
+    /// ```
     pub const DEFAULT: MeshOptions = MeshOptions {
         threshold: 0.5,
         max_vertices: 81,
@@ -48,42 +54,79 @@ impl MeshOptions {
     };
 
     /// With another ink threshold.
+    ///
+    /// ```
+    /// use contour_mesh::MeshOptions;
+    /// assert_eq!(MeshOptions::DEFAULT.with_threshold(0.3).threshold, 0.3);
+    /// ```
     pub fn with_threshold(mut self, threshold: f64) -> Self {
         self.threshold = threshold;
         self
     }
 
     /// With another vertex budget.
+    ///
+    /// ```
+    /// use contour_mesh::MeshOptions;
+    /// assert_eq!(MeshOptions::DEFAULT.with_max_vertices(200).max_vertices, 200);
+    /// ```
     pub fn with_max_vertices(mut self, max_vertices: usize) -> Self {
         self.max_vertices = max_vertices;
         self
     }
 
     /// With another minimum angle for refinement, in degrees.
+    ///
+    /// ```
+    /// use contour_mesh::MeshOptions;
+    /// assert_eq!(MeshOptions::DEFAULT.with_angle_limit(28.0).angle_limit_deg, 28.0);
+    /// ```
     pub fn with_angle_limit(mut self, degrees: f64) -> Self {
         self.angle_limit_deg = degrees;
         self
     }
 
     /// With another clearance between contour and pixel centres, in pixels.
+    ///
+    /// ```
+    /// use contour_mesh::MeshOptions;
+    /// assert_eq!(MeshOptions::DEFAULT.with_margin(0.02).margin, 0.02);
+    /// ```
     pub fn with_margin(mut self, margin: f64) -> Self {
         self.margin = margin;
         self
     }
 
     /// With another smallest refined triangle area, in square pixels.
+    ///
+    /// ```
+    /// use contour_mesh::MeshOptions;
+    /// assert_eq!(MeshOptions::DEFAULT.with_min_refine_area(0.0).min_refine_area, 0.0);
+    /// ```
     pub fn with_min_refine_area(mut self, area: f64) -> Self {
         self.min_refine_area = area;
         self
     }
 
     /// With another share of the budget for the contours.
+    ///
+    /// ```
+    /// use contour_mesh::MeshOptions;
+    /// assert_eq!(MeshOptions::DEFAULT.with_boundary_share(0.5).boundary_share, 0.5);
+    /// ```
     pub fn with_boundary_share(mut self, share: f64) -> Self {
         self.boundary_share = share;
         self
     }
 
     /// Vertices the contours may keep: `boundary_share × max_vertices`, at least 3.
+    ///
+    /// ```
+    /// use contour_mesh::MeshOptions;
+    /// // 80% of 81 vertices, rounded down.
+    /// assert_eq!(MeshOptions::DEFAULT.boundary_budget(), 64);
+    /// assert_eq!(MeshOptions::DEFAULT.with_max_vertices(3).with_boundary_share(0.1).boundary_budget(), 3);
+    /// ```
     pub fn boundary_budget(&self) -> usize {
         ((self.boundary_share * self.max_vertices as f64).floor() as usize).max(3)
     }

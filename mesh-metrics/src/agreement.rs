@@ -3,11 +3,24 @@
 use crate::MetricsError;
 
 /// Foreground mask of an image: `value ≥ t` (MNIST's convention is `t = 0.5` on [0, 1]).
+///
+/// ```
+/// use mesh_metrics::threshold;
+/// assert_eq!(threshold(&[0.2f32, 0.5, 0.9], 0.5), vec![false, true, true]);
+/// ```
 pub fn threshold<T: Copy + Into<f64>>(values: &[T], t: f64) -> Vec<bool> {
     values.iter().map(|&v| v.into() >= t).collect()
 }
 
 /// Confusion counts and the derived scores.
+///
+/// ```
+/// use mesh_metrics::image_agreement;
+/// let a = image_agreement(&[true, true, false, false], &[true, false, true, false])?;
+/// assert_eq!((a.true_positive, a.false_positive, a.false_negative, a.true_negative), (1, 1, 1, 1));
+/// assert_eq!((a.pixel_accuracy, a.precision, a.recall, a.f1), (0.5, 0.5, 0.5, 0.5));
+/// # Ok::<(), mesh_metrics::MetricsError>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Agreement {
@@ -32,6 +45,14 @@ pub struct Agreement {
 }
 
 /// Agreement of a predicted mask with a ground-truth mask of the same size.
+///
+/// ```
+/// use mesh_metrics::{MetricsError, image_agreement};
+/// let a = image_agreement(&[false; 4], &[false; 4])?;
+/// assert_eq!(a.iou, 1.0); // both empty
+/// assert!(matches!(image_agreement(&[true], &[true, false]), Err(MetricsError::LengthMismatch { .. })));
+/// # Ok::<(), MetricsError>(())
+/// ```
 pub fn image_agreement(pred: &[bool], truth: &[bool]) -> Result<Agreement, MetricsError> {
     if pred.len() != truth.len() {
         return Err(MetricsError::LengthMismatch {

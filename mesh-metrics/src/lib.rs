@@ -43,11 +43,28 @@ pub use summary::Summary;
 pub use topology::{ImageTopology, MeshTopology, binary_image_topology, mesh_topology};
 
 /// A point `[x, y]`.
+///
+/// ```
+/// let p: mesh_metrics::Point = [0.5, -1.0];
+/// assert_eq!(p[0], 0.5);
+/// ```
 pub type Point = [f64; 2];
 /// A triangle's three corners.
+///
+/// ```
+/// let t: mesh_metrics::Tri = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+/// assert_eq!(mesh_metrics::quality::area(t), 0.5);
+/// ```
 pub type Tri = [Point; 3];
 
 /// What was wrong with the input.
+///
+/// ```
+/// use mesh_metrics::{MetricsError, mesh_topology};
+/// let e = mesh_topology(2, &[[0, 1, 2]]).unwrap_err();
+/// assert_eq!(e, MetricsError::IndexOutOfRange { face: 0, vertex: 2, vertices: 2 });
+/// assert_eq!(e.to_string(), "face 0 refers to vertex 2, but there are 2 vertices");
+/// ```
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum MetricsError {
     /// Two inputs that must have the same length do not.

@@ -4,6 +4,16 @@ use crate::quality::{area, aspect_ratio, min_angle, radius_ratio, scaled_jacobia
 use crate::{MeshTopology, MetricsError, Point, Summary, knupp_shape, mesh_topology};
 
 /// Quality and topology of one mesh (serialisable with the `serde` feature).
+///
+/// ```
+/// use mesh_metrics::MeshReport;
+/// let v = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+/// let r = MeshReport::new(&v, &[[0, 1, 2], [0, 2, 3]])?;
+/// assert!((r.area - 1.0).abs() < 1e-12);
+/// assert_eq!(r.topology.components, 1);
+/// assert!((r.min_angle.unwrap().min - 45.0).abs() < 1e-9);
+/// # Ok::<(), mesh_metrics::MetricsError>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct MeshReport {
@@ -25,6 +35,14 @@ pub struct MeshReport {
 
 impl MeshReport {
     /// The report of `faces` over `vertices`.
+    ///
+    /// ```
+    /// use mesh_metrics::{MeshReport, MetricsError};
+    /// let r = MeshReport::new(&[[0.0, 0.0]], &[])?;
+    /// assert!(r.shape.is_none());
+    /// assert!(matches!(MeshReport::new(&[[0.0, 0.0]], &[[0, 1, 2]]), Err(MetricsError::IndexOutOfRange { .. })));
+    /// # Ok::<(), MetricsError>(())
+    /// ```
     pub fn new(vertices: &[Point], faces: &[[u32; 3]]) -> Result<Self, MetricsError> {
         let topology = mesh_topology(vertices.len(), faces)?;
         let tris: Vec<[Point; 3]> = faces

@@ -3,6 +3,12 @@
 /// Order statistics of a sample.
 #[derive(Debug, Clone, PartialEq)]
 /// Serialises (with the `serde` feature) without the sorted sample.
+///
+/// ```
+/// use mesh_metrics::Summary;
+/// let s = Summary::of(&[4.0, 1.0, 3.0, 2.0]).unwrap();
+/// assert_eq!((s.count, s.min, s.max, s.mean, s.median), (4, 1.0, 4.0, 2.5, 2.5));
+/// ```
 #[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct Summary {
     /// Number of values.
@@ -25,6 +31,12 @@ pub struct Summary {
 
 impl Summary {
     /// Summary of the values; `None` when there are none. NaN values are ignored.
+    ///
+    /// ```
+    /// use mesh_metrics::Summary;
+    /// assert!(Summary::of(&[]).is_none());
+    /// assert_eq!(Summary::of(&[f64::NAN, 2.0]).unwrap().count, 1);
+    /// ```
     pub fn of(values: &[f64]) -> Option<Summary> {
         let mut sorted: Vec<f64> = values.iter().copied().filter(|v| !v.is_nan()).collect();
         if sorted.is_empty() {
@@ -50,6 +62,12 @@ impl Summary {
     }
 
     /// Quantile `q ∈ [0, 1]` with linear interpolation between order statistics.
+    ///
+    /// ```
+    /// use mesh_metrics::Summary;
+    /// let s = Summary::of(&[1.0, 2.0, 3.0, 4.0, 5.0]).unwrap();
+    /// assert_eq!((s.quantile(0.0), s.quantile(0.25), s.quantile(1.0)), (1.0, 2.0, 5.0));
+    /// ```
     pub fn quantile(&self, q: f64) -> f64 {
         let q = if q.is_nan() { 0.5 } else { q.clamp(0.0, 1.0) };
         let x = q * (self.count - 1) as f64;
@@ -63,12 +81,25 @@ impl Summary {
     }
 
     /// Fraction of values strictly below `t`.
+    ///
+    /// ```
+    /// use mesh_metrics::Summary;
+    /// let s = Summary::of(&[1.0, 2.0, 3.0, 4.0]).unwrap();
+    /// assert_eq!(s.fraction_below(3.0), 0.5);
+    /// ```
     pub fn fraction_below(&self, t: f64) -> f64 {
         self.sorted.partition_point(|&v| v < t) as f64 / self.count as f64
     }
 
     /// Counts in `bins` equal bins over `[lo, hi]`; values outside are clamped into the end
     /// bins (the last bin is closed).
+    ///
+    /// ```
+    /// use mesh_metrics::Summary;
+    /// let s = Summary::of(&[0.1, 0.2, 0.7, 1.0, 5.0]).unwrap();
+    /// // Two bins over [0, 1]; 5.0 is clamped into the last.
+    /// assert_eq!(s.histogram(2, 0.0, 1.0), vec![2, 3]);
+    /// ```
     pub fn histogram(&self, bins: usize, lo: f64, hi: f64) -> Vec<usize> {
         let mut h = vec![0usize; bins.max(1)];
         let w = (hi - lo) / h.len() as f64;

@@ -15,6 +15,14 @@
 use crate::MetricsError;
 
 /// Topology of a triangle mesh.
+///
+/// ```
+/// use mesh_metrics::mesh_topology;
+/// // Two triangles meeting only at vertex 2: one component, a bowtie vertex.
+/// let t = mesh_topology(5, &[[0, 1, 2], [2, 3, 4]])?;
+/// assert_eq!((t.components, t.non_manifold_vertices, t.boundary_edges), (1, 1, 6));
+/// # Ok::<(), mesh_metrics::MetricsError>(())
+/// ```
 #[derive(Debug, Clone, PartialEq, Eq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct MeshTopology {
@@ -63,6 +71,15 @@ impl Dsu {
 
 /// Topology of `faces` over `n_vertices` vertices. Degenerate faces (a repeated index) are
 /// counted as faces but contribute only their distinct edges.
+///
+/// ```
+/// use mesh_metrics::mesh_topology;
+/// // A square annulus of 8 triangles around a hole: χ = 0, one hole, two boundary loops.
+/// let f = [[0, 1, 5], [0, 5, 4], [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]];
+/// let t = mesh_topology(8, &f)?;
+/// assert_eq!((t.euler_characteristic, t.holes, t.boundary_loops), (0, 1, 2));
+/// # Ok::<(), mesh_metrics::MetricsError>(())
+/// ```
 pub fn mesh_topology(n_vertices: usize, faces: &[[u32; 3]]) -> Result<MeshTopology, MetricsError> {
     for (face, f) in faces.iter().enumerate() {
         if let Some(&vertex) = f.iter().find(|&&v| v as usize >= n_vertices) {
@@ -198,6 +215,14 @@ pub fn mesh_topology(n_vertices: usize, faces: &[[u32; 3]]) -> Result<MeshTopolo
 }
 
 /// Topology of a binary image.
+///
+/// ```
+/// use mesh_metrics::binary_image_topology;
+/// // Two pixels touching at a corner are one 8-connected component.
+/// let t = binary_image_topology(&[true, false, false, true], 2, 2)?;
+/// assert_eq!((t.components, t.holes), (1, 0));
+/// # Ok::<(), mesh_metrics::MetricsError>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct ImageTopology {
@@ -208,6 +233,15 @@ pub struct ImageTopology {
 }
 
 /// Components and holes of a row-major `height × width` mask.
+///
+/// ```
+/// use mesh_metrics::{MetricsError, binary_image_topology};
+/// // A ring of diagonal contacts encloses a 4-connected hole.
+/// let m = [false, true, false, true, false, true, false, true, false];
+/// assert_eq!(binary_image_topology(&m, 3, 3)?.holes, 1);
+/// assert!(matches!(binary_image_topology(&m, 2, 2), Err(MetricsError::LengthMismatch { .. })));
+/// # Ok::<(), MetricsError>(())
+/// ```
 pub fn binary_image_topology(
     mask: &[bool],
     width: usize,

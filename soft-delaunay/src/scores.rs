@@ -28,6 +28,12 @@ pub struct ScoreOptions {
 
 impl ScoreOptions {
     /// Delaunay + flipped diagonals, K = 8, τ = 1e-2.
+    ///
+    /// ```
+    /// use soft_delaunay::{CandidateSet, ScoreOptions};
+    /// assert_eq!(ScoreOptions::DEFAULT.candidates, CandidateSet::DelaunayAndFlips);
+    /// assert_eq!((ScoreOptions::DEFAULT.k, ScoreOptions::DEFAULT.tau), (8, 1e-2));
+    /// ```
     pub const DEFAULT: ScoreOptions = ScoreOptions {
         candidates: CandidateSet::DelaunayAndFlips,
         k: 8,
@@ -35,18 +41,34 @@ impl ScoreOptions {
     };
 
     /// With another candidate set.
+    ///
+    /// ```
+    /// use soft_delaunay::{CandidateSet, ScoreOptions};
+    /// let o = ScoreOptions::DEFAULT.with_candidates(CandidateSet::Delaunay);
+    /// assert_eq!(o.candidates, CandidateSet::Delaunay);
+    /// ```
     pub fn with_candidates(mut self, candidates: CandidateSet) -> Self {
         self.candidates = candidates;
         self
     }
 
     /// With another neighbourhood size K.
+    ///
+    /// ```
+    /// use soft_delaunay::ScoreOptions;
+    /// assert_eq!(ScoreOptions::DEFAULT.with_k(5).k, 5);
+    /// ```
     pub fn with_k(mut self, k: usize) -> Self {
         self.k = k;
         self
     }
 
     /// With another temperature τ.
+    ///
+    /// ```
+    /// use soft_delaunay::ScoreOptions;
+    /// assert_eq!(ScoreOptions::DEFAULT.with_tau(0.1).tau, 0.1);
+    /// ```
     pub fn with_tau(mut self, tau: f64) -> Self {
         self.tau = tau;
         self

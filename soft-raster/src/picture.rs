@@ -99,6 +99,11 @@ pub struct Style {
 
 impl Style {
     /// Translucent orange faces, yellow edges, faint blue hidden edges, 1-pixel lines.
+    ///
+    /// ```
+    /// use soft_raster::Style;
+    /// assert_eq!(Style::DEFAULT.line_width, 1.0);
+    /// ```
     pub const DEFAULT: Style = Style {
         fill: [230, 90, 40, 150],
         edge: [255, 230, 80, 255],
@@ -107,24 +112,44 @@ impl Style {
     };
 
     /// With another face fill.
+    ///
+    /// ```
+    /// use soft_raster::Style;
+    /// assert_eq!(Style::DEFAULT.with_fill([1, 2, 3, 4]).fill, [1, 2, 3, 4]);
+    /// ```
     pub fn with_fill(mut self, rgba: [u8; 4]) -> Self {
         self.fill = rgba;
         self
     }
 
     /// With another edge colour.
+    ///
+    /// ```
+    /// use soft_raster::Style;
+    /// assert_eq!(Style::DEFAULT.with_edge([0, 0, 0, 255]).edge, [0, 0, 0, 255]);
+    /// ```
     pub fn with_edge(mut self, rgba: [u8; 4]) -> Self {
         self.edge = rgba;
         self
     }
 
     /// With another hidden-edge colour (`None`: hidden faces are not drawn).
+    ///
+    /// ```
+    /// use soft_raster::Style;
+    /// assert_eq!(Style::DEFAULT.with_hidden_edge(None).hidden_edge, None);
+    /// ```
     pub fn with_hidden_edge(mut self, rgba: Option<[u8; 4]>) -> Self {
         self.hidden_edge = rgba;
         self
     }
 
     /// With another line width in picture pixels.
+    ///
+    /// ```
+    /// use soft_raster::Style;
+    /// assert_eq!(Style::DEFAULT.with_line_width(2.5).line_width, 2.5);
+    /// ```
     pub fn with_line_width(mut self, width: f32) -> Self {
         self.line_width = width;
         self

@@ -99,6 +99,11 @@ pub struct SoftOptions {
 
 impl SoftOptions {
     /// 56×56, Euclidean distance with σ = 1e-2, ε = 1e-4, no per-pixel limit.
+    ///
+    /// ```
+    /// use soft_raster::SoftOptions;
+    /// assert_eq!((SoftOptions::DEFAULT.width, SoftOptions::DEFAULT.sigma), (56, 1e-2));
+    /// ```
     pub const DEFAULT: SoftOptions = SoftOptions {
         width: 56,
         height: 56,
@@ -109,6 +114,12 @@ impl SoftOptions {
     };
 
     /// With another image size.
+    ///
+    /// ```
+    /// use soft_raster::SoftOptions;
+    /// let o = SoftOptions::DEFAULT.with_size(40, 30);
+    /// assert_eq!((o.width, o.height), (40, 30));
+    /// ```
     pub fn with_size(mut self, width: usize, height: usize) -> Self {
         self.width = width;
         self.height = height;
@@ -116,24 +127,46 @@ impl SoftOptions {
     }
 
     /// With another distance temperature σ.
+    ///
+    /// ```
+    /// use soft_raster::SoftOptions;
+    /// assert_eq!(SoftOptions::DEFAULT.with_sigma(0.02).sigma, 0.02);
+    /// ```
     pub fn with_sigma(mut self, sigma: f64) -> Self {
         self.sigma = sigma;
         self
     }
 
     /// With another distance mode.
+    ///
+    /// ```
+    /// use soft_raster::{DistanceMode, SoftOptions};
+    /// let o = SoftOptions::DEFAULT.with_distance(DistanceMode::SignedSquared);
+    /// assert_eq!(o.distance, DistanceMode::SignedSquared);
+    /// ```
     pub fn with_distance(mut self, distance: DistanceMode) -> Self {
         self.distance = distance;
         self
     }
 
     /// With another culling threshold ε (0 disables culling).
+    ///
+    /// ```
+    /// use soft_raster::SoftOptions;
+    /// assert_eq!(SoftOptions::DEFAULT.with_epsilon(0.0).epsilon, 0.0);
+    /// ```
     pub fn with_epsilon(mut self, epsilon: f64) -> Self {
         self.epsilon = epsilon;
         self
     }
 
     /// With a per-pixel face limit (`None`: all faces).
+    ///
+    /// ```
+    /// use soft_raster::SoftOptions;
+    /// let o = SoftOptions::DEFAULT.with_max_faces_per_pixel(Some(4));
+    /// assert_eq!(o.max_faces_per_pixel, Some(4));
+    /// ```
     pub fn with_max_faces_per_pixel(mut self, limit: Option<usize>) -> Self {
         self.max_faces_per_pixel = limit;
         self
