@@ -1,6 +1,13 @@
 //! Typed errors of the rasterizers.
 
 /// What was wrong with the input of a rasterization call.
+///
+/// ```
+/// use soft_raster::{RasterError, hard_mask};
+/// let e = hard_mask(&[[f64::NAN, 0.0]], &[], None, 4, 4).unwrap_err();
+/// assert!(matches!(e, RasterError::NonFiniteVertex { index: 0, .. }));
+/// assert!(e.to_string().contains("vertex 0"));
+/// ```
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RasterError {
     /// A vertex coordinate is NaN or infinite.

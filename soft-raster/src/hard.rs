@@ -43,6 +43,18 @@ fn covers(v: &[Point; 3], p: Point) -> bool {
 
 /// For each pixel (row-major, `height × width`), how many of the `visible` faces cover its
 /// centre. `visible = None` uses every face. Zero-area faces cover nothing.
+///
+/// ```
+/// use soft_raster::hard_coverage;
+/// // Two triangles tiling the whole image: every centre covered exactly once.
+/// let v = [[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]];
+/// let c = hard_coverage(&v, &[[0, 1, 2], [0, 2, 3]], None, 6, 6)?;
+/// assert!(c.iter().all(|&n| n == 1));
+/// // Hiding the second face leaves its half uncovered.
+/// let c = hard_coverage(&v, &[[0, 1, 2], [0, 2, 3]], Some(&[true, false]), 6, 6)?;
+/// assert_eq!(c.iter().filter(|&&n| n == 0).count(), 15);
+/// # Ok::<(), soft_raster::RasterError>(())
+/// ```
 pub fn hard_coverage(
     vertices: &[Point],
     faces: &[Face],
@@ -104,6 +116,14 @@ pub fn hard_coverage(
 }
 
 /// Binary mask of the pixels whose centre is inside at least one visible face.
+///
+/// ```
+/// use soft_raster::hard_mask;
+/// let m = hard_mask(&[[-1.0, -1.0], [1.5, -1.0], [-1.0, 1.5]], &[[0, 1, 2]], None, 2, 2)?;
+/// // The top-left, top-right and bottom-left centres are inside; the bottom-right is not.
+/// assert_eq!(m, vec![true, true, true, false]);
+/// # Ok::<(), soft_raster::RasterError>(())
+/// ```
 pub fn hard_mask(
     vertices: &[Point],
     faces: &[Face],

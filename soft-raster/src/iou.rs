@@ -8,9 +8,26 @@
 use crate::error::RasterError;
 
 /// The smoothing term added to the union.
+///
+/// ```
+/// use soft_raster::{IOU_EPS, soft_iou};
+/// // Two empty images: 0/ε, not NaN.
+/// assert_eq!(soft_iou(&[0.0; 4], &[0.0; 4])?, 0.0);
+/// assert!(IOU_EPS > 0.0 && IOU_EPS < 1e-3);
+/// # Ok::<(), soft_raster::RasterError>(())
+/// ```
 pub const IOU_EPS: f64 = 1e-6;
 
 /// Soft IoU of a prediction and a target of the same size.
+///
+/// ```
+/// use soft_raster::soft_iou;
+/// // Σ min-free form: Σpt / (Σp + Σt − Σpt + ε).
+/// let iou = soft_iou(&[1.0, 0.5, 0.0], &[1.0, 1.0, 0.0])?;
+/// assert!((iou - 1.5 / 2.0).abs() < 1e-5);
+/// assert!(soft_iou(&[1.0], &[1.0, 0.0]).is_err());
+/// # Ok::<(), soft_raster::RasterError>(())
+/// ```
 pub fn soft_iou(pred: &[f64], target: &[f64]) -> Result<f64, RasterError> {
     check(pred, target)?;
     let (x, u) = inter_union(pred, target);
@@ -40,6 +57,19 @@ fn check(pred: &[f64], target: &[f64]) -> Result<(), RasterError> {
 
 /// Soft IoU and its gradient: writes `scale · ∂IoU/∂pred` into `d_pred` and returns the IoU.
 /// For the batch loss `1 − mean IoU`, pass `scale = −1/B`.
+///
+/// ```
+/// use soft_raster::{soft_iou, soft_iou_backward};
+/// let (p, t) = ([0.8, 0.3, 0.1], [1.0, 0.0, 1.0]);
+/// let mut d = [0.0; 3];
+/// let iou = soft_iou_backward(&p, &t, 1.0, &mut d)?;
+/// assert_eq!(iou, soft_iou(&p, &t)?);
+/// // ∂IoU/∂p₀ against a central difference.
+/// let e = 1e-7;
+/// let fd = (soft_iou(&[0.8 + e, 0.3, 0.1], &t)? - soft_iou(&[0.8 - e, 0.3, 0.1], &t)?) / (2.0 * e);
+/// assert!((fd - d[0]).abs() < 1e-6);
+/// # Ok::<(), soft_raster::RasterError>(())
+/// ```
 pub fn soft_iou_backward(
     pred: &[f64],
     target: &[f64],
@@ -65,6 +95,14 @@ pub fn soft_iou_backward(
 /// Bilinear resampling of a row-major `sh × sw` image to `dh × dw` with half-pixel centres
 /// (PyTorch's `interpolate(..., mode="bilinear", align_corners=False)`, including its clamp
 /// of negative source coordinates to the first pixel).
+///
+/// ```
+/// use soft_raster::resample_bilinear;
+/// // 2 × 1 → 4 × 1: half-pixel centres, clamped at the ends.
+/// let up = resample_bilinear(&[0.0, 1.0], 2, 1, 4, 1)?;
+/// assert_eq!(up, vec![0.0, 0.25, 0.75, 1.0]);
+/// # Ok::<(), soft_raster::RasterError>(())
+/// ```
 pub fn resample_bilinear(
     src: &[f64],
     sw: usize,
@@ -78,6 +116,14 @@ pub fn resample_bilinear(
 }
 
 /// [`resample_bilinear`] into a reused buffer (cleared first).
+///
+/// ```
+/// use soft_raster::resample_bilinear_into;
+/// let mut out = vec![9.0; 7]; // cleared first
+/// resample_bilinear_into(&[0.0, 1.0, 1.0, 0.0], 2, 2, 1, 1, &mut out)?;
+/// assert_eq!(out, vec![0.5]);
+/// # Ok::<(), soft_raster::RasterError>(())
+/// ```
 pub fn resample_bilinear_into(
     src: &[f64],
     sw: usize,

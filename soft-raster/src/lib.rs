@@ -67,11 +67,27 @@ pub use soft::{
 };
 
 /// A point in normalised device coordinates, `[x, y]`.
+///
+/// ```
+/// let p: soft_raster::Point = soft_raster::pixel_center(0, 0, 2, 2);
+/// assert_eq!(p, [-0.5, -0.5]);
+/// ```
 pub type Point = [f64; 2];
 /// A triangle as three vertex indices.
+///
+/// ```
+/// let f: soft_raster::Face = [0, 1, 2];
+/// assert_eq!(f.len(), 3);
+/// ```
 pub type Face = [u32; 3];
 
 /// Centre of pixel (`row`, `col`) of a `height × width` image in NDC.
+///
+/// ```
+/// use soft_raster::pixel_center;
+/// // A 4 × 2 image (width 4, height 2): column 3 of row 1.
+/// assert_eq!(pixel_center(1, 3, 4, 2), [0.75, 0.5]);
+/// ```
 #[inline]
 pub fn pixel_center(row: usize, col: usize, width: usize, height: usize) -> Point {
     [

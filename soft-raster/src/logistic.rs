@@ -8,6 +8,13 @@
 use crate::distance::LANES;
 
 /// Numerically stable logistic function: one `exp` of `−|x|` (never overflows), one division.
+///
+/// ```
+/// use soft_raster::sigmoid;
+/// assert_eq!(sigmoid(0.0), 0.5);
+/// assert!((sigmoid(2.0) + sigmoid(-2.0) - 1.0).abs() < 1e-15);
+/// assert_eq!(sigmoid(-800.0), 0.0); // no NaN, no overflow
+/// ```
 #[inline]
 pub fn sigmoid(x: f64) -> f64 {
     let e = (-x.abs()).exp();

@@ -6,6 +6,13 @@ use crate::{Face, Point, validate_mesh};
 use tiny_skia::{Color, FillRule, Paint, PathBuilder, Pixmap, Stroke, Transform};
 
 /// A plain RGBA8 picture (not premultiplied), row-major.
+///
+/// ```
+/// use soft_raster::Rgba;
+/// let pic = Rgba::from_grey(&[0.0, 1.0], 2, 1, 1);
+/// assert_eq!((pic.width, pic.height), (2, 1));
+/// assert_eq!(&pic.data[4..8], &[255, 255, 255, 255]);
+/// ```
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Rgba {
     /// Width in pixels.
@@ -18,6 +25,13 @@ pub struct Rgba {
 
 impl Rgba {
     /// Encodes the picture as PNG.
+    ///
+    /// ```
+    /// use soft_raster::Rgba;
+    /// let png = Rgba::from_grey(&[0.5; 4], 2, 2, 3).to_png()?;
+    /// assert_eq!(&png[1..4], b"PNG");
+    /// # Ok::<(), soft_raster::RasterError>(())
+    /// ```
     pub fn to_png(&self) -> Result<Vec<u8>, RasterError> {
         let pm = self.pixmap()?;
         pm.encode_png()
@@ -55,6 +69,13 @@ impl Rgba {
 
     /// A grey picture of a row-major image with values in [0, 1] (0 black), scaled by
     /// nearest neighbour to `scale` pixels per image pixel.
+    ///
+    /// ```
+    /// use soft_raster::Rgba;
+    /// let pic = Rgba::from_grey(&[0.0, 1.0, 1.0, 0.0], 2, 2, 4);
+    /// assert_eq!((pic.width, pic.height, pic.data.len()), (8, 8, 8 * 8 * 4));
+    /// assert_eq!(pic.data[0], 0); // black top-left
+    /// ```
     pub fn from_grey(pixels: &[f64], width: usize, height: usize, scale: u32) -> Rgba {
         let (w, h) = (width as u32 * scale, height as u32 * scale);
         let mut data = Vec::with_capacity((w * h * 4) as usize);
@@ -171,6 +192,17 @@ fn paint(c: [u8; 4]) -> Paint<'static> {
 
 /// Draws a mesh over `base` (a background picture whose extent is the NDC square
 /// [-1, 1]², x right, y down). `visible = None` draws every face as visible.
+///
+/// ```
+/// use soft_raster::{Rgba, Style, draw_mesh};
+/// let base = Rgba::from_grey(&[0.0; 16], 4, 4, 8);
+/// let v = [[-0.8, -0.8], [0.8, -0.8], [0.0, 0.8]];
+/// let pic = draw_mesh(&base, &v, &[[0, 1, 2]], None, &Style::DEFAULT)?;
+/// assert_eq!((pic.width, pic.height), (32, 32));
+/// assert_ne!(pic.data, base.data); // the face was drawn
+/// assert!(draw_mesh(&base, &v, &[[0, 1, 5]], None, &Style::DEFAULT).is_err());
+/// # Ok::<(), soft_raster::RasterError>(())
+/// ```
 pub fn draw_mesh(
     base: &Rgba,
     vertices: &[Point],

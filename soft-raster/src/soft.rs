@@ -60,6 +60,17 @@ use crate::logistic::{sigmoid, sigmoid_lanes};
 use crate::{Face, Point, pixel_center, validate_mesh, validate_size};
 
 /// How the distance from a pixel centre to a face enters `sigmoid(−d/σ)`.
+///
+/// ```
+/// use soft_raster::{DistanceMode, SoftOptions, SoftRaster};
+/// // The same triangle under both distances: both cover its inside.
+/// let v = [[-0.6, -0.6], [0.6, -0.6], [0.0, 0.6]];
+/// for (mode, sigma) in [(DistanceMode::Euclidean, 1e-2), (DistanceMode::SignedSquared, 1e-4)] {
+///     let mut r = SoftRaster::new(SoftOptions::DEFAULT.with_size(8, 8).with_distance(mode).with_sigma(sigma))?;
+///     assert!(r.forward(&v, &[[0, 1, 2]], &[10.0])?[4 * 8 + 4] > 0.99);
+/// }
+/// # Ok::<(), soft_raster::RasterError>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum DistanceMode {
     /// Signed Euclidean distance in NDC units (the default; σ ≈ 1e-2 at 56×56).
@@ -315,6 +326,20 @@ struct Ranked {
 ///
 /// Memory is `O(pixels + visited face–pixel pairs)`; nothing is allocated per pixel, and
 /// the buffers are kept between calls.
+///
+/// ```
+/// use soft_raster::{SoftOptions, SoftRaster};
+/// let mut r = SoftRaster::new(SoftOptions::DEFAULT.with_size(8, 8))?;
+/// // Two triangles tiling the square: the image is ~1 inside, ~0 far outside.
+/// let v = [[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5]];
+/// let img = r.forward(&v, &[[0, 1, 2], [0, 2, 3]], &[8.0, 8.0])?.to_vec();
+/// assert!(img[3 * 8 + 4] > 0.99 && img[0] < 1e-6);
+/// let (mut dv, mut dl) = (vec![[0.0; 2]; 4], vec![0.0; 2]);
+/// r.backward(&vec![1.0; 64], &mut dv, &mut dl)?;
+/// // More gate, more image: ∂ΣI/∂logit > 0.
+/// assert!(dl.iter().all(|&g| g > 0.0));
+/// # Ok::<(), soft_raster::RasterError>(())
+/// ```
 #[derive(Debug, Clone)]
 pub struct SoftRaster {
     opts: SoftOptions,
@@ -346,6 +371,12 @@ pub struct SoftRaster {
 
 impl SoftRaster {
     /// A rasterizer with the given options.
+    ///
+    /// ```
+    /// use soft_raster::{RasterError, SoftOptions, SoftRaster};
+    /// assert!(SoftRaster::new(SoftOptions::DEFAULT).is_ok());
+    /// assert_eq!(SoftRaster::new(SoftOptions::DEFAULT.with_epsilon(1.0)).unwrap_err(), RasterError::InvalidEpsilon(1.0));
+    /// ```
     pub fn new(opts: SoftOptions) -> Result<Self, RasterError> {
         opts.validate()?;
         Ok(SoftRaster {
@@ -374,21 +405,56 @@ impl SoftRaster {
     }
 
     /// The options.
+    ///
+    /// ```
+    /// use soft_raster::{SoftOptions, SoftRaster};
+    /// let r = SoftRaster::new(SoftOptions::DEFAULT.with_size(5, 7))?;
+    /// assert_eq!((r.options().width, r.options().height), (5, 7));
+    /// # Ok::<(), soft_raster::RasterError>(())
+    /// ```
     pub fn options(&self) -> &SoftOptions {
         &self.opts
     }
 
     /// The image of the last forward pass, row-major, `height × width`, values in [0, 1].
+    ///
+    /// ```
+    /// use soft_raster::{SoftOptions, SoftRaster};
+    /// let mut r = SoftRaster::new(SoftOptions::DEFAULT.with_size(4, 4))?;
+    /// r.forward(&[[-1.0, -1.0], [1.0, -1.0], [0.0, 1.0]], &[[0, 1, 2]], &[0.0])?;
+    /// assert_eq!(r.image().len(), 16);
+    /// assert!(r.image().iter().all(|&v| (0.0..=1.0).contains(&v)));
+    /// # Ok::<(), soft_raster::RasterError>(())
+    /// ```
     pub fn image(&self) -> &[f64] {
         &self.image
     }
 
     /// Number of (face, pixel) pairs the last forward pass evaluated (kept or culled).
+    ///
+    /// ```
+    /// use soft_raster::{SoftOptions, SoftRaster};
+    /// // Without culling every face meets every pixel.
+    /// let mut r = SoftRaster::new(SoftOptions::DEFAULT.with_size(4, 4).with_epsilon(0.0))?;
+    /// r.forward(&[[-1.0, -1.0], [1.0, -1.0], [0.0, 1.0]], &[[0, 1, 2]], &[0.0])?;
+    /// assert_eq!(r.visited_count(), 16);
+    /// # Ok::<(), soft_raster::RasterError>(())
+    /// ```
     pub fn visited_count(&self) -> usize {
         self.visited
     }
 
     /// Number of (face, pixel) pairs kept by the last forward pass.
+    ///
+    /// ```
+    /// use soft_raster::{SoftOptions, SoftRaster};
+    /// // A small triangle in a corner of a 32 × 32 image: culling keeps only nearby pixels.
+    /// let mut r = SoftRaster::new(SoftOptions::DEFAULT.with_size(32, 32))?;
+    /// r.forward(&[[-1.0, -1.0], [-0.9, -1.0], [-1.0, -0.9]], &[[0, 1, 2]], &[5.0])?;
+    /// assert!(r.pair_count() > 0 && r.pair_count() <= r.visited_count());
+    /// assert!(r.pair_count() < 32 * 32 / 10);
+    /// # Ok::<(), soft_raster::RasterError>(())
+    /// ```
     pub fn pair_count(&self) -> usize {
         // Kept lanes are exactly those with coverage > 0 (α = g·cover ≥ ε and > 0).
         self.spans
@@ -398,6 +464,16 @@ impl SoftRaster {
     }
 
     /// Renders `faces` of `vertices` with one gate logit per face. Returns the image.
+    ///
+    /// ```
+    /// use soft_raster::{RasterError, SoftOptions, SoftRaster};
+    /// let mut r = SoftRaster::new(SoftOptions::DEFAULT.with_size(8, 8))?;
+    /// let v = [[-0.5, -0.5], [0.5, -0.5], [0.0, 0.5]];
+    /// // A closed gate (very negative logit) shows nothing.
+    /// assert!(r.forward(&v, &[[0, 1, 2]], &[-30.0])?.iter().all(|&p| p < 1e-9));
+    /// assert!(matches!(r.forward(&v, &[[0, 1, 3]], &[0.0]), Err(RasterError::FaceIndexOutOfRange { .. })));
+    /// # Ok::<(), RasterError>(())
+    /// ```
     pub fn forward(
         &mut self,
         vertices: &[Point],
@@ -573,6 +649,25 @@ impl SoftRaster {
 
     /// Backward pass of the last forward: given `∂L/∂I` (one value per pixel), writes
     /// `∂L/∂vertices` and `∂L/∂logits` (overwriting both).
+    ///
+    /// ```
+    /// use soft_raster::{RasterError, SoftOptions, SoftRaster};
+    /// let mut r = SoftRaster::new(SoftOptions::DEFAULT.with_size(8, 8).with_sigma(0.05))?;
+    /// let (mut dv, mut dl) = (vec![[0.0; 2]; 3], vec![0.0]);
+    /// assert_eq!(r.backward(&[0.0; 64], &mut dv, &mut dl), Err(RasterError::NoForward));
+    /// // ∂(ΣI)/∂x of the right corner against a central difference.
+    /// let v = [[-0.5, -0.5], [0.5, -0.5], [0.0, 0.5]];
+    /// r.forward(&v, &[[0, 1, 2]], &[2.0])?;
+    /// r.backward(&[1.0; 64], &mut dv, &mut dl)?;
+    /// let mut total = |x: f64| -> Result<f64, RasterError> {
+    ///     let w = [v[0], [x, -0.5], v[2]];
+    ///     Ok(r.forward(&w, &[[0, 1, 2]], &[2.0])?.iter().sum())
+    /// };
+    /// let e = 1e-6;
+    /// let fd = (total(0.5 + e)? - total(0.5 - e)?) / (2.0 * e);
+    /// assert!((fd - dv[1][0]).abs() < 1e-5 * (1.0 + fd.abs()));
+    /// # Ok::<(), RasterError>(())
+    /// ```
     pub fn backward(
         &mut self,
         d_image: &[f64],
@@ -789,6 +884,13 @@ pub(crate) fn pixel_range(x0: f64, x1: f64, n: usize) -> (usize, usize) {
 }
 
 /// One mesh of a batch: vertices, faces and one gate logit per face.
+///
+/// ```
+/// use soft_raster::SoftMesh;
+/// let (v, f, l) = ([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]], [[0, 1, 2]], [0.0]);
+/// let m = SoftMesh { vertices: &v, faces: &f, logits: &l };
+/// assert_eq!(m.faces.len(), m.logits.len());
+/// ```
 #[derive(Debug, Clone, Copy)]
 pub struct SoftMesh<'a> {
     /// Vertex positions in NDC.
@@ -800,6 +902,12 @@ pub struct SoftMesh<'a> {
 }
 
 /// Gradients of one mesh of a batch.
+///
+/// ```
+/// use soft_raster::MeshGrad;
+/// let g = MeshGrad::default();
+/// assert!(g.vertices.is_empty() && g.logits.is_empty());
+/// ```
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct MeshGrad {
     /// `∂L/∂vertices`.
@@ -810,6 +918,16 @@ pub struct MeshGrad {
 
 /// Forward pass over a batch, one mesh per rayon task; `rasters[i]` renders `meshes[i]`
 /// (pass the same rasterizers again next time to reuse their buffers).
+///
+/// ```
+/// use soft_raster::{SoftMesh, SoftOptions, SoftRaster, forward_batch};
+/// let v = [[-0.5, -0.5], [0.5, -0.5], [0.0, 0.5]];
+/// let meshes = [SoftMesh { vertices: &v, faces: &[[0, 1, 2]], logits: &[4.0] }; 3];
+/// let mut rasters = vec![SoftRaster::new(SoftOptions::DEFAULT.with_size(8, 8))?; 3];
+/// forward_batch(&mut rasters, &meshes)?;
+/// assert!(rasters.iter().all(|r| r.image() == rasters[0].image()));
+/// # Ok::<(), soft_raster::RasterError>(())
+/// ```
 pub fn forward_batch(
     rasters: &mut [SoftRaster],
     meshes: &[SoftMesh<'_>],
@@ -824,6 +942,20 @@ pub fn forward_batch(
 
 /// Backward pass over a batch after [`forward_batch`]; `d_images[i]` is `∂L/∂I` of mesh `i`.
 /// `grads` is resized as needed and reused.
+///
+/// ```
+/// use soft_raster::{SoftMesh, SoftOptions, SoftRaster, backward_batch, forward_batch};
+/// let v = [[-0.5, -0.5], [0.5, -0.5], [0.0, 0.5]];
+/// let meshes = [SoftMesh { vertices: &v, faces: &[[0, 1, 2]], logits: &[4.0] }; 2];
+/// let mut rasters = vec![SoftRaster::new(SoftOptions::DEFAULT.with_size(8, 8))?; 2];
+/// forward_batch(&mut rasters, &meshes)?;
+/// let ones = vec![1.0; 64];
+/// let mut grads = Vec::new();
+/// backward_batch(&mut rasters, &[&ones, &ones], &mut grads)?;
+/// assert_eq!(grads.len(), 2);
+/// assert_eq!(grads[0], grads[1]);
+/// # Ok::<(), soft_raster::RasterError>(())
+/// ```
 pub fn backward_batch(
     rasters: &mut [SoftRaster],
     d_images: &[&[f64]],
