@@ -1,6 +1,13 @@
 //! Typed errors.
 
 /// What was wrong with a point set or a score call.
+///
+/// ```
+/// use soft_delaunay::{DelaunayError, triangulate};
+/// let e = triangulate(&[[0.0, 0.0], [f64::INFINITY, 1.0]]).unwrap_err();
+/// assert!(matches!(e, DelaunayError::NonFinite { index: 1, .. }));
+/// assert!(e.to_string().contains("point 1"));
+/// ```
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DelaunayError {
     /// A coordinate is NaN or infinite.

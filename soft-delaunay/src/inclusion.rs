@@ -48,12 +48,35 @@ use crate::triangulation::{validate_points, validate_triangles};
 use crate::{Point, Triangle};
 
 /// Score given to (near-)collinear triangles: far below zero, so invisible.
+///
+/// ```
+/// use soft_delaunay::{DEGENERATE_SCORE, inclusion_scores};
+/// // A flat triangle has no circumcentre: it gets the documented score.
+/// let s = inclusion_scores(&[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]], &[[0, 1, 2]], 2)?;
+/// assert_eq!(s, vec![DEGENERATE_SCORE]);
+/// # Ok::<(), soft_delaunay::DelaunayError>(())
+/// ```
 pub const DEGENERATE_SCORE: f64 = -1e3;
 /// Relative area below which a triangle is treated as collinear.
+///
+/// ```
+/// use soft_delaunay::{DEGENERATE_RELATIVE_AREA, circumcenter};
+/// // Twice the area below this share of the longest squared edge counts as flat.
+/// let h = 0.1 * DEGENERATE_RELATIVE_AREA;
+/// assert!(circumcenter([0.0, 0.0], [1.0, 0.0], [0.5, h]).is_none());
+/// assert!(circumcenter([0.0, 0.0], [1.0, 0.0], [0.5, 1e-3]).is_some());
+/// ```
 pub const DEGENERATE_RELATIVE_AREA: f64 = 1e-10;
 
 /// For each point, its `min(k, n − 1)` nearest other points, sorted by squared distance
 /// (ties to the lower index), flattened row by row.
+///
+/// ```
+/// use soft_delaunay::nearest_neighbours;
+/// // Points 0, 1, 3 on a line; K = 1: each point's nearest other point.
+/// let nn = nearest_neighbours(&[[0.0, 0.0], [1.0, 0.0], [3.0, 0.0]], 1);
+/// assert_eq!(nn, vec![1, 0, 1]);
+/// ```
 pub fn nearest_neighbours(points: &[Point], k: usize) -> Vec<u32> {
     let mut out = Vec::new();
     nearest_neighbours_into(points, k, &mut out);
@@ -160,6 +183,12 @@ fn offer(best: &mut [(f64, u32)], e: (f64, u32)) {
 }
 
 /// Circumcentre of `(a, b, c)` and twice its signed area `X`, or `None` when degenerate.
+///
+/// ```
+/// use soft_delaunay::circumcenter;
+/// let (o, x) = circumcenter([0.0, 0.0], [2.0, 0.0], [0.0, 2.0]).unwrap();
+/// assert_eq!((o, x), ([1.0, 1.0], 4.0)); // x is twice the signed area
+/// ```
 #[inline]
 pub fn circumcenter(a: Point, b: Point, c: Point) -> Option<(Point, f64)> {
     let u = [b[0] - a[0], b[1] - a[1]];
@@ -182,6 +211,18 @@ pub fn circumcenter(a: Point, b: Point, c: Point) -> Option<(Point, f64)> {
 }
 
 /// Backward of [`circumcenter`]: given `∂L/∂o`, returns `∂L/∂a, ∂L/∂b, ∂L/∂c`.
+///
+/// ```
+/// use soft_delaunay::{circumcenter, circumcenter_backward};
+/// let (a, b, c) = ([0.0, 0.0], [2.0, 0.3], [0.4, 1.7]);
+/// let (o, x) = circumcenter(a, b, c).unwrap();
+/// let g = [0.7, -1.2]; // ∂L/∂o for L = g·o
+/// let d = circumcenter_backward(a, b, c, o, x, g);
+/// // ∂L/∂c_x against a central difference.
+/// let e = 1e-6;
+/// let l = |cx: f64| { let (o, _) = circumcenter(a, b, [cx, c[1]]).unwrap(); g[0] * o[0] + g[1] * o[1] };
+/// assert!(((l(c[0] + e) - l(c[0] - e)) / (2.0 * e) - d[2][0]).abs() < 1e-7);
+/// ```
 #[inline]
 pub fn circumcenter_backward(
     a: Point,
@@ -210,6 +251,17 @@ enum ArgMin {
 
 /// Inclusion scores of a list of triangles, with what the backward pass needs. Reuse one
 /// value across calls to keep its buffers.
+///
+/// ```
+/// use soft_delaunay::InclusionScores;
+/// let p = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.1]];
+/// let mut inc = InclusionScores::default();
+/// // The Delaunay pair, then the flipped pair.
+/// inc.compute(&p, &[[0, 1, 2], [1, 3, 2], [0, 1, 3], [0, 3, 2]], 3)?;
+/// let s = inc.scores();
+/// assert!(s[0] > 0.0 && s[1] > 0.0 && s[2] < 0.0 && s[3] < 0.0);
+/// # Ok::<(), soft_delaunay::DelaunayError>(())
+/// ```
 #[derive(Debug, Clone, Default)]
 pub struct InclusionScores {
     scores: Vec<f64>,
@@ -224,6 +276,13 @@ pub struct InclusionScores {
 
 impl InclusionScores {
     /// Computes `s_triag` for every triangle with neighbourhoods of size `k`.
+    ///
+    /// ```
+    /// use soft_delaunay::{DelaunayError, InclusionScores};
+    /// let mut inc = InclusionScores::default();
+    /// assert_eq!(inc.compute(&[[0.0, 0.0]], &[], 0), Err(DelaunayError::InvalidK));
+    /// assert!(inc.compute(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]], &[[0, 1, 5]], 2).is_err());
+    /// ```
     pub fn compute(
         &mut self,
         points: &[Point],
@@ -291,12 +350,38 @@ impl InclusionScores {
     }
 
     /// The scores, one per triangle, in the order given to [`InclusionScores::compute`].
+    ///
+    /// ```
+    /// use soft_delaunay::InclusionScores;
+    /// let mut inc = InclusionScores::default();
+    /// inc.compute(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]], &[[0, 1, 2]], 2)?;
+    /// // The only triangle of three points is Delaunay.
+    /// assert_eq!(inc.scores().len(), 1);
+    /// assert!(inc.scores()[0] > 0.0);
+    /// # Ok::<(), soft_delaunay::DelaunayError>(())
+    /// ```
     pub fn scores(&self) -> &[f64] {
         &self.scores
     }
 
     /// Backward of the last [`InclusionScores::compute`] (same `points` and `triangles`):
     /// given `∂L/∂s_triag`, writes `∂L/∂points` (overwriting).
+    ///
+    /// ```
+    /// use soft_delaunay::InclusionScores;
+    /// let p = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.1]];
+    /// let t = [[0, 1, 2]];
+    /// let mut inc = InclusionScores::default();
+    /// inc.compute(&p, &t, 3)?;
+    /// let mut d = vec![[0.0; 2]; 4];
+    /// inc.backward(&p, &t, &[1.0], &mut d)?;
+    /// // ∂s/∂x of point 3 against a central difference.
+    /// let e = 1e-6;
+    /// let mut s = |x: f64| { let mut q = p; q[3][0] = x; inc.compute(&q, &t, 3).map(|_| inc.scores()[0]) };
+    /// let fd = (s(1.0 + e)? - s(1.0 - e)?) / (2.0 * e);
+    /// assert!((fd - d[3][0]).abs() < 1e-6);
+    /// # Ok::<(), soft_delaunay::DelaunayError>(())
+    /// ```
     pub fn backward(
         &self,
         points: &[Point],
@@ -387,6 +472,14 @@ pub(crate) fn check_len(
 
 /// `s_triag` of every triangle, with neighbourhoods of size `k` (allocating; see
 /// [`InclusionScores`] to reuse buffers and for the backward pass).
+///
+/// ```
+/// use soft_delaunay::inclusion_scores;
+/// let p = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.1]];
+/// let s = inclusion_scores(&p, &[[0, 1, 2], [0, 1, 3]], 3)?;
+/// assert!(s[0] > 0.0 && s[1] < 0.0);
+/// # Ok::<(), soft_delaunay::DelaunayError>(())
+/// ```
 pub fn inclusion_scores(
     points: &[Point],
     triangles: &[Triangle],

@@ -78,8 +78,18 @@ pub use triangulation::{
 };
 
 /// A point, `[x, y]`.
+///
+/// ```
+/// let p: soft_delaunay::Point = [0.25, 0.75];
+/// assert_eq!(p[1], 0.75);
+/// ```
 pub type Point = [f64; 2];
 /// A triangle as three point indices.
+///
+/// ```
+/// let t: soft_delaunay::Triangle = [2, 0, 1];
+/// assert_eq!(soft_delaunay::ccw(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]], t).len(), 3);
+/// ```
 pub type Triangle = [u32; 3];
 
 /// The README's examples, compiled and run as doc tests.

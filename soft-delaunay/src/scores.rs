@@ -82,6 +82,16 @@ impl Default for ScoreOptions {
 }
 
 /// All scores of one point set; reuse a value across calls to keep its buffers.
+///
+/// ```
+/// use soft_delaunay::{CandidateSet, FaceScores, ScoreOptions};
+/// let p = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.1]];
+/// let mut fs = FaceScores::default();
+/// fs.compute(&p, &[-1.0; 16], ScoreOptions::DEFAULT.with_candidates(CandidateSet::Delaunay))?;
+/// // S votes "no surface" everywhere: every face score is s_surf = −3.
+/// assert!(fs.s.iter().all(|&s| s == -3.0));
+/// # Ok::<(), soft_delaunay::DelaunayError>(())
+/// ```
 #[derive(Debug, Clone, Default)]
 pub struct FaceScores {
     /// The Delaunay triangulation of the points.
@@ -103,6 +113,16 @@ pub struct FaceScores {
 impl FaceScores {
     /// Scores the candidates of `points` with the row-major `n × n` surface matrix `surface`:
     /// [`FaceScores::compute_geometry`] then [`FaceScores::compute_surface`].
+    ///
+    /// ```
+    /// use soft_delaunay::{DelaunayError, FaceScores, ScoreOptions};
+    /// let mut fs = FaceScores::default();
+    /// let p = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+    /// assert!(matches!(fs.compute(&p, &[0.0; 4], ScoreOptions::DEFAULT), Err(DelaunayError::LengthMismatch { .. })));
+    /// fs.compute(&p, &[0.0; 9], ScoreOptions::DEFAULT)?;
+    /// assert_eq!(fs.triangles.len(), 1);
+    /// # Ok::<(), DelaunayError>(())
+    /// ```
     pub fn compute(
         &mut self,
         points: &[Point],
@@ -119,6 +139,17 @@ impl FaceScores {
     /// candidates and `s_triag`. Afterwards [`FaceScores::triangles`] says which entries of
     /// S the surface scores will read (the candidates' edges), so a caller can evaluate S
     /// only there before [`FaceScores::compute_surface`].
+    ///
+    /// ```
+    /// use soft_delaunay::{FaceScores, ScoreOptions};
+    /// let p = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.1]];
+    /// let mut fs = FaceScores::default();
+    /// fs.compute_geometry(&p, ScoreOptions::DEFAULT)?;
+    /// // The candidates (and so the entries of S the surface scores read) are known now.
+    /// assert_eq!(fs.triangles.len(), 4);
+    /// assert_eq!(fs.s_triag.len(), 4);
+    /// # Ok::<(), soft_delaunay::DelaunayError>(())
+    /// ```
     pub fn compute_geometry(
         &mut self,
         points: &[Point],
@@ -139,6 +170,17 @@ impl FaceScores {
     /// The other half: `s_surf` and `s` of the candidates of the last
     /// [`FaceScores::compute_geometry`] from the `n × n` surface matrix (only the candidates'
     /// edges are read).
+    ///
+    /// ```
+    /// use soft_delaunay::{FaceScores, ScoreOptions};
+    /// let p = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+    /// let mut fs = FaceScores::default();
+    /// assert!(fs.compute_surface(&[0.0; 9], 3).is_err()); // geometry first
+    /// fs.compute_geometry(&p, ScoreOptions::DEFAULT)?;
+    /// fs.compute_surface(&[0.5; 9], 3)?;
+    /// assert_eq!(fs.s_surf, vec![1.5]);
+    /// # Ok::<(), soft_delaunay::DelaunayError>(())
+    /// ```
     pub fn compute_surface(&mut self, surface: &[f64], n: usize) -> Result<(), DelaunayError> {
         let Some(opts) = self.opts else {
             return Err(DelaunayError::LengthMismatch {
@@ -155,6 +197,19 @@ impl FaceScores {
 
     /// Backward of the last [`FaceScores::compute`] (same `points`): given `∂L/∂s`, writes
     /// `∂L/∂points` and `∂L/∂surface` (both overwritten; the latter symmetric).
+    ///
+    /// ```
+    /// use soft_delaunay::{FaceScores, ScoreOptions};
+    /// let p = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+    /// let mut fs = FaceScores::default();
+    /// fs.compute(&p, &[-1.0; 9], ScoreOptions::DEFAULT)?;
+    /// let (mut dp, mut ds) = (vec![[0.0; 2]; 3], vec![0.0; 9]);
+    /// fs.backward(&p, &[1.0], &mut dp, &mut ds)?;
+    /// // s = s_surf here (S is very negative), so the points get no gradient and S gets 3 units.
+    /// assert!(dp.iter().flatten().all(|&g| g == 0.0));
+    /// assert_eq!(ds.iter().sum::<f64>(), 3.0);
+    /// # Ok::<(), soft_delaunay::DelaunayError>(())
+    /// ```
     pub fn backward(
         &mut self,
         points: &[Point],
@@ -193,6 +248,17 @@ impl FaceScores {
 
 /// [`FaceScores::compute`] over many point sets, one per rayon task. `out` is resized and
 /// its buffers reused; `sets[i] = (points, surface matrix)`.
+///
+/// ```
+/// use soft_delaunay::{ScoreOptions, score_batch};
+/// let a = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+/// let b = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.1]];
+/// let (sa, sb) = (vec![0.0; 9], vec![0.0; 16]);
+/// let mut out = Vec::new();
+/// score_batch(&[(&a[..], &sa[..]), (&b[..], &sb[..])], ScoreOptions::DEFAULT, &mut out)?;
+/// assert_eq!((out[0].triangles.len(), out[1].triangles.len()), (1, 4));
+/// # Ok::<(), soft_delaunay::DelaunayError>(())
+/// ```
 pub fn score_batch(
     sets: &[(&[Point], &[f64])],
     opts: ScoreOptions,

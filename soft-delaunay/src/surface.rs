@@ -14,6 +14,14 @@ use crate::inclusion::check_len;
 use crate::triangulation::validate_triangles;
 
 /// `s_surf` for every triangle, with `s` the row-major `n × n` surface matrix.
+///
+/// ```
+/// use soft_delaunay::surface_scores;
+/// // S over 3 vertices, row-major; the face (0, 1, 2) scores S01 + S12 + S20.
+/// let s = [0.0, 1.0, 2.0, 1.0, 0.0, 3.0, 2.0, 3.0, 0.0];
+/// assert_eq!(surface_scores(&s, 3, &[[0, 1, 2]])?, vec![6.0]);
+/// # Ok::<(), soft_delaunay::DelaunayError>(())
+/// ```
 pub fn surface_scores(
     s: &[f64],
     n: usize,
@@ -33,6 +41,17 @@ pub fn surface_scores(
 }
 
 /// Backward of [`surface_scores`]: adds `∂L/∂S` (symmetric) into `d_s`.
+///
+/// ```
+/// use soft_delaunay::{surface_scores, surface_scores_backward};
+/// let mut d_s = vec![0.0; 9];
+/// surface_scores_backward(3, &[[0, 1, 2]], &[1.0], &mut d_s)?;
+/// // Linear in S: the gradient dotted with S is the score itself.
+/// let s = [0.0, 1.0, 2.0, 1.0, 0.0, 3.0, 2.0, 3.0, 0.0];
+/// let dot: f64 = d_s.iter().zip(&s).map(|(g, v)| g * v).sum();
+/// assert_eq!(dot, surface_scores(&s, 3, &[[0, 1, 2]])?[0]);
+/// # Ok::<(), soft_delaunay::DelaunayError>(())
+/// ```
 pub fn surface_scores_backward(
     n: usize,
     triangles: &[Triangle],
@@ -52,6 +71,15 @@ pub fn surface_scores_backward(
 }
 
 /// Face scores `s = min(s_triag/τ, s_surf)`.
+///
+/// ```
+/// use soft_delaunay::face_scores;
+/// // min(s_triag/τ, s_surf) with τ = 0.01.
+/// let s = face_scores(&[0.01, -0.02], &[0.5, 3.0], 0.01)?;
+/// assert_eq!(s, vec![0.5, -2.0]);
+/// assert!(face_scores(&[0.0], &[0.0], 0.0).is_err());
+/// # Ok::<(), soft_delaunay::DelaunayError>(())
+/// ```
 pub fn face_scores(s_triag: &[f64], s_surf: &[f64], tau: f64) -> Result<Vec<f64>, DelaunayError> {
     check_tau(tau)?;
     check_len("s_surf", s_triag.len(), s_surf.len())?;
@@ -74,6 +102,15 @@ fn check_tau(tau: f64) -> Result<(), DelaunayError> {
 }
 
 /// Backward of [`face_scores`]: writes `∂L/∂s_triag` and `∂L/∂s_surf` (overwriting).
+///
+/// ```
+/// use soft_delaunay::face_scores_backward;
+/// let (mut dt, mut ds) = ([0.0; 2], [0.0; 2]);
+/// face_scores_backward(&[0.01, -0.02], &[0.5, 3.0], 0.01, &[1.0, 1.0], &mut dt, &mut ds)?;
+/// // Face 0 takes the s_surf side, face 1 the s_triag side (∂/∂s_triag = 1/τ).
+/// assert_eq!((dt, ds), ([0.0, 100.0], [1.0, 0.0]));
+/// # Ok::<(), soft_delaunay::DelaunayError>(())
+/// ```
 pub fn face_scores_backward(
     s_triag: &[f64],
     s_surf: &[f64],

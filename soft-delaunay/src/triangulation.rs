@@ -6,12 +6,29 @@ use spade::{DelaunayTriangulation, HasPosition, Point2, Triangulation as _};
 
 /// Largest coordinate magnitude accepted, chosen so that the squared lengths and products
 /// used by the scores cannot overflow `f64`.
+///
+/// ```
+/// use soft_delaunay::{MAX_COORDINATE, validate_points};
+/// assert!(validate_points(&[[MAX_COORDINATE, 0.0]]).is_ok());
+/// assert!(validate_points(&[[MAX_COORDINATE * 10.0, 0.0]]).is_err());
+/// ```
 pub const MAX_COORDINATE: f64 = 1e30;
 /// Smallest non-zero coordinate magnitude accepted (spade's exact predicates underflow
 /// below it).
+///
+/// ```
+/// use soft_delaunay::MIN_COORDINATE;
+/// assert!(MIN_COORDINATE > 0.0 && MIN_COORDINATE < 1e-30);
+/// ```
 pub const MIN_COORDINATE: f64 = spade::MIN_ALLOWED_VALUE;
 
 /// Checks that every point is finite and inside the supported range.
+///
+/// ```
+/// use soft_delaunay::{DelaunayError, validate_points};
+/// assert!(validate_points(&[[0.0, 1.0], [1e-3, -2.0]]).is_ok());
+/// assert!(matches!(validate_points(&[[f64::NAN, 0.0]]), Err(DelaunayError::NonFinite { index: 0, .. })));
+/// ```
 pub fn validate_points(points: &[Point]) -> Result<(), DelaunayError> {
     for (index, p) in points.iter().enumerate() {
         if !(p[0].is_finite() && p[1].is_finite()) {
@@ -69,6 +86,13 @@ impl HasPosition for Vertex {
 /// the lowest input index represents them, and [`Triangulation::representative`] maps every
 /// input index to its representative. Fewer than three distinct points, or all of them
 /// collinear, give an empty triangulation.
+///
+/// ```
+/// use soft_delaunay::triangulate;
+/// let t = triangulate(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.1]])?;
+/// assert_eq!((t.faces().len(), t.interior_edges().len(), t.duplicate_count()), (2, 1, 0));
+/// # Ok::<(), soft_delaunay::DelaunayError>(())
+/// ```
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Triangulation {
     faces: Vec<Triangle>,
@@ -79,17 +103,42 @@ pub struct Triangulation {
 
 impl Triangulation {
     /// Delaunay faces, CCW, as input indices.
+    ///
+    /// ```
+    /// use soft_delaunay::triangulate;
+    /// let p = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+    /// let t = triangulate(&p)?;
+    /// let [a, b, c] = t.faces()[0].map(|i| p[i as usize]);
+    /// assert!((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]) > 0.0); // CCW
+    /// # Ok::<(), soft_delaunay::DelaunayError>(())
+    /// ```
     pub fn faces(&self) -> &[Triangle] {
         &self.faces
     }
 
     /// `representative()[i]` is the input index that stands for point `i` (itself unless it
     /// duplicates an earlier point exactly).
+    ///
+    /// ```
+    /// use soft_delaunay::triangulate;
+    /// // Point 3 repeats point 0: it is represented by 0 and used by no face.
+    /// let t = triangulate(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 0.0]])?;
+    /// assert_eq!(t.representative(), &[0, 1, 2, 0]);
+    /// assert!(t.faces().iter().all(|f| !f.contains(&3)));
+    /// # Ok::<(), soft_delaunay::DelaunayError>(())
+    /// ```
     pub fn representative(&self) -> &[u32] {
         &self.representative
     }
 
     /// Number of input points that duplicate an earlier one.
+    ///
+    /// ```
+    /// use soft_delaunay::triangulate;
+    /// let t = triangulate(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 0.0], [1.0, 0.0]])?;
+    /// assert_eq!(t.duplicate_count(), 2);
+    /// # Ok::<(), soft_delaunay::DelaunayError>(())
+    /// ```
     pub fn duplicate_count(&self) -> usize {
         self.representative
             .iter()
@@ -100,12 +149,31 @@ impl Triangulation {
 
     /// Interior edges as `[a, b, c, d]`: edge `ab`, with `c` and `d` the opposite vertices of
     /// its two faces.
+    ///
+    /// ```
+    /// use soft_delaunay::triangulate;
+    /// let t = triangulate(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.1]])?;
+    /// let [a, b, c, d] = t.interior_edges()[0];
+    /// // The shared edge ab and the two opposite corners: all four points.
+    /// let mut all = [a, b, c, d];
+    /// all.sort();
+    /// assert_eq!(all, [0, 1, 2, 3]);
+    /// # Ok::<(), soft_delaunay::DelaunayError>(())
+    /// ```
     pub fn interior_edges(&self) -> &[[u32; 4]] {
         &self.interior_edges
     }
 }
 
 /// Triangulates `points`. Errors only on non-finite or out-of-range coordinates.
+///
+/// ```
+/// use soft_delaunay::triangulate;
+/// // Collinear or fewer than three points: no faces, no error.
+/// assert!(triangulate(&[[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]])?.faces().is_empty());
+/// assert!(triangulate(&[])?.faces().is_empty());
+/// # Ok::<(), soft_delaunay::DelaunayError>(())
+/// ```
 pub fn triangulate(points: &[Point]) -> Result<Triangulation, DelaunayError> {
     validate_points(points)?;
     if points.len() > u32::MAX as usize {
@@ -197,6 +265,13 @@ fn orient_sign(a: Point, b: Point, c: Point) -> f64 {
 }
 
 /// Reorders a triangle to CCW (positive signed area); collinear triples are left as given.
+///
+/// ```
+/// use soft_delaunay::ccw;
+/// let p = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+/// assert_eq!(ccw(&p, [0, 2, 1]), [0, 1, 2]);
+/// assert_eq!(ccw(&p, [0, 1, 2]), [0, 1, 2]);
+/// ```
 pub fn ccw(points: &[Point], t: Triangle) -> Triangle {
     let [a, b, c] = t.map(|i| points[i as usize]);
     if cross(a, b, c) < 0.0 {
@@ -207,6 +282,17 @@ pub fn ccw(points: &[Point], t: Triangle) -> Triangle {
 }
 
 /// Which triangles get scored and rendered.
+///
+/// ```
+/// use soft_delaunay::{CandidateSet, candidates, triangulate};
+/// let p = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.1]];
+/// let t = triangulate(&p)?;
+/// let count = |s| candidates(&p, &t, s).map(|c| c.len());
+/// assert_eq!(count(CandidateSet::Delaunay)?, 2);
+/// assert_eq!(count(CandidateSet::DelaunayAndFlips)?, 4);
+/// assert_eq!(count(CandidateSet::Dst { k: 3 })?, 4); // every triangle of 4 points
+/// # Ok::<(), soft_delaunay::DelaunayError>(())
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum CandidateSet {
     /// The Delaunay faces only.
@@ -226,6 +312,16 @@ pub enum CandidateSet {
 
 /// The candidate triangles of `set` (CCW, deduplicated). For `Dst`, `points` must be the
 /// same points that were triangulated.
+///
+/// ```
+/// use soft_delaunay::{CandidateSet, candidates, triangulate};
+/// // Five points, k = n − 1: all C(5, 3) = 10 triangles, CCW, deduplicated.
+/// let p = [[0.0, 0.0], [2.0, 0.1], [0.1, 2.0], [2.1, 2.0], [1.0, 0.9]];
+/// let t = triangulate(&p)?;
+/// let c = candidates(&p, &t, CandidateSet::Dst { k: 4 })?;
+/// assert_eq!(c.len(), 10);
+/// # Ok::<(), soft_delaunay::DelaunayError>(())
+/// ```
 pub fn candidates(
     points: &[Point],
     tri: &Triangulation,
