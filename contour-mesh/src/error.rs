@@ -1,11 +1,31 @@
 //! What can be wrong with the input, and the limits the crate enforces.
 
 /// Largest accepted image side, in pixels.
+///
+/// ```
+/// use contour_mesh::{ContourError, MAX_SIDE, MeshOptions, mesh_image};
+/// let e = mesh_image(&[], MAX_SIDE + 1, 1, &MeshOptions::DEFAULT).unwrap_err();
+/// assert!(matches!(e, ContourError::InvalidImageSize { .. }));
+/// ```
 pub const MAX_SIDE: usize = 4096;
 /// Largest accepted pixel count (`width × height`).
+///
+/// ```
+/// use contour_mesh::{MAX_PIXELS, MAX_SIDE, MeshOptions, mesh_image};
+/// assert!(MAX_PIXELS < MAX_SIDE * MAX_SIDE);
+/// // Within both limits per side, over the pixel limit: refused before allocating.
+/// assert!(mesh_image(&[], MAX_SIDE, MAX_SIDE, &MeshOptions::DEFAULT).is_err());
+/// ```
 pub const MAX_PIXELS: usize = 1 << 22;
 
 /// What was wrong with the input.
+///
+/// ```
+/// use contour_mesh::{ContourError, MeshOptions, mesh_image};
+/// let e = mesh_image(&[0.0; 3], 2, 2, &MeshOptions::DEFAULT).unwrap_err();
+/// assert_eq!(e, ContourError::PixelCount { width: 2, height: 2, expected: 4, got: 3 });
+/// assert_eq!(e.to_string(), "pixels: 3 values for a 2x2 image, expected 4");
+/// ```
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum ContourError {

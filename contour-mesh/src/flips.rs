@@ -12,6 +12,13 @@ use crate::{Face, Point};
 use std::collections::HashMap;
 
 /// Knupp's shape `4√3·A/Σl²` with the signed area (≤ 0 for inverted or flat faces).
+///
+/// ```
+/// use contour_mesh::shape_signed;
+/// let h = 3f64.sqrt() / 2.0;
+/// assert!((shape_signed([0.0, 0.0], [1.0, 0.0], [0.5, h]) - 1.0).abs() < 1e-12);
+/// assert!(shape_signed([0.0, 0.0], [0.5, h], [1.0, 0.0]) < 0.0); // listed clockwise
+/// ```
 pub fn shape_signed(a: Point, b: Point, c: Point) -> f64 {
     let area2 = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
     let l2 = |p: Point, q: Point| (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2);

@@ -59,8 +59,18 @@ pub use mesh::{ImageMesh, contours, mesh_image};
 pub use options::MeshOptions;
 
 /// A point `[x, y]` in the pixel frame.
+///
+/// ```
+/// let p: contour_mesh::Point = [0.5, 0.5]; // the centre of pixel (0, 0)
+/// assert_eq!(p, [0.5, 0.5]);
+/// ```
 pub type Point = [f64; 2];
 /// A triangle as three vertex indices.
+///
+/// ```
+/// let f: contour_mesh::Face = [0, 1, 2];
+/// assert_eq!(f[2], 2);
+/// ```
 pub type Face = [u32; 3];
 
 /// The README's examples, compiled and run as doc tests.

@@ -18,7 +18,7 @@
 use crate::Point;
 
 /// Fraction of a cell edge kept between a crossing and the edge's centres.
-pub const CLEARANCE: f64 = 0.1;
+pub(crate) const CLEARANCE: f64 = 0.1;
 
 /// Which padded centres are ink. Padded centre `(R, C)` is image pixel `(R − 1, C − 1)`;
 /// in the grid frame (`g = pixel frame + 0.5`) it sits at the integer point `(C, R)`.
