@@ -28,7 +28,7 @@
 //!
 //! The triangulation uses spade's `bulk_load`, not `bulk_load_stable`: every vertex carries
 //! its input index, so the insertion order spade picks does not matter, and the stable
-//! loader measured 1.4× slower on 81 points. Both are deterministic. Duplicates are found
+//! loader is the slower of the two. Both are deterministic. Duplicates are found
 //! only when spade reports fewer vertices than points (it merges equal positions); only then
 //! is the explicit duplicate map built and the rest triangulated again.
 //!
