@@ -4,8 +4,8 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use meshformer::data::{Split, load_mnist};
-use meshformer::eval::predict;
 use meshformer::model::{Model, ModelConfig};
+use meshformer::predict::predict;
 use meshformer::train::{TrainConfig, Trainer};
 use std::hint::black_box;
 use std::path::Path;

@@ -6,9 +6,9 @@
 //! ```
 
 use meshformer::data::{Split, VIEW_SIDE, load_mnist};
-use meshformer::eval::predict;
 use meshformer::export::{to_png, to_svg};
 use meshformer::model::ModelConfig;
+use meshformer::predict::predict;
 use meshformer::train::{TrainConfig, Trainer};
 use std::path::Path;
 use std::time::Instant;

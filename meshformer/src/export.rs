@@ -11,7 +11,7 @@
 //! - PNG: the image with filled visible faces and the wireframe of hidden ones.
 
 use crate::error::Error;
-use crate::eval::PredictedMesh;
+use crate::predict::PredictedMesh;
 use serde_json::json;
 use soft_raster::{Rgba, Style, draw_mesh};
 use std::fmt::Write;

@@ -10,7 +10,8 @@
 //!
 //! ```
 //! use meshformer::data::NativeImage;
-//! use meshformer::eval::{evaluate_mesh, predict};
+//! use meshformer::eval::evaluate_mesh;
+//! use meshformer::predict::predict;
 //! use meshformer::methods::{MeshSettings, Method, mesh_native};
 //! use meshformer::model::{Model, ModelConfig};
 //!
@@ -41,6 +42,7 @@ pub mod data;
 pub mod error;
 pub mod eval;
 pub mod export;
+pub mod files;
 pub mod geometry_head;
 pub mod layers;
 pub mod methods;
@@ -48,6 +50,7 @@ pub mod model;
 pub mod optim;
 pub mod params;
 pub mod pipeline;
+pub mod predict;
 pub mod real;
 pub mod refine;
 pub mod refined;

@@ -13,8 +13,8 @@
 
 use crate::data::{NativeImage, VIEW_SIDE};
 use crate::error::Error;
-use crate::eval::PredictedMesh;
 use crate::model::Model;
+use crate::predict::PredictedMesh;
 use crate::refined::{RefinedConfig, refine_mesh};
 use contour_mesh::{MeshOptions, mesh_image};
 use serde::{Deserialize, Serialize};
@@ -164,7 +164,7 @@ pub fn mesh_native(
                 return Err(Error::Invalid("the model method needs a model".into()));
             };
             let (view, _) = image.view();
-            let mut mesh = crate::eval::predict(model, params, &view)?;
+            let mut mesh = crate::predict::predict(model, params, &view)?;
             if let Some(steps) = s.steps.filter(|&n| n > 0) {
                 let cfg = crate::refine::RefineConfig {
                     steps,

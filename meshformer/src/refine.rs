@@ -6,9 +6,9 @@
 //! Backward: `∂L/∂o = ∂L/∂v ⊙ (1 − v²)`, `∂L/∂P = (∂L/∂S + ∂L/∂Sᵀ)/2`.
 
 use crate::error::Error;
-use crate::eval::{PredictedMesh, mesh_from};
 use crate::optim::Adam;
 use crate::pipeline::{LossConfig, Workspace, loss_backward, loss_forward, target_of};
+use crate::predict::{PredictedMesh, mesh_from};
 use ndarray::Array2;
 
 /// Refinement settings.

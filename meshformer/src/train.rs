@@ -16,8 +16,7 @@ use crate::model::{Model, ModelConfig};
 use crate::optim::{AdamW, AdamWConfig, Schedule};
 use crate::pipeline::{LossConfig, SampleStats, StepBuffers, Workspace, batch_step};
 
-/// Samples a worker runs through the model at once (stacked into one GEMM per layer).
-pub const CHUNK: usize = 16;
+use crate::predict::CHUNK;
 use rand::{RngExt, SeedableRng, rngs::StdRng};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};

@@ -3,8 +3,8 @@
 
 use meshformer::checkpoint;
 use meshformer::data::{Split, load_mnist};
-use meshformer::eval::predict_batch;
 use meshformer::model::ForwardCache;
+use meshformer::predict::predict_batch;
 use std::path::Path;
 
 #[test]

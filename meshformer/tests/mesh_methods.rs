@@ -4,9 +4,10 @@
 
 use mesh_metrics::{binary_image_topology, mesh_topology};
 use meshformer::data::NativeImage;
-use meshformer::eval::{PredictedMesh, evaluate_mesh};
+use meshformer::eval::evaluate_mesh;
 use meshformer::export::{Format, to_json};
 use meshformer::methods::{MeshSettings, Method, ink_mask, mesh_native};
+use meshformer::predict::PredictedMesh;
 use meshformer::refined::{RefinedConfig, refine_mesh};
 use proptest::prelude::*;
 use std::path::Path;

@@ -61,21 +61,22 @@
 
 mod error;
 mod inclusion;
+mod knn;
 mod scores;
 mod surface;
 mod triangulation;
+mod validate;
 
 pub use error::DelaunayError;
 pub use inclusion::{
     DEGENERATE_RELATIVE_AREA, DEGENERATE_SCORE, InclusionScores, circumcenter,
-    circumcenter_backward, inclusion_scores, nearest_neighbours,
+    circumcenter_backward, inclusion_scores,
 };
+pub use knn::nearest_neighbours;
 pub use scores::{FaceScores, ScoreOptions, score_batch};
 pub use surface::{face_scores, face_scores_backward, surface_scores, surface_scores_backward};
-pub use triangulation::{
-    CandidateSet, MAX_COORDINATE, MIN_COORDINATE, Triangulation, candidates, ccw, triangulate,
-    validate_points,
-};
+pub use triangulation::{CandidateSet, Triangulation, candidates, ccw, triangulate};
+pub use validate::{MAX_COORDINATE, MIN_COORDINATE, validate_points};
 
 /// A point, `[x, y]`.
 ///

@@ -2,9 +2,10 @@
 //! score `s`, with one backward pass into the points and the surface matrix.
 
 use crate::error::DelaunayError;
-use crate::inclusion::{InclusionScores, check_len};
+use crate::inclusion::InclusionScores;
 use crate::surface::{face_scores, face_scores_backward, surface_scores, surface_scores_backward};
 use crate::triangulation::{CandidateSet, Triangulation, candidates, triangulate};
+use crate::validate::check_len;
 use crate::{Point, Triangle};
 
 /// Options of [`FaceScores::compute`]. Start from [`ScoreOptions::DEFAULT`] and change

@@ -10,8 +10,7 @@
 
 use crate::Triangle;
 use crate::error::DelaunayError;
-use crate::inclusion::check_len;
-use crate::triangulation::validate_triangles;
+use crate::validate::{check_len, validate_triangles};
 
 /// `s_surf` for every triangle, with `s` the row-major `n × n` surface matrix.
 ///

@@ -4,10 +4,11 @@
 use clap::Args;
 use clap::builder::TypedValueParser;
 use meshformer::Error;
-use meshformer::checkpoint::write_atomic;
 use meshformer::data::{Split, VIEW_SIDE, load_mnist};
-use meshformer::eval::{evaluate, predict};
+use meshformer::eval::evaluate;
 use meshformer::export::{to_json, to_png, to_svg};
+use meshformer::files::write_atomic;
+use meshformer::predict::predict;
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]

@@ -106,7 +106,7 @@ pub fn run(a: EvalArgs) -> Result<(), Error> {
 }
 
 fn write_png(path: &Path, pic: &soft_raster::Rgba) -> Result<(), Error> {
-    meshformer::checkpoint::write_atomic(path, &pic.to_png()?)
+    meshformer::files::write_atomic(path, &pic.to_png()?)
 }
 
 fn plot(

@@ -3,10 +3,10 @@
 use clap::Args;
 use clap::builder::TypedValueParser;
 use meshformer::Error;
-use meshformer::checkpoint::write_atomic;
 use meshformer::data::{VIEW_SIDE, load_idx_images};
-use meshformer::eval::mesh_from;
 use meshformer::export::picture;
+use meshformer::files::write_atomic;
+use meshformer::predict::mesh_from;
 use soft_raster::Rgba;
 use std::path::PathBuf;
 

@@ -2,9 +2,9 @@
 
 use clap::Args;
 use meshformer::Error;
-use meshformer::checkpoint::write_atomic;
 use meshformer::data::{NativeImage, load_idx_images, load_native};
 use meshformer::export::Format;
+use meshformer::files::write_atomic;
 use meshformer::methods::{MeshSettings, Method, ink_mask, mesh_native};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -140,7 +140,7 @@ pub fn run(a: MeshArgs) -> Result<(), Error> {
                 src.display(),
                 settings.classical.threshold
             );
-            meshformer::eval::PredictedMesh {
+            meshformer::predict::PredictedMesh {
                 vertices: Vec::new(),
                 faces: Vec::new(),
                 all_faces: Vec::new(),
