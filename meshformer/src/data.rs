@@ -274,6 +274,24 @@ pub fn upsample(images: &Images, factor: usize) -> Result<Images, Error> {
     })
 }
 
+/// A point of a `width × height` image's pixel frame (x right, y down, origin at the
+/// top-left corner, pixel `(r, c)` centred at `(c + 0.5, r + 0.5)`) in its NDC (the image
+/// covering `[-1, 1]²`).
+pub fn pixel_to_ndc(p: [f64; 2], width: usize, height: usize) -> [f64; 2] {
+    [
+        -1.0 + 2.0 * p[0] / width as f64,
+        -1.0 + 2.0 * p[1] / height as f64,
+    ]
+}
+
+/// The inverse of [`pixel_to_ndc`].
+pub fn ndc_to_pixel(p: [f64; 2], width: usize, height: usize) -> [f64; 2] {
+    [
+        (p[0] + 1.0) * width as f64 / 2.0,
+        (p[1] + 1.0) * height as f64 / 2.0,
+    ]
+}
+
 /// The side of the model's view, MNIST's frame.
 pub const VIEW_SIDE: usize = 28;
 

@@ -10,6 +10,7 @@
 //!   texture coordinates mapping the image.
 //! - PNG: the image with filled visible faces and the wireframe of hidden ones.
 
+use crate::data::ndc_to_pixel;
 use crate::error::Error;
 use crate::predict::PredictedMesh;
 use serde_json::json;
@@ -59,14 +60,6 @@ impl Format {
             Format::Json => to_json(mesh, width, height).into_bytes(),
         })
     }
-}
-
-/// A vertex in NDC → the pixel frame of a `width × height` image.
-pub fn ndc_to_pixel(p: [f64; 2], width: usize, height: usize) -> [f64; 2] {
-    [
-        (p[0] + 1.0) * width as f64 / 2.0,
-        (p[1] + 1.0) * height as f64 / 2.0,
-    ]
 }
 
 /// The JSON object (visible faces only): `vertices` (NDC), `vertices_px`, `faces`,

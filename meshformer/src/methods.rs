@@ -11,7 +11,7 @@
 //! Every mesh comes back in the image's NDC (x right, y down, the image covering
 //! `[-1, 1]²`), with the vertex budget [`MeshSettings::max_vertices`].
 
-use crate::data::{NativeImage, VIEW_SIDE};
+use crate::data::{NativeImage, VIEW_SIDE, pixel_to_ndc};
 use crate::error::Error;
 use crate::model::Model;
 use crate::predict::PredictedMesh;
@@ -72,14 +72,6 @@ impl MeshSettings {
     pub fn max_vertices(&self) -> usize {
         self.classical.max_vertices
     }
-}
-
-/// A pixel-frame point of a `width × height` image in its NDC.
-pub fn pixel_to_ndc(p: [f64; 2], width: usize, height: usize) -> [f64; 2] {
-    [
-        -1.0 + 2.0 * p[0] / width as f64,
-        -1.0 + 2.0 * p[1] / height as f64,
-    ]
 }
 
 /// A mesh whose every face is visible (no surface matrix).

@@ -33,6 +33,7 @@
 //! or removed, flips keeping the edge graph manifold — the start's components and holes.
 //! The result is the state with the smallest quality term seen.
 
+use crate::data::pixel_to_ndc;
 use crate::error::Error;
 use crate::optim::Adam;
 use contour_mesh::{Face, boundary_edges, clearance_penalty, flip_for_quality, shape_signed};
@@ -108,17 +109,6 @@ pub struct RefinedStats {
     pub quality_end: f64,
 }
 
-fn to_ndc(x: &[[f64; 2]], width: usize, height: usize) -> Vec<[f64; 2]> {
-    x.iter()
-        .map(|p| {
-            [
-                -1.0 + 2.0 * p[0] / width as f64,
-                -1.0 + 2.0 * p[1] / height as f64,
-            ]
-        })
-        .collect()
-}
-
 /// Quality term `w · mean_f (1/q_f − 1)`, its gradient added into `grad` when given.
 fn quality(x: &[[f64; 2]], faces: &[Face], weight: f64, grad: Option<&mut [[f64; 2]]>) -> f64 {
     let n = faces.len().max(1) as f64;
@@ -147,7 +137,8 @@ fn hard_check(
     width: usize,
     height: usize,
 ) -> Result<(usize, usize), Error> {
-    let count = hard_coverage(&to_ndc(x, width, height), faces, None, width, height)?;
+    let ndc: Vec<[f64; 2]> = x.iter().map(|&p| pixel_to_ndc(p, width, height)).collect();
+    let count = hard_coverage(&ndc, faces, None, width, height)?;
     let wrong = count
         .iter()
         .zip(mask)

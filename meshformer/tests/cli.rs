@@ -1,23 +1,8 @@
 //! The command line on bad input: a clear message on stderr and a non-zero exit, never a
 //! panic; and the happy paths of `mesh` and `eval` on a freshly trained tiny model.
 
-use std::path::Path;
-use std::process::{Command, Output};
-
-fn meshformer(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_meshformer"))
-        .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn fails_with(out: &Output, needle: &str) {
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "succeeded: {err}");
-    assert!(err.contains(needle), "stderr lacks {needle:?}: {err}");
-    assert!(!err.contains("panicked"), "panicked: {err}");
-}
+mod common;
+use common::{fails_with, meshformer};
 
 #[test]
 fn bad_input_is_a_message_and_a_non_zero_exit() {

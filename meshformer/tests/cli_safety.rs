@@ -2,27 +2,13 @@
 //! per row of the README's "Nothing is lost" table, on the real binary in temporary
 //! directories.
 
+mod common;
+use common::{bin, fails_with, meshformer};
+
 use meshformer::checkpoint;
 use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
-
-fn bin() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_meshformer"));
-    c.current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."));
-    c
-}
-
-fn meshformer(args: &[&str]) -> Output {
-    bin().args(args).output().unwrap()
-}
-
-fn fails_with(out: &Output, needle: &str) {
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "succeeded: {err}");
-    assert!(err.contains(needle), "stderr lacks {needle:?}: {err}");
-    assert!(!err.contains("panicked"), "panicked: {err}");
-}
 
 fn tiny_run(out: &str, steps: &str) -> Vec<String> {
     [

@@ -2,6 +2,9 @@
 //! coverage or topology, exported files round-trip to the same metrics, and `mesh` never
 //! loses a file or meshes a blank image.
 
+mod common;
+use common::meshformer;
+
 use mesh_metrics::{binary_image_topology, mesh_topology};
 use meshformer::data::NativeImage;
 use meshformer::eval::evaluate_mesh;
@@ -11,7 +14,6 @@ use meshformer::predict::PredictedMesh;
 use meshformer::refined::{RefinedConfig, refine_mesh};
 use proptest::prelude::*;
 use std::path::Path;
-use std::process::{Command, Output};
 
 /// A random blob image: a few discs and rings, anti-aliased.
 fn blobs(w: usize, h: usize, seed: u64) -> NativeImage {
@@ -197,14 +199,6 @@ fn every_format_states_its_frame() {
     assert!(svg.contains("viewBox=\"0 0 30 20\"") && svg.contains("pixel frame"));
     let png = Format::Png.encode(&mesh, &img.pixels, 30, 20, 2).unwrap();
     assert_eq!(&png[1..4], b"PNG");
-}
-
-fn meshformer(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_meshformer"))
-        .current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
-        .args(args)
-        .output()
-        .unwrap()
 }
 
 fn png(w: u32, h: u32, f: impl Fn(u32, u32) -> [u8; 4]) -> Vec<u8> {
