@@ -67,7 +67,7 @@ pub fn save(
         model: model.config.clone(),
         train,
     };
-    let json = serde_json::to_string_pretty(&meta).map_err(|e| Error::Invalid(e.to_string()))?;
+    let json = serde_json::to_string_pretty(&meta)?;
     let mut owned: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
     for s in model.layout().specs() {
         owned.push((
@@ -102,9 +102,7 @@ pub fn save(
             } else {
                 Dtype::F32
             };
-            TensorView::new(dtype, s.clone(), b)
-                .map(|t| (n.clone(), t))
-                .map_err(|e| Error::Invalid(e.to_string()))
+            TensorView::new(dtype, s.clone(), b).map(|t| (n.clone(), t))
         })
         .collect::<Result<_, _>>()?;
     let mut md = HashMap::new();

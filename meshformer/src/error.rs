@@ -141,6 +141,21 @@ pub enum Error {
     /// From the metrics.
     #[error(transparent)]
     Metrics(#[from] mesh_metrics::MetricsError),
+    /// An output exists and `--force` was not given.
+    #[error("{path} exists; pass --force to overwrite it")]
+    Exists {
+        /// The existing file.
+        path: PathBuf,
+    },
+    /// A description could not be written or read as JSON.
+    #[error("JSON: {0}")]
+    Json(#[from] serde_json::Error),
+    /// A safetensors buffer could not be built or read.
+    #[error("safetensors: {0}")]
+    SafeTensors(#[from] safetensors::SafeTensorError),
+    /// The worker thread pool could not be started.
+    #[error("thread pool: {0}")]
+    ThreadPool(#[from] rayon::ThreadPoolBuildError),
 }
 
 impl Error {

@@ -188,8 +188,7 @@ impl Trainer {
             .collect::<Result<_, Error>>()?;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(config.threads)
-            .build()
-            .map_err(|e| Error::Invalid(e.to_string()))?;
+            .build()?;
         Ok(Trainer {
             config,
             model,
@@ -238,7 +237,7 @@ impl Trainer {
             step: self.opt.step,
             schedule: self.config.schedule(),
         };
-        let json = serde_json::to_value(&state).map_err(|e| Error::Invalid(e.to_string()))?;
+        let json = serde_json::to_value(&state)?;
         checkpoint::save(
             path,
             &self.model,

@@ -65,4 +65,16 @@ pub enum DelaunayError {
     /// K must be at least 1.
     #[error("the neighbour count K must be at least 1")]
     InvalidK,
+    /// A method that needs an earlier step was called first (the surface scores before the
+    /// geometry, a backward before its forward).
+    #[error("{method} needs {needs} first")]
+    NoForward {
+        /// What was called.
+        method: &'static str,
+        /// What must come before it.
+        needs: &'static str,
+    },
+    /// spade refused the points (not expected after validation; kept typed).
+    #[error("the triangulation failed: {0}")]
+    Triangulation(String),
 }

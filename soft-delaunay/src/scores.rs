@@ -184,10 +184,9 @@ impl FaceScores {
     /// ```
     pub fn compute_surface(&mut self, surface: &[f64], n: usize) -> Result<(), DelaunayError> {
         let Some(opts) = self.opts else {
-            return Err(DelaunayError::LengthMismatch {
-                what: "scores (surface before geometry)",
-                expected: 0,
-                got: 0,
+            return Err(DelaunayError::NoForward {
+                method: "FaceScores::compute_surface",
+                needs: "FaceScores::compute_geometry",
             });
         };
         check_len("surface matrix", n * n, surface.len())?;
@@ -219,10 +218,9 @@ impl FaceScores {
         d_surface: &mut [f64],
     ) -> Result<(), DelaunayError> {
         let Some(opts) = self.opts else {
-            return Err(DelaunayError::LengthMismatch {
-                what: "scores (backward before compute)",
-                expected: 0,
-                got: 0,
+            return Err(DelaunayError::NoForward {
+                method: "FaceScores::backward",
+                needs: "FaceScores::compute",
             });
         };
         let m = self.triangles.len();

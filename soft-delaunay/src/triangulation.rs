@@ -184,13 +184,9 @@ fn vertex(points: &[Point], i: usize) -> Vertex {
 // constrained triangulation's loader) measured 1.4× slower on 81 points. Both are
 // deterministic.
 fn bulk_load(vertices: Vec<Vertex>) -> Result<DelaunayTriangulation<Vertex>, DelaunayError> {
-    DelaunayTriangulation::<Vertex>::bulk_load(vertices).map_err(|_| {
-        // Unreachable after validate_points; keep a typed error anyway.
-        DelaunayError::InvalidValue {
-            what: "point coordinates",
-            value: f64::NAN,
-        }
-    })
+    // Unreachable after validate_points; spade's own message is kept, typed.
+    DelaunayTriangulation::<Vertex>::bulk_load(vertices)
+        .map_err(|e| DelaunayError::Triangulation(e.to_string()))
 }
 
 /// Twice the signed area of `(a, b, c)`: positive for CCW.

@@ -56,8 +56,7 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
     let (images, _) = load_mnist(&super::vendored(&a.data)?, Split::Test)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(a.threads)
-        .build()
-        .map_err(|e| Error::Invalid(e.to_string()))?;
+        .build()?;
     let mut out = serde_json::Map::new();
     for preset in &a.presets {
         let (cfg, name) = (preset.config(), preset.name());

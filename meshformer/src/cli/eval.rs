@@ -79,10 +79,7 @@ pub fn run(a: EvalArgs) -> Result<(), Error> {
         histogram_png(&r.shapes, h)?;
     }
     if a.json {
-        println!(
-            "{}",
-            serde_json::to_string(&r).map_err(|e| Error::Invalid(e.to_string()))?
-        );
+        println!("{}", serde_json::to_string(&r)?);
     } else {
         println!(
             "method {}\nimages {}\npixel accuracy {:.4} (at twice the resolution: {:.4})\nIoU {:.4} (mean per image {:.4})\nf_shape median {:.3} (5th percentile {:.3}, mean {:.3})\ntriangles per mesh {:.1}\nvertices per mesh {:.1}\ngenus match {:.3}\nseconds {:.1} ({:.2} ms per image)",

@@ -109,10 +109,7 @@ pub fn run(a: MeshArgs) -> Result<(), Error> {
             for f in &formats {
                 let p = a.out.join(format!("{name}.{}", f.extension()));
                 if p.exists() {
-                    return Err(Error::Invalid(format!(
-                        "{} exists; pass --force to overwrite it",
-                        p.display()
-                    )));
+                    return Err(Error::Exists { path: p });
                 }
             }
         }

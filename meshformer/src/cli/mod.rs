@@ -32,10 +32,7 @@ pub fn resolve(p: &std::path::Path) -> PathBuf {
 /// An output that exists is an error unless `force`.
 pub fn refuse_overwrite(path: &std::path::Path, force: bool) -> Result<(), Error> {
     if path.exists() && !force {
-        return Err(Error::Invalid(format!(
-            "{} exists; pass --force to overwrite it",
-            path.display()
-        )));
+        return Err(Error::Exists { path: path.into() });
     }
     Ok(())
 }
