@@ -205,7 +205,7 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<Checkpoint, Error> {
 /// Rejects architectures that cannot be built (so a corrupt description is an error, not a
 /// panic or a huge allocation).
 pub fn validate_config(c: &ModelConfig) -> Result<(), String> {
-    let ok = c.image == 28
+    let ok = c.image == crate::data::VIEW_SIDE
         && c.patch > 0
         && c.image.is_multiple_of(c.patch)
         && (1..=4096).contains(&c.hidden)

@@ -105,7 +105,7 @@ impl ModelConfig {
     pub fn paper() -> Self {
         ModelConfig {
             name: "paper".into(),
-            image: 28,
+            image: crate::data::VIEW_SIDE,
             patch: 4,
             hidden: 256,
             heads: 4,

@@ -41,7 +41,7 @@ pub fn refine(
     cfg: RefineConfig,
 ) -> Result<PredictedMesh, Error> {
     let n = mesh.vertices.len();
-    let target = target_of(image, 28, loss.render)?;
+    let target = target_of(image, crate::data::VIEW_SIDE, loss.render)?;
     let mut ws = Workspace::new(loss)?;
     let limit = 1.0 - 1e-6;
     let mut o: Vec<f64> = mesh

@@ -245,8 +245,11 @@ pub enum CandidateSet {
     },
 }
 
-/// The candidate triangles of `set` (CCW, deduplicated). For `Dst`, `points` must be the
-/// same points that were triangulated.
+/// The candidate triangles of `set`, each CCW and listed once. **Order:** the first
+/// `tri.faces().len()` candidates are the Delaunay faces, in the triangulation's order, for
+/// every set (a caller that renders candidates reads that prefix as the mesh); the set's other
+/// triangles follow. For `Dst`, `points` must be the same points that were triangulated, and
+/// the set is DST's k-nearest-neighbour triangles together with the Delaunay faces.
 ///
 /// ```
 /// use soft_delaunay::{CandidateSet, candidates, triangulate};
@@ -255,6 +258,8 @@ pub enum CandidateSet {
 /// let t = triangulate(&p)?;
 /// let c = candidates(&p, &t, CandidateSet::Dst { k: 4 })?;
 /// assert_eq!(c.len(), 10);
+/// // The Delaunay faces come first, for every set.
+/// assert_eq!(&c[..t.faces().len()], t.faces());
 /// # Ok::<(), soft_delaunay::DelaunayError>(())
 /// ```
 pub fn candidates(
@@ -306,7 +311,24 @@ pub fn candidates(
             }
             out.sort_unstable();
             out.dedup();
-            out.into_iter().map(|t| ccw(points, t)).collect()
+            // The Delaunay faces first (the contract), then DST's other triangles.
+            let mut delaunay: Vec<Triangle> = tri
+                .faces
+                .iter()
+                .map(|f| {
+                    let mut t = *f;
+                    t.sort_unstable();
+                    t
+                })
+                .collect();
+            delaunay.sort_unstable();
+            let mut all = tri.faces.clone();
+            all.extend(
+                out.into_iter()
+                    .filter(|t| delaunay.binary_search(t).is_err())
+                    .map(|t| ccw(points, t)),
+            );
+            all
         }
     })
 }

@@ -300,3 +300,28 @@ fn geometry_then_surface_equals_compute_and_reads_only_candidate_edges() {
     let (mut dp, mut ds) = (vec![[0.0; 2]; n], vec![0.0; n * n]);
     assert!(half.backward(&p, &d, &mut dp, &mut ds).is_err());
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(128))]
+
+    /// The contract the rendering pipeline relies on: for every candidate set, the first
+    /// candidates are exactly the Delaunay faces, in the triangulation's order, and no
+    /// triangle is listed twice.
+    #[test]
+    fn candidates_start_with_the_delaunay_faces(
+        pts in prop::collection::vec((-1.0f64..1.0, -1.0f64..1.0), 3..40),
+        k in 1usize..12,
+    ) {
+        let p: Vec<[f64; 2]> = pts.iter().map(|&(x, y)| [x, y]).collect();
+        let t = soft_delaunay::triangulate(&p).unwrap();
+        for set in [CandidateSet::Delaunay, CandidateSet::DelaunayAndFlips, CandidateSet::Dst { k }] {
+            let c = soft_delaunay::candidates(&p, &t, set).unwrap();
+            prop_assert_eq!(&c[..t.faces().len()], t.faces());
+            let mut keys: Vec<[u32; 3]> = c.iter().map(|f| { let mut s = *f; s.sort_unstable(); s }).collect();
+            keys.sort_unstable();
+            let n = keys.len();
+            keys.dedup();
+            prop_assert_eq!(keys.len(), n);
+        }
+    }
+}

@@ -84,7 +84,13 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
                     .try_for_each_init(ForwardCache::default, |cache, c| {
                         let imgs = batch.chunk(c, CHUNK);
                         for m in predict_batch(&model, &params, &imgs, cache, false)? {
-                            soft_raster::hard_mask(&m.vertices, &m.faces, None, 28, 28)?;
+                            soft_raster::hard_mask(
+                                &m.vertices,
+                                &m.faces,
+                                None,
+                                meshformer::data::VIEW_SIDE,
+                                meshformer::data::VIEW_SIDE,
+                            )?;
                         }
                         Ok::<(), Error>(())
                     })

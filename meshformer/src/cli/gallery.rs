@@ -136,7 +136,7 @@ pub fn gallery(
     count: usize,
     out: &std::path::Path,
 ) -> Result<(), Error> {
-    let side = 28 * SCALE;
+    let side = VIEW_SIDE as u32 * SCALE;
     let mut rows = Vec::new();
     for i in start..(start + count).min(images.count) {
         let img = images.image(i);
@@ -146,8 +146,8 @@ pub fn gallery(
         let mesh = mesh_from(res.points(), s.clone())?;
         let input = Rgba::from_grey(
             &img.iter().map(|&v| v as f64).collect::<Vec<_>>(),
-            28,
-            28,
+            VIEW_SIDE,
+            VIEW_SIDE,
             SCALE,
         );
         rows.push(vec![
@@ -198,8 +198,8 @@ pub fn run_attention(a: AttentionArgs) -> Result<(), Error> {
     let mx = cross.iter().cloned().fold(1e-12, f64::max);
     let mut overlay = Rgba::from_grey(
         &img.iter().map(|&v| v as f64 * 0.5).collect::<Vec<_>>(),
-        28,
-        28,
+        VIEW_SIDE,
+        VIEW_SIDE,
         SCALE,
     );
     let side = overlay.width;

@@ -5,6 +5,7 @@ pub mod demo;
 pub mod eval;
 pub mod gallery;
 pub mod mesh;
+pub mod plot;
 pub mod train;
 
 use meshformer::Error;

@@ -438,7 +438,7 @@ pub fn run(a: TrainArgs, m: &ArgMatches) -> Result<(), Error> {
         }
         if s.step % a.checkpoint_every == 0 || s.step == total || stop || interrupted {
             trainer.save(&dir.checkpoint())?;
-            super::eval::curve_png(&dir.log(), &dir.curve())?;
+            super::plot::curve_png(&dir.log(), &dir.curve())?;
         }
         if interrupted {
             pb.abandon();
