@@ -56,6 +56,14 @@ pub type Point = [f64; 2];
 /// assert_eq!(mesh_metrics::quality::area(t), 0.5);
 /// ```
 pub type Tri = [Point; 3];
+/// A face: three vertex indices.
+///
+/// ```
+/// let f: mesh_metrics::Face = [0, 1, 2];
+/// assert_eq!(mesh_metrics::mesh_topology(3, &[f])?.faces, 1);
+/// # Ok::<(), mesh_metrics::MetricsError>(())
+/// ```
+pub type Face = [u32; 3];
 
 /// What was wrong with the input.
 ///

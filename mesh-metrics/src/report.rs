@@ -1,7 +1,7 @@
 //! Everything about one mesh in one value.
 
 use crate::quality::{area, aspect_ratio, min_angle, radius_ratio, scaled_jacobian};
-use crate::{MeshTopology, MetricsError, Point, Summary, knupp_shape, mesh_topology};
+use crate::{Face, MeshTopology, MetricsError, Point, Summary, knupp_shape, mesh_topology};
 
 /// Quality and topology of one mesh (serialisable with the `serde` feature).
 ///
@@ -43,7 +43,7 @@ impl MeshReport {
     /// assert!(matches!(MeshReport::new(&[[0.0, 0.0]], &[[0, 1, 2]]), Err(MetricsError::IndexOutOfRange { .. })));
     /// # Ok::<(), MetricsError>(())
     /// ```
-    pub fn new(vertices: &[Point], faces: &[[u32; 3]]) -> Result<Self, MetricsError> {
+    pub fn new(vertices: &[Point], faces: &[Face]) -> Result<Self, MetricsError> {
         let topology = mesh_topology(vertices.len(), faces)?;
         let tris: Vec<[Point; 3]> = faces
             .iter()

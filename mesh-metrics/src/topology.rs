@@ -12,7 +12,7 @@
 //! 4-connected (the pairing that makes the digital Jordan theorem hold); holes are the
 //! background components that do not touch the image border.
 
-use crate::MetricsError;
+use crate::{Face, MetricsError};
 
 /// Topology of a triangle mesh.
 ///
@@ -80,7 +80,7 @@ impl Dsu {
 /// assert_eq!((t.euler_characteristic, t.holes, t.boundary_loops), (0, 1, 2));
 /// # Ok::<(), mesh_metrics::MetricsError>(())
 /// ```
-pub fn mesh_topology(n_vertices: usize, faces: &[[u32; 3]]) -> Result<MeshTopology, MetricsError> {
+pub fn mesh_topology(n_vertices: usize, faces: &[Face]) -> Result<MeshTopology, MetricsError> {
     for (face, f) in faces.iter().enumerate() {
         if let Some(&vertex) = f.iter().find(|&&v| v as usize >= n_vertices) {
             return Err(MetricsError::IndexOutOfRange {

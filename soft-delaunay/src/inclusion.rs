@@ -46,7 +46,7 @@
 use crate::error::DelaunayError;
 use crate::knn::KnnScratch;
 use crate::validate::{check_len, validate_points, validate_triangles};
-use crate::{Point, Triangle};
+use crate::{Face, Point};
 
 /// Score given to (near-)collinear triangles: far below zero, so invisible.
 ///
@@ -173,7 +173,7 @@ impl InclusionScores {
     pub fn compute(
         &mut self,
         points: &[Point],
-        triangles: &[Triangle],
+        triangles: &[Face],
         k: usize,
     ) -> Result<(), DelaunayError> {
         if k == 0 {
@@ -201,7 +201,7 @@ impl InclusionScores {
         Ok(())
     }
 
-    fn score_one(&self, points: &[Point], t: Triangle, k: usize) -> (f64, ArgMin) {
+    fn score_one(&self, points: &[Point], t: Face, k: usize) -> (f64, ArgMin) {
         let [a, b, c] = t.map(|i| points[i as usize]);
         let Some((o, _)) = circumcenter(a, b, c) else {
             return (DEGENERATE_SCORE, ArgMin::None);
@@ -272,7 +272,7 @@ impl InclusionScores {
     pub fn backward(
         &self,
         points: &[Point],
-        triangles: &[Triangle],
+        triangles: &[Face],
         d_scores: &[f64],
         d_points: &mut [Point],
     ) -> Result<(), DelaunayError> {
@@ -353,7 +353,7 @@ fn add(p: &mut Point, d: Point) {
 /// ```
 pub fn inclusion_scores(
     points: &[Point],
-    triangles: &[Triangle],
+    triangles: &[Face],
     k: usize,
 ) -> Result<Vec<f64>, DelaunayError> {
     let mut s = InclusionScores::default();

@@ -85,13 +85,13 @@ pub use validate::{MAX_COORDINATE, MIN_COORDINATE, validate_points};
 /// assert_eq!(p[1], 0.75);
 /// ```
 pub type Point = [f64; 2];
-/// A triangle as three point indices.
+/// A face: three point indices (a candidate triangle of the point set).
 ///
 /// ```
-/// let t: soft_delaunay::Triangle = [2, 0, 1];
+/// let t: soft_delaunay::Face = [2, 0, 1];
 /// assert_eq!(soft_delaunay::ccw(&[[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]], t).len(), 3);
 /// ```
-pub type Triangle = [u32; 3];
+pub type Face = [u32; 3];
 
 /// The README's examples, compiled and run as doc tests.
 #[cfg(doctest)]

@@ -6,7 +6,7 @@ use crate::inclusion::InclusionScores;
 use crate::surface::{face_scores, face_scores_backward, surface_scores, surface_scores_backward};
 use crate::triangulation::{CandidateSet, Triangulation, candidates, triangulate};
 use crate::validate::check_len;
-use crate::{Point, Triangle};
+use crate::{Face, Point};
 
 /// Options of [`FaceScores::compute`]. Start from [`ScoreOptions::DEFAULT`] and change
 /// fields with the `with_*` setters; `compute` validates them.
@@ -98,7 +98,7 @@ pub struct FaceScores {
     /// The Delaunay triangulation of the points.
     pub triangulation: Triangulation,
     /// The scored candidate triangles (CCW).
-    pub triangles: Vec<Triangle>,
+    pub triangles: Vec<Face>,
     /// `s_triag` per candidate.
     pub s_triag: Vec<f64>,
     /// `s_surf` per candidate.

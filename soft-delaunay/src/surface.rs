@@ -8,7 +8,7 @@
 //! logit, so the temperature `τ` turns the former into a logit. Its subgradient goes to the
 //! smaller argument; on an exact tie it goes to `s_surf`.
 
-use crate::Triangle;
+use crate::Face;
 use crate::error::DelaunayError;
 use crate::validate::{check_len, validate_triangles};
 
@@ -21,11 +21,7 @@ use crate::validate::{check_len, validate_triangles};
 /// assert_eq!(surface_scores(&s, 3, &[[0, 1, 2]])?, vec![6.0]);
 /// # Ok::<(), soft_delaunay::DelaunayError>(())
 /// ```
-pub fn surface_scores(
-    s: &[f64],
-    n: usize,
-    triangles: &[Triangle],
-) -> Result<Vec<f64>, DelaunayError> {
+pub fn surface_scores(s: &[f64], n: usize, triangles: &[Face]) -> Result<Vec<f64>, DelaunayError> {
     check_len("surface matrix", n * n, s.len())?;
     validate_triangles(n, triangles)?;
     Ok(triangles
@@ -53,7 +49,7 @@ pub fn surface_scores(
 /// ```
 pub fn surface_scores_backward(
     n: usize,
-    triangles: &[Triangle],
+    triangles: &[Face],
     d_scores: &[f64],
     d_s: &mut [f64],
 ) -> Result<(), DelaunayError> {

@@ -2,7 +2,7 @@
 
 use crate::error::DelaunayError;
 use crate::validate::validate_points;
-use crate::{Point, Triangle};
+use crate::{Face, Point};
 use spade::{DelaunayTriangulation, HasPosition, Point2, Triangulation as _};
 
 #[derive(Debug, Clone, Copy)]
@@ -34,7 +34,7 @@ impl HasPosition for Vertex {
 /// ```
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Triangulation {
-    faces: Vec<Triangle>,
+    faces: Vec<Face>,
     representative: Vec<u32>,
     /// For each interior edge: the two faces' opposite vertices and the edge (a, b).
     interior_edges: Vec<[u32; 4]>,
@@ -51,7 +51,7 @@ impl Triangulation {
     /// assert!((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]) > 0.0); // CCW
     /// # Ok::<(), soft_delaunay::DelaunayError>(())
     /// ```
-    pub fn faces(&self) -> &[Triangle] {
+    pub fn faces(&self) -> &[Face] {
         &self.faces
     }
 
@@ -207,7 +207,7 @@ fn orient_sign(a: Point, b: Point, c: Point) -> f64 {
 /// assert_eq!(ccw(&p, [0, 2, 1]), [0, 1, 2]);
 /// assert_eq!(ccw(&p, [0, 1, 2]), [0, 1, 2]);
 /// ```
-pub fn ccw(points: &[Point], t: Triangle) -> Triangle {
+pub fn ccw(points: &[Point], t: Face) -> Face {
     let [a, b, c] = t.map(|i| points[i as usize]);
     if cross(a, b, c) < 0.0 {
         [t[0], t[2], t[1]]
@@ -266,7 +266,7 @@ pub fn candidates(
     points: &[Point],
     tri: &Triangulation,
     set: CandidateSet,
-) -> Result<Vec<Triangle>, DelaunayError> {
+) -> Result<Vec<Face>, DelaunayError> {
     validate_points(points)?;
     if tri.representative.len() != points.len() {
         return Err(DelaunayError::LengthMismatch {
@@ -312,7 +312,7 @@ pub fn candidates(
             out.sort_unstable();
             out.dedup();
             // The Delaunay faces first (the contract), then DST's other triangles.
-            let mut delaunay: Vec<Triangle> = tri
+            let mut delaunay: Vec<Face> = tri
                 .faces
                 .iter()
                 .map(|f| {

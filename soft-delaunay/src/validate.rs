@@ -2,7 +2,7 @@
 //! nothing of the crate but its error and point types.
 
 use crate::error::DelaunayError;
-use crate::{Point, Triangle};
+use crate::{Face, Point};
 
 /// Largest coordinate magnitude accepted, chosen so that the squared lengths and products
 /// used by the scores cannot overflow `f64`.
@@ -53,7 +53,7 @@ pub fn validate_points(points: &[Point]) -> Result<(), DelaunayError> {
     Ok(())
 }
 
-pub(crate) fn validate_triangles(n: usize, tris: &[Triangle]) -> Result<(), DelaunayError> {
+pub(crate) fn validate_triangles(n: usize, tris: &[Face]) -> Result<(), DelaunayError> {
     for (triangle, t) in tris.iter().enumerate() {
         if let Some(&index) = t.iter().find(|&&i| i as usize >= n) {
             return Err(DelaunayError::IndexOutOfRange {
