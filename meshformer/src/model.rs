@@ -7,7 +7,7 @@ use crate::layers::blocks::{DecoderBlock, DecoderBlockCache, EncoderBlock, Encod
 use crate::layers::ensure;
 use crate::layers::layer_norm::{LayerNorm, LayerNormCache};
 use crate::layers::linear::Linear;
-use crate::params::{Layout, mat};
+use crate::params::{Init, Layout, mat};
 use crate::real::Real;
 use ndarray::{Array2, ArrayView2};
 use rand::{RngExt, SeedableRng, rngs::StdRng};
@@ -309,7 +309,7 @@ impl Model {
             config.patch * config.patch,
             d,
         );
-        let pos = layout.add("encoder.pos", &[tokens, d]);
+        let pos = layout.add("encoder.pos", &[tokens, d], Init::Normal { std: 0.02 });
         let enc = (0..config.enc_blocks)
             .map(|i| {
                 EncoderBlock::new(
@@ -381,37 +381,26 @@ impl Model {
         self.layout.len()
     }
 
-    /// Initial parameters: PyTorch's defaults (linear weights and biases U(±1/√fan_in), layer
-    /// norms γ = 1, β = 0, positional embedding N(0, 0.02²)), except the S-MLP output layer
-    /// (weight × `surf_w_scale`, bias = `surf_bias`) so every face starts invisible.
+    /// Initial parameters: each tensor as its layer declared it when registering it
+    /// ([`crate::params::Init`]: PyTorch's defaults — linear weights and biases
+    /// U(±1/√fan_in), layer norms γ = 1, β = 0, positional embedding N(0, 0.02²)), then the
+    /// S-MLP output layer scaled (weight × `surf_w_scale`, bias = `surf_bias`) so every face
+    /// starts invisible.
     pub fn init<T: Real>(&self, seed: u64) -> Vec<T> {
         let mut rng = StdRng::seed_from_u64(seed);
         let mut p = vec![T::zero(); self.layout.len()];
-        let specs = self.layout.specs();
-        for (si, s) in specs.iter().enumerate() {
+        for s in self.layout.specs() {
             let slot = &mut p[s.offset..s.offset + s.len()];
-            let last = s.name.rsplit('.').nth(1).unwrap_or("");
-            let is_norm = last.starts_with("ln");
-            if s.name == "encoder.pos" {
-                slot.iter_mut()
-                    .for_each(|v| *v = T::of(0.02 * normal(&mut rng)));
-            } else if is_norm {
-                let val = if s.name.ends_with(".weight") {
-                    T::one()
-                } else {
-                    T::zero()
-                };
-                slot.fill(val);
-            } else {
-                // Linear: fan_in from the weight (the spec itself, or the one before a bias).
-                let w = if s.name.ends_with(".bias") {
-                    &specs[si - 1]
-                } else {
-                    s
-                };
-                let bound = 1.0 / (w.shape[1] as f64).sqrt();
-                slot.iter_mut()
-                    .for_each(|v| *v = T::of(rng.random_range(-bound..bound)));
+            match s.init {
+                Init::Normal { std } => slot
+                    .iter_mut()
+                    .for_each(|v| *v = T::of(std * normal(&mut rng))),
+                Init::Constant(c) => slot.fill(T::of(c)),
+                Init::Uniform { fan_in } => {
+                    let bound = 1.0 / (fan_in as f64).sqrt();
+                    slot.iter_mut()
+                        .for_each(|v| *v = T::of(rng.random_range(-bound..bound)));
+                }
             }
         }
         let fc2 = &self.head.surf.fc2;

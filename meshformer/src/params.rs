@@ -3,8 +3,25 @@
 
 use ndarray::{ArrayView2, ArrayViewMut2};
 
+/// How a tensor starts, declared where it is registered ([`Layout::add`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Init {
+    /// `U(±1/√fan_in)`, PyTorch's default for linear weights and biases.
+    Uniform {
+        /// Inputs of the layer.
+        fan_in: usize,
+    },
+    /// `N(0, std²)`.
+    Normal {
+        /// Standard deviation.
+        std: f64,
+    },
+    /// Every entry the same value (layer-norm γ = 1, β = 0).
+    Constant(f64),
+}
+
 /// One named tensor in a [`Layout`].
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct ParamSpec {
     /// Hierarchical name, e.g. `decoder.blocks.1.cross_attn.q.weight`.
     pub name: String,
@@ -12,6 +29,8 @@ pub struct ParamSpec {
     pub shape: Vec<usize>,
     /// Offset in the flat buffer.
     pub offset: usize,
+    /// Its initialisation.
+    pub init: Init,
 }
 
 impl ParamSpec {
@@ -26,20 +45,21 @@ impl ParamSpec {
 }
 
 /// The layout of all parameters of a model.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Layout {
     specs: Vec<ParamSpec>,
     len: usize,
 }
 
 impl Layout {
-    /// Registers a tensor and returns its offset.
-    pub fn add(&mut self, name: impl Into<String>, shape: &[usize]) -> usize {
+    /// Registers a tensor with its initialisation and returns its offset.
+    pub fn add(&mut self, name: impl Into<String>, shape: &[usize], init: Init) -> usize {
         let offset = self.len;
         let spec = ParamSpec {
             name: name.into(),
             shape: shape.to_vec(),
             offset,
+            init,
         };
         self.len += spec.len();
         self.specs.push(spec);

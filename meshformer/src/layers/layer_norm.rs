@@ -4,7 +4,7 @@
 //! `dx = rstd·(dx̂ − mean(dx̂) − x̂·mean(dx̂⊙x̂))` with `dx̂ = dy⊙γ`.
 
 use super::{ensure, lane_dot, lane_sum};
-use crate::params::Layout;
+use crate::params::{Init, Layout};
 use crate::real::Real;
 use ndarray::{Array2, ArrayView2};
 
@@ -32,8 +32,8 @@ pub struct LayerNormCache<T> {
 impl LayerNorm {
     /// Registers `name.weight` (γ) and `name.bias` (β) of width `d`.
     pub fn new(layout: &mut Layout, name: &str, d: usize) -> Self {
-        let gamma = layout.add(format!("{name}.weight"), &[d]);
-        let beta = layout.add(format!("{name}.bias"), &[d]);
+        let gamma = layout.add(format!("{name}.weight"), &[d], Init::Constant(1.0));
+        let beta = layout.add(format!("{name}.bias"), &[d], Init::Constant(0.0));
         LayerNorm { gamma, beta, d }
     }
 

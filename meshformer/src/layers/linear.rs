@@ -3,7 +3,7 @@
 //! Backward: `dW += dyᵀ x`, `db += Σ_rows dy`, `dx = dy W`.
 
 use super::ensure;
-use crate::params::{Layout, mat, mat_mut};
+use crate::params::{Init, Layout, mat, mat_mut};
 use crate::real::Real;
 use ndarray::linalg::general_mat_mul;
 use ndarray::{Array2, ArrayView1, ArrayView2};
@@ -22,8 +22,9 @@ pub struct Linear {
 impl Linear {
     /// Registers `name.weight` (dout × din) and `name.bias` (dout).
     pub fn new(layout: &mut Layout, name: &str, din: usize, dout: usize) -> Self {
-        let w = layout.add(format!("{name}.weight"), &[dout, din]);
-        let b = layout.add(format!("{name}.bias"), &[dout]);
+        let init = Init::Uniform { fan_in: din };
+        let w = layout.add(format!("{name}.weight"), &[dout, din], init);
+        let b = layout.add(format!("{name}.bias"), &[dout], init);
         Linear { w, b, din, dout }
     }
 
