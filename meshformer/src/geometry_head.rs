@@ -117,11 +117,6 @@ impl GeometryHead {
         }
     }
 
-    /// The layer norm (for initialisation).
-    pub fn norm(&self) -> &LayerNorm {
-        &self.ln
-    }
-
     /// Forward over `samples` stacked blocks of `n` tokens: vertices (samples·n × 2) land in
     /// `c.verts`. `vert_bias` is `atanh(κ·t)` (n × 2), the same for every sample. S is
     /// evaluated afterwards, on the pairs wanted, by [`GeometryHead::surface`].

@@ -57,11 +57,6 @@ impl EncoderBlock {
         }
     }
 
-    /// The layer norms (for initialisation).
-    pub fn norms(&self) -> [&LayerNorm; 2] {
-        [&self.ln1, &self.ln2]
-    }
-
     /// Forward over `samples` stacked blocks of tokens; the output lands in `c.out`.
     pub fn forward<T: Real>(
         &self,
@@ -140,11 +135,6 @@ impl DecoderBlock {
             ln3: LayerNorm::new(layout, &format!("{name}.ln3"), d),
             mlp: Mlp::new(layout, &format!("{name}.mlp"), d, hidden, d),
         }
-    }
-
-    /// The layer norms (for initialisation).
-    pub fn norms(&self) -> [&LayerNorm; 3] {
-        [&self.ln1, &self.ln2, &self.ln3]
     }
 
     /// Forward over queries `x` with encoder output `mem`, both `samples` stacked blocks;
