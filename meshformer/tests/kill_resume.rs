@@ -1,5 +1,6 @@
-//! A real training process killed with SIGKILL at several moments: the checkpoint on disk is
-//! always a complete one, `--resume` continues from it, and the finished run has exactly the
+//! A real training process killed with SIGKILL at four randomised moments, each while it
+//! runs (asserted: alive before the kill, dead by signal 9, the checkpoint below the target
+//! step): the checkpoint on disk is always a complete one, `--resume` continues from it, and the finished run has exactly the
 //! parameters of an uninterrupted run with the same seed and thread count.
 
 use meshformer::checkpoint;
@@ -50,28 +51,66 @@ fn step_of(path: &Path) -> Option<u64> {
 
 #[test]
 fn sigkill_at_random_moments_then_resume_matches_an_uninterrupted_run() {
+    use std::os::unix::process::ExitStatusExt;
     let dir = tempfile::tempdir().unwrap();
     let (killed, straight) = (dir.path().join("killed"), dir.path().join("straight"));
     let ck = killed.join("checkpoint.safetensors");
+    let log = killed.join("metrics.jsonl");
+    let target: u64 = STEPS.parse().unwrap();
+    // Randomised kill moments: a number of further logged steps per round, from a seed that
+    // changes every run and is printed, so a failure can be replayed.
+    let seed = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(1, |d| d.as_nanos() as u64)
+        | 1;
+    eprintln!("kill-moment seed {seed}");
+    let mut s = seed;
+    let mut next = move |n: u64| {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        s % n
+    };
+    let logged = || std::fs::read_to_string(&log).map_or(0, |t| t.lines().count() as u64);
     let mut last_step = 0;
-    // Kill moments in ms after start: fixed pseudo-random spread (data loading takes ~1 s).
-    for (round, wait_ms) in [1400u64, 1900, 1650, 2300].into_iter().enumerate() {
-        let mut child = train(&killed, round > 0 && ck.exists()).spawn().unwrap();
-        let t0 = Instant::now();
-        while t0.elapsed() < Duration::from_millis(wait_ms) {
-            if child.try_wait().unwrap().is_some() {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(5));
+    for _round in 0..4 {
+        let mut cmd = train(&killed, ck.exists());
+        if !ck.exists() && log.exists() {
+            cmd.arg("--force"); // killed before its first checkpoint: start over
         }
-        child.kill().ok(); // SIGKILL
-        child.wait().unwrap();
+        let mut child = cmd.spawn().unwrap();
+        let wait_for = logged() + 5 + next(60);
+        let t0 = Instant::now();
+        while logged() < wait_for {
+            assert!(
+                child.try_wait().unwrap().is_none(),
+                "training exited before the kill"
+            );
+            assert!(
+                t0.elapsed() < Duration::from_secs(120),
+                "training made no progress"
+            );
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        // The kill hits a live child mid-run.
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "training finished before the kill"
+        );
+        child.kill().unwrap(); // SIGKILL
+        let status = child.wait().unwrap();
+        assert_eq!(
+            status.signal(),
+            Some(9),
+            "the child did not die by SIGKILL: {status:?}"
+        );
         if ck.exists() {
             let s = step_of(&ck).unwrap();
             assert!(
                 s >= last_step,
                 "checkpoint went backwards: {s} < {last_step}"
             );
+            assert!(s < target, "the run had finished: step {s} of {target}");
             last_step = s;
         }
     }
