@@ -325,3 +325,198 @@ proptest! {
         }
     }
 }
+
+/// xorshift64: a reproducible stream for tests that count outcomes over many draws.
+fn xorshift(seed: u64) -> impl FnMut() -> f64 {
+    let mut s = seed | 1;
+    move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// The face score `min(s_triag/τ, s_surf)` with S drawn on the scale of `s_triag/τ`, so that
+/// both sides of the min are taken often: the share of faces on the `s_triag` side over all
+/// 160 point sets is asserted to lie in [0.25, 0.75], and every point set's chain gradient
+/// (into the points, through the inclusion score, and into S) is checked against central
+/// differences. (With S at ±0.01, as training starts, the s_triag side is almost never
+/// taken, so a test drawn that way cannot see its gradient.)
+#[test]
+fn face_score_chain_takes_both_sides_of_the_min() {
+    let mut rnd = xorshift(0x5eed);
+    let (mut triag_side, mut all) = (0usize, 0usize);
+    let (mut checked, mut tried) = (0usize, 0usize);
+    for _case in 0..160 {
+        let n = 6 + (rnd() * 8.0) as usize;
+        let pts: Vec<Point> = (0..n)
+            .map(|_| [rnd() * 2.0 - 1.0, rnd() * 2.0 - 1.0])
+            .collect();
+        let opts = ScoreOptions::DEFAULT
+            .with_candidates(CandidateSet::DelaunayAndFlips)
+            .with_k(6);
+        let mut fs = FaceScores::default();
+        if fs.compute_geometry(&pts, opts).is_err() || fs.triangles.is_empty() {
+            continue;
+        }
+        // s_triag/τ is O(1..100) here; S entries of a third of its median size put s_surf
+        // on both sides of it.
+        let mut mags: Vec<f64> = fs.s_triag.iter().map(|s| (s / opts.tau).abs()).collect();
+        mags.sort_by(f64::total_cmp);
+        let scale = mags[mags.len() / 2].max(1e-3);
+        let mut smat = vec![0.0; n * n];
+        for r in 0..n {
+            for c in r + 1..n {
+                let v = (rnd() * 2.0 - 1.0) * scale * 0.7;
+                smat[r * n + c] = v;
+                smat[c * n + r] = v;
+            }
+        }
+        fs.compute_surface(&smat, n).unwrap();
+        for (st, ss) in fs.s_triag.iter().zip(&fs.s_surf) {
+            all += 1;
+            if st / opts.tau < *ss {
+                triag_side += 1;
+            }
+        }
+        let tris = fs.triangles.clone();
+        // Degenerate candidates score DEGENERATE_SCORE/τ = −1e5 with zero gradient; weighting
+        // them would only drown the differences in rounding.
+        let w: Vec<f64> = fs
+            .s_triag
+            .iter()
+            .map(|&st| {
+                if st <= DEGENERATE_SCORE / 2.0 {
+                    0.0
+                } else {
+                    rnd() - 0.5
+                }
+            })
+            .collect();
+        let value = |p: &[Point], s: &[f64]| -> f64 {
+            let st = inclusion_scores(p, &tris, opts.k).unwrap();
+            let ss = surface_scores(s, n, &tris).unwrap();
+            face_scores(&st, &ss, opts.tau)
+                .unwrap()
+                .iter()
+                .zip(&w)
+                .map(|(a, b)| a * b)
+                .sum()
+        };
+        let (mut dp, mut ds) = (vec![[0.0; 2]; n], vec![0.0; n * n]);
+        fs.backward(&pts, &w, &mut dp, &mut ds).unwrap();
+        let h = 1e-7;
+        let central = |f: &dyn Fn(f64) -> f64| -> Option<f64> {
+            let (p, z, m) = (f(h), f(0.0), f(-h));
+            // Skip a step that straddles a switch of the min or of the inclusion argmin: there
+            // the one-sided slopes differ, and the central difference is off by half that
+            // difference, so the guard is kept below the assertions' tolerances.
+            (((p - z) / h - (z - m) / h).abs() < 1e-5 * (1.0 + ((p - m) / (2.0 * h)).abs()))
+                .then_some((p - m) / (2.0 * h))
+        };
+        for i in 0..n {
+            for c in 0..2 {
+                let f = |d: f64| {
+                    let mut q = pts.clone();
+                    q[i][c] += d;
+                    value(&q, &smat)
+                };
+                tried += 1;
+                if let Some(fd) = central(&f) {
+                    checked += 1;
+                    assert!(
+                        (fd - dp[i][c]).abs() < 1e-4 * (1.0 + fd.abs()),
+                        "point {i}.{c}: {} vs {fd}",
+                        dp[i][c]
+                    );
+                }
+            }
+        }
+        for idx in [1, n + 2, 2 * n + 3, n * n - 2] {
+            let f = |d: f64| {
+                let mut s = smat.clone();
+                s[idx] += d;
+                value(&pts, &s)
+            };
+            tried += 1;
+            if let Some(fd) = central(&f) {
+                checked += 1;
+                assert!(
+                    (fd - ds[idx]).abs() < 1e-5 * (1.0 + fd.abs()),
+                    "dS[{idx}]: {} vs {fd}",
+                    ds[idx]
+                );
+            }
+        }
+    }
+    let share = triag_side as f64 / all as f64;
+    assert!(all > 1000, "only {all} faces scored");
+    assert!(
+        4 * checked >= 3 * tried,
+        "only {checked} of {tried} coordinates were smooth"
+    );
+    eprintln!("s_triag side {share:.3} of {all} faces; {checked} of {tried} coordinates checked");
+    assert!(
+        (0.25..=0.75).contains(&share),
+        "s_triag side taken by {share:.3} of {all} faces"
+    );
+}
+
+/// At and on either side of a tie `s_triag/τ = s_surf`: just below, the gradient goes to
+/// s_triag (×1/τ); just above and at the tie itself, to s_surf (the documented convention).
+#[test]
+fn face_score_ties_and_both_sides_of_them() {
+    let tau = 1e-2;
+    let ss = 1.5;
+    for (st, want_triag) in [
+        (ss * tau - 1e-12, true),
+        (ss * tau, false),
+        (ss * tau + 1e-12, false),
+    ] {
+        let (mut dt, mut du) = ([0.0], [0.0]);
+        face_scores_backward(&[st], &[ss], tau, &[1.0], &mut dt, &mut du).unwrap();
+        if want_triag {
+            assert_eq!((dt[0], du[0]), (1.0 / tau, 0.0), "s_triag = {st}");
+        } else {
+            assert_eq!((dt[0], du[0]), (0.0, 1.0), "s_triag = {st}");
+        }
+        assert_eq!(
+            face_scores(&[st], &[ss], tau).unwrap()[0],
+            (st / tau).min(ss)
+        );
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(128))]
+
+    /// `circumcenter_backward` directly: ∂(g·o)/∂(a, b, c) against central differences on
+    /// random triangles, thin ones included.
+    #[test]
+    fn circumcenter_backward_matches_central_differences(
+        pts in points_strategy(3..4),
+        g in (-1.0f64..1.0, -1.0f64..1.0),
+    ) {
+        let (a, b, c) = (pts[0], pts[1], pts[2]);
+        let Some((o, x)) = circumcenter(a, b, c) else { return Ok(()); };
+        // Far circumcentres amplify rounding; keep triangles whose circumradius is sane.
+        prop_assume!((o[0] - a[0]).hypot(o[1] - a[1]) < 50.0);
+        let g = [g.0, g.1];
+        let d = circumcenter_backward(a, b, c, o, x, g);
+        let h = 1e-7;
+        for k in 0..3 {
+            for axis in 0..2 {
+                let at = |e: f64| {
+                    let mut t = [a, b, c];
+                    t[k][axis] += e;
+                    circumcenter(t[0], t[1], t[2]).map(|(o, _)| g[0] * o[0] + g[1] * o[1])
+                };
+                let (Some(p), Some(m)) = (at(h), at(-h)) else { continue };
+                let fd = (p - m) / (2.0 * h);
+                prop_assert!((fd - d[k][axis]).abs() <= 1e-5 * (1.0 + fd.abs()),
+                    "corner {k}.{axis}: {} vs {fd}", d[k][axis]);
+            }
+        }
+    }
+}
