@@ -80,6 +80,9 @@ pub enum ContourError {
     /// spade refused the constraint edges (it reported them as intersecting).
     #[error("the constrained triangulation failed: {0}")]
     Triangulation(String),
+    /// [`ImageMesh::check`](crate::ImageMesh::check) found a broken invariant.
+    #[error("broken mesh invariant: {0}")]
+    Invariant(String),
     /// A face refers to a vertex that does not exist.
     #[error("face {face} refers to vertex {vertex}, but there are {vertices} vertices")]
     FaceIndexOutOfRange {

@@ -37,6 +37,95 @@ pub struct ImageMesh {
     pub refinement_complete: bool,
 }
 
+impl ImageMesh {
+    /// Checks every invariant [`mesh_image`] promises of a mesh of a `width × height` image,
+    /// the one checker the tests and the fuzz target share: every vertex finite, inside the
+    /// frame and used by a face; every face over existing vertices with positive area; no
+    /// edge in more than two faces; no vertex whose faces form more than one fan (a bowtie).
+    ///
+    /// ```
+    /// use contour_mesh::{ImageMesh, MeshOptions, mesh_image};
+    /// let px = [0.0, 1.0, 1.0, 0.0, 1.0, 1.0];
+    /// mesh_image(&px, 3, 2, &MeshOptions::DEFAULT)?.check(3, 2)?;
+    /// // Two triangles meeting at one vertex are a bowtie.
+    /// let bowtie = ImageMesh {
+    ///     vertices: vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [2.0, 1.0], [2.0, 2.0]],
+    ///     faces: vec![[0, 1, 2], [2, 3, 4]],
+    ///     ..ImageMesh::default()
+    /// };
+    /// assert!(bowtie.check(3, 3).is_err());
+    /// # Ok::<(), contour_mesh::ContourError>(())
+    /// ```
+    pub fn check(&self, width: usize, height: usize) -> Result<(), ContourError> {
+        let broken = |what: String| Err(ContourError::Invariant(what));
+        crate::error::validate_faces(self.vertices.len(), &self.faces)?;
+        for (i, p) in self.vertices.iter().enumerate() {
+            if !(p[0].is_finite() && p[1].is_finite())
+                || !(0.0..=width as f64).contains(&p[0])
+                || !(0.0..=height as f64).contains(&p[1])
+            {
+                return broken(format!(
+                    "vertex {i} at {p:?} is outside the {width}x{height} frame"
+                ));
+            }
+        }
+        let mut used = vec![false; self.vertices.len()];
+        let mut edges: Vec<(u32, u32)> = Vec::with_capacity(3 * self.faces.len());
+        for (k, f) in self.faces.iter().enumerate() {
+            let [a, b, c] = f.map(|i| self.vertices[i as usize]);
+            if (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]) <= 0.0 {
+                return broken(format!("face {k} {f:?} does not have positive area"));
+            }
+            for i in 0..3 {
+                used[f[i] as usize] = true;
+                let (p, q) = (f[i], f[(i + 1) % 3]);
+                edges.push((p.min(q), p.max(q)));
+            }
+        }
+        if let Some(i) = used.iter().position(|u| !u) {
+            return broken(format!("vertex {i} is used by no face"));
+        }
+        edges.sort_unstable();
+        if let Some(w) = edges.chunk_by(|x, y| x == y).find(|w| w.len() > 2) {
+            return broken(format!("edge {:?} is in {} faces", w[0], w.len()));
+        }
+        // Fans: around each vertex, its faces joined through the edges they share there.
+        let mut around: Vec<Vec<usize>> = vec![Vec::new(); self.vertices.len()];
+        for (k, f) in self.faces.iter().enumerate() {
+            for &v in f {
+                around[v as usize].push(k);
+            }
+        }
+        for (v, faces) in around.iter().enumerate() {
+            let mut fan = vec![faces[0]];
+            let mut grew = true;
+            while grew {
+                grew = false;
+                for &k in faces {
+                    if fan.contains(&k) {
+                        continue;
+                    }
+                    let shares = fan.iter().any(|&j| {
+                        self.faces[k]
+                            .iter()
+                            .any(|&x| x as usize != v && self.faces[j].contains(&x))
+                    });
+                    if shares {
+                        fan.push(k);
+                        grew = true;
+                    }
+                }
+            }
+            if fan.len() != faces.len() {
+                return broken(format!(
+                    "vertex {v} is a bowtie: its faces form more than one fan"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The simplified contours of an image's ink (module docs of [`crate`]): closed rings in the
 /// pixel frame, ink on the left, at most `opts.max_vertices` vertices in all.
 ///

@@ -7,6 +7,7 @@ use proptest::prelude::*;
 
 /// Everything a mesh of `px` must satisfy; `exact` also asks for every centre on its side.
 fn check(px: &[f64], w: usize, h: usize, m: &ImageMesh, opts: &MeshOptions, exact: bool) {
+    m.check(w, h).unwrap();
     let mask: Vec<bool> = px.iter().map(|&v| v >= opts.threshold).collect();
     assert!(
         m.vertices.len() <= opts.max_vertices,

@@ -20,11 +20,14 @@ fuzz_target!(|data: &[u8]| {
     let px = &px[..w * h];
     let exact = data[1] >= 128;
     let opts = if exact {
-        MeshOptions::DEFAULT.with_max_vertices(100_000).with_boundary_share(1.0)
+        MeshOptions::DEFAULT
+            .with_max_vertices(100_000)
+            .with_boundary_share(1.0)
     } else {
         MeshOptions::DEFAULT.with_max_vertices(budget)
     };
     let m = mesh_image(px, w, h, &opts).expect("valid input meshes");
+    m.check(w, h).expect("the mesher's invariants");
     assert!(m.vertices.len() <= opts.max_vertices);
     let ndc: Vec<[f64; 2]> = m
         .vertices
@@ -41,7 +44,11 @@ fuzz_target!(|data: &[u8]| {
     let cover = soft_raster::hard_coverage(&ndc, &m.faces, None, w, h).unwrap();
     assert!(cover.iter().all(|&c| c <= 1), "faces overlap");
     let mask: Vec<bool> = px.iter().map(|&v| v >= 0.5).collect();
-    let wrong = cover.iter().zip(&mask).filter(|(c, m)| (**c > 0) != **m).count();
+    let wrong = cover
+        .iter()
+        .zip(&mask)
+        .filter(|(c, m)| (**c > 0) != **m)
+        .count();
     assert_eq!(wrong, m.mismatched_centres);
     let t = mesh_topology(m.vertices.len(), &m.faces).unwrap();
     assert_eq!(t.non_manifold_edges + t.non_manifold_vertices, 0);

@@ -44,7 +44,47 @@ fuzz_target!(|data: &[u8]| {
         })
         .with_epsilon(if head[0] & 0x80 == 0 { 1e-4 } else { 0.0 })
         .with_max_faces_per_pixel(if head[1] & 0x80 == 0 { None } else { Some(2) });
-    let _ = hard_coverage(&vertices, &faces, None, opts.width, opts.height);
+    // The hard raster against a plain barycentric test, away from edges (where the tie rule
+    // decides and rounding may differ).
+    if let Ok(count) = hard_coverage(&vertices, &faces, None, opts.width, opts.height) {
+        let (w, h) = (opts.width, opts.height);
+        for (p, &c) in count.iter().enumerate() {
+            let q = soft_raster::pixel_center(p / w, p % w, w, h);
+            let (mut inside, mut near_edge) = (0u32, false);
+            for f in &faces {
+                let [a, b, cc] = f.map(|i| vertices[i as usize]);
+                let area = (b[0] - a[0]) * (cc[1] - a[1]) - (b[1] - a[1]) * (cc[0] - a[0]);
+                // Plain f64 decides the side reliably only for moderate coordinates and
+                // faces that are not slivers; elsewhere only the exact predicates know.
+                let moderate = [a, b, cc].iter().flatten().all(|x| x.abs() <= 10.0);
+                if f[0] == f[1] || f[1] == f[2] || f[2] == f[0] {
+                    continue; // a face with a repeated corner covers nothing
+                }
+                if !moderate || !area.is_finite() || area.abs() < 1e-6 {
+                    near_edge = true;
+                    continue;
+                }
+                let e = |u: [f64; 2], v: [f64; 2]| {
+                    ((v[0] - u[0]) * (q[1] - u[1]) - (v[1] - u[1]) * (q[0] - u[0])) / area
+                };
+                let (l0, l1, l2) = (e(b, cc), e(cc, a), e(a, b));
+                if [l0, l1, l2]
+                    .iter()
+                    .any(|l| l.abs() < 1e-6 || !l.is_finite())
+                {
+                    near_edge = true;
+                } else if l0 > 0.0 && l1 > 0.0 && l2 > 0.0 {
+                    inside += 1;
+                }
+            }
+            if !near_edge {
+                assert_eq!(
+                    c, inside,
+                    "pixel {p}: hard coverage {c}, barycentric {inside}"
+                );
+            }
+        }
+    }
     let Ok(mut r) = SoftRaster::new(opts) else {
         return;
     };

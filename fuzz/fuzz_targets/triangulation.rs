@@ -1,7 +1,8 @@
 #![no_main]
 //! Triangulation and inclusion scores of arbitrary point sets (NaN, inf, duplicates,
-//! collinear, huge and tiny values): a typed error, or faces that are CCW over valid input
-//! indices, scores that are finite or the documented sentinels, and finite gradients.
+//! collinear, huge and tiny values): a typed error, or a triangulation that passes
+//! `Triangulation::check` (exact CCW and empty-circumcircle predicates, the duplicate map,
+//! edge counts), and scores and gradients that are never NaN.
 use libfuzzer_sys::fuzz_target;
 use soft_delaunay::{CandidateSet, FaceScores, ScoreOptions, triangulate};
 
@@ -20,6 +21,7 @@ fuzz_target!(|data: &[u8]| {
         pts.push([(*b % 5) as f64, ((*b / 5) % 5) as f64 + i as f64 * 0.0]);
     }
     let Ok(t) = triangulate(&pts) else { return };
+    t.check(&pts).expect("the triangulation's invariants");
     for f in t.faces() {
         assert!(f.iter().all(|&i| (i as usize) < pts.len()));
         let [a, b, c] = f.map(|i| pts[i as usize]);

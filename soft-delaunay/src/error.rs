@@ -74,6 +74,9 @@ pub enum DelaunayError {
         /// What must come before it.
         needs: &'static str,
     },
+    /// [`Triangulation::check`](crate::Triangulation::check) found a broken invariant.
+    #[error("broken triangulation invariant: {0}")]
+    Invariant(String),
     /// spade refused the points (not expected after validation; kept typed).
     #[error("the triangulation failed: {0}")]
     Triangulation(String),

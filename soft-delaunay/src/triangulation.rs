@@ -41,6 +41,90 @@ pub struct Triangulation {
 }
 
 impl Triangulation {
+    /// Checks every invariant the crate promises of a triangulation of `points`, the one
+    /// checker that the tests and the fuzz targets share (as spade's `sanity_check`):
+    /// the duplicate map (each point maps to an earlier-or-same point at the same position,
+    /// which maps to itself), faces over representatives only, each face strictly CCW and
+    /// with no representative point strictly inside its circumcircle (both by exact
+    /// predicates), no edge in more than two faces, and the interior-edge list consistent
+    /// with the faces.
+    ///
+    /// ```
+    /// use soft_delaunay::triangulate;
+    /// let p = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.1], [0.0, 0.0]];
+    /// triangulate(&p)?.check(&p)?;
+    /// // Against other points, the same faces break the empty-circle property.
+    /// let q = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.3, 0.3], [0.0, 0.0]];
+    /// assert!(triangulate(&p)?.check(&q).is_err());
+    /// # Ok::<(), soft_delaunay::DelaunayError>(())
+    /// ```
+    pub fn check(&self, points: &[Point]) -> Result<(), DelaunayError> {
+        let broken = |what: String| Err(DelaunayError::Invariant(what));
+        let n = points.len();
+        if self.representative.len() != n {
+            return broken(format!(
+                "{} representatives for {n} points",
+                self.representative.len()
+            ));
+        }
+        for (i, &r) in self.representative.iter().enumerate() {
+            let r = r as usize;
+            if r > i || self.representative[r] as usize != r || points[r] != points[i] {
+                return broken(format!("point {i} has representative {r}"));
+            }
+        }
+        let p = |i: u32| robust::Coord {
+            x: points[i as usize][0],
+            y: points[i as usize][1],
+        };
+        let mut edges: Vec<(u32, u32)> = Vec::with_capacity(3 * self.faces.len());
+        for f in &self.faces {
+            if f.iter()
+                .any(|&v| v as usize >= n || self.representative[v as usize] != v)
+            {
+                return broken(format!("face {f:?} uses a missing or duplicate point"));
+            }
+            if robust::orient2d(p(f[0]), p(f[1]), p(f[2])) <= 0.0 {
+                return broken(format!("face {f:?} is not strictly counter-clockwise"));
+            }
+            for d in 0..n as u32 {
+                if self.representative[d as usize] == d
+                    && !f.contains(&d)
+                    && robust::incircle(p(f[0]), p(f[1]), p(f[2]), p(d)) > 0.0
+                {
+                    return broken(format!("point {d} lies inside the circumcircle of {f:?}"));
+                }
+            }
+            for k in 0..3 {
+                let (a, b) = (f[k], f[(k + 1) % 3]);
+                edges.push((a.min(b), a.max(b)));
+            }
+        }
+        edges.sort_unstable();
+        let mut shared = Vec::new();
+        for w in edges.chunk_by(|x, y| x == y) {
+            match w.len() {
+                1 => {}
+                2 => shared.push(w[0]),
+                _ => return broken(format!("edge {:?} is in {} faces", w[0], w.len())),
+            }
+        }
+        let mut listed: Vec<(u32, u32)> = self
+            .interior_edges
+            .iter()
+            .map(|e| (e[0].min(e[1]), e[0].max(e[1])))
+            .collect();
+        listed.sort_unstable();
+        if listed != shared {
+            return broken(format!(
+                "{} interior edges listed, {} shared by two faces",
+                listed.len(),
+                shared.len()
+            ));
+        }
+        Ok(())
+    }
+
     /// Delaunay faces, CCW, as input indices.
     ///
     /// ```

@@ -9,32 +9,17 @@ fn points_strategy(n: std::ops::Range<usize>) -> impl Strategy<Value = Vec<Point
         .prop_map(|v| v.into_iter().map(|(x, y)| [x, y]).collect())
 }
 
-fn incircle(a: Point, b: Point, c: Point, d: Point) -> f64 {
-    let p = |q: Point| robust::Coord { x: q[0], y: q[1] };
-    robust::incircle(p(a), p(b), p(c), p(d))
-}
-
-fn orient(a: Point, b: Point, c: Point) -> f64 {
-    let p = |q: Point| robust::Coord { x: q[0], y: q[1] };
-    robust::orient2d(p(a), p(b), p(c))
-}
-
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
 
     #[test]
     fn delaunay_faces_are_ccw_with_empty_circumcircles(pts in points_strategy(3..40)) {
         let t = triangulate(&pts).unwrap();
-        for f in t.faces() {
-            let [a, b, c] = f.map(|i| pts[i as usize]);
-            prop_assert!(orient(a, b, c) > 0.0, "face {f:?} not CCW");
-            for (i, p) in pts.iter().enumerate() {
-                if f.contains(&(i as u32)) || t.representative()[i] != i as u32 {
-                    continue;
-                }
-                prop_assert!(incircle(a, b, c, *p) <= 0.0, "point {i} inside the circumcircle of {f:?}");
-            }
-        }
+        t.check(&pts).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        // Snapped to a lattice: duplicates and co-circular ties everywhere.
+        let snapped: Vec<Point> = pts.iter().map(|p| [(p[0] * 3.0).round() / 3.0, (p[1] * 3.0).round() / 3.0]).collect();
+        let t = triangulate(&snapped).unwrap();
+        t.check(&snapped).map_err(|e| TestCaseError::fail(e.to_string()))?;
     }
 
     #[test]
