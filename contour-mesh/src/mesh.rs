@@ -60,10 +60,9 @@ impl ImageMesh {
         let broken = |what: String| Err(ContourError::Invariant(what));
         crate::error::validate_faces(self.vertices.len(), &self.faces)?;
         for (i, p) in self.vertices.iter().enumerate() {
-            if !(p[0].is_finite() && p[1].is_finite())
-                || !(0.0..=width as f64).contains(&p[0])
-                || !(0.0..=height as f64).contains(&p[1])
-            {
+            let inside =
+                (0.0..=width as f64).contains(&p[0]) && (0.0..=height as f64).contains(&p[1]);
+            if !inside {
                 return broken(format!(
                     "vertex {i} at {p:?} is outside the {width}x{height} frame"
                 ));
