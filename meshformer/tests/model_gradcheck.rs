@@ -182,7 +182,9 @@ fn a_batch_equals_its_samples_one_by_one() {
 }
 
 /// The f32 training path (fast exp/erf, f32 GEMM kernels) against the f64 reference: the
-/// same step's gradient of the small preset, at the training loss settings.
+/// same step's gradient of the small preset, at the training loss settings, within 1e-4
+/// relative per tensor and over the whole gradient (measured: 2.8e-5 worst tensor, 5.9e-6
+/// whole).
 #[test]
 fn f32_gradient_agrees_with_f64() {
     let model = Model::new(ModelConfig::small());
@@ -195,6 +197,7 @@ fn f32_gradient_agrees_with_f64() {
     sample_step(&model, &p64, &mut g64, &image, 28, -1.0, &cfg, &mut ws).unwrap();
     let mut g32 = vec![0.0f32; p32.len()];
     sample_step(&model, &p32, &mut g32, &image, 28, -1.0, &cfg, &mut ws).unwrap();
+    let (mut worst, mut total_diff, mut total_norm) = (0.0f64, 0.0f64, 0.0f64);
     for spec in model.layout().specs() {
         let r = spec.offset..spec.offset + spec.len();
         let norm = g64[r.clone()].iter().map(|g| g * g).sum::<f64>().sqrt();
@@ -204,10 +207,125 @@ fn f32_gradient_agrees_with_f64() {
             .map(|(a, &b)| (a - b as f64).powi(2))
             .sum::<f64>()
             .sqrt();
+        if norm > 1e-6 {
+            worst = worst.max(diff / norm);
+        }
+        total_diff += diff * diff;
+        total_norm += norm * norm;
+        // 1e-4 relative per tensor, over an absolute floor for tensors whose f64 gradient
+        // is (near) zero — the attention key biases, exactly zero in f64, get f32 rounding
+        // noise of about eps_f32 times the gradients they are computed from (≈ 1e-7).
         assert!(
-            diff <= 1e-2 * norm + 1e-7,
+            diff <= 1e-4 * norm + 1e-7,
             "{}: |g32 − g64| = {diff:.3e}, |g64| = {norm:.3e}",
             spec.name
         );
     }
+    let whole = (total_diff / total_norm).sqrt();
+    eprintln!("f32 vs f64: worst tensor {worst:.2e}, whole gradient {whole:.2e}");
+    assert!(whole <= 1e-4, "whole gradient: relative error {whole:.2e}");
+}
+
+/// The training configuration — culling on (ε = 1e-4), flipped candidates, the quality term
+/// at the shipped λ = 0.2 — on the tiny preset for three seeds and two images: for every
+/// tensor its first and last entries and 32 more drawn at random (seeded; all of a tensor
+/// with fewer), each against a central difference in f64 wherever the loss is smooth within
+/// the step (culling, the min of the face score and the nearest edge switch at isolated
+/// points; a coordinate whose one-sided differences disagree is skipped, and at least 90% of
+/// them must be checked). Error at most 1e-4·max(|fd|, |analytic|) + 1e-8, and every
+/// tensor but the attention key biases (whose gradient the softmax makes exactly zero) must
+/// carry a non-zero gradient somewhere in the run.
+#[test]
+fn sampled_entries_of_every_tensor_with_the_training_configuration() {
+    let cfg = LossConfig {
+        flips: true,
+        quality: 0.2,
+        ..LossConfig::default()
+    };
+    assert!(cfg.epsilon > 0.0, "the training default culls");
+    let images = [digit_like_image(), ring(6.5)];
+    let mut rng = 0x9e37_79b9_7f4a_7c15u64;
+    let mut next = move |n: usize| {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        (rng % n as u64) as usize
+    };
+    let (mut checked, mut tried) = (0usize, 0usize);
+    let mut config = ModelConfig::tiny();
+    config.surf_bias = 1.0;
+    let model = Model::new(config);
+    let mut alive = vec![false; model.layout().specs().len()];
+    for seed in [1u64, 2, 3] {
+        let mut params = model.init::<f64>(seed);
+        for (i, p) in params.iter_mut().enumerate() {
+            *p *= 1.0 + 0.3 * ((i * 7919 % 13) as f64 / 13.0);
+        }
+        for image in &images {
+            let target = target_of(image, 28, cfg.render).unwrap();
+            let mut ws = Workspace::new(&cfg).unwrap();
+            let mut grads = vec![0.0; params.len()];
+            sample_step(&model, &params, &mut grads, image, 28, -1.0, &cfg, &mut ws).unwrap();
+            for (si, spec) in model.layout().specs().iter().enumerate() {
+                let mut picks: Vec<usize> = if spec.len() <= 34 {
+                    (0..spec.len()).collect()
+                } else {
+                    let mut p = vec![0, spec.len() - 1];
+                    p.extend((0..32).map(|_| next(spec.len())));
+                    p
+                };
+                picks.dedup();
+                for j in picks {
+                    let i = spec.offset + j;
+                    tried += 1;
+                    if grads[i].abs() > 1e-9 {
+                        alive[si] = true;
+                    }
+                    let h = 1e-6;
+                    let orig = params[i];
+                    let mut at = |d: f64| {
+                        params[i] = orig + d;
+                        let l = loss(&model, &params, image, &target, &cfg, &mut ws);
+                        params[i] = orig;
+                        l
+                    };
+                    let (lp, l0, lm) = (at(h), at(0.0), at(-h));
+                    let (fwd, bwd) = ((lp - l0) / h, (l0 - lm) / h);
+                    let fd = (lp - lm) / (2.0 * h);
+                    if (fwd - bwd).abs() > 1e-5 * (1.0 + fd.abs()) {
+                        continue;
+                    }
+                    checked += 1;
+                    // Relative 1e-4, over an absolute floor of 1e-8: the central difference
+                    // with h = 1e-6 on a loss of order 1 carries rounding noise of about
+                    // eps_mach·|L|/h ≈ 1e-10 (truncation, h² times the third derivative, is
+                    // far below).
+                    let tol = 1e-4 * fd.abs().max(grads[i].abs()) + 1e-8;
+                    assert!(
+                        (fd - grads[i]).abs() <= tol,
+                        "seed {seed} {}[{j}]: analytic {} vs finite difference {fd}",
+                        spec.name,
+                        grads[i]
+                    );
+                }
+            }
+        }
+    }
+    eprintln!("{checked} of {tried} sampled entries checked");
+    assert!(
+        10 * checked >= 9 * tried,
+        "only {checked} of {tried} entries were smooth"
+    );
+    // Attention key biases add q·b to every key of a query alike, which the softmax cancels:
+    // their gradient is exactly zero (and was checked so above). Every other tensor must
+    // carry gradient.
+    let dead: Vec<&str> = model
+        .layout()
+        .specs()
+        .iter()
+        .zip(&alive)
+        .filter(|(s, a)| !**a && !s.name.ends_with(".k.bias"))
+        .map(|(s, _)| s.name.as_str())
+        .collect();
+    assert!(dead.is_empty(), "tensors without any gradient: {dead:?}");
 }
