@@ -274,16 +274,17 @@ fn bulk_load(vertices: Vec<Vertex>) -> Result<DelaunayTriangulation<Vertex>, Del
 }
 
 /// Twice the signed area of `(a, b, c)`: positive for CCW.
-fn cross(a: Point, b: Point, c: Point) -> f64 {
-    (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
-}
-
+/// The sign of `(b − a) × (c − a)`, exactly (adaptive-precision predicate): a plain f64
+/// cross product gets it wrong for near-collinear corners and for coordinates far apart in
+/// magnitude (found by the triangulation fuzz target: corners near 1e16 and near 1).
 fn orient_sign(a: Point, b: Point, c: Point) -> f64 {
-    let v = cross(a, b, c);
+    let p = |q: Point| robust::Coord { x: q[0], y: q[1] };
+    let v = robust::orient2d(p(a), p(b), p(c));
     if v == 0.0 { 0.0 } else { v.signum() }
 }
 
-/// Reorders a triangle to CCW (positive signed area); collinear triples are left as given.
+/// Reorders a triangle to CCW (positive signed area, decided exactly); collinear triples are
+/// left as given.
 ///
 /// ```
 /// use soft_delaunay::ccw;
@@ -293,7 +294,7 @@ fn orient_sign(a: Point, b: Point, c: Point) -> f64 {
 /// ```
 pub fn ccw(points: &[Point], t: Face) -> Face {
     let [a, b, c] = t.map(|i| points[i as usize]);
-    if cross(a, b, c) < 0.0 {
+    if orient_sign(a, b, c) < 0.0 {
         [t[0], t[2], t[1]]
     } else {
         t
