@@ -1,5 +1,5 @@
 //! Triangulation plus all scores and their backward for 32 sets of 81 points (a jittered
-//! 9×9 grid): the peer's "Delaunay + kNN" step, and more.
+//! 9×9 grid): the PyTorch reference's "Delaunay + kNN" step, and more.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use meshformer_benches::{SplitMix, jittered_grid};
@@ -17,7 +17,7 @@ fn bench(c: &mut Criterion) {
     let mut out: Vec<FaceScores> = Vec::new();
     let mut dp = vec![vec![[0.0; 2]; 81]; 32];
     let mut ds = vec![vec![0.0; 81 * 81]; 32];
-    // Like for like with the peer's "Delaunay + kNN" step: triangulation and the K + 2
+    // Like for like with the PyTorch reference's "Delaunay + kNN" step: triangulation and the K + 2
     // nearest neighbours of every vertex, nothing else.
     c.bench_function("delaunay_knn_only_32x81", |b| {
         use rayon::prelude::*;

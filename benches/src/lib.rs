@@ -47,7 +47,7 @@ pub fn jittered_grid(rng: &mut SplitMix) -> Vec<[f64; 2]> {
 /// One mesh: vertices, faces, gate logits.
 pub type Mesh = (Vec<[f64; 2]>, Vec<[u32; 3]>, Vec<f64>);
 
-/// The peer's rasterizer set-up: Delaunay of 81 uniform points, the first `faces` faces,
+/// The PyTorch reference's rasterizer set-up: Delaunay of 81 uniform points, the first `faces` faces,
 /// logits N(0, 1). Returns (vertices, faces, logits) per mesh.
 pub fn raster_meshes(batch: usize, faces: usize) -> Vec<Mesh> {
     let mut rng = SplitMix(0);
