@@ -99,8 +99,28 @@ fn zero_area_values_are_documented_never_nan() {
     assert_eq!(radius_ratio(t), f64::INFINITY);
     assert_eq!(scaled_jacobian(t), 0.0);
     assert_eq!(relative_size_squared(t, 1.0), 0.0);
+    // A reference area that is not a positive finite number gives 0, whatever the triangle.
+    let right = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+    for bad in [-0.5, 0.0, f64::NAN, f64::INFINITY] {
+        assert_eq!(relative_size_squared(right, bad), 0.0, "mean area {bad}");
+    }
+    // Shape times size, not shape over size: ½-area triangle against a reference of 1.
+    assert!(close(
+        shape_and_size(right, 1.0),
+        3f64.sqrt() / 2.0 * 0.25,
+        1e-12
+    ));
     assert!(close(max_angle(t), 180.0, 1e-12) && min_angle(t) == 0.0);
     let point = [[1.0, 1.0]; 3];
+    // Every edge of zero length: no 0/0 anywhere.
+    assert_eq!(knupp_shape(point), 0.0);
+    assert_eq!(aspect_ratio(point), f64::INFINITY);
+    assert_eq!(aspect_frobenius(point), f64::INFINITY);
+    assert_eq!(radius_ratio(point), f64::INFINITY);
+    assert_eq!(scaled_jacobian(point), 0.0);
+    assert_eq!(knupp_shape_grad(point), (0.0, [[0.0; 2]; 3]));
+    // Zero area with distinct corners: the gradient of |A| is taken as 0 on either side.
+    assert_eq!(knupp_shape_grad(t).1, [[0.0; 2]; 3]);
     assert_eq!(edge_ratio(point), f64::INFINITY);
     assert_eq!(min_angle(point), 0.0);
     assert_eq!(max_angle(point), 180.0);
