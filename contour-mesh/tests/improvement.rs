@@ -119,3 +119,151 @@ proptest! {
         prop_assert_eq!(t.non_manifold_vertices, 0);
     }
 }
+
+/// The distance from `c` to segment `ab`, written independently: the minimum over the two
+/// end points and, when it falls inside, the foot of the perpendicular.
+fn distance_to_segment(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> f64 {
+    let d = |p: [f64; 2], q: [f64; 2]| ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
+    let mut best = d(a, c).min(d(b, c));
+    let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+    let len = (ex * ex + ey * ey).sqrt();
+    if len > 0.0 {
+        let along = ((c[0] - a[0]) * ex + (c[1] - a[1]) * ey) / len;
+        if (0.0..=len).contains(&along) {
+            best = best.min(((c[0] - a[0]) * ey - (c[1] - a[1]) * ex).abs() / len);
+        }
+    }
+    best
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(128))]
+
+    /// The penalty's value against a direct sum over every (centre, edge) pair, with no
+    /// bounding-box shortcut; zero-length edges and centres on an edge included.
+    #[test]
+    fn clearance_value_matches_a_direct_sum(
+        pts in prop::collection::vec((-2.0f64..2.0, -2.0f64..2.0), 2..6),
+        centres in prop::collection::vec((-2.5f64..2.5, -2.5f64..2.5), 1..16),
+        margin in 0.2f64..1.5,
+        repeat in any::<bool>(),
+    ) {
+        let mut v: Vec<[f64; 2]> = pts.iter().map(|&(x, y)| [x, y]).collect();
+        if repeat {
+            v.push(v[0]); // a zero-length edge from the last vertex to this copy
+        }
+        let e: Vec<[u32; 2]> = (0..v.len() as u32 - 1).map(|i| [i, i + 1]).collect();
+        let mut c: Vec<[f64; 2]> = centres.iter().map(|&(x, y)| [x, y]).collect();
+        c.push([(v[0][0] + v[1][0]) / 2.0, (v[0][1] + v[1][1]) / 2.0]); // on an edge
+        let direct: f64 = e
+            .iter()
+            .flat_map(|ed| c.iter().map(move |&q| (ed, q)))
+            .map(|(ed, q)| {
+                let d = distance_to_segment(v[ed[0] as usize], v[ed[1] as usize], q);
+                if d < margin { ((margin - d) / margin).powi(2) } else { 0.0 }
+            })
+            .sum();
+        let mut g = vec![[0.0; 2]; v.len()];
+        let p = clearance_penalty(&v, &e, &c, margin, 1.0, Some(&mut g)).unwrap();
+        prop_assert!((p - direct).abs() <= 1e-9 * (1.0 + direct), "{p} vs {direct}");
+        prop_assert!(g.iter().flatten().all(|x| x.is_finite()), "non-finite gradient {g:?}");
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    /// `shape_signed` against mesh-metrics' Knupp shape, written independently: equal for
+    /// counter-clockwise triangles, the negative of it (or 0) for clockwise ones.
+    #[test]
+    fn shape_signed_is_knupps_shape_with_its_sign(
+        t in prop::collection::vec((-2.0f64..2.0, -2.0f64..2.0), 3),
+    ) {
+        let [a, b, c] = [[t[0].0, t[0].1], [t[1].0, t[1].1], [t[2].0, t[2].1]];
+        let s = shape_signed(a, b, c);
+        let k = mesh_metrics::knupp_shape([a, b, c]);
+        let area2 = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+        let want = if area2 >= 0.0 { k } else { -k };
+        prop_assert!((s - want).abs() <= 1e-12, "{s} vs {want}");
+    }
+
+    /// After `flip_for_quality`, no interior edge is left whose flip (to a convex quad's
+    /// other diagonal, not already an edge) would raise the worse shape of its two faces:
+    /// the flips ran to a local optimum, checked here from scratch. The region, the boundary
+    /// and positive orientation are kept.
+    #[test]
+    fn flips_end_at_a_local_optimum(
+        n in 2usize..6,
+        jitter in prop::collection::vec((-0.35f64..0.35, -0.35f64..0.35), 36),
+        diag in prop::collection::vec(any::<bool>(), 25),
+        stretch in 0.3f64..3.0,
+    ) {
+        let idx = |r: usize, c: usize| (r * (n + 1) + c) as u32;
+        let mut v = Vec::new();
+        for r in 0..=n {
+            for c in 0..=n {
+                let (jx, jy) = jitter[(r * (n + 1) + c) % jitter.len()];
+                let interior = r > 0 && c > 0 && r < n && c < n;
+                let (jx, jy) = if interior { (jx, jy) } else { (0.0, 0.0) };
+                v.push([(c as f64 + jx) * stretch, r as f64 + jy]);
+            }
+        }
+        let mut faces = Vec::new();
+        for r in 0..n {
+            for c in 0..n {
+                let (a, b, cc, d) = (idx(r, c), idx(r, c + 1), idx(r + 1, c + 1), idx(r + 1, c));
+                if diag[(r * n + c) % diag.len()] {
+                    faces.push([a, b, cc]);
+                    faces.push([a, cc, d]);
+                } else {
+                    faces.push([a, b, d]);
+                    faces.push([b, cc, d]);
+                }
+            }
+        }
+        let sh = |f: [u32; 3]| mesh_metrics::knupp_shape_signed(f.map(|i| v[i as usize]));
+        prop_assume!(faces.iter().all(|&f| sh(f) > 0.0));
+        let before = boundary_edges(v.len(), &faces).unwrap();
+        flip_for_quality(&v, &mut faces).unwrap();
+        prop_assert!(faces.iter().all(|&f| sh(f) > 0.0), "a face lost its orientation");
+        let (mut b0, mut b1) = (before, boundary_edges(v.len(), &faces).unwrap());
+        b0.sort();
+        b1.sort();
+        prop_assert_eq!(b0, b1);
+        let mut edges: Vec<[u32; 2]> = Vec::new();
+        for f in &faces {
+            for i in 0..3 {
+                let (p, q) = (f[i], f[(i + 1) % 3]);
+                edges.push([p.min(q), p.max(q)]);
+            }
+        }
+        for (k1, f1) in faces.iter().enumerate() {
+            for (k2, f2) in faces.iter().enumerate().skip(k1 + 1) {
+                let shared: Vec<u32> = f1.iter().copied().filter(|x| f2.contains(x)).collect();
+                if shared.len() != 2 {
+                    continue;
+                }
+                let a = *f1.iter().find(|x| !shared.contains(x)).unwrap();
+                let b = *f2.iter().find(|x| !shared.contains(x)).unwrap();
+                if edges.contains(&[a.min(b), a.max(b)]) {
+                    continue;
+                }
+                let (u, w) = (shared[0], shared[1]);
+                let orient = |p: u32, q: u32, r: u32| {
+                    let [p, q, r] = [p, q, r].map(|i| v[i as usize]);
+                    (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
+                };
+                // The other diagonal's two faces, each oriented counter-clockwise.
+                let ccw = |t: [u32; 3]| if orient(t[0], t[1], t[2]) >= 0.0 { t } else { [t[0], t[2], t[1]] };
+                let (n1, n2) = (ccw([a, b, u]), ccw([a, b, w]));
+                let convex = orient(a, b, u) * orient(a, b, w) < 0.0 && orient(u, w, a) * orient(u, w, b) < 0.0;
+                if !convex {
+                    continue;
+                }
+                let now = sh(*f1).min(sh(*f2));
+                let then = sh(n1).min(sh(n2));
+                prop_assert!(then <= now + 1e-6, "edge {u}-{w}: a flip would raise {now} to {then}");
+            }
+        }
+    }
+}
