@@ -238,7 +238,7 @@ proptest! {
             }
         }
         for (k1, f1) in faces.iter().enumerate() {
-            for (k2, f2) in faces.iter().enumerate().skip(k1 + 1) {
+            for f2 in faces.iter().skip(k1 + 1) {
                 let shared: Vec<u32> = f1.iter().copied().filter(|x| f2.contains(x)).collect();
                 if shared.len() != 2 {
                     continue;
