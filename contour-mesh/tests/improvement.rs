@@ -150,11 +150,14 @@ proptest! {
     ) {
         let mut v: Vec<[f64; 2]> = pts.iter().map(|&(x, y)| [x, y]).collect();
         if repeat {
-            v.push(v[0]); // a zero-length edge from the last vertex to this copy
+            let last = v[v.len() - 1];
+            v.push(last); // a zero-length edge from the last vertex to its copy
         }
         let e: Vec<[u32; 2]> = (0..v.len() as u32 - 1).map(|i| [i, i + 1]).collect();
         let mut c: Vec<[f64; 2]> = centres.iter().map(|&(x, y)| [x, y]).collect();
         c.push([(v[0][0] + v[1][0]) / 2.0, (v[0][1] + v[1][1]) / 2.0]); // on an edge
+        let end = v[v.len() - 1];
+        c.push([end[0] + 0.05, end[1]]); // near the (maybe zero-length) last edge
         let direct: f64 = e
             .iter()
             .flat_map(|ed| c.iter().map(move |&q| (ed, q)))
@@ -185,6 +188,8 @@ proptest! {
         let area2 = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
         let want = if area2 >= 0.0 { k } else { -k };
         prop_assert!((s - want).abs() <= 1e-12, "{s} vs {want}");
+        // All three corners at one point: 0, not 0/0.
+        prop_assert_eq!(shape_signed(a, a, a), 0.0);
     }
 
     /// After `flip_for_quality`, no interior edge is left whose flip (to a convex quad's
