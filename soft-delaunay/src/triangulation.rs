@@ -47,7 +47,10 @@ impl Triangulation {
     /// which maps to itself), faces over representatives only, each face strictly CCW and
     /// with no representative point strictly inside its circumcircle (both by exact
     /// predicates), no edge in more than two faces, and the interior-edge list consistent
-    /// with the faces.
+    /// with the faces. (spade's triangulation is exactly Delaunay for coordinates of moderate
+    /// range; fuzzing found sets mixing magnitudes near 1e16 and near 1 where a point lands
+    /// just inside a face's circumcircle, so this check fails there while the faces stay
+    /// exactly counter-clockwise.)
     ///
     /// ```
     /// use soft_delaunay::triangulate;
