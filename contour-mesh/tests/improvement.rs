@@ -58,6 +58,41 @@ fn clearance_is_zero_beyond_the_margin_and_rejects_bad_input() {
     assert!(clearance_penalty(&v, &[[0, 1]], &[], 0.5, 1.0, Some(&mut [[0.0; 2]])).is_err());
 }
 
+/// An (n + 1) × (n + 1) grid of vertices, interior ones jittered, x scaled by `sx` and y
+/// jitter by `sy`, each square split along the diagonal `diag` picks: two triangles, CCW.
+fn jittered_grid(
+    n: usize,
+    jitter: &[(f64, f64)],
+    diag: &[bool],
+    sx: f64,
+    sy: f64,
+) -> (Vec<[f64; 2]>, Vec<[u32; 3]>) {
+    let idx = |r: usize, c: usize| (r * (n + 1) + c) as u32;
+    let mut v = Vec::new();
+    for r in 0..=n {
+        for c in 0..=n {
+            let (jx, jy) = jitter[(r * (n + 1) + c) % jitter.len()];
+            let interior = r > 0 && c > 0 && r < n && c < n;
+            let (jx, jy) = if interior { (jx, jy) } else { (0.0, 0.0) };
+            v.push([(c as f64 + jx) * sx, r as f64 + jy * sy]);
+        }
+    }
+    let mut faces = Vec::new();
+    for r in 0..n {
+        for c in 0..n {
+            let (a, b, cc, d) = (idx(r, c), idx(r, c + 1), idx(r + 1, c + 1), idx(r + 1, c));
+            if diag[(r * n + c) % diag.len()] {
+                faces.push([a, b, cc]);
+                faces.push([a, cc, d]);
+            } else {
+                faces.push([a, b, d]);
+                faces.push([b, cc, d]);
+            }
+        }
+    }
+    (v, faces)
+}
+
 fn area(v: &[[f64; 2]], faces: &[[u32; 3]]) -> f64 {
     faces
         .iter()
@@ -79,29 +114,7 @@ proptest! {
         jitter in prop::collection::vec((-0.3f64..0.3, -0.3f64..0.3), 36),
         diag in prop::collection::vec(any::<bool>(), 25),
     ) {
-        let idx = |r: usize, c: usize| (r * (n + 1) + c) as u32;
-        let mut v = Vec::new();
-        for r in 0..=n {
-            for c in 0..=n {
-                let (jx, jy) = jitter[(r * (n + 1) + c) % jitter.len()];
-                let interior = r > 0 && c > 0 && r < n && c < n;
-                let (jx, jy) = if interior { (jx, jy) } else { (0.0, 0.0) };
-                v.push([c as f64 + jx, r as f64 + jy * 3.0]);
-            }
-        }
-        let mut faces = Vec::new();
-        for r in 0..n {
-            for c in 0..n {
-                let (a, b, cc, d) = (idx(r, c), idx(r, c + 1), idx(r + 1, c + 1), idx(r + 1, c));
-                if diag[(r * n + c) % diag.len()] {
-                    faces.push([a, b, cc]);
-                    faces.push([a, cc, d]);
-                } else {
-                    faces.push([a, b, d]);
-                    faces.push([b, cc, d]);
-                }
-            }
-        }
+        let (v, faces) = jittered_grid(n, &jitter, &diag, 1.0, 3.0);
         prop_assume!(faces.iter().all(|f| shape_signed(v[f[0] as usize], v[f[1] as usize], v[f[2] as usize]) > 0.0));
         let worst = |f: &[[u32; 3]]| f.iter().map(|t| shape_signed(v[t[0] as usize], v[t[1] as usize], v[t[2] as usize])).fold(f64::INFINITY, f64::min);
         let (a0, w0) = (area(&v, &faces), worst(&faces));
@@ -203,29 +216,7 @@ proptest! {
         diag in prop::collection::vec(any::<bool>(), 25),
         stretch in 0.3f64..3.0,
     ) {
-        let idx = |r: usize, c: usize| (r * (n + 1) + c) as u32;
-        let mut v = Vec::new();
-        for r in 0..=n {
-            for c in 0..=n {
-                let (jx, jy) = jitter[(r * (n + 1) + c) % jitter.len()];
-                let interior = r > 0 && c > 0 && r < n && c < n;
-                let (jx, jy) = if interior { (jx, jy) } else { (0.0, 0.0) };
-                v.push([(c as f64 + jx) * stretch, r as f64 + jy]);
-            }
-        }
-        let mut faces = Vec::new();
-        for r in 0..n {
-            for c in 0..n {
-                let (a, b, cc, d) = (idx(r, c), idx(r, c + 1), idx(r + 1, c + 1), idx(r + 1, c));
-                if diag[(r * n + c) % diag.len()] {
-                    faces.push([a, b, cc]);
-                    faces.push([a, cc, d]);
-                } else {
-                    faces.push([a, b, d]);
-                    faces.push([b, cc, d]);
-                }
-            }
-        }
+        let (v, mut faces) = jittered_grid(n, &jitter, &diag, stretch, 1.0);
         let sh = |f: [u32; 3]| mesh_metrics::knupp_shape_signed(f.map(|i| v[i as usize]));
         prop_assume!(faces.iter().all(|&f| sh(f) > 0.0));
         let before = boundary_edges(v.len(), &faces).unwrap();

@@ -17,14 +17,8 @@
 use proptest::prelude::*;
 use soft_raster::{DistanceMode, SoftOptions, SoftRaster};
 
-const W: usize = 12;
-const H: usize = 10;
-
-fn weights() -> Vec<f64> {
-    (0..W * H)
-        .map(|i| ((i * 37 % 17) as f64 / 17.0) - 0.4)
-        .collect()
-}
+mod common;
+use common::{H, W, loss, weights};
 
 fn opts(sigma: f64, epsilon: f64, limit: Option<usize>) -> SoftOptions {
     SoftOptions::DEFAULT
@@ -33,12 +27,6 @@ fn opts(sigma: f64, epsilon: f64, limit: Option<usize>) -> SoftOptions {
         .with_distance(DistanceMode::Euclidean)
         .with_epsilon(epsilon)
         .with_max_faces_per_pixel(limit)
-}
-
-fn loss(o: SoftOptions, v: &[[f64; 2]], f: &[[u32; 3]], l: &[f64]) -> f64 {
-    let mut r = SoftRaster::new(o).unwrap();
-    let img = r.forward(v, f, l).unwrap();
-    img.iter().zip(weights()).map(|(a, b)| a * b).sum()
 }
 
 fn gradients(

@@ -4,21 +4,8 @@
 use proptest::prelude::*;
 use soft_raster::{DistanceMode, SoftOptions, SoftRaster};
 
-const W: usize = 12;
-const H: usize = 10;
-
-/// L = Σ_p weight_p · I_p: a loss with a dense, generic upstream gradient.
-fn weights() -> Vec<f64> {
-    (0..W * H)
-        .map(|i| ((i * 37 % 17) as f64 / 17.0) - 0.4)
-        .collect()
-}
-
-fn loss(opts: SoftOptions, v: &[[f64; 2]], f: &[[u32; 3]], l: &[f64]) -> f64 {
-    let mut r = SoftRaster::new(opts).unwrap();
-    let img = r.forward(v, f, l).unwrap();
-    img.iter().zip(weights()).map(|(a, b)| a * b).sum()
-}
+mod common;
+use common::{H, W, loss, weights};
 
 /// Checks every vertex coordinate and logit; returns the worst relative error.
 fn check(
