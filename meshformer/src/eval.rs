@@ -4,7 +4,7 @@
 
 use crate::data::{Images, NativeImage};
 use crate::error::Error;
-use crate::methods::{MeshSettings, Method, mesh_native, view_to_native};
+use crate::methods::{MeshSettings, Method, mesh_native, refine_prediction, view_to_native};
 use crate::model::{ForwardCache, Model};
 use crate::predict::{CHUNK, PredictedMesh, predict_batch};
 use mesh_metrics::{
@@ -149,30 +149,17 @@ pub fn evaluate_method(
             let imgs = images.chunk(c, CHUNK);
             let meshes: Vec<PredictedMesh> = match (settings.method, model) {
                 (Method::Model, Some((model, params))) => {
-                    let natives: Vec<NativeImage> = imgs.iter().map(|i| native(i)).collect();
-                    let views: Vec<Vec<f32>> = natives.iter().map(|n| n.view().0).collect();
-                    let refs: Vec<&[f32]> = views.iter().map(Vec::as_slice).collect();
-                    let refine = settings.steps.filter(|&n| n > 0);
+                    let views: Vec<_> = imgs.iter().map(|i| native(i).view()).collect();
+                    let refs: Vec<&[f32]> = views.iter().map(|v| v.0.as_slice()).collect();
+                    let steps = settings.steps.unwrap_or(0);
                     // Refinement optimises every entry of S, so it needs the whole matrix.
-                    let predicted = predict_batch(model, params, &refs, cache, refine.is_some())?;
+                    let predicted = predict_batch(model, params, &refs, cache, steps > 0)?;
                     predicted
                         .into_iter()
-                        .zip(&natives)
                         .zip(&views)
-                        .map(|((mut mesh, n), view)| {
-                            if let Some(steps) = refine {
-                                let cfg = crate::refine::RefineConfig {
-                                    steps,
-                                    ..Default::default()
-                                };
-                                mesh = crate::refine::refine(
-                                    &mesh,
-                                    view,
-                                    &crate::pipeline::LossConfig::default(),
-                                    cfg,
-                                )?;
-                            }
-                            Ok(view_to_native(mesh, n))
+                        .map(|(mesh, (view, t))| {
+                            let mesh = refine_prediction(mesh, view, steps)?;
+                            Ok(view_to_native(mesh, t, w, h))
                         })
                         .collect::<Result<_, Error>>()?
                 }

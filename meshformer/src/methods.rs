@@ -11,7 +11,7 @@
 //! Every mesh comes back in the image's NDC (x right, y down, the image covering
 //! `[-1, 1]²`), with the vertex budget [`MeshSettings::max_vertices`].
 
-use crate::data::{NativeImage, VIEW_SIDE, pixel_to_ndc};
+use crate::data::{NativeImage, VIEW_SIDE, ViewTransform, pixel_to_ndc};
 use crate::error::Error;
 use crate::model::Model;
 use crate::predict::PredictedMesh;
@@ -74,26 +74,6 @@ impl MeshSettings {
     }
 }
 
-/// A mesh whose every face is visible (no surface matrix).
-fn plain_mesh(vertices: Vec<[f64; 2]>, faces: Vec<[u32; 3]>) -> PredictedMesh {
-    PredictedMesh {
-        s_surf: vec![1.0; faces.len()],
-        all_faces: faces.clone(),
-        faces,
-        vertices,
-        surface: Vec::new(),
-    }
-}
-
-/// The thresholded image (`>= 0.5`) the metrics and the refined method compare against.
-pub fn ink_mask(image: &NativeImage, threshold: f64) -> Vec<bool> {
-    image
-        .pixels
-        .iter()
-        .map(|&v| v as f64 >= threshold)
-        .collect()
-}
-
 /// Meshes `image` with `classical` or `refined` (the methods that need no model).
 pub fn mesh_geometric(image: &NativeImage, s: &MeshSettings) -> Result<PredictedMesh, Error> {
     let (w, h) = (image.width, image.height);
@@ -109,7 +89,7 @@ pub fn mesh_geometric(image: &NativeImage, s: &MeshSettings) -> Result<Predicted
                 .with_angle_limit(cfg.start_angle_deg)
                 .with_boundary_share(cfg.start_boundary_share);
             let m = mesh_image(&px, w, h, &start)?;
-            let mask = ink_mask(image, s.classical.threshold);
+            let mask = mesh_metrics::threshold(&image.pixels, s.classical.threshold);
             let (v, f, _) = refine_mesh(&m.vertices, &m.faces, &mask, w, h, &cfg)?;
             (v, f)
         }
@@ -119,16 +99,18 @@ pub fn mesh_geometric(image: &NativeImage, s: &MeshSettings) -> Result<Predicted
         }
     };
     let vertices = vertices.iter().map(|&p| pixel_to_ndc(p, w, h)).collect();
-    Ok(plain_mesh(vertices, faces))
+    Ok(PredictedMesh::from_faces(vertices, faces))
 }
 
-/// Maps a mesh predicted on the 28×28 view of `image` onto the image's own NDC.
-pub fn view_to_native(mesh: PredictedMesh, image: &NativeImage) -> PredictedMesh {
-    let (_, t) = image.view();
-    if t == crate::data::ViewTransform::IDENTITY
-        && image.width == VIEW_SIDE
-        && image.height == VIEW_SIDE
-    {
+/// Maps a mesh predicted on the 28×28 view of a `width × height` image onto the image's own
+/// NDC, `t` being the view's transform ([`NativeImage::view`]).
+pub fn view_to_native(
+    mesh: PredictedMesh,
+    t: &ViewTransform,
+    width: usize,
+    height: usize,
+) -> PredictedMesh {
+    if *t == ViewTransform::IDENTITY && width == VIEW_SIDE && height == VIEW_SIDE {
         return mesh;
     }
     let side = VIEW_SIDE as f64;
@@ -137,10 +119,27 @@ pub fn view_to_native(mesh: PredictedMesh, image: &NativeImage) -> PredictedMesh
         .iter()
         .map(|p| {
             let view_px = [(p[0] + 1.0) * side / 2.0, (p[1] + 1.0) * side / 2.0];
-            pixel_to_ndc(t.to_native(view_px), image.width, image.height)
+            pixel_to_ndc(t.to_native(view_px), width, height)
         })
         .collect();
     PredictedMesh { vertices, ..mesh }
+}
+
+/// `steps` of test-time refinement ([`crate::refine`]) of a prediction against the view it
+/// was predicted from; none when `steps` is 0.
+pub fn refine_prediction(
+    mesh: PredictedMesh,
+    view: &[f32],
+    steps: usize,
+) -> Result<PredictedMesh, Error> {
+    if steps == 0 {
+        return Ok(mesh);
+    }
+    let cfg = crate::refine::RefineConfig {
+        steps,
+        ..Default::default()
+    };
+    crate::refine::refine(&mesh, view, &crate::pipeline::LossConfig::default(), cfg)
 }
 
 /// Meshes one image with any method (`model` needs the model and its parameters).
@@ -155,21 +154,10 @@ pub fn mesh_native(
             let Some((model, params)) = model else {
                 return Err(Error::Invalid("the model method needs a model".into()));
             };
-            let (view, _) = image.view();
-            let mut mesh = crate::predict::predict(model, params, &view)?;
-            if let Some(steps) = s.steps.filter(|&n| n > 0) {
-                let cfg = crate::refine::RefineConfig {
-                    steps,
-                    ..Default::default()
-                };
-                mesh = crate::refine::refine(
-                    &mesh,
-                    &view,
-                    &crate::pipeline::LossConfig::default(),
-                    cfg,
-                )?;
-            }
-            Ok(view_to_native(mesh, image))
+            let (view, t) = image.view();
+            let mesh = crate::predict::predict(model, params, &view)?;
+            let mesh = refine_prediction(mesh, &view, s.steps.unwrap_or(0))?;
+            Ok(view_to_native(mesh, &t, image.width, image.height))
         }
     }
 }

@@ -27,6 +27,20 @@ pub struct PredictedMesh {
     pub surface: Vec<f64>,
 }
 
+impl PredictedMesh {
+    /// A mesh whose every face is visible and that has no surface matrix (the classical and
+    /// refined meshers, an empty mesh).
+    pub fn from_faces(vertices: Vec<[f64; 2]>, faces: Vec<[u32; 3]>) -> Self {
+        PredictedMesh {
+            s_surf: vec![1.0; faces.len()],
+            all_faces: faces.clone(),
+            faces,
+            vertices,
+            surface: Vec::new(),
+        }
+    }
+}
+
 /// Predicts the mesh of one image.
 pub fn predict(model: &Model, params: &[f32], image: &[f32]) -> Result<PredictedMesh, Error> {
     let (out, _) = model.forward(params, image)?;

@@ -9,7 +9,7 @@ use mesh_metrics::{binary_image_topology, mesh_topology};
 use meshformer::data::NativeImage;
 use meshformer::eval::evaluate_mesh;
 use meshformer::export::{Format, to_json};
-use meshformer::methods::{MeshSettings, Method, ink_mask, mesh_native};
+use meshformer::methods::{MeshSettings, Method, mesh_native};
 use meshformer::predict::PredictedMesh;
 use meshformer::refined::{RefinedConfig, refine_mesh};
 use proptest::prelude::*;
@@ -80,7 +80,7 @@ proptest! {
         let px: Vec<f64> = img.pixels.iter().map(|&v| v as f64).collect();
         let opts = contour_mesh::MeshOptions::DEFAULT.with_max_vertices(budget).with_angle_limit(30.0);
         let start = contour_mesh::mesh_image(&px, w, h, &opts).unwrap();
-        let mask = ink_mask(&img, 0.5);
+        let mask = mesh_metrics::threshold(&img.pixels, 0.5);
         let cfg = RefinedConfig::DEFAULT.with_steps(60);
         let (v, f, stats) = refine_mesh(&start.vertices, &start.faces, &mask, w, h, &cfg).unwrap();
         let (w0, f0) = wrong_and_folds(&start.vertices, &start.faces, &mask, w, h);
@@ -124,13 +124,7 @@ proptest! {
             prop_assert!((b[1] - (a[1] + 1.0) * h as f64 / 2.0).abs() < 1e-9);
         }
         let faces: Vec<[u32; 3]> = serde_json::from_value(json["faces"].clone()).unwrap();
-        let back = PredictedMesh {
-            s_surf: vec![1.0; faces.len()],
-            all_faces: faces.clone(),
-            faces,
-            vertices: ndc,
-            surface: Vec::new(),
-        };
+        let back = PredictedMesh::from_faces(ndc, faces);
         let (mut s0, mut s1) = (Vec::new(), Vec::new());
         let e0 = evaluate_mesh(&mesh, &img.pixels, w, h, &mut s0).unwrap();
         let e1 = evaluate_mesh(&back, &img.pixels, w, h, &mut s1).unwrap();

@@ -5,7 +5,7 @@ use meshformer::Error;
 use meshformer::data::{NativeImage, load_idx_images, load_native};
 use meshformer::export::Format;
 use meshformer::files::write_atomic;
-use meshformer::methods::{MeshSettings, Method, ink_mask, mesh_native};
+use meshformer::methods::{MeshSettings, Method, mesh_native};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -126,7 +126,7 @@ pub fn run(a: MeshArgs) -> Result<(), Error> {
         .classical
         .with_max_vertices(a.max_vertices as usize);
     for (name, src, image) in &jobs {
-        let mesh = if ink_mask(image, settings.classical.threshold)
+        let mesh = if mesh_metrics::threshold(&image.pixels, settings.classical.threshold)
             .iter()
             .any(|&b| b)
         {
@@ -137,13 +137,7 @@ pub fn run(a: MeshArgs) -> Result<(), Error> {
                 src.display(),
                 settings.classical.threshold
             );
-            meshformer::predict::PredictedMesh {
-                vertices: Vec::new(),
-                faces: Vec::new(),
-                all_faces: Vec::new(),
-                s_surf: Vec::new(),
-                surface: Vec::new(),
-            }
+            meshformer::predict::PredictedMesh::from_faces(Vec::new(), Vec::new())
         };
         let scale = a
             .scale
