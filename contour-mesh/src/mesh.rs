@@ -2,7 +2,7 @@
 
 use crate::error::{ContourError, validate_image};
 use crate::options::MeshOptions;
-use crate::simplify::{mismatched_centres, reduce_to_budget, simplify_exact};
+use crate::simplify::{mismatched_centres, orient, reduce_to_budget, simplify_exact};
 use crate::trace::{InkGrid, trace_rings};
 use crate::{Face, Point};
 use spade::{
@@ -26,7 +26,8 @@ use std::collections::HashSet;
 pub struct ImageMesh {
     /// Vertex positions; every vertex is used by a face.
     pub vertices: Vec<Point>,
-    /// Faces, each with positive signed area in the pixel frame (`(b − a) × (c − a) > 0`).
+    /// Faces, each with positive signed area in the pixel frame (`(b − a) × (c − a) > 0`,
+    /// decided exactly).
     pub faces: Vec<Face>,
     /// Contour rings after simplification (outer boundaries positive, holes negative area).
     pub rings: Vec<Vec<Point>>,
@@ -40,7 +41,8 @@ pub struct ImageMesh {
 impl ImageMesh {
     /// Checks every invariant [`mesh_image`] promises of a mesh of a `width × height` image,
     /// the one checker the tests and the fuzz target share: every vertex finite, inside the
-    /// frame and used by a face; every face over existing vertices with positive area; no
+    /// frame and used by a face; every face over existing vertices with positive area (exact
+    /// predicate); no
     /// edge in more than two faces; no vertex whose faces form more than one fan (a bowtie).
     ///
     /// ```
@@ -72,7 +74,7 @@ impl ImageMesh {
         let mut edges: Vec<(u32, u32)> = Vec::with_capacity(3 * self.faces.len());
         for (k, f) in self.faces.iter().enumerate() {
             let [a, b, c] = f.map(|i| self.vertices[i as usize]);
-            if (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]) <= 0.0 {
+            if orient(a, b, c) <= 0.0 {
                 return broken(format!("face {k} {f:?} does not have positive area"));
             }
             for i in 0..3 {
@@ -255,7 +257,9 @@ pub fn mesh_image(
             f[k] = index[i];
         }
         let [a, b, c] = f.map(|i| vertices[i as usize]);
-        if (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]) < 0.0 {
+        // Decided exactly: refinement's split points make slivers whose f64 area can round
+        // to either sign.
+        if orient(a, b, c) < 0.0 {
             f.swap(1, 2);
         }
         faces.push(f);

@@ -25,7 +25,7 @@ use crate::trace::{InkGrid, ring_area};
 
 /// Orientation of `c` relative to `a → b`: positive when `c` is to the left, exact sign.
 #[inline]
-fn orient(a: Point, b: Point, c: Point) -> f64 {
+pub(crate) fn orient(a: Point, b: Point, c: Point) -> f64 {
     robust::orient2d(
         robust::Coord { x: a[0], y: a[1] },
         robust::Coord { x: b[0], y: b[1] },

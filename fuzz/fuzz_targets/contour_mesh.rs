@@ -37,10 +37,7 @@ fuzz_target!(|data: &[u8]| {
             [-1.0 + 2.0 * p[0] / w as f64, -1.0 + 2.0 * p[1] / h as f64]
         })
         .collect();
-    for f in &m.faces {
-        let [a, b, c] = f.map(|i| m.vertices[i as usize]);
-        assert!((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]) > 0.0);
-    }
+    // Positive areas (exactly) are part of `check` above.
     let cover = soft_raster::hard_coverage(&ndc, &m.faces, None, w, h).unwrap();
     assert!(cover.iter().all(|&c| c <= 1), "faces overlap");
     let mask: Vec<bool> = px.iter().map(|&v| v >= 0.5).collect();
