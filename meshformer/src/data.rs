@@ -38,12 +38,18 @@ impl Images {
     }
     /// The first `n` images (or all).
     pub fn take(&self, n: usize) -> Images {
-        let n = n.min(self.count);
+        self.range(0..n)
+    }
+    /// Images `r` (clamped to those present).
+    pub fn range(&self, r: std::ops::Range<usize>) -> Images {
+        let hi = r.end.min(self.count);
+        let lo = r.start.min(hi);
+        let s = self.rows * self.cols;
         Images {
-            count: n,
+            count: hi - lo,
             rows: self.rows,
             cols: self.cols,
-            data: self.data[..n * self.rows * self.cols].to_vec(),
+            data: self.data[lo * s..hi * s].to_vec(),
         }
     }
 }

@@ -153,6 +153,9 @@ pub enum Error {
     /// A safetensors buffer could not be built or read.
     #[error("safetensors: {0}")]
     SafeTensors(#[from] safetensors::SafeTensorError),
+    /// The processes of a distributed run do not hold the same run.
+    #[error("the processes of this run disagree: {0}")]
+    Disagree(String),
     /// The worker thread pool could not be started.
     #[error("thread pool: {0}")]
     ThreadPool(#[from] rayon::ThreadPoolBuildError),

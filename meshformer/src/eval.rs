@@ -137,6 +137,20 @@ pub fn evaluate_method(
     settings: &MeshSettings,
 ) -> Result<EvalReport, Error> {
     let t0 = std::time::Instant::now();
+    let per = evaluate_each(model, images, settings)?;
+    Ok(EvalReport::of(
+        settings.method,
+        per,
+        t0.elapsed().as_secs_f64(),
+    ))
+}
+
+/// Each image's evaluation and the f_shape of its faces, in image order, in parallel.
+pub fn evaluate_each(
+    model: Option<(&Model, &[f32])>,
+    images: &Images,
+    settings: &MeshSettings,
+) -> Result<Vec<(ImageEval, Vec<f64>)>, Error> {
     let (w, h) = (images.cols, images.rows);
     let native = |img: &[f32]| NativeImage {
         width: w,
@@ -178,33 +192,67 @@ pub fn evaluate_method(
                 .collect()
         })
         .collect::<Result<_, Error>>()?;
-    let per: Vec<(ImageEval, Vec<f64>)> = chunks.into_iter().flatten().collect();
-    let n = per.len().max(1) as f64;
-    let shapes: Vec<f64> = per.iter().flat_map(|(_, s)| s.iter().copied()).collect();
-    let summary = Summary::of(&shapes);
-    let (inter, union) = per
-        .iter()
-        .fold((0, 0), |a, (e, _)| (a.0 + e.inter, a.1 + e.union));
-    let seconds = t0.elapsed().as_secs_f64();
-    Ok(EvalReport {
-        method: settings.method.name().into(),
-        images: per.len(),
-        pixel_accuracy: per.iter().map(|(e, _)| e.accuracy).sum::<f64>() / n,
-        pixel_accuracy_56: per.iter().map(|(e, _)| e.accuracy_56).sum::<f64>() / n,
-        iou: if union > 0 {
-            inter as f64 / union as f64
-        } else {
-            1.0
-        },
-        iou_mean: per.iter().map(|(e, _)| e.iou).sum::<f64>() / n,
-        f_shape_median: summary.as_ref().map_or(0.0, |s| s.median),
-        f_shape_p05: summary.as_ref().map_or(0.0, |s| s.quantile(0.05)),
-        f_shape_mean: summary.as_ref().map_or(0.0, |s| s.mean),
-        triangles_mean: per.iter().map(|(e, _)| e.triangles as f64).sum::<f64>() / n,
-        vertices_mean: per.iter().map(|(e, _)| e.vertices as f64).sum::<f64>() / n,
-        genus_match: per.iter().filter(|(e, _)| e.genus_match).count() as f64 / n,
-        seconds,
-        ms_per_image: seconds * 1e3 / n,
-        shapes,
-    })
+    Ok(chunks.into_iter().flatten().collect())
+}
+
+impl EvalReport {
+    /// The report of `method` over per-image results (in image order) that took `seconds`.
+    pub fn of(method: Method, per: Vec<(ImageEval, Vec<f64>)>, seconds: f64) -> EvalReport {
+        let n = per.len().max(1) as f64;
+        let shapes: Vec<f64> = per.iter().flat_map(|(_, s)| s.iter().copied()).collect();
+        let summary = Summary::of(&shapes);
+        let (inter, union) = per
+            .iter()
+            .fold((0, 0), |a, (e, _)| (a.0 + e.inter, a.1 + e.union));
+        EvalReport {
+            method: method.name().into(),
+            images: per.len(),
+            pixel_accuracy: per.iter().map(|(e, _)| e.accuracy).sum::<f64>() / n,
+            pixel_accuracy_56: per.iter().map(|(e, _)| e.accuracy_56).sum::<f64>() / n,
+            iou: if union > 0 {
+                inter as f64 / union as f64
+            } else {
+                1.0
+            },
+            iou_mean: per.iter().map(|(e, _)| e.iou).sum::<f64>() / n,
+            f_shape_median: summary.as_ref().map_or(0.0, |s| s.median),
+            f_shape_p05: summary.as_ref().map_or(0.0, |s| s.quantile(0.05)),
+            f_shape_mean: summary.as_ref().map_or(0.0, |s| s.mean),
+            triangles_mean: per.iter().map(|(e, _)| e.triangles as f64).sum::<f64>() / n,
+            vertices_mean: per.iter().map(|(e, _)| e.vertices as f64).sum::<f64>() / n,
+            genus_match: per.iter().filter(|(e, _)| e.genus_match).count() as f64 / n,
+            seconds,
+            ms_per_image: seconds * 1e3 / n,
+            shapes,
+        }
+    }
+}
+
+impl ImageEval {
+    /// Fields as numbers, for sending between processes ([`ImageEval::from_f64s`] inverts).
+    pub fn to_f64s(&self) -> [f64; 8] {
+        [
+            self.accuracy,
+            self.accuracy_56,
+            self.inter as f64,
+            self.union as f64,
+            self.iou,
+            self.triangles as f64,
+            self.vertices as f64,
+            f64::from(u8::from(self.genus_match)),
+        ]
+    }
+    /// The evaluation [`ImageEval::to_f64s`] wrote.
+    pub fn from_f64s(v: [f64; 8]) -> ImageEval {
+        ImageEval {
+            accuracy: v[0],
+            accuracy_56: v[1],
+            inter: v[2] as usize,
+            union: v[3] as usize,
+            iou: v[4],
+            triangles: v[5] as usize,
+            vertices: v[6] as usize,
+            genus_match: v[7] != 0.0,
+        }
+    }
 }

@@ -38,15 +38,19 @@
 #![deny(missing_docs)]
 
 pub mod checkpoint;
+pub mod collective;
 pub mod data;
 pub mod error;
 pub mod eval;
+pub mod exact_sum;
 pub mod export;
 pub mod files;
 pub mod geometry_head;
 pub mod layers;
 pub mod methods;
 pub mod model;
+#[cfg(feature = "mpi")]
+mod mpi_world;
 pub mod optim;
 pub mod params;
 pub mod pipeline;
@@ -57,3 +61,5 @@ pub mod refined;
 pub mod train;
 
 pub use error::Error;
+#[cfg(feature = "mpi")]
+pub use mpi_world::MpiWorld;

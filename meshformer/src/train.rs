@@ -1,17 +1,24 @@
-//! Training: batches drawn with replacement, data-parallel steps over a fixed number of
-//! workers, AdamW with warm-up and cosine decay, periodic evaluation, JSONL metrics and
-//! atomic checkpoints that resume exactly.
+//! Training: batches drawn with replacement, data-parallel steps over threads and (with the
+//! `mpi` feature) processes, AdamW with warm-up and cosine decay, periodic evaluation, JSONL
+//! metrics and atomic checkpoints that resume exactly.
 //!
-//! **Determinism.** The batch of step `t` is drawn from an RNG seeded by `(seed, t)`, so the
-//! sampling state is the step number. Each of the `threads` workers handles a fixed,
-//! contiguous slice of the batch and the worker gradients are summed in worker order, so the
-//! same seed and thread count give bit-identical runs, and a resumed run continues exactly.
-//! A different thread count changes the summation order (and so the low bits).
+//! **Determinism, whatever the layout.** The batch of step `t` is drawn from an RNG seeded by
+//! `(seed, t)`, so the sampling state is the step number. The batch is cut into
+//! [`TrainConfig::shards`] contiguous shards; a shard's gradient is always computed the same
+//! way (from zero, in chunks of [`CHUNK`] samples), whichever thread of whichever process
+//! takes it, and the shard gradients are added by [`crate::exact_sum`] (fixed point, so
+//! exactly and in any order). So a fixed seed, batch and shard count give bit-identical
+//! parameters on 1 process × 2 threads, 2 × 1 or 2 × 2, and a resumed run continues exactly.
+//! Every process applies the same AdamW update to the same summed gradient; rank 0 alone
+//! writes files.
 
 use crate::checkpoint;
+use crate::collective::{Collective, Solo, share};
 use crate::data::Images;
 use crate::error::Error;
-use crate::eval::{EvalReport, evaluate};
+use crate::eval::{EvalReport, ImageEval, evaluate_each};
+use crate::exact_sum;
+use crate::methods::{MeshSettings, Method};
 use crate::model::{Model, ModelConfig};
 use crate::optim::{AdamW, AdamWConfig, Schedule};
 use crate::pipeline::{LossConfig, SampleStats, StepBuffers, Workspace, batch_step};
@@ -20,7 +27,10 @@ use crate::predict::CHUNK;
 use rand::{RngExt, SeedableRng, rngs::StdRng};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::ops::Range;
 use std::path::{Path, PathBuf};
+use std::rc::Rc;
+use std::time::Instant;
 
 /// Everything that defines a training run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -43,8 +53,13 @@ pub struct TrainConfig {
     pub adamw: AdamWConfig,
     /// Seed of the initialisation and of the batch draws.
     pub seed: u64,
-    /// Workers (data-parallel slices of each batch).
+    /// Worker threads of each process (any count gives the same run).
     pub threads: usize,
+    /// Shards of each batch: the unit of work of a thread, and what makes the run
+    /// independent of the layout; at most this many threads (over all processes) are busy.
+    /// 0 in a checkpoint written before shards existed: one per thread.
+    #[serde(default)]
+    pub shards: usize,
     /// Use the first this-many training images (0: all).
     pub train_n: usize,
     /// Rescale the gradient to at most this global norm (0: off).
@@ -71,6 +86,7 @@ impl TrainConfig {
             adamw: AdamWConfig::default(),
             seed: 0,
             threads: 2,
+            shards: 4,
             train_n: 10_000,
             clip: 0.0,
             data: None,
@@ -124,13 +140,27 @@ pub struct StepStats {
     pub pairs: usize,
     /// Mean Knupp shape of the Delaunay faces.
     pub shape: f64,
+    /// Seconds this process spent in collective operations (waiting for the others
+    /// included); 0 on one process.
+    #[serde(default)]
+    pub comm_seconds: f64,
+    /// Bytes this process contributed to the collective operations.
+    #[serde(default)]
+    pub comm_bytes: usize,
 }
 
 struct Worker {
     ws: Workspace,
     bufs: StepBuffers<f32>,
-    grads: Vec<f32>,
+    /// One gradient per shard this worker takes in a step.
+    shards: Vec<Vec<f32>>,
+    /// Largest magnitude per tensor over this worker's shards.
+    max: Vec<f64>,
+    acc: Vec<i64>,
 }
+
+/// Per-sample statistics sent between processes: IoU, visible, faces, pairs, shape.
+const SAMPLE_FIELDS: usize = 5;
 
 /// A model being trained: parameters, optimiser state and reusable workers.
 pub struct Trainer {
@@ -143,8 +173,12 @@ pub struct Trainer {
     /// Optimiser state (its `step` is the number of completed steps).
     pub opt: AdamW,
     workers: Vec<Worker>,
+    /// The flat buffer's tensors: each gets its own fixed-point scale.
+    segments: Vec<Range<usize>>,
+    acc: Vec<i64>,
     grads: Vec<f32>,
     pool: rayon::ThreadPool,
+    comm: Rc<dyn Collective>,
 }
 
 impl std::fmt::Debug for Trainer {
@@ -152,6 +186,8 @@ impl std::fmt::Debug for Trainer {
         f.debug_struct("Trainer")
             .field("config", &self.config)
             .field("step", &self.opt.step)
+            .field("rank", &self.comm.rank())
+            .field("processes", &self.comm.size())
             .finish_non_exhaustive()
     }
 }
@@ -166,23 +202,40 @@ impl Trainer {
     }
 
     fn assemble(
-        config: TrainConfig,
+        mut config: TrainConfig,
         model: Model,
         params: Vec<f32>,
         opt: AdamW,
     ) -> Result<Self, Error> {
-        if config.batch == 0 || config.threads == 0 {
+        if config.shards == 0 {
+            config.shards = config.threads;
+        }
+        if config.batch == 0 || config.threads == 0 || config.shards == 0 {
             return Err(Error::Invalid(
-                "batch and threads must be at least 1".into(),
+                "batch, threads and shards must be at least 1".into(),
             ));
         }
+        if config.shards > config.batch {
+            return Err(Error::Invalid(format!(
+                "{} shards of a batch of {}: a shard needs at least one sample",
+                config.shards, config.batch
+            )));
+        }
         let n = params.len();
+        let segments: Vec<Range<usize>> = model
+            .layout()
+            .specs()
+            .iter()
+            .map(|p| p.offset..p.offset + p.len())
+            .collect();
         let workers = (0..config.threads)
             .map(|_| {
                 Ok(Worker {
                     ws: Workspace::new(&config.loss)?,
                     bufs: StepBuffers::default(),
-                    grads: vec![0.0; n],
+                    shards: Vec::new(),
+                    max: vec![0.0; segments.len()],
+                    acc: vec![0; n],
                 })
             })
             .collect::<Result<_, Error>>()?;
@@ -195,8 +248,11 @@ impl Trainer {
             params,
             opt,
             workers,
+            segments,
+            acc: vec![0; n],
             grads: vec![0.0; n],
             pool,
+            comm: Rc::new(Solo),
         })
     }
 
@@ -222,12 +278,15 @@ impl Trainer {
         Self::assemble(state.config, ck.model, ck.params, opt)
     }
 
-    /// The same run on another number of worker threads (the batch is split differently,
-    /// so results match the old count's up to float rounding).
+    /// The same run on another number of worker threads (bit-identical results: the shards,
+    /// not the threads, fix the arithmetic).
     pub fn with_threads(self, threads: usize) -> Result<Self, Error> {
         let mut config = self.config;
         config.threads = threads;
-        Self::assemble(config, self.model, self.params, self.opt)
+        let comm = self.comm;
+        let mut t = Self::assemble(config, self.model, self.params, self.opt)?;
+        t.comm = comm;
+        Ok(t)
     }
 
     /// Writes a checkpoint atomically.
@@ -257,7 +316,8 @@ impl Trainer {
     }
 
     /// One optimisation step on `images` (the training set). Stops with
-    /// [`Error::NonFinite`] before updating if the loss or a gradient is not finite.
+    /// [`Error::NonFinite`] before updating if the loss or a gradient is not finite. Under
+    /// several processes this is collective: every process calls it with the same data.
     pub fn step(&mut self, images: &Images) -> Result<StepStats, Error> {
         let step = self.opt.step + 1;
         let n = if self.config.train_n == 0 {
@@ -270,53 +330,118 @@ impl Trainer {
         }
         let idx = self.batch_indices(step, n);
         let b = idx.len();
-        let per = b.div_ceil(self.workers.len());
+        let shards = self.config.shards;
+        let per = b.div_ceil(shards);
         let scale = -1.0 / b as f64;
-        let (model, params, cfg) = (&self.model, &self.params, &self.config);
+        let (rank, size) = (self.comm.rank(), self.comm.size());
+        // Shard s goes to process s mod size, then round-robin to its threads.
+        let mine: Vec<usize> = (rank..shards).step_by(size).collect();
+        let threads = self.workers.len();
+        let (model, params, cfg, segments) =
+            (&self.model, &self.params, &self.config, &self.segments);
         let workers = &mut self.workers;
-        let results: Vec<Result<Vec<SampleStats>, Error>> = self.pool.install(|| {
+        let results: Vec<Result<Vec<(usize, Vec<SampleStats>)>, Error>> = self.pool.install(|| {
             workers
                 .par_iter_mut()
                 .enumerate()
-                .map(|(w, worker)| {
-                    worker.grads.fill(0.0);
-                    let lo = (w * per).min(b);
-                    let hi = ((w + 1) * per).min(b);
-                    let imgs: Vec<&[f32]> = idx[lo..hi].iter().map(|&i| images.image(i)).collect();
-                    let mut stats = Vec::with_capacity(imgs.len());
-                    // Chunks bound the activations a worker holds at once.
-                    for chunk in imgs.chunks(CHUNK) {
-                        batch_step(
-                            model,
-                            params,
-                            &mut worker.grads,
-                            chunk,
-                            images.rows,
-                            scale,
-                            &cfg.loss,
-                            &mut worker.ws,
-                            &mut worker.bufs,
-                            &mut stats,
-                        )?;
+                .map(|(t, worker)| {
+                    let taken: Vec<usize> = mine.iter().skip(t).step_by(threads).copied().collect();
+                    while worker.shards.len() < taken.len() {
+                        worker.shards.push(vec![0.0; params.len()]);
                     }
-                    Ok(stats)
+                    worker.max.fill(0.0);
+                    let mut out = Vec::with_capacity(taken.len());
+                    for (&s, g) in taken.iter().zip(&mut worker.shards) {
+                        g.fill(0.0);
+                        let lo = (s * per).min(b);
+                        let hi = ((s + 1) * per).min(b);
+                        let imgs: Vec<&[f32]> =
+                            idx[lo..hi].iter().map(|&i| images.image(i)).collect();
+                        let mut stats = Vec::with_capacity(imgs.len());
+                        // Chunks bound the activations a worker holds at once.
+                        for chunk in imgs.chunks(CHUNK) {
+                            batch_step(
+                                model,
+                                params,
+                                g,
+                                chunk,
+                                images.rows,
+                                scale,
+                                &cfg.loss,
+                                &mut worker.ws,
+                                &mut worker.bufs,
+                                &mut stats,
+                            )?;
+                        }
+                        exact_sum::segment_max(g, segments, &mut worker.max);
+                        out.push((lo, stats));
+                    }
+                    Ok(out)
                 })
                 .collect()
         });
-        let mut stats = Vec::with_capacity(b);
+        let mut samples = vec![0.0f64; b * SAMPLE_FIELDS];
         for r in results {
-            stats.extend(r?);
-        }
-        self.grads.fill(0.0);
-        for w in &self.workers {
-            for (g, x) in self.grads.iter_mut().zip(&w.grads) {
-                *g += *x;
+            for (lo, stats) in r? {
+                for (k, st) in stats.iter().enumerate() {
+                    let row = &mut samples[(lo + k) * SAMPLE_FIELDS..][..SAMPLE_FIELDS];
+                    row.copy_from_slice(&[
+                        st.iou,
+                        st.visible as f64,
+                        st.faces as f64,
+                        st.pairs as f64,
+                        st.shape,
+                    ]);
+                }
             }
         }
-        let loss = 1.0 - stats.iter().map(|s| s.iou).sum::<f64>() / b as f64;
+        let mut max = vec![0.0f64; self.segments.len()];
+        for w in &self.workers {
+            for (m, x) in max.iter_mut().zip(&w.max) {
+                *m = m.max(*x);
+            }
+        }
+        let comm_t0 = Instant::now();
+        self.comm.max_f64(&mut max);
+        // Entries of other processes' samples are zero here, so this sum is exact.
+        self.comm.sum_f64(&mut samples);
+        let mut comm_seconds = comm_t0.elapsed().as_secs_f64();
+        let row = |k: usize| samples.chunks_exact(SAMPLE_FIELDS).map(move |r| r[k]);
+        let loss = 1.0 - row(0).sum::<f64>() / b as f64;
         if !loss.is_finite() {
             return Err(Error::NonFinite { step, what: "loss" });
         }
+        if max.iter().any(|m| !m.is_finite()) {
+            return Err(Error::NonFinite {
+                step,
+                what: "gradient",
+            });
+        }
+        let exps: Vec<i32> = max
+            .iter()
+            .map(|&m| exact_sum::exponent(m, shards))
+            .collect();
+        let (segments, exps_ref) = (&self.segments, &exps);
+        let workers = &mut self.workers;
+        let taken = |t: usize| mine.iter().skip(t).step_by(threads).count();
+        self.pool.install(|| {
+            workers.par_iter_mut().enumerate().for_each(|(t, w)| {
+                w.acc.fill(0);
+                for g in &w.shards[..taken(t)] {
+                    exact_sum::accumulate(&mut w.acc, g, segments, exps_ref);
+                }
+            })
+        });
+        self.acc.fill(0);
+        for w in &self.workers {
+            for (a, x) in self.acc.iter_mut().zip(&w.acc) {
+                *a += x;
+            }
+        }
+        let comm_t1 = Instant::now();
+        self.comm.sum_i64(&mut self.acc);
+        comm_seconds += comm_t1.elapsed().as_secs_f64();
+        exact_sum::finish(&self.acc, &self.segments, &exps, &mut self.grads);
         let grad_norm = self
             .grads
             .iter()
@@ -324,6 +449,7 @@ impl Trainer {
             .sum::<f64>()
             .sqrt();
         if !grad_norm.is_finite() {
+            // Finite shards whose sum overflows f32.
             return Err(Error::NonFinite {
                 step,
                 what: "gradient",
@@ -335,23 +461,185 @@ impl Trainer {
         }
         let lr = self.config.schedule().lr(step);
         self.opt.update(&mut self.params, &self.grads, lr);
+        let one = size == 1;
         Ok(StepStats {
             step,
             loss,
-            visible: stats.iter().map(|s| s.visible as f64).sum::<f64>() / b as f64,
-            faces: stats.iter().map(|s| s.faces as f64).sum::<f64>() / b as f64,
+            visible: row(1).sum::<f64>() / b as f64,
+            faces: row(2).sum::<f64>() / b as f64,
             lr,
             grad_norm,
-            pairs: stats.iter().map(|s| s.pairs).sum(),
-            shape: stats.iter().map(|s| s.shape).sum::<f64>() / b as f64,
+            pairs: row(3).sum::<f64>() as usize,
+            shape: row(4).sum::<f64>() / b as f64,
+            comm_seconds: if one { 0.0 } else { comm_seconds },
+            comm_bytes: if one {
+                0
+            } else {
+                8 * (self.acc.len() + max.len() + samples.len())
+            },
         })
     }
 
-    /// Evaluates the current parameters on `images` inside this trainer's thread pool.
+    /// Evaluates the current parameters on `images`: inside this trainer's thread pool,
+    /// each process taking its share of the images. Collective.
     pub fn evaluate(&self, images: &Images) -> Result<EvalReport, Error> {
-        self.pool
-            .install(|| evaluate(&self.model, &self.params, images))
+        let t0 = Instant::now();
+        let mine = images.range(share(images.count, self.comm.rank(), self.comm.size()));
+        let settings = MeshSettings::new(Method::Model);
+        let model = Some((&self.model, self.params.as_slice()));
+        let local = self
+            .pool
+            .install(|| evaluate_each(model, &mine, &settings))?;
+        if self.comm.size() == 1 {
+            return Ok(EvalReport::of(
+                Method::Model,
+                local,
+                t0.elapsed().as_secs_f64(),
+            ));
+        }
+        // Each image as its 8 fields, its face count, then its shapes.
+        let mut flat = Vec::new();
+        for (e, shapes) in &local {
+            flat.extend(e.to_f64s());
+            flat.push(shapes.len() as f64);
+            flat.extend(shapes);
+        }
+        let all = self.comm.gather_f64(&flat);
+        let mut per = Vec::with_capacity(images.count);
+        let mut rest = all.as_slice();
+        while rest.len() >= 9 {
+            let mut fields = [0.0; 8];
+            fields.copy_from_slice(&rest[..8]);
+            let k = rest[8] as usize;
+            per.push((ImageEval::from_f64s(fields), rest[9..9 + k].to_vec()));
+            rest = &rest[9 + k..];
+        }
+        Ok(EvalReport::of(
+            Method::Model,
+            per,
+            t0.elapsed().as_secs_f64(),
+        ))
     }
+
+    /// This process's rank and the job's process count.
+    pub fn rank(&self) -> (usize, usize) {
+        (self.comm.rank(), self.comm.size())
+    }
+
+    /// Joins the processes of `comm` for this run (a collective). Every process must hold
+    /// the same run: the same configuration (threads and the data path may differ), step,
+    /// parameters and optimiser state, and the same training images; otherwise every
+    /// process returns [`Error::Disagree`] naming the processes that differ and how.
+    pub fn join(&mut self, comm: Rc<dyn Collective>, images: &Images) -> Result<(), Error> {
+        self.comm = comm;
+        let n = if self.config.train_n == 0 {
+            images.count
+        } else {
+            self.config.train_n.min(images.count)
+        };
+        let mut data = fnv();
+        data = fnv_words(data, &[n as u64, images.rows as u64, images.cols as u64]);
+        data = fnv_f32(data, &images.data[..n * images.rows * images.cols]);
+        let mut config = self.config.clone();
+        config.threads = 0;
+        config.data = None;
+        let config = fnv_bytes(fnv(), serde_json::to_string(&config)?.as_bytes());
+        let local = [config, self.opt.step, self.state_checksum(), data];
+        let all = self.comm.gather_u64(&local);
+        const WHAT: [&str; 4] = [
+            "configuration (a flag, or the version of meshformer)",
+            "step",
+            "parameters or optimiser state",
+            "training images",
+        ];
+        let mut differ = Vec::new();
+        for (r, theirs) in all.chunks_exact(local.len()).enumerate().skip(1) {
+            for (k, what) in WHAT.iter().enumerate() {
+                if theirs[k] != all[k] {
+                    differ.push(if k == 1 {
+                        format!("rank {r} is at step {} (rank 0 at {})", theirs[k], all[k])
+                    } else {
+                        format!("rank {r} has other {what} than rank 0")
+                    });
+                }
+            }
+        }
+        if differ.is_empty() {
+            Ok(())
+        } else {
+            Err(Error::Disagree(differ.join("; ")))
+        }
+    }
+
+    /// Checks that every process holds the same parameters and optimiser state (a
+    /// collective): a diverged process ends the run with [`Error::Disagree`] instead of
+    /// training on silently.
+    pub fn verify(&self) -> Result<(), Error> {
+        let local = [self.opt.step, self.state_checksum()];
+        let all = self.comm.gather_u64(&local);
+        let differ: Vec<String> = all
+            .chunks_exact(2)
+            .enumerate()
+            .filter(|(_, x)| *x != &all[..2])
+            .map(|(r, _)| format!("rank {r}"))
+            .collect();
+        if differ.is_empty() {
+            Ok(())
+        } else {
+            Err(Error::Disagree(format!(
+                "{} diverged from rank 0 by step {}: parameters differ",
+                differ.join(", "),
+                self.opt.step
+            )))
+        }
+    }
+
+    /// Whether any process raised its flag (a collective): how every process takes the same
+    /// decision to stop (a signal, a time limit) at the same step.
+    pub fn any(&self, flag: bool) -> bool {
+        let mut v = [f64::from(u8::from(flag))];
+        self.comm.max_f64(&mut v);
+        v[0] > 0.0
+    }
+
+    /// Ends every process of the job (see [`Collective::abort`]).
+    pub fn abort(&self, code: i32) -> ! {
+        self.comm.abort(code)
+    }
+
+    /// A checksum of the parameters and the optimiser moments.
+    fn state_checksum(&self) -> u64 {
+        let h = fnv_f32(fnv(), &self.params);
+        let h = fnv_f32(h, &self.opt.m);
+        fnv_f32(h, &self.opt.v)
+    }
+}
+
+/// FNV-1a, 64-bit: a fixed, portable hash (std's hashers may change between releases, and
+/// every process of a job must compute the same value).
+fn fnv() -> u64 {
+    0xcbf2_9ce4_8422_2325
+}
+
+fn fnv_bytes(mut h: u64, bytes: &[u8]) -> u64 {
+    for &b in bytes {
+        h = (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+fn fnv_words(mut h: u64, words: &[u64]) -> u64 {
+    for &w in words {
+        // Word at a time: one multiply per value keeps a 47M-value data set at ~50 ms.
+        h = (h ^ w).wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+fn fnv_f32(h: u64, values: &[f32]) -> u64 {
+    values
+        .iter()
+        .fold(h, |h, &v| fnv_words(h, &[v.to_bits() as u64]))
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -388,5 +676,111 @@ impl RunDir {
     /// The curve picture.
     pub fn curve(&self) -> PathBuf {
         self.0.join("curve.png")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Rank 0 of a two-process job whose other process holds `tweak` of rank 0's words in
+    /// every gather (a different configuration, step, state or data), without MPI.
+    struct Pair {
+        tweak: Option<usize>,
+    }
+
+    impl Collective for Pair {
+        fn rank(&self) -> usize {
+            0
+        }
+        fn size(&self) -> usize {
+            2
+        }
+        fn sum_i64(&self, _: &mut [i64]) {}
+        fn max_f64(&self, _: &mut [f64]) {}
+        fn sum_f64(&self, _: &mut [f64]) {}
+        fn gather_u64(&self, local: &[u64]) -> Vec<u64> {
+            let mut other = local.to_vec();
+            if let Some(k) = self.tweak {
+                other[k % local.len()] ^= 1;
+            }
+            [local, &other].concat()
+        }
+        fn gather_f64(&self, local: &[f64]) -> Vec<f64> {
+            [local, local].concat()
+        }
+        fn abort(&self, _: i32) -> ! {
+            unreachable!("no test aborts")
+        }
+    }
+
+    fn images() -> Images {
+        Images {
+            count: 4,
+            rows: 28,
+            cols: 28,
+            data: (0..4 * 784).map(|i| (i % 7) as f32 / 7.0).collect(),
+        }
+    }
+
+    fn trainer() -> Trainer {
+        let mut c = TrainConfig::recipe(ModelConfig::tiny());
+        c.batch = 4;
+        Trainer::new(c).unwrap()
+    }
+
+    #[test]
+    fn join_names_what_the_other_process_holds_differently() {
+        let mut t = trainer();
+        t.join(Rc::new(Pair { tweak: None }), &images()).unwrap();
+        t.verify().unwrap();
+        for (k, what) in [
+            (0, "rank 1 has other configuration"),
+            (1, "rank 1 is at step 1 (rank 0 at 0)"),
+            (2, "rank 1 has other parameters or optimiser state"),
+            (3, "rank 1 has other training images"),
+        ] {
+            let mut t = trainer();
+            match t.join(Rc::new(Pair { tweak: Some(k) }), &images()) {
+                Err(Error::Disagree(m)) => assert!(m.contains(what), "{m}"),
+                other => panic!("word {k}: {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn verify_finds_a_diverged_process() {
+        let mut t = trainer();
+        t.comm = Rc::new(Pair { tweak: Some(1) });
+        match t.verify() {
+            Err(Error::Disagree(m)) => assert!(m.contains("rank 1 diverged"), "{m}"),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn the_fingerprints_see_every_input_they_guard() {
+        // The hashes behind join and verify change with one bit of their input.
+        let h = fnv_f32(fnv(), &[1.0, 2.0]);
+        assert_ne!(
+            h,
+            fnv_f32(fnv(), &[1.0, f32::from_bits(2f32.to_bits() ^ 1)])
+        );
+        assert_ne!(h, fnv_f32(fnv(), &[2.0, 1.0]));
+        assert_ne!(fnv_bytes(fnv(), b"ab"), fnv_bytes(fnv(), b"ba"));
+        let mut t = trainer();
+        let before = t.state_checksum();
+        t.opt.v[0] += 1.0;
+        assert_ne!(before, t.state_checksum());
+    }
+
+    #[test]
+    fn shards_must_fit_the_batch() {
+        let mut c = TrainConfig::recipe(ModelConfig::tiny());
+        c.batch = 2;
+        c.shards = 3;
+        assert!(
+            matches!(Trainer::new(c), Err(Error::Invalid(m)) if m.contains("3 shards of a batch of 2"))
+        );
     }
 }

@@ -1,5 +1,7 @@
 //! `meshformer bench --json`: training-step time at batch 32 and inference throughput at
-//! batch 256 for each preset, plus peak resident memory.
+//! batch 256 for each preset, plus peak resident memory. Under `mpirun` (feature `mpi`) the
+//! processes train together and rank 0 reports the step time, the share of it spent in
+//! collectives and the bytes each process sends per step; inference is not timed there.
 
 use clap::Args;
 use clap::builder::TypedValueParser;
@@ -25,6 +27,9 @@ pub struct BenchArgs {
     /// Worker threads.
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..).map(|v| v as usize))]
     threads: usize,
+    /// Shards of each training batch (see `train --shards`).
+    #[arg(long, default_value_t = TrainConfig::recipe(Preset::Small.config()).shards, value_parser = clap::value_parser!(u32).range(1..).map(|v| v as usize))]
+    shards: usize,
     /// Training batch.
     #[arg(long, default_value_t = 32, value_parser = clap::value_parser!(u32).range(1..).map(|v| v as usize))]
     train_batch: usize,
@@ -53,6 +58,8 @@ fn peak_rss() -> Option<u64> {
 }
 
 pub fn run(a: BenchArgs) -> Result<(), Error> {
+    let comm = super::world()?;
+    let (lead, processes) = (comm.rank() == 0, comm.size());
     let (images, _) = load_mnist(&super::vendored(&a.data)?, Split::Test)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(a.threads)
@@ -63,17 +70,38 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
         let mut tc = TrainConfig::recipe(cfg.clone());
         tc.batch = a.train_batch;
         tc.threads = a.threads;
+        tc.shards = a.shards;
         tc.train_n = 0;
         let mut trainer = Trainer::new(tc)?;
+        trainer.join(comm.clone(), &images)?;
         trainer.step(&images)?; // warm-up
-        let mut times = Vec::new();
+        let (mut times, mut comm_s) = (Vec::new(), Vec::new());
+        let mut comm_bytes = 0;
         for _ in 0..a.reps.max(1) {
             let t0 = Instant::now();
-            trainer.step(&images)?;
+            let s = trainer.step(&images)?;
             times.push(t0.elapsed().as_secs_f64());
+            comm_s.push(s.comm_seconds);
+            comm_bytes = s.comm_bytes;
         }
         let train_step_s = median(times);
+        let train_comm_s = median(comm_s);
         let model = Model::new(cfg);
+        let mut entry = json!({"train_step_s": train_step_s, "train_batch": a.train_batch,
+            "shards": a.shards, "train_comm_s": train_comm_s,
+            "train_comm_share": train_comm_s / train_step_s, "comm_bytes_per_step": comm_bytes,
+            "parameters": model.parameter_count()});
+        if processes > 1 {
+            if lead {
+                eprintln!(
+                    "{name:<6} train step (batch {}, {processes} processes) {train_step_s:.4} s, {:.1}% in collectives, {comm_bytes} bytes sent per process",
+                    a.train_batch,
+                    100.0 * train_comm_s / train_step_s
+                );
+            }
+            out.insert(name.to_string(), entry);
+            continue;
+        }
         let params = model.init::<f32>(0);
         let batch = images.take(a.infer_batch);
         let infer = |_: ()| -> Result<f64, Error> {
@@ -103,12 +131,9 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
             it.push(infer(())?);
         }
         let infer_s = median(it);
-        out.insert(
-            name.to_string(),
-            json!({"train_step_s": train_step_s, "train_batch": a.train_batch,
-                   "infer_samples_per_s": batch.count as f64 / infer_s, "infer_batch": batch.count,
-                   "parameters": model.parameter_count()}),
-        );
+        entry["infer_samples_per_s"] = json!(batch.count as f64 / infer_s);
+        entry["infer_batch"] = json!(batch.count);
+        out.insert(name.to_string(), entry);
         if !a.json {
             eprintln!(
                 "{name:<6} train step (batch {}) {:.4} s   inference (batch {}) {:.0} samples/s",
@@ -121,6 +146,10 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
     }
     out.insert("peak_rss_bytes".into(), json!(peak_rss()));
     out.insert("threads".into(), json!(a.threads));
+    out.insert("processes".into(), json!(processes));
+    if !lead {
+        return Ok(());
+    }
     if a.json {
         println!("{}", serde_json::Value::Object(out));
     } else {

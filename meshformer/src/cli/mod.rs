@@ -167,3 +167,22 @@ pub mod ranges {
         }
     }
 }
+
+/// The processes of this job: MPI's when an MPI launcher started this one.
+pub fn world() -> Result<std::rc::Rc<dyn meshformer::collective::Collective>, Error> {
+    #[cfg(feature = "mpi")]
+    if meshformer::collective::launched_size().is_some() {
+        return match meshformer::MpiWorld::init() {
+            Some(w) => Ok(std::rc::Rc::new(w)),
+            None => Err(Error::Invalid("MPI was initialised twice".into())),
+        };
+    }
+    match meshformer::collective::launched_size() {
+        Some(n) if n > 1 => Err(Error::Invalid(format!(
+            "started as one of {n} MPI processes, but this meshformer was built without the \
+             `mpi` feature (every process would train alone and write the same files): \
+             build with `cargo build --release --features mpi`"
+        ))),
+        _ => Ok(std::rc::Rc::new(meshformer::collective::Solo)),
+    }
+}

@@ -14,11 +14,13 @@ use clap::parser::ValueSource;
 use clap::{ArgMatches, Args};
 use indicatif::{ProgressBar, ProgressStyle};
 use meshformer::Error;
-use meshformer::data::{Split, load_mnist, load_pair};
+use meshformer::collective::Collective;
+use meshformer::data::{Images, Split, load_mnist, load_pair};
 use meshformer::model::{Preset, Template};
 use meshformer::train::{RunDir, TrainConfig, Trainer, append_jsonl};
 use serde_json::json;
 use std::path::PathBuf;
+use std::rc::Rc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
@@ -81,6 +83,10 @@ pub struct TrainArgs {
     /// Worker threads.
     #[arg(long, default_value_t = shipped().threads, value_parser = clap::value_parser!(u32).range(1..=256).map(|v| v as usize))]
     threads: usize,
+    /// Shards of each batch: what fixes the arithmetic, so that any layout of processes and
+    /// threads gives the same run; at most this many threads (over all processes) work.
+    #[arg(long, default_value_t = shipped().shards, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
+    shards: usize,
     /// Train on the first N images (0: all).
     #[arg(long, default_value_t = shipped().train_n)]
     train_n: usize,
@@ -179,6 +185,7 @@ fn defining_flags(a: &TrainArgs, c: &TrainConfig) -> Vec<(&'static str, String, 
             c.adamw.weight_decay.to_string(),
         ),
         ("seed", a.seed.to_string(), c.seed.to_string()),
+        ("shards", a.shards.to_string(), c.shards.to_string()),
         ("train_n", a.train_n.to_string(), c.train_n.to_string()),
         ("tau", a.tau.to_string(), c.loss.tau.to_string()),
         ("sigma", a.sigma.to_string(), c.loss.sigma.to_string()),
@@ -208,7 +215,78 @@ fn steps_for_epochs(epochs: f64, train_n: usize, count: usize, batch: usize) -> 
     ((epochs * n as f64) / batch as f64).ceil().max(1.0) as u64
 }
 
+/// Errors every process of a job returns together (so rank 0 reports them for all).
+fn collective(e: &Error) -> bool {
+    matches!(
+        e,
+        Error::Disagree(_) | Error::NonFinite { .. } | Error::Interrupted { .. }
+    )
+}
+
+/// A training run: alone, or as one process of an MPI job. In a job every process checks
+/// its arguments and loads its data; rank 0 reports the first failure for all (a process
+/// that fails alone is named), the processes agree on the run, and then train in lockstep;
+/// a process that fails alone later ends the job rather than leave the others waiting.
 pub fn run(a: TrainArgs, m: &ArgMatches) -> Result<(), Error> {
+    let comm = super::world()?;
+    if comm.size() == 1 {
+        return match prepare(&a, m, true)? {
+            Some(p) => fit(&a, p, comm),
+            None => Ok(()),
+        };
+    }
+    let (rank, size) = (comm.rank(), comm.size());
+    let prepared = prepare(&a, m, rank == 0);
+    let failed = comm.gather_u64(&[u64::from(prepared.is_err())]);
+    if failed.iter().any(|&f| f != 0) {
+        let first = failed.iter().position(|&f| f != 0).unwrap_or(0);
+        if let (Err(e), true) = (&prepared, rank == first) {
+            let others = failed.iter().filter(|&&f| f != 0).count() - 1;
+            let also = if others > 0 {
+                format!(" (and {others} other of the {size} processes)")
+            } else {
+                String::new()
+            };
+            eprintln!("error on rank {rank}{also}: {e}");
+        }
+        // Everyone waits for the report before leaving.
+        comm.gather_u64(&[0]);
+        drop(comm);
+        std::process::exit(1);
+    }
+    let prepared = prepared?;
+    let r = match prepared {
+        Some(p) => fit(&a, p, comm.clone()),
+        None => Ok(()),
+    };
+    match r {
+        Err(e) if collective(&e) => {
+            if rank == 0 {
+                eprintln!("error: {e}");
+            }
+            comm.gather_u64(&[0]);
+            drop(comm);
+            std::process::exit(1);
+        }
+        Err(e) => {
+            eprintln!("error on rank {rank} of {size}; ending the job: {e}");
+            comm.abort(1)
+        }
+        Ok(()) => Ok(()),
+    }
+}
+
+/// What a run needs once its arguments are checked and its data loaded.
+struct Prepared {
+    trainer: Trainer,
+    train: Images,
+    eval_set: Images,
+    dir: RunDir,
+}
+
+/// Checks the arguments against the run directory, loads the data and builds (or resumes)
+/// the trainer; `None` when the run is already complete. Only the `lead` process writes.
+fn prepare(a: &TrainArgs, m: &ArgMatches, lead: bool) -> Result<Option<Prepared>, Error> {
     let given = |id: &str| m.value_source(id) == Some(ValueSource::CommandLine);
     let dir = RunDir(a.out.clone());
     let holds_run = dir.checkpoint().exists() || dir.log().exists();
@@ -232,13 +310,13 @@ pub fn run(a: TrainArgs, m: &ArgMatches) -> Result<(), Error> {
     // Everything is checked before the run directory is touched.
     let resumed = if a.resume {
         let t = Trainer::resume(&dir.checkpoint())?;
-        let mut refused: Vec<String> = defining_flags(&a, &t.config)
+        let mut refused: Vec<String> = defining_flags(a, &t.config)
             .into_iter()
             .filter(|(id, now, run)| given(id) && now != run)
             .map(|(id, now, run)| format!("--{} {now} (the run has {run})", id.replace('_', "-")))
             .collect();
         if let Some(recorded) = &t.config.data {
-            let source = data_source(&a);
+            let source = data_source(a);
             if (given("data") || given("train_images")) && &source != recorded {
                 refused.push(format!(
                     "the training data {source} (the run has {recorded})"
@@ -258,7 +336,7 @@ pub fn run(a: TrainArgs, m: &ArgMatches) -> Result<(), Error> {
     let source = resumed
         .as_ref()
         .and_then(|t| t.config.data.clone())
-        .unwrap_or_else(|| data_source(&a));
+        .unwrap_or_else(|| data_source(a));
     let (train, _) = match source.strip_prefix("idx:").and_then(|s| s.split_once('|')) {
         Some((i, l)) => load_pair(i.as_ref(), l.as_ref())?,
         None => load_mnist(
@@ -273,7 +351,7 @@ pub fn run(a: TrainArgs, m: &ArgMatches) -> Result<(), Error> {
     };
     let (test, _) = load_mnist(&super::vendored(&a.data)?, Split::Test)?;
     let eval_set = test.take(a.eval_n);
-    let mut trainer = match resumed {
+    let trainer = match resumed {
         Some(mut t) => {
             let run_steps = t.config.steps;
             let wanted = match a.epochs {
@@ -297,17 +375,19 @@ pub fn run(a: TrainArgs, m: &ArgMatches) -> Result<(), Error> {
             if given("threads") && a.threads != t.config.threads {
                 t = t.with_threads(a.threads)?;
             }
-            eprintln!(
-                "resumed {} at step {} of {}{}",
-                dir.checkpoint().display(),
-                t.opt.step,
-                t.config.steps,
-                if t.config.steps != run_steps {
-                    format!(" (was {run_steps}; the cosine schedule now ends there)")
-                } else {
-                    String::new()
-                }
-            );
+            if lead {
+                eprintln!(
+                    "resumed {} at step {} of {}{}",
+                    dir.checkpoint().display(),
+                    t.opt.step,
+                    t.config.steps,
+                    if t.config.steps != run_steps {
+                        format!(" (was {run_steps}; the cosine schedule now ends there)")
+                    } else {
+                        String::new()
+                    }
+                );
+            }
             t
         }
         None => {
@@ -324,7 +404,7 @@ pub fn run(a: TrainArgs, m: &ArgMatches) -> Result<(), Error> {
             };
             cfg.lr = a.lr;
             cfg.warmup = if given("warmup") {
-                if a.warmup >= cfg.steps {
+                if lead && a.warmup >= cfg.steps {
                     eprintln!(
                         "warning: --warmup {} is not below --steps {}: the rate never reaches its peak",
                         a.warmup, cfg.steps
@@ -333,7 +413,7 @@ pub fn run(a: TrainArgs, m: &ArgMatches) -> Result<(), Error> {
                 a.warmup
             } else {
                 let w = TrainConfig::effective_warmup(a.warmup, cfg.steps);
-                if w < a.warmup {
+                if lead && w < a.warmup {
                     eprintln!(
                         "note: warm-up shortened from {} to {w} steps (a fifth of the run) so the rate reaches its peak",
                         a.warmup
@@ -347,6 +427,12 @@ pub fn run(a: TrainArgs, m: &ArgMatches) -> Result<(), Error> {
             cfg.adamw.weight_decay = a.weight_decay;
             cfg.seed = a.seed;
             cfg.threads = a.threads;
+            // A batch smaller than the default shard count is simply cut finer.
+            cfg.shards = if given("shards") {
+                a.shards
+            } else {
+                a.shards.min(a.batch)
+            };
             cfg.loss.tau = a.tau;
             cfg.loss.sigma = a.sigma;
             cfg.loss.k = a.k;
@@ -354,25 +440,61 @@ pub fn run(a: TrainArgs, m: &ArgMatches) -> Result<(), Error> {
             cfg.loss.quality = a.quality;
             cfg.data = Some(source.clone());
             let t = Trainer::new(cfg)?;
-            std::fs::create_dir_all(&dir.0).map_err(|e| Error::Io {
-                path: dir.0.clone(),
-                source: e,
-            })?;
-            // --force (or an empty directory): the old log goes with the old run.
-            let _ = std::fs::remove_file(dir.log());
+            if lead {
+                std::fs::create_dir_all(&dir.0).map_err(|e| Error::Io {
+                    path: dir.0.clone(),
+                    source: e,
+                })?;
+                // --force (or an empty directory): the old log goes with the old run.
+                let _ = std::fs::remove_file(dir.log());
+            }
             t
         }
     };
     let total = trainer.config.steps;
     if trainer.opt.step >= total {
-        println!(
-            "the run in {} is complete at step {total}; pass a larger --steps to extend it",
-            dir.0.display()
-        );
-        return Ok(());
+        if lead {
+            println!(
+                "the run in {} is complete at step {total}; pass a larger --steps to extend it",
+                dir.0.display()
+            );
+        }
+        return Ok(None);
     }
+    Ok(Some(Prepared {
+        trainer,
+        train,
+        eval_set,
+        dir,
+    }))
+}
+
+/// The training loop. Every decision to evaluate, checkpoint or stop is taken at the same
+/// step by every process (a signal or a time limit on one process is shared first).
+fn fit(a: &TrainArgs, p: Prepared, comm: Rc<dyn Collective>) -> Result<(), Error> {
+    let Prepared {
+        mut trainer,
+        train,
+        eval_set,
+        dir,
+    } = p;
+    let lead = comm.rank() == 0;
+    let (size, threads) = (comm.size(), trainer.config.threads);
+    trainer.join(comm, &train)?;
+    if lead && size * threads > trainer.config.shards {
+        eprintln!(
+            "note: {size} process(es) × {threads} thread(s) but {} shards: {} thread(s) idle (--shards sets the count)",
+            trainer.config.shards,
+            size * threads - trainer.config.shards
+        );
+    }
+    let total = trainer.config.steps;
     install_signal_handler();
-    let pb = ProgressBar::new(total);
+    let pb = if lead {
+        ProgressBar::new(total)
+    } else {
+        ProgressBar::hidden()
+    };
     pb.set_style(
         ProgressStyle::with_template("{bar:30} {pos}/{len} {msg} [{elapsed_precise} eta {eta}]")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
@@ -395,50 +517,59 @@ pub fn run(a: TrainArgs, m: &ArgMatches) -> Result<(), Error> {
         running_iou = Some(r);
         let secs = t0.elapsed().as_secs_f64();
         let rate = (s.step - start_step) as f64 * trainer.config.batch as f64 / secs.max(1e-9);
-        append_jsonl(
-            &dir.log(),
-            &json!({"step": s.step, "loss": s.loss, "visible": s.visible, "faces": s.faces, "lr": s.lr,
-                    "grad_norm": s.grad_norm, "pairs": s.pairs, "shape": s.shape, "seconds": secs}),
-        )?;
+        if lead {
+            append_jsonl(
+                &dir.log(),
+                &json!({"step": s.step, "loss": s.loss, "visible": s.visible, "faces": s.faces, "lr": s.lr,
+                        "grad_norm": s.grad_norm, "pairs": s.pairs, "shape": s.shape, "seconds": secs,
+                        "comm_seconds": s.comm_seconds, "comm_bytes": s.comm_bytes}),
+            )?;
+        }
         let msg = format!(
             "loss {:.4} iou {:.3} vis {:.1} shape {:.2} {:.0} samples/s",
             s.loss, r, s.visible, s.shape, rate
         );
         pb.set_position(s.step);
         pb.set_message(msg.clone());
-        if !tty && (s.step % a.log_every == 0 || s.step == 1) {
+        if lead && !tty && (s.step % a.log_every == 0 || s.step == 1) {
             eprintln!("step {}/{} {msg} {:.0}s", s.step, total, secs);
         }
-        let interrupted = SIGNALS.load(Ordering::SeqCst) > 0;
-        let stop = a.minutes.is_some_and(|m| secs >= m * 60.0)
+        let interrupted = trainer.any(SIGNALS.load(Ordering::SeqCst) > 0);
+        let stop = trainer.any(a.minutes.is_some_and(|m| secs >= m * 60.0))
             || a.stop_after.is_some_and(|n| s.step >= n);
         if a.eval_every > 0 && !interrupted && (s.step % a.eval_every == 0 || s.step == total) {
             let r = trainer.evaluate(&eval_set)?;
-            append_jsonl(
-                &dir.log(),
-                &json!({"step": s.step, "eval_images": r.images, "eval_pixel_accuracy": r.pixel_accuracy,
-                        "eval_iou": r.iou, "eval_triangles": r.triangles_mean, "eval_f_shape_median": r.f_shape_median,
-                        "eval_genus_match": r.genus_match}),
-            )?;
-            let line = format!(
-                "step {} eval on {}: pixel acc {:.4} iou {:.4} triangles {:.1} f_shape {:.3} genus {:.3}",
-                s.step,
-                r.images,
-                r.pixel_accuracy,
-                r.iou,
-                r.triangles_mean,
-                r.f_shape_median,
-                r.genus_match
-            );
-            if tty {
-                pb.println(line);
-            } else {
-                eprintln!("{line}");
+            if lead {
+                append_jsonl(
+                    &dir.log(),
+                    &json!({"step": s.step, "eval_images": r.images, "eval_pixel_accuracy": r.pixel_accuracy,
+                            "eval_iou": r.iou, "eval_triangles": r.triangles_mean, "eval_f_shape_median": r.f_shape_median,
+                            "eval_genus_match": r.genus_match}),
+                )?;
+                let line = format!(
+                    "step {} eval on {}: pixel acc {:.4} iou {:.4} triangles {:.1} f_shape {:.3} genus {:.3}",
+                    s.step,
+                    r.images,
+                    r.pixel_accuracy,
+                    r.iou,
+                    r.triangles_mean,
+                    r.f_shape_median,
+                    r.genus_match
+                );
+                if tty {
+                    pb.println(line);
+                } else {
+                    eprintln!("{line}");
+                }
             }
         }
         if s.step % a.checkpoint_every == 0 || s.step == total || stop || interrupted {
-            trainer.save(&dir.checkpoint())?;
-            super::plot::curve_png(&dir.log(), &dir.curve())?;
+            // A diverged process is found before its parameters could be saved as the run's.
+            trainer.verify()?;
+            if lead {
+                trainer.save(&dir.checkpoint())?;
+                super::plot::curve_png(&dir.log(), &dir.curve())?;
+            }
         }
         if interrupted {
             pb.abandon();

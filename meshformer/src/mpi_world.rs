@@ -1,0 +1,91 @@
+//! [`Collective`] over MPI (feature `mpi`): the processes `mpirun` started.
+
+use crate::collective::Collective;
+use mpi::collective::SystemOperation;
+use mpi::datatype::PartitionMut;
+use mpi::environment::Universe;
+use mpi::topology::SimpleCommunicator;
+use mpi::traits::*;
+use mpi::{Count, Threading};
+
+/// MPI counts are C ints: larger buffers go in pieces of this many elements.
+const PIECE: usize = 1 << 28;
+
+/// The world communicator of an MPI job; MPI is finalised when this is dropped.
+pub struct MpiWorld {
+    world: SimpleCommunicator,
+    _universe: Universe,
+}
+
+impl std::fmt::Debug for MpiWorld {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MpiWorld")
+            .field("rank", &self.rank())
+            .field("size", &self.size())
+            .finish()
+    }
+}
+
+impl MpiWorld {
+    /// Initialises MPI (only the main thread calls MPI: rayon workers never do). `None` if
+    /// MPI was already initialised in this process.
+    pub fn init() -> Option<Self> {
+        let (universe, _) = mpi::initialize_with_threading(Threading::Funneled)?;
+        Some(MpiWorld {
+            world: universe.world(),
+            _universe: universe,
+        })
+    }
+
+    fn all_reduce<T: Equivalence + Copy>(&self, buf: &mut [T], op: SystemOperation) {
+        for piece in buf.chunks_mut(PIECE) {
+            let send = piece.to_vec();
+            self.world.all_reduce_into(&send[..], piece, op);
+        }
+    }
+}
+
+impl Collective for MpiWorld {
+    fn rank(&self) -> usize {
+        self.world.rank() as usize
+    }
+    fn size(&self) -> usize {
+        self.world.size() as usize
+    }
+    fn sum_i64(&self, buf: &mut [i64]) {
+        self.all_reduce(buf, SystemOperation::sum());
+    }
+    fn max_f64(&self, buf: &mut [f64]) {
+        self.all_reduce(buf, SystemOperation::max());
+    }
+    fn sum_f64(&self, buf: &mut [f64]) {
+        self.all_reduce(buf, SystemOperation::sum());
+    }
+    fn gather_u64(&self, local: &[u64]) -> Vec<u64> {
+        let mut out = vec![0u64; local.len() * self.size()];
+        self.world.all_gather_into(local, &mut out[..]);
+        out
+    }
+    fn gather_f64(&self, local: &[f64]) -> Vec<f64> {
+        let counts: Vec<u64> = self.gather_u64(&[local.len() as u64]);
+        let counts: Vec<Count> = counts.iter().map(|&c| c as Count).collect();
+        let displs: Vec<Count> = counts
+            .iter()
+            .scan(0, |acc, &c| {
+                let d = *acc;
+                *acc += c;
+                Some(d)
+            })
+            .collect();
+        let total = counts.iter().map(|&c| c as usize).sum();
+        let mut out = vec![0.0f64; total];
+        {
+            let mut part = PartitionMut::new(&mut out[..], counts, &displs[..]);
+            self.world.all_gather_varcount_into(local, &mut part);
+        }
+        out
+    }
+    fn abort(&self, code: i32) -> ! {
+        self.world.abort(code)
+    }
+}
