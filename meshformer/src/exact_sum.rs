@@ -17,20 +17,31 @@
 //! S = 4, 2^-57 of the tensor's largest entry, far below the 2^-24 relative rounding of the
 //! f32 sum it replaces. Only entries under about 2^-33 · M_k lose bits they would have kept.
 
+use multiversion::multiversion;
 use std::ops::Range;
 
 /// Raises `max[k]` to the largest `|g|` in segment `k`; a non-finite entry makes it
 /// `+∞` (`f64::max` would skip a NaN).
 pub fn segment_max(g: &[f32], segments: &[Range<usize>], max: &mut [f64]) {
     for (r, m) in segments.iter().zip(max.iter_mut()) {
-        for &x in &g[r.clone()] {
-            if !x.is_finite() {
-                *m = f64::INFINITY;
-            } else {
-                *m = m.max(x.abs() as f64);
-            }
-        }
+        let (top, finite) = max_abs(&g[r.clone()]);
+        *m = if finite {
+            m.max(top as f64)
+        } else {
+            f64::INFINITY
+        };
     }
+}
+
+/// The largest `|x|` and whether every `x` is finite.
+#[multiversion(targets("x86_64+avx512f+avx512dq+avx512vl", "x86_64+avx2+fma+sse4.1"))]
+fn max_abs(g: &[f32]) -> (f32, bool) {
+    let (mut top, mut finite) = (0f32, true);
+    for &x in g {
+        top = top.max(x.abs());
+        finite &= x.is_finite();
+    }
+    (top, finite)
 }
 
 /// The exponent `e` of a segment whose largest magnitude over all `shards` is `max`
@@ -50,23 +61,56 @@ fn pow2(e: i32) -> f64 {
     f64::from_bits(((e + 1023) as u64) << 52)
 }
 
-/// Adds `round(g · 2^e_k)` into `acc`, segment by segment.
-pub fn accumulate(acc: &mut [i64], g: &[f32], segments: &[Range<usize>], exps: &[i32]) {
-    for (r, &e) in segments.iter().zip(exps) {
-        let scale = pow2(e);
-        for (a, &x) in acc[r.clone()].iter_mut().zip(&g[r.clone()]) {
-            *a += (x as f64 * scale).round() as i64;
-        }
+/// `acc += round(g · scale)`. Compiled for AVX-512 and AVX2 as well, picked at run time:
+/// packed f64 → i64 conversion exists only in AVX-512, and the baseline x86-64 target
+/// rounds one value at a time.
+#[multiversion(targets("x86_64+avx512f+avx512dq+avx512vl", "x86_64+avx2+fma+sse4.1"))]
+fn add_scaled(acc: &mut [i64], g: &[f32], scale: f64) {
+    for (a, &x) in acc.iter_mut().zip(g) {
+        // Ties to even (one instruction where SSE4.1 exists); any fixed rounding rule
+        // keeps the sum order-free.
+        *a += (x as f64 * scale).round_ties_even() as i64;
     }
 }
 
-/// The f32 values `acc · 2^-e_k`.
-pub fn finish(acc: &[i64], segments: &[Range<usize>], exps: &[i32], out: &mut [f32]) {
-    for (r, &e) in segments.iter().zip(exps) {
-        let scale = pow2(-e);
-        for (o, &a) in out[r.clone()].iter_mut().zip(&acc[r.clone()]) {
-            *o = (a as f64 * scale) as f32;
-        }
+/// `out = acc · scale` in f32.
+#[multiversion(targets("x86_64+avx512f+avx512dq+avx512vl", "x86_64+avx2+fma+sse4.1"))]
+fn unscale(out: &mut [f32], acc: &[i64], scale: f64) {
+    for (o, &a) in out.iter_mut().zip(acc) {
+        *o = (a as f64 * scale) as f32;
+    }
+}
+
+/// The part of each segment inside `at..at + len`, with its exponent.
+fn within<'a>(
+    segments: &'a [Range<usize>],
+    exps: &'a [i32],
+    at: usize,
+    len: usize,
+) -> impl Iterator<Item = (Range<usize>, i32)> + 'a {
+    segments.iter().zip(exps).filter_map(move |(r, &e)| {
+        let (lo, hi) = (r.start.max(at), r.end.min(at + len));
+        (lo < hi).then_some((lo..hi, e))
+    })
+}
+
+/// Adds `round(g · 2^e_k)` into `acc`, which holds entries `at..at + acc.len()` of the
+/// flat buffer (`g` is the whole buffer), so threads can each take a piece.
+pub fn accumulate(acc: &mut [i64], at: usize, g: &[f32], segments: &[Range<usize>], exps: &[i32]) {
+    for (r, e) in within(segments, exps, at, acc.len()) {
+        add_scaled(&mut acc[r.start - at..r.end - at], &g[r], pow2(e));
+    }
+}
+
+/// Writes the f32 values `acc · 2^-e_k` of entries `at..at + acc.len()` into `out` (the
+/// same piece).
+pub fn finish(acc: &[i64], at: usize, segments: &[Range<usize>], exps: &[i32], out: &mut [f32]) {
+    for (r, e) in within(segments, exps, at, acc.len()) {
+        unscale(
+            &mut out[r.start - at..r.end - at],
+            &acc[r.start - at..r.end - at],
+            pow2(-e),
+        );
     }
 }
 
@@ -86,13 +130,13 @@ mod tests {
         let (mut a, mut b) = (vec![0i64; n], vec![0i64; n]);
         for (i, &s) in order.iter().enumerate() {
             let acc = if i % 2 == 0 { &mut a } else { &mut b };
-            accumulate(acc, &shards[s], segments, &exps);
+            accumulate(acc, 0, &shards[s], segments, &exps);
         }
         for (x, y) in a.iter_mut().zip(&b) {
             *x += y;
         }
         let mut out = vec![0.0; n];
-        finish(&a, segments, &exps, &mut out);
+        finish(&a, 0, segments, &exps, &mut out);
         out
     }
 

@@ -156,8 +156,10 @@ struct Worker {
     shards: Vec<Vec<f32>>,
     /// Largest magnitude per tensor over this worker's shards.
     max: Vec<f64>,
-    acc: Vec<i64>,
 }
+
+/// Entries of the fixed-point sum added at a time (32 KiB of i64).
+const BLOCK: usize = 4096;
 
 /// Per-sample statistics sent between processes: IoU, visible, faces, pairs, shape.
 const SAMPLE_FIELDS: usize = 5;
@@ -235,7 +237,6 @@ impl Trainer {
                     bufs: StepBuffers::default(),
                     shards: Vec::new(),
                     max: vec![0.0; segments.len()],
-                    acc: vec![0; n],
                 })
             })
             .collect::<Result<_, Error>>()?;
@@ -422,32 +423,48 @@ impl Trainer {
             .map(|&m| exact_sum::exponent(m, shards))
             .collect();
         let (segments, exps_ref) = (&self.segments, &exps);
-        let workers = &mut self.workers;
         let taken = |t: usize| mine.iter().skip(t).step_by(threads).count();
+        let all: Vec<&[f32]> = (self.workers.iter().enumerate())
+            .flat_map(|(t, w)| w.shards[..taken(t)].iter().map(Vec::as_slice))
+            .collect();
+        // Threads take pieces of the buffer (not shards), so nothing is summed twice.
+        let piece = self.acc.len().div_ceil(threads).max(1);
         self.pool.install(|| {
-            workers.par_iter_mut().enumerate().for_each(|(t, w)| {
-                w.acc.fill(0);
-                for g in &w.shards[..taken(t)] {
-                    exact_sum::accumulate(&mut w.acc, g, segments, exps_ref);
-                }
-            })
+            self.acc
+                .par_chunks_mut(piece)
+                .enumerate()
+                .for_each(|(c, acc)| {
+                    acc.fill(0);
+                    // Blocks that stay in cache while every shard is added into them.
+                    for (k, block) in acc.chunks_mut(BLOCK).enumerate() {
+                        for g in &all {
+                            let at = c * piece + k * BLOCK;
+                            exact_sum::accumulate(block, at, g, segments, exps_ref);
+                        }
+                    }
+                })
         });
-        self.acc.fill(0);
-        for w in &self.workers {
-            for (a, x) in self.acc.iter_mut().zip(&w.acc) {
-                *a += x;
-            }
-        }
         let comm_t1 = Instant::now();
         self.comm.sum_i64(&mut self.acc);
         comm_seconds += comm_t1.elapsed().as_secs_f64();
-        exact_sum::finish(&self.acc, &self.segments, &exps, &mut self.grads);
-        let grad_norm = self
-            .grads
-            .iter()
-            .map(|&g| (g as f64) * (g as f64))
-            .sum::<f64>()
-            .sqrt();
+        let acc = &self.acc;
+        self.pool.install(|| {
+            self.grads
+                .par_chunks_mut(piece)
+                .enumerate()
+                .for_each(|(c, out)| {
+                    let at = c * piece;
+                    exact_sum::finish(&acc[at..at + out.len()], at, segments, exps_ref, out)
+                })
+        });
+        // Block sums in parallel, added in block order: the same bits on any thread count.
+        let blocks: Vec<f64> = self.pool.install(|| {
+            self.grads
+                .par_chunks(BLOCK)
+                .map(|c| c.iter().map(|&g| (g as f64) * (g as f64)).sum::<f64>())
+                .collect()
+        });
+        let grad_norm = blocks.iter().sum::<f64>().sqrt();
         if !grad_norm.is_finite() {
             // Finite shards whose sum overflows f32.
             return Err(Error::NonFinite {

@@ -64,6 +64,32 @@ fn same_seed_and_threads_give_bit_identical_losses() {
 }
 
 #[test]
+fn any_thread_count_trains_the_same_bits_and_shards_are_what_fixes_them() {
+    let imgs = images();
+    let run = |threads: usize, shards: usize| {
+        let mut c = config(threads);
+        c.shards = shards;
+        let mut t = Trainer::new(c).unwrap();
+        let losses: Vec<u64> = (0..5)
+            .map(|_| t.step(&imgs).unwrap().loss.to_bits())
+            .collect();
+        (losses, t.params, t.opt.m, t.opt.v)
+    };
+    let reference = run(1, 4);
+    for threads in [2, 3, 4, 8] {
+        assert!(
+            run(threads, 4) == reference,
+            "{threads} threads differ from 1"
+        );
+    }
+    // Another shard count groups the samples differently: a (slightly) different run.
+    assert!(
+        run(2, 2).1 != reference.1,
+        "shards do not change the arithmetic"
+    );
+}
+
+#[test]
 fn resume_continues_exactly() {
     let imgs = images();
     let dir = tempfile::tempdir().unwrap();
