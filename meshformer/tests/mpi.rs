@@ -246,3 +246,43 @@ fn a_killed_rank_ends_the_job_and_the_checkpoint_resumes() {
     ok(&alone(&resume));
     assert_eq!(state(&out).0, step + 1);
 }
+
+#[test]
+fn ctrl_c_to_mpirun_stops_every_rank_at_one_step_with_a_checkpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let mut job = mpirun(&[(2, every(&out, "100000", "1", "0", "100000"))])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let log = out.join("metrics.jsonl");
+    let t0 = Instant::now();
+    while std::fs::read_to_string(&log).map_or(0, |l| l.lines().count()) < 20 {
+        assert!(t0.elapsed() < Duration::from_secs(60), "no progress");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    Command::new("kill")
+        .args(["-INT", &job.id().to_string()])
+        .status()
+        .unwrap();
+    let t1 = Instant::now();
+    while job.try_wait().unwrap().is_none() {
+        if t1.elapsed() > Duration::from_secs(60) {
+            let _ = job.kill();
+            panic!("the job hung after Ctrl-C");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let o = job.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    let (step, _) = state(&out);
+    assert!(
+        err.contains(&format!("interrupted at step {step}: checkpoint written")),
+        "{err}"
+    );
+    let last = std::fs::read_to_string(&log).unwrap();
+    let last: serde_json::Value = serde_json::from_str(last.lines().last().unwrap()).unwrap();
+    assert_eq!(last["step"].as_u64(), Some(step), "the log and the checkpoint disagree");
+}
