@@ -219,25 +219,12 @@ pub fn loss_backward<T: Real>(
 ) -> Result<(Array2<T>, Array2<T>), Error> {
     let n = ws.points.len();
     let (mut dv, mut ds) = (Array2::zeros((n, 2)), Array2::zeros((n, n)));
-    loss_backward_into(target, scale, cfg, ws, dv.view_mut(), ds.view_mut())?;
-    Ok((dv, ds))
-}
-
-/// [`loss_backward`] into given (n × 2) and (n × n) views.
-pub fn loss_backward_into<T: Real>(
-    target: &[f64],
-    scale: f64,
-    cfg: &LossConfig,
-    ws: &mut Workspace,
-    dv: ArrayViewMut2<T>,
-    mut ds: ArrayViewMut2<T>,
-) -> Result<(), Error> {
     loss_backward_ws(target, scale, cfg, ws)?;
-    write_dv(ws, dv);
+    write_dv(ws, dv.view_mut());
     for (v, &d) in ds.iter_mut().zip(&ws.d_surface) {
         *v = T::of(d);
     }
-    Ok(())
+    Ok((dv, ds))
 }
 
 /// `∂L/∂vertices` from the workspace's raster and score gradients.
@@ -282,14 +269,13 @@ fn loss_backward_ws(
     Ok(())
 }
 
-/// Forward, loss and backward of one sample (`side × side`); adds `scale·∂IoU/∂params` into
-/// `grads`. A batch of one of [`batch_step`].
+/// Forward, loss and backward of one sample (the model's `image × image`); adds
+/// `scale·∂IoU/∂params` into `grads`. A batch of one of [`batch_step`].
 pub fn sample_step<T: Real>(
     model: &Model,
     params: &[T],
     grads: &mut [T],
     image: &[f32],
-    side: usize,
     scale: f64,
     cfg: &LossConfig,
     ws: &mut Workspace,
@@ -301,7 +287,6 @@ pub fn sample_step<T: Real>(
         params,
         grads,
         &[image],
-        side,
         scale,
         cfg,
         ws,
@@ -324,7 +309,7 @@ pub struct StepBuffers<T> {
     target: Vec<f64>,
 }
 
-/// Forward, loss and backward of several images (each `side × side`) at once: one batched
+/// Forward, loss and backward of several images (each the model's `image × image`) at once: one batched
 /// model forward (vertices), then per sample the triangulation and candidates, S at the
 /// candidates' edges only, the render and the loss with its backward into the vertices and
 /// those S entries; then one batched backward. Adds `scale·Σ ∂IoU/∂params` into `grads` and
@@ -335,7 +320,6 @@ pub fn batch_step<T: Real>(
     params: &[T],
     grads: &mut [T],
     images: &[&[f32]],
-    side: usize,
     scale: f64,
     cfg: &LossConfig,
     ws: &mut Workspace,
@@ -343,7 +327,7 @@ pub fn batch_step<T: Real>(
     stats: &mut Vec<SampleStats>,
 ) -> Result<(), Error> {
     model.forward_into(params, images, &mut bufs.model)?;
-    let n = model.config.vertices();
+    let (n, side) = (model.config.vertices(), model.config.image);
     ensure(&mut bufs.dverts, images.len() * n, 2);
     for (smp, img) in images.iter().enumerate() {
         target_into(img, side, cfg.render, &mut bufs.src, &mut bufs.target)?;

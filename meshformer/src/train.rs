@@ -366,7 +366,6 @@ impl Trainer {
                                 params,
                                 g,
                                 chunk,
-                                images.rows,
                                 scale,
                                 &cfg.loss,
                                 &mut worker.ws,

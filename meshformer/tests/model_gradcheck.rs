@@ -53,7 +53,7 @@ fn every_parameter_tensor_matches_finite_differences() {
     let target = target_of(&image, 28, cfg.render).unwrap();
     let mut ws = Workspace::new(&cfg).unwrap();
     let mut grads = vec![0.0; params.len()];
-    sample_step(&model, &params, &mut grads, &image, 28, -1.0, &cfg, &mut ws).unwrap();
+    sample_step(&model, &params, &mut grads, &image, -1.0, &cfg, &mut ws).unwrap();
     let mut worst: (f64, String) = (0.0, String::new());
     for spec in model.layout().specs() {
         // A few entries of every tensor.
@@ -134,7 +134,6 @@ fn a_batch_equals_its_samples_one_by_one() {
             &params,
             &mut batched,
             &views,
-            28,
             -1.0,
             &cfg,
             &mut ws,
@@ -164,7 +163,7 @@ fn a_batch_equals_its_samples_one_by_one() {
     }
     let mut summed = vec![0.0; params.len()];
     for (img, st) in views.iter().zip(&stats) {
-        let one = sample_step(&model, &params, &mut summed, img, 28, -1.0, &cfg, &mut ws).unwrap();
+        let one = sample_step(&model, &params, &mut summed, img, -1.0, &cfg, &mut ws).unwrap();
         assert!((one.iou - st.iou).abs() < 1e-12);
     }
     let norm = summed.iter().map(|g| g * g).sum::<f64>().sqrt();
@@ -194,9 +193,9 @@ fn f32_gradient_agrees_with_f64() {
     let image = digit_like_image();
     let mut ws = Workspace::new(&cfg).unwrap();
     let mut g64 = vec![0.0f64; p64.len()];
-    sample_step(&model, &p64, &mut g64, &image, 28, -1.0, &cfg, &mut ws).unwrap();
+    sample_step(&model, &p64, &mut g64, &image, -1.0, &cfg, &mut ws).unwrap();
     let mut g32 = vec![0.0f32; p32.len()];
-    sample_step(&model, &p32, &mut g32, &image, 28, -1.0, &cfg, &mut ws).unwrap();
+    sample_step(&model, &p32, &mut g32, &image, -1.0, &cfg, &mut ws).unwrap();
     let (mut worst, mut total_diff, mut total_norm) = (0.0f64, 0.0f64, 0.0f64);
     for spec in model.layout().specs() {
         let r = spec.offset..spec.offset + spec.len();
@@ -265,7 +264,7 @@ fn sampled_entries_of_every_tensor_with_the_training_configuration() {
             let target = target_of(image, 28, cfg.render).unwrap();
             let mut ws = Workspace::new(&cfg).unwrap();
             let mut grads = vec![0.0; params.len()];
-            sample_step(&model, &params, &mut grads, image, 28, -1.0, &cfg, &mut ws).unwrap();
+            sample_step(&model, &params, &mut grads, image, -1.0, &cfg, &mut ws).unwrap();
             for (si, spec) in model.layout().specs().iter().enumerate() {
                 let mut picks: Vec<usize> = if spec.len() <= 34 {
                     (0..spec.len()).collect()

@@ -284,5 +284,9 @@ fn ctrl_c_to_mpirun_stops_every_rank_at_one_step_with_a_checkpoint() {
     );
     let last = std::fs::read_to_string(&log).unwrap();
     let last: serde_json::Value = serde_json::from_str(last.lines().last().unwrap()).unwrap();
-    assert_eq!(last["step"].as_u64(), Some(step), "the log and the checkpoint disagree");
+    assert_eq!(
+        last["step"].as_u64(),
+        Some(step),
+        "the log and the checkpoint disagree"
+    );
 }
