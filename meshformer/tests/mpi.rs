@@ -5,7 +5,7 @@
 
 use meshformer::checkpoint;
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
+use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 /// A tiny run's flags (faces visible from the start, so every gradient path is exercised).
@@ -75,16 +75,22 @@ fn alone(args: &[String]) -> Output {
 
 /// Waits for `c` at most `secs` seconds: a job that goes wrong must end, not hang.
 fn finish(mut c: Command, secs: u64) -> Output {
-    let mut child = c
+    let child = c
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
+    wait(child, secs, "")
+}
+
+/// The output of `child` once it exits, within `secs` seconds of now (`after` says what
+/// it is expected to survive, for the message).
+fn wait(mut child: Child, secs: u64, after: &str) -> Output {
     let t0 = Instant::now();
     while child.try_wait().unwrap().is_none() {
         if t0.elapsed() > Duration::from_secs(secs) {
             let _ = child.kill();
-            panic!("the job hung for {secs} s");
+            panic!("the job hung for {secs} s{after}");
         }
         std::thread::sleep(Duration::from_millis(50));
     }
@@ -211,7 +217,7 @@ fn a_killed_rank_ends_the_job_and_the_checkpoint_resumes() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("killed-run");
     let args = every(&out, "100000", "1", "0", "1");
-    let mut job = mpirun(&[(2, args)])
+    let job = mpirun(&[(2, args)])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -227,15 +233,7 @@ fn a_killed_rank_ends_the_job_and_the_checkpoint_resumes() {
         .args(["-9", &pid.to_string()])
         .status()
         .unwrap();
-    let t1 = Instant::now();
-    while job.try_wait().unwrap().is_none() {
-        if t1.elapsed() > Duration::from_secs(60) {
-            let _ = job.kill();
-            panic!("the job hung after rank 1 died");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let o = job.wait_with_output().unwrap();
+    let o = wait(job, 60, " after rank 1 died");
     assert!(!o.status.success(), "the job succeeded without rank 1");
     // The last checkpoint is whole, and a single process continues it.
     let (step, _) = state(&out);
@@ -251,7 +249,7 @@ fn a_killed_rank_ends_the_job_and_the_checkpoint_resumes() {
 fn ctrl_c_to_mpirun_stops_every_rank_at_one_step_with_a_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let mut job = mpirun(&[(2, every(&out, "100000", "1", "0", "100000"))])
+    let job = mpirun(&[(2, every(&out, "100000", "1", "0", "100000"))])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -266,15 +264,7 @@ fn ctrl_c_to_mpirun_stops_every_rank_at_one_step_with_a_checkpoint() {
         .args(["-INT", &job.id().to_string()])
         .status()
         .unwrap();
-    let t1 = Instant::now();
-    while job.try_wait().unwrap().is_none() {
-        if t1.elapsed() > Duration::from_secs(60) {
-            let _ = job.kill();
-            panic!("the job hung after Ctrl-C");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let o = job.wait_with_output().unwrap();
+    let o = wait(job, 60, " after Ctrl-C");
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "{err}");
     let (step, _) = state(&out);

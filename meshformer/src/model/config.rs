@@ -1,0 +1,181 @@
+//! The architecture: presets, templates and the configuration they fill in.
+
+use super::*;
+
+/// The architecture presets: every list of presets (the command line's choices, `params`,
+/// error messages) reads this one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Preset {
+    /// A few thousand parameters, for tests and examples.
+    Tiny,
+    /// The shipped model's architecture.
+    Small,
+    /// The paper's architecture.
+    Paper,
+}
+
+impl Preset {
+    /// Every preset, smallest first.
+    pub const ALL: [Preset; 3] = [Preset::Tiny, Preset::Small, Preset::Paper];
+
+    /// Its name (as in checkpoints and on the command line).
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Tiny => "tiny",
+            Preset::Small => "small",
+            Preset::Paper => "paper",
+        }
+    }
+
+    /// Its architecture.
+    pub fn config(self) -> ModelConfig {
+        match self {
+            Preset::Tiny => ModelConfig::tiny(),
+            Preset::Small => ModelConfig::small(),
+            Preset::Paper => ModelConfig::paper(),
+        }
+    }
+}
+
+/// Template of the decoder's query points and of the initial mesh.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Template {
+    /// n × n square grid over [-1, 1]².
+    Grid,
+    /// Odd rows offset by half a column spacing (x spacing 2/(n − ½)): keeps the initial
+    /// Delaunay faces away from the square grid's co-circular ties.
+    Hex,
+}
+
+/// Architecture and fixed (non-learned) settings of a model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelConfig {
+    /// Preset name.
+    pub name: String,
+    /// Input image side (28).
+    pub image: usize,
+    /// Patch side (4).
+    pub patch: usize,
+    /// Model width.
+    pub hidden: usize,
+    /// Attention heads.
+    pub heads: usize,
+    /// Encoder blocks.
+    pub enc_blocks: usize,
+    /// Encoder MLP width.
+    pub enc_mlp: usize,
+    /// Decoder blocks.
+    pub dec_blocks: usize,
+    /// Decoder MLP width.
+    pub dec_mlp: usize,
+    /// Template side (9 → 81 vertices).
+    pub grid: usize,
+    /// Template kind.
+    pub template: Template,
+    /// Fourier frequencies (features = 2 × this).
+    pub fourier_freqs: usize,
+    /// Standard deviation of the Fourier matrix B.
+    pub fourier_sigma: f64,
+    /// Seed of B.
+    pub fourier_seed: u64,
+    /// Hidden width of the S-MLP.
+    pub surf_hidden: usize,
+    /// Scale of the S-MLP output weight at init.
+    pub surf_w_scale: f64,
+    /// Bias of the S-MLP output at init (s_surf starts near 3× this).
+    pub surf_bias: f64,
+    /// κ in `atanh(κ·t)`.
+    pub vertex_kappa: f64,
+}
+
+impl ModelConfig {
+    /// The paper's architecture (hidden 256; 4 + 4 blocks, 4 heads; MLP 256 / 512).
+    pub fn paper() -> Self {
+        ModelConfig {
+            name: "paper".into(),
+            image: crate::data::VIEW_SIDE,
+            patch: 4,
+            hidden: 256,
+            heads: 4,
+            enc_blocks: 4,
+            enc_mlp: 256,
+            dec_blocks: 4,
+            dec_mlp: 512,
+            grid: 9,
+            template: Template::Hex,
+            fourier_freqs: 128,
+            fourier_sigma: 10.0,
+            fourier_seed: 0,
+            surf_hidden: 16,
+            surf_w_scale: 0.1,
+            surf_bias: -1.0,
+            vertex_kappa: 0.95,
+        }
+    }
+
+    /// The small preset (hidden 64; 2 + 2 blocks, 4 heads; MLP 128).
+    pub fn small() -> Self {
+        ModelConfig {
+            name: "small".into(),
+            hidden: 64,
+            enc_blocks: 2,
+            enc_mlp: 128,
+            dec_blocks: 2,
+            dec_mlp: 128,
+            ..Self::paper()
+        }
+    }
+
+    /// A tiny model for gradient checks (hidden 8, one block each, 3 × 3 template).
+    pub fn tiny() -> Self {
+        ModelConfig {
+            name: "tiny".into(),
+            hidden: 8,
+            heads: 2,
+            enc_blocks: 1,
+            enc_mlp: 8,
+            dec_blocks: 1,
+            dec_mlp: 8,
+            grid: 3,
+            fourier_freqs: 4,
+            fourier_sigma: 1.0,
+            surf_hidden: 4,
+            ..Self::paper()
+        }
+    }
+
+    /// A preset by name (`paper`, `small`, `tiny`).
+    pub fn preset(name: &str) -> Option<Self> {
+        Preset::ALL
+            .into_iter()
+            .find(|p| p.name() == name)
+            .map(Preset::config)
+    }
+
+    /// Number of vertices.
+    pub fn vertices(&self) -> usize {
+        self.grid * self.grid
+    }
+
+    /// Template points, row-major (index = grid·row + col), as (x, y).
+    pub fn template_points(&self) -> Vec<[f64; 2]> {
+        let n = self.grid;
+        let step = 2.0 / (n as f64 - 1.0);
+        let mut out = Vec::with_capacity(n * n);
+        for r in 0..n {
+            for k in 0..n {
+                let y = -1.0 + r as f64 * step;
+                let x = match self.template {
+                    Template::Grid => -1.0 + k as f64 * step,
+                    Template::Hex => {
+                        let sx = 2.0 / (n as f64 - 0.5);
+                        -1.0 + sx * (k as f64 + 0.5 * (r % 2) as f64)
+                    }
+                };
+                out.push([x, y]);
+            }
+        }
+        out
+    }
+}
