@@ -1,5 +1,5 @@
 //! The collective operations data-parallel training needs, over one process ([`Solo`]) or
-//! MPI ([`crate::MpiWorld`], feature `mpi`). Every method is collective: all processes call
+//! MPI (`MpiWorld`, feature `mpi`). Every method is collective: all processes call
 //! it in the same order with buffers of the same length, or the job waits.
 
 /// Collective operations over the processes of one training job.
