@@ -152,17 +152,15 @@ mod tests {
         /// Any order and grouping gives the same bits, and the sum is within the stated bound
         /// of the exact (f64-accumulated) one.
         #[test]
-        fn order_free_and_accurate(shards in shards_strategy(), seed in any::<u64>()) {
+        fn order_free_and_accurate(
+            (shards, shuffled) in shards_strategy().prop_flat_map(|s| {
+                let order: Vec<usize> = (0..s.len()).collect();
+                (Just(s), Just(order).prop_shuffle())
+            })
+        ) {
             let n = shards[0].len();
             let segments = vec![0..n / 2, n / 2..n];
             let forward: Vec<usize> = (0..shards.len()).collect();
-            let mut shuffled = forward.clone();
-            // A seeded permutation.
-            let mut x = seed | 1;
-            for i in (1..shuffled.len()).rev() {
-                x ^= x << 13; x ^= x >> 7; x ^= x << 17;
-                shuffled.swap(i, (x % (i as u64 + 1)) as usize);
-            }
             let a = total(&shards, &forward, &segments);
             let b = total(&shards, &shuffled, &segments);
             prop_assert_eq!(

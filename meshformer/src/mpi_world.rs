@@ -7,6 +7,7 @@ use mpi::environment::Universe;
 use mpi::topology::SimpleCommunicator;
 use mpi::traits::*;
 use mpi::{Count, Threading};
+use std::cell::RefCell;
 
 /// MPI counts are C ints: larger buffers go in pieces of this many elements.
 const PIECE: usize = 1 << 28;
@@ -14,6 +15,9 @@ const PIECE: usize = 1 << 28;
 /// The world communicator of an MPI job; MPI is finalised when this is dropped.
 pub struct MpiWorld {
     world: SimpleCommunicator,
+    /// Send copies of the in-place reductions, kept across steps (a gradient's worth).
+    scratch_i64: RefCell<Vec<i64>>,
+    scratch_f64: RefCell<Vec<f64>>,
     _universe: Universe,
 }
 
@@ -33,13 +37,24 @@ impl MpiWorld {
         let (universe, _) = mpi::initialize_with_threading(Threading::Funneled)?;
         Some(MpiWorld {
             world: universe.world(),
+            scratch_i64: RefCell::default(),
+            scratch_f64: RefCell::default(),
             _universe: universe,
         })
     }
 
-    fn all_reduce<T: Equivalence + Copy>(&self, buf: &mut [T], op: SystemOperation) {
+    /// In place (rsmpi has no `MPI_IN_PLACE`): each piece is copied into `scratch` and
+    /// reduced back into `buf`.
+    fn all_reduce<T: Equivalence + Copy>(
+        &self,
+        buf: &mut [T],
+        scratch: &RefCell<Vec<T>>,
+        op: SystemOperation,
+    ) {
+        let mut send = scratch.borrow_mut();
         for piece in buf.chunks_mut(PIECE) {
-            let send = piece.to_vec();
+            send.clear();
+            send.extend_from_slice(piece);
             self.world.all_reduce_into(&send[..], piece, op);
         }
     }
@@ -53,13 +68,13 @@ impl Collective for MpiWorld {
         self.world.size() as usize
     }
     fn sum_i64(&self, buf: &mut [i64]) {
-        self.all_reduce(buf, SystemOperation::sum());
+        self.all_reduce(buf, &self.scratch_i64, SystemOperation::sum());
     }
     fn max_f64(&self, buf: &mut [f64]) {
-        self.all_reduce(buf, SystemOperation::max());
+        self.all_reduce(buf, &self.scratch_f64, SystemOperation::max());
     }
     fn sum_f64(&self, buf: &mut [f64]) {
-        self.all_reduce(buf, SystemOperation::sum());
+        self.all_reduce(buf, &self.scratch_f64, SystemOperation::sum());
     }
     fn gather_u64(&self, local: &[u64]) -> Vec<u64> {
         let mut out = vec![0u64; local.len() * self.size()];

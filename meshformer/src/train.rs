@@ -152,8 +152,10 @@ pub struct StepStats {
 struct Worker {
     ws: Workspace,
     bufs: StepBuffers<f32>,
-    /// One gradient per shard this worker takes in a step.
+    /// One gradient per shard this worker takes in a step (the first `taken` are this
+    /// step's).
     shards: Vec<Vec<f32>>,
+    taken: usize,
     /// Largest magnitude per tensor over this worker's shards.
     max: Vec<f64>,
 }
@@ -236,6 +238,7 @@ impl Trainer {
                     ws: Workspace::new(&config.loss)?,
                     bufs: StepBuffers::default(),
                     shards: Vec::new(),
+                    taken: 0,
                     max: vec![0.0; segments.len()],
                 })
             })
@@ -351,6 +354,7 @@ impl Trainer {
                         worker.shards.push(vec![0.0; params.len()]);
                     }
                     worker.max.fill(0.0);
+                    worker.taken = taken.len();
                     let mut out = Vec::with_capacity(taken.len());
                     for (&s, g) in taken.iter().zip(&mut worker.shards) {
                         g.fill(0.0);
@@ -422,9 +426,8 @@ impl Trainer {
             .map(|&m| exact_sum::exponent(m, shards))
             .collect();
         let (segments, exps_ref) = (&self.segments, &exps);
-        let taken = |t: usize| mine.iter().skip(t).step_by(threads).count();
-        let all: Vec<&[f32]> = (self.workers.iter().enumerate())
-            .flat_map(|(t, w)| w.shards[..taken(t)].iter().map(Vec::as_slice))
+        let all: Vec<&[f32]> = (self.workers.iter())
+            .flat_map(|w| w.shards[..w.taken].iter().map(Vec::as_slice))
             .collect();
         // Threads take pieces of the buffer (not shards), so nothing is summed twice.
         let piece = self.acc.len().div_ceil(threads).max(1);
@@ -500,19 +503,22 @@ impl Trainer {
     /// each process taking its share of the images. Collective.
     pub fn evaluate(&self, images: &Images) -> Result<EvalReport, Error> {
         let t0 = Instant::now();
-        let mine = images.range(share(images.count, self.comm.rank(), self.comm.size()));
         let settings = MeshSettings::new(Method::Model);
         let model = Some((&self.model, self.params.as_slice()));
-        let local = self
-            .pool
-            .install(|| evaluate_each(model, &mine, &settings))?;
         if self.comm.size() == 1 {
+            let all = self
+                .pool
+                .install(|| evaluate_each(model, images, &settings))?;
             return Ok(EvalReport::of(
                 Method::Model,
-                local,
+                all,
                 t0.elapsed().as_secs_f64(),
             ));
         }
+        let mine = images.range(share(images.count, self.comm.rank(), self.comm.size()));
+        let local = self
+            .pool
+            .install(|| evaluate_each(model, &mine, &settings))?;
         // Each image as its 8 fields, its face count, then its shapes.
         let mut flat = Vec::new();
         for (e, shapes) in &local {
