@@ -3,10 +3,10 @@
 //! figures as one JSON object.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use meshformer::data::{Split, load_mnist};
-use meshformer::model::{Model, ModelConfig};
-use meshformer::predict::predict;
-use meshformer::train::{TrainConfig, Trainer};
+use meshformer::predict;
+use meshformer::{Model, ModelConfig};
+use meshformer::{Split, load_mnist};
+use meshformer::{TrainConfig, Trainer};
 use std::hint::black_box;
 use std::path::Path;
 

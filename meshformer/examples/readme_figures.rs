@@ -5,9 +5,9 @@
 //! `cargo run --release -p meshformer --example readme_figures`
 
 use meshformer::checkpoint::load;
-use meshformer::data::load_native;
 use meshformer::export::picture;
-use meshformer::methods::{MeshSettings, Method, mesh_native};
+use meshformer::load_native;
+use meshformer::{MeshSettings, Method, mesh_native};
 use std::path::Path;
 use tiny_skia::{LineCap, Paint, PathBuilder, Pixmap, Stroke, Transform};
 

@@ -5,11 +5,11 @@
 //! cargo run --release -p meshformer --example train_mnist -- [minutes, default 3]
 //! ```
 
-use meshformer::data::{Split, VIEW_SIDE, load_mnist};
+use meshformer::ModelConfig;
 use meshformer::export::{to_png, to_svg};
-use meshformer::model::ModelConfig;
-use meshformer::predict::predict;
-use meshformer::train::{TrainConfig, Trainer};
+use meshformer::predict;
+use meshformer::{Split, VIEW_SIDE, load_mnist};
+use meshformer::{TrainConfig, Trainer};
 use std::path::Path;
 use std::time::Instant;
 

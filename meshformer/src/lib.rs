@@ -9,11 +9,9 @@
 //! lives here: this crate composes the four.
 //!
 //! ```
-//! use meshformer::data::NativeImage;
-//! use meshformer::eval::evaluate_mesh;
-//! use meshformer::predict::predict;
-//! use meshformer::methods::{MeshSettings, Method, mesh_native};
-//! use meshformer::model::{Model, ModelConfig};
+//! use meshformer::{
+//!     MeshSettings, Method, Model, ModelConfig, NativeImage, evaluate_mesh, mesh_native, predict,
+//! };
 //!
 //! // A synthetic 28×28 image: a bar of ink.
 //! let image: Vec<f32> = (0..28 * 28)
@@ -37,29 +35,54 @@
 //! ```
 #![deny(missing_docs)]
 
+// What users call is re-exported here; the modules themselves are private, except the
+// namespaces whose items read best qualified (`checkpoint::load`, `export::to_svg`) and the
+// building blocks of the differentiable path that gradient checks and new layers use.
 pub mod checkpoint;
 pub mod collective;
-pub mod data;
-pub mod error;
-pub mod eval;
+mod data;
+mod error;
+mod eval;
 pub mod exact_sum;
 pub mod export;
-pub mod files;
+mod files;
 pub mod geometry_head;
 pub mod layers;
-pub mod methods;
-pub mod model;
+mod methods;
+mod model;
 #[cfg(feature = "mpi")]
 mod mpi_world;
-pub mod optim;
-pub mod params;
+mod optim;
+mod params;
 pub mod pipeline;
-pub mod predict;
-pub mod real;
-pub mod refine;
-pub mod refined;
-pub mod train;
+mod predict;
+mod real;
+mod refine;
+mod refined;
+mod train;
 
+pub use data::{
+    IDX_MAX_BYTES, Images, NativeImage, PICTURE_MAX_PIXELS, Split, VIEW_SIDE, ViewTransform,
+    area_resize, decode_native, decode_picture, ink_image, load_idx_images, load_idx_labels,
+    load_mnist, load_native, load_pair, load_picture, mnist_like, mnist_paths, mnist_view,
+    ndc_to_pixel, parse_idx_images, parse_idx_labels, pixel_to_ndc, upsample,
+};
 pub use error::Error;
+pub use eval::{
+    EvalReport, ImageEval, evaluate, evaluate_each, evaluate_mesh, evaluate_method, evaluate_with,
+};
+pub use export::Format;
+pub use files::write_atomic;
+pub use methods::{
+    MeshSettings, Method, mesh_geometric, mesh_native, refine_prediction, view_to_native,
+};
+pub use model::{ForwardCache, MeshOutput, Model, ModelConfig, Preset, Template};
 #[cfg(feature = "mpi")]
 pub use mpi_world::MpiWorld;
+pub use optim::{AdamW, AdamWConfig, Schedule};
+pub use params::{Init, Layout, ParamSpec};
+pub use predict::{CHUNK, PredictedMesh, mesh_from, predict, predict_batch};
+pub use real::Real;
+pub use refine::{RefineConfig, refine};
+pub use refined::{RefinedConfig, RefinedStats, refine_mesh};
+pub use train::{RunDir, StepStats, TrainConfig, Trainer, append_jsonl};

@@ -27,7 +27,7 @@ pub trait Real:
 {
     /// The error function.
     fn erf(self) -> Self;
-    /// `eˣ` for `x ≤ 88` (softmax, GELU and erf only ever ask for `x ≤ 0`): [`exp_f32`] in
+    /// `eˣ` for `x ≤ 88` (softmax, GELU and erf only ever ask for `x ≤ 0`): `exp_f32` in
     /// f32, the exact `exp` in f64.
     fn fast_exp(self) -> Self;
     /// Conversion from f64 (rounding).

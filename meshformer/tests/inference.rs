@@ -1,10 +1,10 @@
 //! Inference with S evaluated only on the Delaunay edges gives the same meshes as with the
 //! whole surface matrix.
 
+use meshformer::ForwardCache;
 use meshformer::checkpoint;
-use meshformer::data::{Split, load_mnist};
-use meshformer::model::ForwardCache;
-use meshformer::predict::predict_batch;
+use meshformer::predict_batch;
+use meshformer::{Split, load_mnist};
 use std::path::Path;
 
 #[test]
@@ -32,7 +32,7 @@ fn delaunay_edges_only_equals_the_full_surface_matrix() {
 
 #[test]
 fn wrong_image_sizes_and_empty_batches_are_typed_errors() {
-    use meshformer::model::{Model, ModelConfig};
+    use meshformer::{Model, ModelConfig};
     let model = Model::new(ModelConfig::tiny());
     let params = model.init::<f32>(0);
     let good = vec![0.0f32; 28 * 28];
@@ -60,7 +60,7 @@ fn wrong_image_sizes_and_empty_batches_are_typed_errors() {
 #[test]
 fn backward_with_wrong_shapes_is_a_typed_error() {
     use meshformer::geometry_head::SurfacePair;
-    use meshformer::model::{Model, ModelConfig};
+    use meshformer::{Model, ModelConfig};
     use ndarray::Array2;
     let model = Model::new(ModelConfig::tiny());
     let params = model.init::<f32>(0);

@@ -1,6 +1,7 @@
 //! Every layer's backward against central finite differences in f64, over random shapes and
 //! values: parameters and inputs, with L = Σ w ⊙ y for a fixed dense weight w.
 
+use meshformer::Layout;
 use meshformer::geometry_head::{GeometryHead, GeometryHeadCache};
 use meshformer::layers::attention::{Attention, AttentionCache};
 use meshformer::layers::blocks::{
@@ -10,7 +11,6 @@ use meshformer::layers::gelu::{gelu_backward, gelu_forward};
 use meshformer::layers::layer_norm::{LayerNorm, LayerNormCache};
 use meshformer::layers::linear::Linear;
 use meshformer::layers::mlp::{Mlp, MlpCache};
-use meshformer::params::Layout;
 use ndarray::Array2;
 use proptest::prelude::*;
 

@@ -6,12 +6,12 @@ mod common;
 use common::meshformer;
 
 use mesh_metrics::{binary_image_topology, mesh_topology};
-use meshformer::data::NativeImage;
-use meshformer::eval::evaluate_mesh;
+use meshformer::NativeImage;
+use meshformer::PredictedMesh;
+use meshformer::evaluate_mesh;
 use meshformer::export::{Format, to_json};
-use meshformer::methods::{MeshSettings, Method, mesh_native};
-use meshformer::predict::PredictedMesh;
-use meshformer::refined::{RefinedConfig, refine_mesh};
+use meshformer::{MeshSettings, Method, mesh_native};
+use meshformer::{RefinedConfig, refine_mesh};
 use proptest::prelude::*;
 use std::path::Path;
 

@@ -2,10 +2,10 @@
 //! analytic gradient of the loss with respect to every parameter tensor against central
 //! finite differences in f64.
 
-use meshformer::model::{Model, ModelConfig};
 use meshformer::pipeline::{
     LossConfig, StepBuffers, Workspace, batch_step, loss_forward, sample_step, target_of,
 };
+use meshformer::{Model, ModelConfig};
 
 fn digit_like_image() -> Vec<f32> {
     // A ring, so the target has structure at several scales.

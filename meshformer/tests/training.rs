@@ -1,9 +1,9 @@
 //! Training behaviour: overfitting one batch, determinism, exact resume, checkpoints.
 
+use meshformer::Images;
+use meshformer::ModelConfig;
 use meshformer::checkpoint;
-use meshformer::data::Images;
-use meshformer::model::ModelConfig;
-use meshformer::train::{TrainConfig, Trainer};
+use meshformer::{TrainConfig, Trainer};
 
 /// Four blob-like 28×28 images.
 fn images() -> Images {

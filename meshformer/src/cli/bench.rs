@@ -5,13 +5,13 @@
 
 use clap::Args;
 use clap::builder::TypedValueParser;
+use meshformer::CHUNK;
 use meshformer::Error;
-use meshformer::data::{Split, load_mnist};
-use meshformer::model::Preset;
-use meshformer::model::{ForwardCache, Model};
-use meshformer::predict::CHUNK;
-use meshformer::predict::predict_batch;
-use meshformer::train::{TrainConfig, Trainer};
+use meshformer::Preset;
+use meshformer::predict_batch;
+use meshformer::{ForwardCache, Model};
+use meshformer::{Split, load_mnist};
+use meshformer::{TrainConfig, Trainer};
 use rayon::prelude::*;
 use serde_json::json;
 use std::time::Instant;
@@ -116,8 +116,8 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
                                 &m.vertices,
                                 &m.faces,
                                 None,
-                                meshformer::data::VIEW_SIDE,
-                                meshformer::data::VIEW_SIDE,
+                                meshformer::VIEW_SIDE,
+                                meshformer::VIEW_SIDE,
                             )?;
                         }
                         Ok::<(), Error>(())

@@ -4,11 +4,11 @@
 use clap::Args;
 use clap::builder::TypedValueParser;
 use meshformer::Error;
-use meshformer::data::{Split, VIEW_SIDE, load_mnist};
-use meshformer::eval::evaluate;
+use meshformer::evaluate;
 use meshformer::export::{to_json, to_png, to_svg};
-use meshformer::files::write_atomic;
-use meshformer::predict::predict;
+use meshformer::predict;
+use meshformer::write_atomic;
+use meshformer::{Split, VIEW_SIDE, load_mnist};
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]

@@ -2,9 +2,9 @@
 
 use clap::Args;
 use meshformer::Error;
-use meshformer::data::{load_idx_images, load_pair};
-use meshformer::eval::evaluate_method;
-use meshformer::methods::{MeshSettings, Method};
+use meshformer::evaluate_method;
+use meshformer::{MeshSettings, Method};
+use meshformer::{load_idx_images, load_pair};
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]
@@ -60,7 +60,7 @@ pub fn run(a: EvalArgs) -> Result<(), Error> {
         None => images,
     };
     let images = if a.upsample > 1 {
-        meshformer::data::upsample(&images, a.upsample as usize)?
+        meshformer::upsample(&images, a.upsample as usize)?
     } else {
         images
     };

@@ -3,10 +3,10 @@
 use clap::Args;
 use clap::builder::TypedValueParser;
 use meshformer::Error;
-use meshformer::data::{VIEW_SIDE, load_idx_images};
 use meshformer::export::picture;
-use meshformer::files::write_atomic;
-use meshformer::predict::mesh_from;
+use meshformer::mesh_from;
+use meshformer::write_atomic;
+use meshformer::{VIEW_SIDE, load_idx_images};
 use soft_raster::Rgba;
 use std::path::PathBuf;
 
@@ -129,9 +129,9 @@ pub fn run(a: GalleryArgs) -> Result<(), Error> {
 
 /// Rows of input | surface matrix | mesh for images `start..start + count`.
 pub fn gallery(
-    model: &meshformer::model::Model,
+    model: &meshformer::Model,
     params: &[f32],
-    images: &meshformer::data::Images,
+    images: &meshformer::Images,
     start: usize,
     count: usize,
     out: &std::path::Path,

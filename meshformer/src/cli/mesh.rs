@@ -2,10 +2,10 @@
 
 use clap::Args;
 use meshformer::Error;
-use meshformer::data::{NativeImage, load_idx_images, load_native};
 use meshformer::export::Format;
-use meshformer::files::write_atomic;
-use meshformer::methods::{MeshSettings, Method, mesh_native};
+use meshformer::write_atomic;
+use meshformer::{MeshSettings, Method, mesh_native};
+use meshformer::{NativeImage, load_idx_images, load_native};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -137,7 +137,7 @@ pub fn run(a: MeshArgs) -> Result<(), Error> {
                 src.display(),
                 settings.classical.threshold
             );
-            meshformer::predict::PredictedMesh::from_faces(Vec::new(), Vec::new())
+            meshformer::PredictedMesh::from_faces(Vec::new(), Vec::new())
         };
         let scale = a
             .scale

@@ -9,7 +9,7 @@ pub mod plot;
 pub mod train;
 
 use meshformer::Error;
-use meshformer::model::Model;
+use meshformer::Model;
 use std::path::PathBuf;
 
 /// The shipped model, used when `--model` is not given.
@@ -95,7 +95,7 @@ pub fn export(
 }
 
 pub fn params() -> Result<(), Error> {
-    for p in meshformer::model::Preset::ALL {
+    for p in meshformer::Preset::ALL {
         let c = p.config();
         let m = Model::new(c.clone());
         println!("{:<6} {:>10} parameters", c.name, m.parameter_count());

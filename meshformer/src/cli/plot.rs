@@ -6,7 +6,7 @@ use meshformer::Error;
 use std::path::Path;
 
 fn write_png(path: &Path, pic: &soft_raster::Rgba) -> Result<(), Error> {
-    meshformer::files::write_atomic(path, &pic.to_png()?)
+    meshformer::write_atomic(path, &pic.to_png()?)
 }
 
 fn plot(
