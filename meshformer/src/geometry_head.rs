@@ -234,13 +234,13 @@ impl GeometryHead {
     pub fn surface_backward<T: Real>(
         &self,
         p: &[T],
-        g: &mut [T],
+        grads: &mut [T],
         c: &mut GeometryHeadCache<T>,
         d_pairs: &[T],
     ) {
         let ds =
             ArrayView2::from_shape((d_pairs.len(), 1), d_pairs).expect("one gradient per pair");
-        self.surf.backward(p, g, &mut c.surf, c.z.view(), ds);
+        self.surf.backward(p, grads, &mut c.surf, c.z.view(), ds);
         c.s_pairs.extend_from_slice(&c.pairs);
         c.s_dz
             .extend_from_slice(c.surf.dx.as_slice().expect("buffers are standard layout"));
@@ -251,7 +251,7 @@ impl GeometryHead {
     pub fn surface_full_backward<T: Real>(
         &self,
         p: &[T],
-        g: &mut [T],
+        grads: &mut [T],
         c: &mut GeometryHeadCache<T>,
         ds: ArrayView2<T>,
     ) {
@@ -269,7 +269,7 @@ impl GeometryHead {
                 }
             })
             .collect();
-        self.surface_backward(p, g, c, &d);
+        self.surface_backward(p, grads, c, &d);
     }
 
     /// Backward from `∂L/∂vertices` (samples·n × 2) plus the S-path gradients recorded by
@@ -277,7 +277,7 @@ impl GeometryHead {
     pub fn backward<'c, T: Real>(
         &self,
         p: &[T],
-        g: &mut [T],
+        grads: &mut [T],
         c: &'c mut GeometryHeadCache<T>,
         dverts: ArrayView2<T>,
     ) -> ArrayView2<'c, T> {
@@ -293,7 +293,7 @@ impl GeometryHead {
             .and(&c.verts)
             .for_each(|o, &g, &v| *o = g * (T::one() - v * v));
         self.out
-            .backward(p, g, c.y.view(), c.dout.view(), &mut c.dy);
+            .backward(p, grads, c.y.view(), c.dout.view(), &mut c.dy);
         ensure(&mut c.dq, samples * n, d);
         ensure(&mut c.dvv, samples * n, d);
         ensure(&mut c.da, n, n);
@@ -321,10 +321,10 @@ impl GeometryHead {
         c.s_pairs.clear();
         c.s_dz.clear();
         self.qk
-            .backward(p, g, c.ln.y.view(), c.dq.view(), &mut c.dxn);
-        self.v.backward_params(g, c.ln.y.view(), c.dvv.view());
+            .backward(p, grads, c.ln.y.view(), c.dq.view(), &mut c.dxn);
+        self.v.backward_params(grads, c.ln.y.view(), c.dvv.view());
         self.v.backward_input(p, c.dvv.view(), &mut c.dxn, true);
-        self.ln.backward(p, g, &mut c.ln, c.dxn.view());
+        self.ln.backward(p, grads, &mut c.ln, c.dxn.view());
         c.ln.dx.view()
     }
 }

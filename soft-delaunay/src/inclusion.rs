@@ -51,10 +51,12 @@ use crate::{Face, Point};
 /// Score given to (near-)collinear triangles: far below zero, so invisible.
 ///
 /// ```
-/// use soft_delaunay::{DEGENERATE_SCORE, inclusion_scores};
+/// use soft_delaunay::{DEGENERATE_SCORE, face_scores, inclusion_scores};
 /// // A flat triangle has no circumcentre: it gets the documented score.
 /// let s = inclusion_scores(&[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]], &[[0, 1, 2]], 2)?;
 /// assert_eq!(s, vec![DEGENERATE_SCORE]);
+/// // Its face stays invisible (score < 0) even under the largest surface score and τ.
+/// assert!(face_scores(&s, &[1e6], 1e2)?[0] < 0.0);
 /// # Ok::<(), soft_delaunay::DelaunayError>(())
 /// ```
 pub const DEGENERATE_SCORE: f64 = -1e3;

@@ -22,6 +22,44 @@ proptest! {
         t.check(&snapped).map_err(|e| TestCaseError::fail(e.to_string()))?;
     }
 
+    /// The score against its definition, computed the slow way: for each corner `v`, its
+    /// `k` nearest points other than the triangle's corners, and the smallest signed
+    /// distance `L/2 − (o − p_v)·n` of the circumcentre `o` from their bisectors.
+    #[test]
+    fn scores_match_the_definition_with_exactly_k_neighbours(
+        pts in points_strategy(6..20),
+        picks in prop::collection::vec((0usize..1000, 0usize..1000, 0usize..1000), 1..8),
+        k in 1usize..4,
+    ) {
+        let n = pts.len();
+        let faces: Vec<Face> = picks
+            .iter()
+            .map(|&(a, b, c)| [a % n, b % n, c % n].map(|i| i as u32))
+            .filter(|f| f[0] != f[1] && f[1] != f[2] && f[0] != f[2])
+            .collect();
+        let got = inclusion_scores(&pts, &faces, k).unwrap();
+        for (f, &s) in faces.iter().zip(&got) {
+            let [a, b, c] = f.map(|i| pts[i as usize]);
+            let Some((o, _)) = circumcenter(a, b, c) else {
+                prop_assert_eq!(s, DEGENERATE_SCORE);
+                continue;
+            };
+            let mut want = f64::INFINITY;
+            for &v in f {
+                let pv = pts[v as usize];
+                let d2 = |q: Point| (q[0] - pv[0]).powi(2) + (q[1] - pv[1]).powi(2);
+                let mut others: Vec<usize> = (0..n).filter(|&l| !f.contains(&(l as u32))).collect();
+                others.sort_by(|&l, &m| d2(pts[l]).total_cmp(&d2(pts[m])));
+                for &l in others.iter().take(k) {
+                    let len = d2(pts[l]).sqrt();
+                    let nrm = [(pts[l][0] - pv[0]) / len, (pts[l][1] - pv[1]) / len];
+                    want = want.min(len / 2.0 - ((o[0] - pv[0]) * nrm[0] + (o[1] - pv[1]) * nrm[1]));
+                }
+            }
+            prop_assert!((s - want).abs() <= 1e-9 * (1.0 + want.abs()), "{:?}: {} vs {}", f, s, want);
+        }
+    }
+
     #[test]
     fn with_full_neighbourhoods_positive_score_means_delaunay(pts in points_strategy(4..14)) {
         let n = pts.len();
@@ -232,6 +270,22 @@ fn degenerate_point_sets() {
         face_scores(&[1.0], &[1.0], 0.0),
         Err(DelaunayError::InvalidValue { .. })
     ));
+}
+
+#[test]
+fn flatness_is_measured_against_the_longest_edge_whichever_it_is() {
+    // a sits d off the midpoint of the diagonal b–c, the longest edge (|b − c|² = 2):
+    // twice the area is √2·d, flat when it is at most DEGENERATE_RELATIVE_AREA · 2.
+    for scale in [1.0, 1e3] {
+        let tri = |d: f64| {
+            let e = d / std::f64::consts::SQRT_2;
+            let p = |x: f64, y: f64| [scale * x, scale * y];
+            circumcenter(p(0.5 - e, 0.5 + e), p(0.0, 0.0), p(1.0, 1.0))
+        };
+        let limit = 2.0 * DEGENERATE_RELATIVE_AREA / std::f64::consts::SQRT_2;
+        assert!(tri(0.85 * limit).is_none(), "scale {scale}: flat");
+        assert!(tri(1.15 * limit).is_some(), "scale {scale}: not flat");
+    }
 }
 
 #[test]

@@ -175,13 +175,13 @@ impl Attention {
     pub fn backward<T: Real>(
         &self,
         p: &[T],
-        g: &mut [T],
+        grads: &mut [T],
         c: &mut AttentionCache<T>,
         x: ArrayView2<T>,
         mem: Option<ArrayView2<T>>,
         dout: ArrayView2<T>,
     ) {
-        self.o.backward(p, g, c.y.view(), dout, &mut c.dy);
+        self.o.backward(p, grads, c.y.view(), dout, &mut c.dy);
         let d = c.q.ncols();
         let dk = d / self.heads;
         let scale = T::of(1.0 / (dk as f64).sqrt());
@@ -218,17 +218,17 @@ impl Attention {
                 );
             }
         }
-        self.q.backward(p, g, x, c.dq.view(), &mut c.dx);
+        self.q.backward(p, grads, x, c.dq.view(), &mut c.dx);
         match mem {
             None => {
-                self.k.backward_params(g, x, c.dk.view());
+                self.k.backward_params(grads, x, c.dk.view());
                 self.k.backward_input(p, c.dk.view(), &mut c.dx, true);
-                self.v.backward_params(g, x, c.dv.view());
+                self.v.backward_params(grads, x, c.dv.view());
                 self.v.backward_input(p, c.dv.view(), &mut c.dx, true);
             }
             Some(mem) => {
-                self.k.backward(p, g, mem, c.dk.view(), &mut c.dmem);
-                self.v.backward_params(g, mem, c.dv.view());
+                self.k.backward(p, grads, mem, c.dk.view(), &mut c.dmem);
+                self.v.backward_params(grads, mem, c.dv.view());
                 self.v.backward_input(p, c.dv.view(), &mut c.dmem, true);
             }
         }

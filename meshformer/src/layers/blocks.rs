@@ -78,16 +78,16 @@ impl EncoderBlock {
     pub fn backward<T: Real>(
         &self,
         p: &[T],
-        g: &mut [T],
+        grads: &mut [T],
         c: &mut EncoderBlockCache<T>,
         dy: ArrayView2<T>,
     ) {
-        self.mlp.backward(p, g, &mut c.mlp, c.ln2.y.view(), dy);
-        self.ln2.backward(p, g, &mut c.ln2, c.mlp.dx.view());
+        self.mlp.backward(p, grads, &mut c.mlp, c.ln2.y.view(), dy);
+        self.ln2.backward(p, grads, &mut c.ln2, c.mlp.dx.view());
         add_into(&mut c.dx1, dy, c.ln2.dx.view());
         self.attn
-            .backward(p, g, &mut c.attn, c.ln1.y.view(), None, c.dx1.view());
-        self.ln1.backward(p, g, &mut c.ln1, c.attn.dx.view());
+            .backward(p, grads, &mut c.attn, c.ln1.y.view(), None, c.dx1.view());
+        self.ln1.backward(p, grads, &mut c.ln1, c.attn.dx.view());
         add_into(&mut c.dx, c.dx1.view(), c.ln1.dx.view());
     }
 }
@@ -165,29 +165,37 @@ impl DecoderBlock {
     pub fn backward<T: Real>(
         &self,
         p: &[T],
-        g: &mut [T],
+        grads: &mut [T],
         c: &mut DecoderBlockCache<T>,
         mem: ArrayView2<T>,
         dy: ArrayView2<T>,
         dmem: &mut Array2<T>,
     ) {
-        self.mlp.backward(p, g, &mut c.mlp, c.ln3.y.view(), dy);
-        self.ln3.backward(p, g, &mut c.ln3, c.mlp.dx.view());
+        self.mlp.backward(p, grads, &mut c.mlp, c.ln3.y.view(), dy);
+        self.ln3.backward(p, grads, &mut c.ln3, c.mlp.dx.view());
         add_into(&mut c.dx2, dy, c.ln3.dx.view());
         self.cross_attn.backward(
             p,
-            g,
+            grads,
             &mut c.cross_attn,
             c.ln2.y.view(),
             Some(mem),
             c.dx2.view(),
         );
         *dmem += &c.cross_attn.dmem;
-        self.ln2.backward(p, g, &mut c.ln2, c.cross_attn.dx.view());
+        self.ln2
+            .backward(p, grads, &mut c.ln2, c.cross_attn.dx.view());
         add_into(&mut c.dx1, c.dx2.view(), c.ln2.dx.view());
-        self.self_attn
-            .backward(p, g, &mut c.self_attn, c.ln1.y.view(), None, c.dx1.view());
-        self.ln1.backward(p, g, &mut c.ln1, c.self_attn.dx.view());
+        self.self_attn.backward(
+            p,
+            grads,
+            &mut c.self_attn,
+            c.ln1.y.view(),
+            None,
+            c.dx1.view(),
+        );
+        self.ln1
+            .backward(p, grads, &mut c.ln1, c.self_attn.dx.view());
         add_into(&mut c.dx, c.dx1.view(), c.ln1.dx.view());
     }
 }

@@ -73,7 +73,7 @@ impl LayerNorm {
     pub fn backward<T: Real>(
         &self,
         p: &[T],
-        g: &mut [T],
+        grads: &mut [T],
         c: &mut LayerNormCache<T>,
         dy: ArrayView2<T>,
     ) {
@@ -84,7 +84,7 @@ impl LayerNorm {
         let dy = dy.as_standard_layout();
         // β is registered right after γ.
         debug_assert_eq!(self.beta, self.gamma + d);
-        let (gg, gb) = g[self.gamma..self.beta + d].split_at_mut(d);
+        let (gg, gb) = grads[self.gamma..self.beta + d].split_at_mut(d);
         let rows = flat(&dy)
             .chunks_exact(d)
             .zip(flat(&c.xhat).chunks_exact(d))

@@ -47,13 +47,13 @@ impl Linear {
     }
 
     /// The parameter half of backward: `dW += dyᵀ x`, `db += Σ_rows dy`.
-    pub fn backward_params<T: Real>(&self, g: &mut [T], x: ArrayView2<T>, dy: ArrayView2<T>) {
+    pub fn backward_params<T: Real>(&self, grads: &mut [T], x: ArrayView2<T>, dy: ArrayView2<T>) {
         {
-            let mut dw = mat_mut(g, self.w, self.dout, self.din);
+            let mut dw = mat_mut(grads, self.w, self.dout, self.din);
             general_mat_mul(T::one(), &dy.t(), &x, T::one(), &mut dw);
         }
         // Row by row over the flat buffer: the rows are contiguous, the columns are not.
-        let gb = &mut g[self.b..self.b + self.dout];
+        let gb = &mut grads[self.b..self.b + self.dout];
         let dy = dy.as_standard_layout();
         for row in dy
             .as_slice()
@@ -89,12 +89,12 @@ impl Linear {
     pub fn backward<T: Real>(
         &self,
         p: &[T],
-        g: &mut [T],
+        grads: &mut [T],
         x: ArrayView2<T>,
         dy: ArrayView2<T>,
         dx: &mut Array2<T>,
     ) {
-        self.backward_params(g, x, dy);
+        self.backward_params(grads, x, dy);
         self.backward_input(p, dy, dx, false);
     }
 }

@@ -48,13 +48,13 @@ impl Mlp {
     pub fn backward<T: Real>(
         &self,
         p: &[T],
-        g: &mut [T],
+        grads: &mut [T],
         c: &mut MlpCache<T>,
         x: ArrayView2<T>,
         dy: ArrayView2<T>,
     ) {
-        self.fc2.backward(p, g, c.a.view(), dy, &mut c.da);
+        self.fc2.backward(p, grads, c.a.view(), dy, &mut c.da);
         gelu_backward(c.h.view(), c.da.view(), &mut c.dh);
-        self.fc1.backward(p, g, x, c.dh.view(), &mut c.dx);
+        self.fc1.backward(p, grads, x, c.dh.view(), &mut c.dx);
     }
 }
