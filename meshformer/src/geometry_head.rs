@@ -279,7 +279,7 @@ impl GeometryHead {
         p: &[T],
         grads: &mut [T],
         c: &'c mut GeometryHeadCache<T>,
-        dverts: ArrayView2<T>,
+        d_vertices: ArrayView2<T>,
     ) -> ArrayView2<'c, T> {
         let samples = c.samples;
         let n = c.q.nrows() / samples;
@@ -289,7 +289,7 @@ impl GeometryHead {
         // tanh' = 1 − v²
         ensure(&mut c.dout, samples * n, 2);
         Zip::from(&mut c.dout)
-            .and(&dverts)
+            .and(&d_vertices)
             .and(&c.verts)
             .for_each(|o, &g, &v| *o = g * (T::one() - v * v));
         self.out

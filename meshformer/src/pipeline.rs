@@ -301,7 +301,7 @@ pub fn sample_step<T: Real>(
 pub struct StepBuffers<T> {
     /// Activations and gradients of the model.
     pub model: ForwardCache<T>,
-    dverts: Array2<T>,
+    d_vertices: Array2<T>,
     pairs: Vec<SurfacePair>,
     d_pairs: Vec<T>,
     /// The image in f64 and its upsampled target.
@@ -328,7 +328,7 @@ pub fn batch_step<T: Real>(
 ) -> Result<(), Error> {
     model.forward_into(params, images, &mut bufs.model)?;
     let (n, side) = (model.config.vertices(), model.config.image);
-    ensure(&mut bufs.dverts, images.len() * n, 2);
+    ensure(&mut bufs.d_vertices, images.len() * n, 2);
     for (smp, img) in images.iter().enumerate() {
         target_into(img, side, cfg.render, &mut bufs.src, &mut bufs.target)?;
         loss_geometry(bufs.model.vertices(smp), cfg, ws)?;
@@ -337,7 +337,10 @@ pub fn batch_step<T: Real>(
         scatter_pairs(&bufs.pairs, values, n, &mut ws.surface);
         stats.push(loss_render(&bufs.target, ws)?);
         loss_backward_ws(&bufs.target, scale, cfg, ws)?;
-        write_dv(ws, bufs.dverts.slice_mut(s![smp * n..(smp + 1) * n, ..]));
+        write_dv(
+            ws,
+            bufs.d_vertices.slice_mut(s![smp * n..(smp + 1) * n, ..]),
+        );
         bufs.d_pairs.clear();
         bufs.d_pairs.extend(bufs.pairs.iter().map(|pr| {
             let (i, j) = (pr.i as usize, pr.j as usize);
@@ -345,7 +348,7 @@ pub fn batch_step<T: Real>(
         }));
         model.surface_backward(params, grads, &mut bufs.model, &bufs.d_pairs)?;
     }
-    model.backward(params, grads, &mut bufs.model, bufs.dverts.view())
+    model.backward(params, grads, &mut bufs.model, bufs.d_vertices.view())
 }
 
 /// A row-major `n × n` S holding `values` at `pairs` (both orders) and zero elsewhere: all

@@ -57,14 +57,14 @@ impl Model {
     /// gradients given to [`Model::surface_backward`] since; adds into `grads`.
     ///
     /// # Errors
-    /// [`Error::Invalid`] if `dverts` is not `samples·n × 2` for the last forward pass, or
+    /// [`Error::Invalid`] if `d_vertices` is not `samples·n × 2` for the last forward pass, or
     /// `p` or `grads` is not one value per parameter.
     pub fn backward<T: Real>(
         &self,
         p: &[T],
         grads: &mut [T],
         c: &mut ForwardCache<T>,
-        dverts: ArrayView2<T>,
+        d_vertices: ArrayView2<T>,
     ) -> Result<(), Error> {
         self.check_parameters(p, grads)?;
         if c.samples == 0 {
@@ -72,14 +72,14 @@ impl Model {
                 "Model::backward before a forward pass".into(),
             ));
         }
-        if dverts.dim() != c.head.verts.dim() {
+        if d_vertices.dim() != c.head.verts.dim() {
             return Err(Error::Invalid(format!(
                 "∂L/∂vertices is {:?}, the last forward pass made {:?} (samples·n × 2)",
-                dverts.dim(),
+                d_vertices.dim(),
                 c.head.verts.dim()
             )));
         }
-        let dyq = self.head.backward(p, grads, &mut c.head, dverts);
+        let dyq = self.head.backward(p, grads, &mut c.head, d_vertices);
         self.dec_ln.backward(p, grads, &mut c.dec_ln, dyq);
         ensure(&mut c.dmem, c.enc_ln.y.nrows(), c.enc_ln.y.ncols());
         c.dmem.fill(T::zero());
