@@ -29,6 +29,93 @@ fn random_mesh(seed: u64, n: usize) -> (Vec<[f64; 2]>, Vec<[u32; 3]>, Vec<f64>) 
     (v, f, l)
 }
 
+/// The signed distance (negative inside) from `p` to the triangle `t`, the slow way.
+fn signed_distance(p: [f64; 2], t: [[f64; 2]; 3]) -> f64 {
+    let mut d2 = f64::INFINITY;
+    let mut sides = [0.0; 3];
+    for i in 0..3 {
+        let (a, b) = (t[i], t[(i + 1) % 3]);
+        let e = [b[0] - a[0], b[1] - a[1]];
+        let w = [p[0] - a[0], p[1] - a[1]];
+        let s = ((w[0] * e[0] + w[1] * e[1]) / (e[0] * e[0] + e[1] * e[1])).clamp(0.0, 1.0);
+        d2 = d2.min((w[0] - s * e[0]).powi(2) + (w[1] - s * e[1]).powi(2));
+        sides[i] = e[0] * w[1] - e[1] * w[0];
+    }
+    let inside = sides.iter().all(|&c| c >= 0.0) || sides.iter().all(|&c| c <= 0.0);
+    if inside { -d2.sqrt() } else { d2.sqrt() }
+}
+
+#[test]
+fn culling_keeps_exactly_the_pairs_whose_alpha_reaches_epsilon() {
+    // The bounding boxes, bands and spans only save work: the image and the pair count
+    // are those of testing α = g·sigmoid(−D/σ) ≥ ε at every pixel of every face.
+    for (mode, sigma) in [
+        (DistanceMode::Euclidean, 0.03),
+        (DistanceMode::SignedSquared, 0.002),
+    ] {
+        for seed in 0..4 {
+            let (v, f, l) = random_mesh(seed, 12);
+            let (w, h, eps) = (32, 24, 1e-4);
+            let o = opts(w, h, eps).with_distance(mode).with_sigma(sigma);
+            let mut r = SoftRaster::new(o).unwrap();
+            let got = r.forward(&v, &f, &l).unwrap().to_vec();
+            let sig = |x: f64| 1.0 / (1.0 + (-x).exp());
+            let (mut want, mut pairs) = (vec![0.0; w * h], 0);
+            for (p, out) in want.iter_mut().enumerate() {
+                let c = pixel_center(p / w, p % w, w, h);
+                let mut clear = 1.0;
+                for (face, &logit) in f.iter().zip(&l) {
+                    let d = signed_distance(c, face.map(|i| v[i as usize]));
+                    let d = if mode == DistanceMode::Euclidean {
+                        d
+                    } else {
+                        d * d.abs()
+                    };
+                    let alpha = sig(logit) * sig(-d / sigma);
+                    if alpha >= eps && alpha > 0.0 {
+                        clear *= 1.0 - alpha;
+                        pairs += 1;
+                    }
+                }
+                *out = 1.0 - clear;
+            }
+            assert_eq!(r.pair_count(), pairs, "{mode:?} seed {seed}: pairs");
+            for (p, (a, b)) in got.iter().zip(&want).enumerate() {
+                assert!(
+                    (a - b).abs() < 1e-9,
+                    "{mode:?} seed {seed} pixel {p}: {a} vs {b}"
+                );
+            }
+            // With a face limit of 2: the two largest α of each pixel, as ranked by α itself.
+            let mut lim = SoftRaster::new(o.with_max_faces_per_pixel(Some(2))).unwrap();
+            let got = lim.forward(&v, &f, &l).unwrap();
+            for (p, &a) in got.iter().enumerate() {
+                let c = pixel_center(p / w, p % w, w, h);
+                let mut alphas: Vec<f64> = f
+                    .iter()
+                    .zip(&l)
+                    .map(|(face, &logit)| {
+                        let d = signed_distance(c, face.map(|i| v[i as usize]));
+                        let d = if mode == DistanceMode::Euclidean {
+                            d
+                        } else {
+                            d * d.abs()
+                        };
+                        sig(logit) * sig(-d / sigma)
+                    })
+                    .filter(|&alpha| alpha >= eps)
+                    .collect();
+                alphas.sort_by(|x, y| y.total_cmp(x));
+                let b = 1.0 - alphas.iter().take(2).map(|x| 1.0 - x).product::<f64>();
+                assert!(
+                    (a - b).abs() < 1e-9,
+                    "{mode:?} seed {seed} pixel {p}, limit 2: {a} vs {b}"
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn culled_and_unculled_images_agree_within_the_documented_bound() {
     for seed in 0..5 {

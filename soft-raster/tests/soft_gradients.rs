@@ -194,6 +194,25 @@ fn pixel_centres_on_edges() {
 }
 
 #[test]
+fn a_vertex_on_a_pixel_centre_gets_a_finite_gradient() {
+    // The cone point the test above avoids: the distance has no derivative there, and the
+    // backward gives that pixel's share as zero (a subgradient), never inf or NaN.
+    let cx = |c: usize| -1.0 + (2 * c + 1) as f64 / W as f64;
+    let cy = |r: usize| -1.0 + (2 * r + 1) as f64 / H as f64;
+    let v = [[cx(3), cy(2)], [cx(9), cy(4)], [cx(5), cy(8)]];
+    for mode in [DistanceMode::Euclidean, DistanceMode::SignedSquared] {
+        let mut r = SoftRaster::new(opts(mode, 0.1, 0.0)).unwrap();
+        r.forward(&v, &[[0, 1, 2]], &[0.5]).unwrap();
+        let (mut dv, mut dl) = (vec![[0.0; 2]; 3], vec![0.0]);
+        r.backward(&weights(), &mut dv, &mut dl).unwrap();
+        assert!(
+            dv.iter().flatten().chain(&dl).all(|g| g.is_finite()),
+            "{mode:?}: {dv:?} {dl:?}"
+        );
+    }
+}
+
+#[test]
 fn zero_area_faces_render_nothing_and_get_zero_gradient() {
     let v = [[-0.5, -0.5], [0.5, 0.5], [0.0, 0.0]];
     let mut r = SoftRaster::new(opts(DistanceMode::Euclidean, 0.1, 0.0)).unwrap();
