@@ -104,6 +104,33 @@ pub enum Error {
         /// The model's image side.
         side: usize,
     },
+    /// A buffer of the wrong length for the model or its last forward pass.
+    #[error("{got} {what} given for the {expected} {of}")]
+    Length {
+        /// What was given ("parameters", "S gradients").
+        what: &'static str,
+        /// How many were given.
+        got: usize,
+        /// How many are needed.
+        expected: usize,
+        /// What they are for ("parameters of the model").
+        of: &'static str,
+    },
+    /// A gradient of the wrong shape for the last forward pass.
+    #[error("{what} is {got:?}, the last forward pass needs {expected:?} ({layout})")]
+    Shape {
+        /// The gradient ("∂L/∂vertices").
+        what: &'static str,
+        /// Its shape.
+        got: (usize, usize),
+        /// The shape needed.
+        expected: (usize, usize),
+        /// How that shape is laid out ("samples·n × 2").
+        layout: &'static str,
+    },
+    /// A backward pass called before any forward pass.
+    #[error("{0} before a forward pass")]
+    NoForward(&'static str),
     /// Training produced a non-finite loss or gradient.
     #[error("non-finite {what} at step {step}; the last good checkpoint is kept")]
     NonFinite {

@@ -19,10 +19,12 @@ impl Model {
         self.check_parameters(p, grads)?;
         let pairs = c.head.pair_count();
         if d_pairs.len() != pairs {
-            return Err(Error::Invalid(format!(
-                "{} S gradients given for the {pairs} pairs of the last Model::surface",
-                d_pairs.len()
-            )));
+            return Err(Error::Length {
+                what: "S gradients",
+                got: d_pairs.len(),
+                expected: pairs,
+                of: "pairs of the last Model::surface",
+            });
         }
         self.head.surface_backward(p, grads, &mut c.head, d_pairs);
         Ok(())
@@ -42,10 +44,12 @@ impl Model {
             c.head.verts.nrows() / c.samples.max(1),
         );
         if dsurface.dim() != want {
-            return Err(Error::Invalid(format!(
-                "∂L/∂S is {:?}, the last forward pass needs {want:?} (samples·n × n)",
-                dsurface.dim()
-            )));
+            return Err(Error::Shape {
+                what: "∂L/∂S",
+                got: dsurface.dim(),
+                expected: want,
+                layout: "samples·n × n",
+            });
         }
         self.head
             .surface_full_backward(p, grads, &mut c.head, dsurface);
@@ -68,16 +72,15 @@ impl Model {
     ) -> Result<(), Error> {
         self.check_parameters(p, grads)?;
         if c.samples == 0 {
-            return Err(Error::Invalid(
-                "Model::backward before a forward pass".into(),
-            ));
+            return Err(Error::NoForward("Model::backward"));
         }
         if d_vertices.dim() != c.head.verts.dim() {
-            return Err(Error::Invalid(format!(
-                "∂L/∂vertices is {:?}, the last forward pass made {:?} (samples·n × 2)",
-                d_vertices.dim(),
-                c.head.verts.dim()
-            )));
+            return Err(Error::Shape {
+                what: "∂L/∂vertices",
+                got: d_vertices.dim(),
+                expected: c.head.verts.dim(),
+                layout: "samples·n × 2",
+            });
         }
         let dyq = self.head.backward(p, grads, &mut c.head, d_vertices);
         self.dec_ln.backward(p, grads, &mut c.dec_ln, dyq);

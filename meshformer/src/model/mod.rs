@@ -250,14 +250,16 @@ impl Model {
     }
 
     /// A buffer of `len` values holds one per parameter.
-    fn check_len(&self, what: &str, len: usize) -> Result<(), Error> {
+    fn check_len(&self, what: &'static str, len: usize) -> Result<(), Error> {
         if len == self.layout.len() {
             Ok(())
         } else {
-            Err(Error::Invalid(format!(
-                "{len} {what} given, the model has {}",
-                self.layout.len()
-            )))
+            Err(Error::Length {
+                what,
+                got: len,
+                expected: self.layout.len(),
+                of: "parameters of the model",
+            })
         }
     }
 }
