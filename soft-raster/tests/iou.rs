@@ -1,7 +1,7 @@
 //! Soft IoU and the bilinear resampler against their definitions.
 
 use proptest::prelude::*;
-use soft_raster::{IOU_EPS, resample_bilinear, soft_iou};
+use soft_raster::{IOU_EPS, RasterError, resample_bilinear, soft_iou};
 
 proptest! {
     /// `IoU = Σpt / (Σ(p + t − pt) + ε)` lies in [0, 1), and identical masks come within
@@ -20,8 +20,8 @@ proptest! {
     }
 
     /// Half-pixel centres: destination pixel `i` samples the source at
-    /// `u = (i + ½)·s/d − ½`, so a linear image is reproduced exactly wherever `u` lies
-    /// inside the source's centres (the border clamps).
+    /// `u = (i + ½)·s/d − ½`, clamped to the source's outer centres, so a linear image is
+    /// reproduced exactly, and its border value is held beyond them.
     #[test]
     fn bilinear_resampling_reproduces_linear_images(
         (sw, sh, dw, dh) in (2usize..9, 2usize..9, 1usize..17, 1usize..17),
@@ -30,16 +30,18 @@ proptest! {
         let src: Vec<f64> = (0..sw * sh).map(|i| a + b * (i % sw) as f64 + c * (i / sw) as f64).collect();
         let out = resample_bilinear(&src, sw, sh, dw, dh).unwrap();
         prop_assert_eq!(out.len(), dw * dh);
-        let at = |i: usize, s: usize, d: usize| (i as f64 + 0.5) * s as f64 / d as f64 - 0.5;
+        let at = |i: usize, s: usize, d: usize| {
+            ((i as f64 + 0.5) * s as f64 / d as f64 - 0.5).clamp(0.0, (s - 1) as f64)
+        };
         for r in 0..dh {
             for col in 0..dw {
-                let (u, v) = (at(col, sw, dw), at(r, sh, dh));
-                if u < 0.0 || v < 0.0 || u > (sw - 1) as f64 || v > (sh - 1) as f64 {
-                    continue;
-                }
-                let want = a + b * u + c * v;
+                let want = a + b * at(col, sw, dw) + c * at(r, sh, dh);
                 prop_assert!((out[r * dw + col] - want).abs() < 1e-12, "({r}, {col}): {} vs {want}", out[r * dw + col]);
             }
         }
+        prop_assert_eq!(
+            resample_bilinear(&src[1..], sw, sh, dw, dh),
+            Err(RasterError::LengthMismatch { what: "src", expected: sw * sh, got: sw * sh - 1 })
+        );
     }
 }
