@@ -117,6 +117,26 @@ fn culling_keeps_exactly_the_pairs_whose_alpha_reaches_epsilon() {
 }
 
 #[test]
+fn visited_pairs_are_the_columns_of_each_span() {
+    // One row of 8 pixels and a small face at its right end: the visited count is at most
+    // the row, and at least the kept pairs.
+    let o = opts(8, 1, 1e-4).with_sigma(0.01);
+    let mut r = SoftRaster::new(o).unwrap();
+    r.forward(
+        &[[0.5, -1.0], [0.9, -1.0], [0.7, 1.0]],
+        &[[0, 1, 2]],
+        &[4.0],
+    )
+    .unwrap();
+    assert!(r.pair_count() > 0);
+    assert!(
+        r.pair_count() <= r.visited_count() && r.visited_count() <= 8,
+        "{}",
+        r.visited_count()
+    );
+}
+
+#[test]
 fn culled_and_unculled_images_agree_within_the_documented_bound() {
     for seed in 0..5 {
         let (v, f, l) = random_mesh(seed, 12);
