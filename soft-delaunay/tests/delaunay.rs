@@ -286,6 +286,9 @@ fn flatness_is_measured_against_the_longest_edge_whichever_it_is() {
         assert!(tri(0.85 * limit).is_none(), "scale {scale}: flat");
         assert!(tri(1.15 * limit).is_some(), "scale {scale}: not flat");
     }
+    // A flat triangle's face stays invisible under the largest surface score and τ.
+    let s = inclusion_scores(&[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]], &[[0, 1, 2]], 2).unwrap();
+    assert!(face_scores(&s, &[1e6], 1e2).unwrap()[0] < 0.0, "{s:?}");
 }
 
 #[test]
