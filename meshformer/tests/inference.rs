@@ -117,3 +117,43 @@ fn backward_with_wrong_shapes_is_a_typed_error() {
         .unwrap();
     assert!(grads.iter().any(|&g| g != 0.0) && grads.iter().all(|g| g.is_finite()));
 }
+
+#[test]
+fn init_follows_each_declaration_and_the_surface_head_settings() {
+    use meshformer::{Init, Model, ModelConfig};
+    let plain = {
+        let mut c = ModelConfig::tiny();
+        c.surf_w_scale = 1.0;
+        c.surf_bias = 0.0;
+        Model::new(c)
+    };
+    let mut c = ModelConfig::tiny();
+    c.surf_w_scale = 0.5;
+    c.surf_bias = 0.75;
+    let model = Model::new(c);
+    let (p, q) = (model.init::<f64>(3), plain.init::<f64>(3));
+    let layout = model.layout();
+    let w = layout
+        .get("head.surf.fc2.weight")
+        .expect("the S-MLP output weight");
+    let b = layout
+        .get("head.surf.fc2.bias")
+        .expect("the S-MLP output bias");
+    for s in layout.specs() {
+        for i in s.offset..s.offset + s.len() {
+            let want = if s.name == b.name {
+                0.75
+            } else if s.name == w.name {
+                0.5 * q[i]
+            } else {
+                q[i]
+            };
+            assert_eq!(p[i], want, "{} [{}]", s.name, i - s.offset);
+            if let Init::Constant(v) = s.init
+                && s.name != b.name
+            {
+                assert_eq!(p[i], v, "{}", s.name);
+            }
+        }
+    }
+}

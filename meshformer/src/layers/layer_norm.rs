@@ -37,11 +37,6 @@ impl LayerNorm {
         LayerNorm { gamma, beta, d }
     }
 
-    /// Offset of γ (initialised to 1).
-    pub fn gamma_offset(&self) -> usize {
-        self.gamma
-    }
-
     /// Forward: the output lands in `c.y`.
     pub fn forward<T: Real>(&self, p: &[T], x: ArrayView2<T>, c: &mut LayerNormCache<T>) {
         let d = self.d;
