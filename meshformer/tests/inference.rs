@@ -157,3 +157,31 @@ fn init_follows_each_declaration_and_the_surface_head_settings() {
         }
     }
 }
+
+#[test]
+fn with_a_silent_output_layer_the_vertices_are_the_scaled_template() {
+    // v = tanh(out(y) + atanh(κ·t)): with `out` zeroed, every image gives κ·t.
+    use meshformer::{Model, ModelConfig};
+    let model = Model::new(ModelConfig::tiny());
+    let mut p = model.init::<f64>(1);
+    for name in ["head.out.weight", "head.out.bias"] {
+        let s = model
+            .layout()
+            .get(name)
+            .expect("the geometry head's output layer");
+        p[s.offset..s.offset + s.len()].fill(0.0);
+    }
+    let kappa = model.config.vertex_kappa;
+    let image: Vec<f32> = (0..28 * 28).map(|i| (i % 5) as f32 / 5.0).collect();
+    let (out, _) = model.forward(&p, &image).unwrap();
+    for (i, t) in model.config.template_points().iter().enumerate() {
+        for c in 0..2 {
+            let v = out.vertices[[i, c]];
+            assert!(
+                (v - kappa * t[c]).abs() < 1e-12,
+                "vertex {i}: {v} vs {}",
+                kappa * t[c]
+            );
+        }
+    }
+}
