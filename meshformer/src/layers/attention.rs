@@ -234,3 +234,29 @@ impl Attention {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn softmax_of_large_logits_is_the_stable_one() {
+        // Shifting by the row maximum keeps every exponent ≤ 0, inside `fast_exp`'s range;
+        // logits near 400 would overflow f64 under any other shift.
+        let rows = [[400.0, 390.0, -5.0, 399.5], [0.0, 0.0, 0.0, 0.0]];
+        let mut z = Array2::from_shape_fn((2, 4), |(r, c)| rows[r][c]);
+        softmax_rows(&mut z);
+        for (r, row) in rows.iter().enumerate() {
+            let m = row.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            let sum: f64 = row.iter().map(|v| (v - m).exp()).sum();
+            for c in 0..4 {
+                let want = (row[c] - m).exp() / sum;
+                assert!(
+                    (z[[r, c]] - want).abs() < 1e-6,
+                    "({r}, {c}): {} vs {want}",
+                    z[[r, c]]
+                );
+            }
+        }
+    }
+}
