@@ -22,6 +22,59 @@ pub trait Collective {
     /// Ends every process of the job with `code`: a process that fails alone must not leave
     /// the others waiting in a collective.
     fn abort(&self, code: i32) -> !;
+
+    /// Reduces buckets as they become ready: bucket `k`'s MAX of `max` goes into
+    /// `outs[k].0` and its SUM of `sum` into `outs[k].1`. `next` yields the buckets in
+    /// index order, each once, then [`Next::Done`]; it returns [`Next::Wait`] after a short
+    /// while when nothing is ready, so an implementation can advance the reductions in
+    /// flight (MPI moves a non-blocking collective only inside MPI calls) while the caller
+    /// computes later buckets. Returns the contributions, to reuse their buffers.
+    ///
+    /// This default reduces each bucket when it arrives, blocking; `MpiWorld` overlaps.
+    fn reduce_buckets(
+        &self,
+        mut outs: Vec<(&mut [f64], &mut [i64])>,
+        next: &mut dyn FnMut() -> Next,
+    ) -> Vec<Contribution> {
+        let mut back = Vec::with_capacity(outs.len());
+        loop {
+            match next() {
+                Next::Ready(c) => {
+                    if let Some((max, sum)) = outs.get_mut(c.bucket) {
+                        max.copy_from_slice(&c.max);
+                        sum.copy_from_slice(&c.sum);
+                        self.max_f64(max);
+                        self.sum_i64(sum);
+                    }
+                    back.push(c);
+                }
+                Next::Wait => {}
+                Next::Done => return back,
+            }
+        }
+    }
+}
+
+/// One process's part of one bucket of [`Collective::reduce_buckets`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Contribution {
+    /// The bucket's index.
+    pub bucket: usize,
+    /// Values to MAX-reduce (one per tensor of the bucket).
+    pub max: Vec<f64>,
+    /// Values to SUM-reduce (one per entry of the bucket).
+    pub sum: Vec<i64>,
+}
+
+/// What the producer of [`Collective::reduce_buckets`] has.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Next {
+    /// The next bucket.
+    Ready(Contribution),
+    /// Nothing yet.
+    Wait,
+    /// Every bucket has been yielded.
+    Done,
 }
 
 /// The job of one process: every collective is the identity.

@@ -68,8 +68,9 @@ fn pow2(e: i32) -> f64 {
 fn add_scaled(acc: &mut [i64], g: &[f32], scale: f64) {
     for (a, &x) in acc.iter_mut().zip(g) {
         // Ties to even (one instruction where SSE4.1 exists); any fixed rounding rule
-        // keeps the sum order-free.
-        *a += (x as f64 * scale).round_ties_even() as i64;
+        // keeps the sum order-free. Wrapping: a scale guessed too large (the overlapped
+        // sum's misprediction) may overflow, and that sum is discarded.
+        *a = a.wrapping_add((x as f64 * scale).round_ties_even() as i64);
     }
 }
 

@@ -59,6 +59,7 @@ mod predict;
 mod real;
 mod refine;
 mod refined;
+mod shard_sum;
 mod train;
 
 pub use data::{

@@ -1,6 +1,6 @@
 //! [`Collective`] over MPI (feature `mpi`): the processes `mpirun` started.
 
-use crate::collective::Collective;
+use crate::collective::{Collective, Contribution, Next};
 use mpi::collective::SystemOperation;
 use mpi::datatype::PartitionMut;
 use mpi::environment::Universe;
@@ -102,5 +102,64 @@ impl Collective for MpiWorld {
     }
     fn abort(&self, code: i32) -> ! {
         self.world.abort(code)
+    }
+
+    /// Each bucket's MAX and SUM start (`MPI_Iallreduce`) as the bucket arrives; every
+    /// [`Next::Wait`] tests the reductions in flight, which is what advances them.
+    fn reduce_buckets(
+        &self,
+        outs: Vec<(&mut [f64], &mut [i64])>,
+        next: &mut dyn FnMut() -> Next,
+    ) -> Vec<Contribution> {
+        let mut held: Vec<Option<Contribution>> = outs.iter().map(|_| None).collect();
+        mpi::request::scope(|scope| {
+            let mut slots: Vec<Option<&mut Option<Contribution>>> =
+                held.iter_mut().map(Some).collect();
+            let mut outs: Vec<Option<(&mut [f64], &mut [i64])>> =
+                outs.into_iter().map(Some).collect();
+            let (mut maxes, mut sums) = (Vec::new(), Vec::new());
+            loop {
+                match next() {
+                    Next::Ready(c) => {
+                        let k = c.bucket;
+                        let (Some(slot), Some((max, sum))) = (
+                            slots.get_mut(k).and_then(Option::take),
+                            outs.get_mut(k).and_then(Option::take),
+                        ) else {
+                            continue;
+                        };
+                        let c: &Contribution = slot.insert(c);
+                        if c.sum.len() > PIECE {
+                            // Beyond a C int: blocking, in pieces (still in bucket order).
+                            max.copy_from_slice(&c.max);
+                            sum.copy_from_slice(&c.sum);
+                            self.max_f64(max);
+                            self.sum_i64(sum);
+                            continue;
+                        }
+                        let op = || SystemOperation::max();
+                        maxes.push(self.world.immediate_all_reduce_into(
+                            scope,
+                            &c.max[..],
+                            max,
+                            op(),
+                        ));
+                        let op = SystemOperation::sum();
+                        sums.push(
+                            self.world
+                                .immediate_all_reduce_into(scope, &c.sum[..], sum, op),
+                        );
+                    }
+                    Next::Wait => {
+                        maxes = maxes.into_iter().filter_map(|r| r.test().err()).collect();
+                        sums = sums.into_iter().filter_map(|r| r.test().err()).collect();
+                    }
+                    Next::Done => break,
+                }
+            }
+            maxes.into_iter().for_each(|r| r.wait_without_status());
+            sums.into_iter().for_each(|r| r.wait_without_status());
+        });
+        held.into_iter().flatten().collect()
     }
 }

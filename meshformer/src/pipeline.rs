@@ -326,6 +326,34 @@ pub fn batch_step<T: Real>(
     bufs: &mut StepBuffers<T>,
     stats: &mut Vec<SampleStats>,
 ) -> Result<(), Error> {
+    batch_step_marked(
+        model,
+        params,
+        grads,
+        images,
+        scale,
+        cfg,
+        ws,
+        bufs,
+        stats,
+        &mut |_, _| {},
+    )
+}
+
+/// [`batch_step`] with the marks of [`Model::backward_marked`]: `done(grads, m)` once
+/// every gradient at offset `m` and above is final.
+pub(crate) fn batch_step_marked<T: Real>(
+    model: &Model,
+    params: &[T],
+    grads: &mut [T],
+    images: &[&[f32]],
+    scale: f64,
+    cfg: &LossConfig,
+    ws: &mut Workspace,
+    bufs: &mut StepBuffers<T>,
+    stats: &mut Vec<SampleStats>,
+    done: &mut dyn FnMut(&[T], usize),
+) -> Result<(), Error> {
     model.forward_into(params, images, &mut bufs.model)?;
     let (n, side) = (model.config.vertices(), model.config.image);
     ensure(&mut bufs.d_vertices, images.len() * n, 2);
@@ -348,7 +376,7 @@ pub fn batch_step<T: Real>(
         }));
         model.surface_backward(params, grads, &mut bufs.model, &bufs.d_pairs)?;
     }
-    model.backward(params, grads, &mut bufs.model, bufs.d_vertices.view())
+    model.backward_marked(params, grads, &mut bufs.model, bufs.d_vertices.view(), done)
 }
 
 /// A row-major `n × n` S holding `values` at `pairs` (both orders) and zero elsewhere: all

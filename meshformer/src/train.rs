@@ -17,17 +17,15 @@ use crate::collective::{Collective, Solo, share};
 use crate::data::Images;
 use crate::error::Error;
 use crate::eval::{EvalReport, ImageEval, evaluate_each};
-use crate::exact_sum;
 use crate::methods::{MeshSettings, Method};
 use crate::model::{Model, ModelConfig};
 use crate::optim::{AdamW, AdamWConfig, Schedule};
-use crate::pipeline::{LossConfig, SampleStats, StepBuffers, Workspace, batch_step};
+use crate::pipeline::LossConfig;
+use crate::shard_sum::{BLOCK, Job, SAMPLE_FIELDS, ShardSum};
 
-use crate::predict::CHUNK;
 use rand::{RngExt, SeedableRng, rngs::StdRng};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
 use std::time::Instant;
@@ -147,24 +145,11 @@ pub struct StepStats {
     /// Bytes this process contributed to the collective operations.
     #[serde(default)]
     pub comm_bytes: usize,
+    /// Tensors the overlapped sum added a second time, their exponent having changed since
+    /// the previous step (0 without overlap).
+    #[serde(default)]
+    pub resummed: usize,
 }
-
-struct Worker {
-    ws: Workspace,
-    bufs: StepBuffers<f32>,
-    /// One gradient per shard this worker takes in a step (the first `taken` are this
-    /// step's).
-    shards: Vec<Vec<f32>>,
-    taken: usize,
-    /// Largest magnitude per tensor over this worker's shards.
-    max: Vec<f64>,
-}
-
-/// Entries of the fixed-point sum added at a time (32 KiB of i64).
-const BLOCK: usize = 4096;
-
-/// Per-sample statistics sent between processes: IoU, visible, faces, pairs, shape.
-const SAMPLE_FIELDS: usize = 5;
 
 /// A model being trained: parameters, optimiser state and reusable workers.
 pub struct Trainer {
@@ -176,12 +161,8 @@ pub struct Trainer {
     pub params: Vec<f32>,
     /// Optimiser state (its `step` is the number of completed steps).
     pub opt: AdamW,
-    workers: Vec<Worker>,
-    /// The flat buffer's tensors: each gets its own fixed-point scale.
-    segments: Vec<Range<usize>>,
-    acc: Vec<i64>,
+    sum: ShardSum,
     grads: Vec<f32>,
-    pool: rayon::ThreadPool,
     comm: Rc<dyn Collective>,
 }
 
@@ -226,36 +207,14 @@ impl Trainer {
             )));
         }
         let n = params.len();
-        let segments: Vec<Range<usize>> = model
-            .layout()
-            .specs()
-            .iter()
-            .map(|p| p.offset..p.offset + p.len())
-            .collect();
-        let workers = (0..config.threads)
-            .map(|_| {
-                Ok(Worker {
-                    ws: Workspace::new(&config.loss)?,
-                    bufs: StepBuffers::default(),
-                    shards: Vec::new(),
-                    taken: 0,
-                    max: vec![0.0; segments.len()],
-                })
-            })
-            .collect::<Result<_, Error>>()?;
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(config.threads)
-            .build()?;
+        let sum = ShardSum::new(&model, &config.loss, config.threads)?;
         Ok(Trainer {
             config,
             model,
             params,
             opt,
-            workers,
-            segments,
-            acc: vec![0; n],
+            sum,
             grads: vec![0.0; n],
-            pool,
             comm: Rc::new(Solo),
         })
     }
@@ -287,10 +246,19 @@ impl Trainer {
     pub fn with_threads(self, threads: usize) -> Result<Self, Error> {
         let mut config = self.config;
         config.threads = threads;
-        let comm = self.comm;
+        let (comm, overlap) = (self.comm, self.sum.overlap);
         let mut t = Self::assemble(config, self.model, self.params, self.opt)?;
         t.comm = comm;
+        t.sum.overlap = overlap;
         Ok(t)
+    }
+
+    /// Overlaps the gradient sum with the backward pass on several processes: each bucket
+    /// of layers travels as soon as it is computed (see `shard_sum.rs`). The same bits
+    /// either way; every process of a job must choose the same ([`Trainer::join`] checks).
+    pub fn with_overlap(mut self, overlap: bool) -> Self {
+        self.sum.overlap = overlap;
+        self
     }
 
     /// Writes a checkpoint atomically.
@@ -334,133 +302,29 @@ impl Trainer {
         }
         let idx = self.batch_indices(step, n);
         let b = idx.len();
-        let shards = self.config.shards;
-        let per = b.div_ceil(shards);
-        let scale = -1.0 / b as f64;
-        let (rank, size) = (self.comm.rank(), self.comm.size());
-        // Shard s goes to process s mod size, then round-robin to its threads.
-        let mine: Vec<usize> = (rank..shards).step_by(size).collect();
-        let threads = self.workers.len();
-        let (model, params, cfg, segments) =
-            (&self.model, &self.params, &self.config, &self.segments);
-        let workers = &mut self.workers;
-        let results: Vec<Result<Vec<(usize, Vec<SampleStats>)>, Error>> = self.pool.install(|| {
-            workers
-                .par_iter_mut()
-                .enumerate()
-                .map(|(t, worker)| {
-                    let taken: Vec<usize> = mine.iter().skip(t).step_by(threads).copied().collect();
-                    while worker.shards.len() < taken.len() {
-                        worker.shards.push(vec![0.0; params.len()]);
-                    }
-                    worker.max.fill(0.0);
-                    worker.taken = taken.len();
-                    let mut out = Vec::with_capacity(taken.len());
-                    for (&s, g) in taken.iter().zip(&mut worker.shards) {
-                        g.fill(0.0);
-                        let lo = (s * per).min(b);
-                        let hi = ((s + 1) * per).min(b);
-                        let imgs: Vec<&[f32]> =
-                            idx[lo..hi].iter().map(|&i| images.image(i)).collect();
-                        let mut stats = Vec::with_capacity(imgs.len());
-                        // Chunks bound the activations a worker holds at once.
-                        for chunk in imgs.chunks(CHUNK) {
-                            batch_step(
-                                model,
-                                params,
-                                g,
-                                chunk,
-                                scale,
-                                &cfg.loss,
-                                &mut worker.ws,
-                                &mut worker.bufs,
-                                &mut stats,
-                            )?;
-                        }
-                        exact_sum::segment_max(g, segments, &mut worker.max);
-                        out.push((lo, stats));
-                    }
-                    Ok(out)
-                })
-                .collect()
-        });
-        let mut samples = vec![0.0f64; b * SAMPLE_FIELDS];
-        for r in results {
-            for (lo, stats) in r? {
-                for (k, st) in stats.iter().enumerate() {
-                    let row = &mut samples[(lo + k) * SAMPLE_FIELDS..][..SAMPLE_FIELDS];
-                    row.copy_from_slice(&[
-                        st.iou,
-                        st.visible as f64,
-                        st.faces as f64,
-                        st.pairs as f64,
-                        st.shape,
-                    ]);
-                }
-            }
-        }
-        let mut max = vec![0.0f64; self.segments.len()];
-        for w in &self.workers {
-            for (m, x) in max.iter_mut().zip(&w.max) {
-                *m = m.max(*x);
-            }
-        }
-        let comm_t0 = Instant::now();
-        self.comm.max_f64(&mut max);
-        // Entries of other processes' samples are zero here, so this sum is exact.
-        self.comm.sum_f64(&mut samples);
-        let mut comm_seconds = comm_t0.elapsed().as_secs_f64();
+        let job = Job {
+            model: &self.model,
+            params: &self.params,
+            images,
+            batch: &idx,
+            shards: self.config.shards,
+            loss: &self.config.loss,
+        };
+        let summed = self.sum.gradient(&job, &*self.comm, &mut self.grads)?;
+        let samples = &summed.samples;
         let row = |k: usize| samples.chunks_exact(SAMPLE_FIELDS).map(move |r| r[k]);
         let loss = 1.0 - row(0).sum::<f64>() / b as f64;
         if !loss.is_finite() {
             return Err(Error::NonFinite { step, what: "loss" });
         }
-        if max.iter().any(|m| !m.is_finite()) {
+        if !summed.finite {
             return Err(Error::NonFinite {
                 step,
                 what: "gradient",
             });
         }
-        let exps: Vec<i32> = max
-            .iter()
-            .map(|&m| exact_sum::exponent(m, shards))
-            .collect();
-        let (segments, exps_ref) = (&self.segments, &exps);
-        let all: Vec<&[f32]> = (self.workers.iter())
-            .flat_map(|w| w.shards[..w.taken].iter().map(Vec::as_slice))
-            .collect();
-        // Threads take pieces of the buffer (not shards), so nothing is summed twice.
-        let piece = self.acc.len().div_ceil(threads).max(1);
-        self.pool.install(|| {
-            self.acc
-                .par_chunks_mut(piece)
-                .enumerate()
-                .for_each(|(c, acc)| {
-                    acc.fill(0);
-                    // Blocks that stay in cache while every shard is added into them.
-                    for (k, block) in acc.chunks_mut(BLOCK).enumerate() {
-                        for g in &all {
-                            let at = c * piece + k * BLOCK;
-                            exact_sum::accumulate(block, at, g, segments, exps_ref);
-                        }
-                    }
-                })
-        });
-        let comm_t1 = Instant::now();
-        self.comm.sum_i64(&mut self.acc);
-        comm_seconds += comm_t1.elapsed().as_secs_f64();
-        let acc = &self.acc;
-        self.pool.install(|| {
-            self.grads
-                .par_chunks_mut(piece)
-                .enumerate()
-                .for_each(|(c, out)| {
-                    let at = c * piece;
-                    exact_sum::finish(&acc[at..at + out.len()], at, segments, exps_ref, out)
-                })
-        });
         // Block sums in parallel, added in block order: the same bits on any thread count.
-        let blocks: Vec<f64> = self.pool.install(|| {
+        let blocks: Vec<f64> = self.sum.pool().install(|| {
             self.grads
                 .par_chunks(BLOCK)
                 .map(|c| c.iter().map(|&g| (g as f64) * (g as f64)).sum::<f64>())
@@ -480,7 +344,7 @@ impl Trainer {
         }
         let lr = self.config.schedule().lr(step);
         self.opt.update(&mut self.params, &self.grads, lr);
-        let one = size == 1;
+        let one = self.comm.size() == 1;
         Ok(StepStats {
             step,
             loss,
@@ -490,12 +354,9 @@ impl Trainer {
             grad_norm,
             pairs: row(3).sum::<f64>() as usize,
             shape: row(4).sum::<f64>() / b as f64,
-            comm_seconds: if one { 0.0 } else { comm_seconds },
-            comm_bytes: if one {
-                0
-            } else {
-                8 * (self.acc.len() + max.len() + samples.len())
-            },
+            comm_seconds: if one { 0.0 } else { summed.comm_seconds },
+            comm_bytes: if one { 0 } else { summed.comm_bytes },
+            resummed: summed.mispredicted,
         })
     }
 
@@ -507,7 +368,8 @@ impl Trainer {
         let model = Some((&self.model, self.params.as_slice()));
         if self.comm.size() == 1 {
             let all = self
-                .pool
+                .sum
+                .pool()
                 .install(|| evaluate_each(model, images, &settings))?;
             return Ok(EvalReport::of(
                 Method::Model,
@@ -517,7 +379,8 @@ impl Trainer {
         }
         let mine = images.range(share(images.count, self.comm.rank(), self.comm.size()));
         let local = self
-            .pool
+            .sum
+            .pool()
             .install(|| evaluate_each(model, &mine, &settings))?;
         // Each image as its 8 fields, its face count, then its shapes.
         let mut flat = Vec::new();
@@ -566,13 +429,15 @@ impl Trainer {
         config.threads = 0;
         config.data = None;
         let config = fnv_bytes(fnv(), serde_json::to_string(&config)?.as_bytes());
-        let local = [config, self.opt.step, self.state_checksum(), data];
+        let overlap = u64::from(self.sum.overlap);
+        let local = [config, self.opt.step, self.state_checksum(), data, overlap];
         let all = self.comm.gather_u64(&local);
-        const WHAT: [&str; 4] = [
+        const WHAT: [&str; 5] = [
             "configuration (a flag, or the version of meshformer)",
             "step",
             "parameters or optimiser state",
             "training images",
+            "overlap setting (--overlap)",
         ];
         let mut differ = Vec::new();
         for (r, theirs) in all.chunks_exact(local.len()).enumerate().skip(1) {
@@ -761,6 +626,7 @@ mod tests {
             (1, "rank 1 is at step 1 (rank 0 at 0)"),
             (2, "rank 1 has other parameters or optimiser state"),
             (3, "rank 1 has other training images"),
+            (4, "rank 1 has other overlap setting"),
         ] {
             let mut t = trainer();
             match t.join(Rc::new(Pair { tweak: Some(k) }), &images()) {
@@ -794,6 +660,48 @@ mod tests {
         let before = t.state_checksum();
         t.opt.v[0] += 1.0;
         assert_ne!(before, t.state_checksum());
+    }
+
+    /// The bits of a trainer's parameters and moments.
+    fn bits(t: &Trainer) -> Vec<u32> {
+        (t.params.iter().chain(&t.opt.m).chain(&t.opt.v))
+            .map(|x| x.to_bits())
+            .collect()
+    }
+
+    #[test]
+    fn overlap_sums_the_same_bits_whatever_the_guess() {
+        let imgs = images();
+        let make = |overlap: bool| {
+            let mut c = TrainConfig::recipe(ModelConfig::tiny());
+            c.batch = 4;
+            c.model.surf_bias = 1.0;
+            let mut t = Trainer::new(c).unwrap().with_overlap(overlap);
+            t.join(Rc::new(Pair { tweak: None }), &imgs).unwrap();
+            t
+        };
+        let (mut plain, mut over) = (make(false), make(true));
+        let tensors = plain.model.layout().specs().len();
+        for step in 0..5 {
+            if step >= 2 {
+                // Wrong guesses both ways: too small a scale loses bits, too large a one
+                // overflows; either must be caught and summed again.
+                let guess = over.sum.predicted.as_mut().unwrap();
+                for (k, e) in guess.iter_mut().enumerate() {
+                    *e += [0, 0, 1, -3, 40][(k + step) % 5];
+                }
+            }
+            let (a, b) = (plain.step(&imgs).unwrap(), over.step(&imgs).unwrap());
+            assert_eq!(bits(&plain), bits(&over), "step {}", a.step);
+            assert_eq!(a.resummed, 0);
+            let wrong = (0..tensors).filter(|k| (k + step) % 5 >= 2).count();
+            match step {
+                // No guess yet: a plain step.
+                0 => assert_eq!(b.resummed, 0),
+                1 => assert!(b.resummed < tensors, "{} of {tensors}", b.resummed),
+                _ => assert!(b.resummed >= wrong, "{} < {wrong}", b.resummed),
+            }
+        }
     }
 
     #[test]

@@ -127,13 +127,23 @@ fn every_layout_trains_the_same_parameters_and_resumes_exactly() {
     assert_eq!(reference.0, 8);
     ok(&alone(&run_args(&d("1x1"), "8", "1")));
     assert_eq!(state(&d("1x1")), reference, "1 × 1 differs from 1 × 2");
-    for (np, threads) in [(2, "1"), (2, "2"), (3, "1")] {
-        let out = d(&format!("{np}x{threads}"));
-        ok(&finish(mpirun(&[(np, run_args(&out, "8", threads))]), 120));
+    for (np, threads, overlap) in [
+        (2, "1", false),
+        (2, "2", false),
+        (3, "1", false),
+        (2, "1", true),
+        (2, "2", true),
+    ] {
+        let out = d(&format!("{np}x{threads}{}", if overlap { "o" } else { "" }));
+        let mut args = run_args(&out, "8", threads);
+        if overlap {
+            args.push("--overlap".into());
+        }
+        ok(&finish(mpirun(&[(np, args)]), 120));
         assert_eq!(
             state(&out),
             reference,
-            "{np} processes × {threads} threads differ from 1 × 2"
+            "{np} processes × {threads} threads (overlap {overlap}) differ from 1 × 2"
         );
         // Rank 0 alone writes: one log line per step and per evaluation.
         let log = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
@@ -157,9 +167,21 @@ fn every_layout_trains_the_same_parameters_and_resumes_exactly() {
     ok(&finish(mpirun(&[(2, first)]), 120));
     assert_eq!(state(&out).0, 3);
     let mut again = run_args(&out, "8", "1");
-    again.push("--resume".into());
+    // Overlapped after the resume (whose first step has no exponents to predict from).
+    again.extend(["--resume", "--overlap"].map(String::from));
     ok(&finish(mpirun(&[(2, again)]), 120));
     assert_eq!(state(&out), reference, "resumed under MPI differs");
+}
+
+/// Rank 0 runs `a`, rank 1 `a` with `extra`: the job must fail, saying `says`.
+fn refused(a: &[String], extra: &[&str], says: &str) {
+    let mut b = a.to_vec();
+    b.extend(extra.iter().map(|s| s.to_string()));
+    let o = finish(mpirun(&[(1, a.to_vec()), (1, b)]), 60);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "succeeded: {err}");
+    assert!(err.contains(says), "not reported ({says}): {err}");
+    assert!(!err.contains("panicked"), "panicked: {err}");
 }
 
 #[test]
@@ -167,28 +189,15 @@ fn ranks_that_disagree_on_the_run_are_named_and_the_job_ends() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
     let a = run_args(&out, "4", "1");
-    let mut b = a.clone();
-    b.extend(["--seed", "7"].map(String::from));
-    let o = finish(mpirun(&[(1, a.clone()), (1, b)]), 60);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success(), "succeeded: {err}");
-    assert!(
-        err.contains("rank 1 has other configuration"),
-        "no configuration mismatch reported: {err}"
-    );
+    refused(&a, &["--seed", "7"], "rank 1 has other configuration");
     assert!(
         !out.join("checkpoint.safetensors").exists(),
         "a refused job wrote a checkpoint"
     );
-
+    // Overlap on one rank only would pair a blocking with a non-blocking collective.
+    refused(&a, &["--overlap"], "rank 1 has other overlap setting");
     // Only rank 1 cannot read its data: it is named, and nobody waits for it.
-    let mut bad = a.clone();
-    bad.extend(["--data", "no/such/dir"].map(String::from));
-    let o = finish(mpirun(&[(1, a), (1, bad)]), 60);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success(), "succeeded: {err}");
-    assert!(err.contains("error on rank 1"), "rank not named: {err}");
-    assert!(!err.contains("panicked"), "panicked: {err}");
+    refused(&a, &["--data", "no/such/dir"], "error on rank 1");
 }
 
 /// The pid of the process of rank `rank` whose command line mentions `needle`.

@@ -30,6 +30,9 @@ pub struct BenchArgs {
     /// Shards of each training batch (see `train --shards`).
     #[arg(long, default_value_t = TrainConfig::recipe(Preset::Small.config()).shards, value_parser = clap::value_parser!(u32).range(1..).map(|v| v as usize))]
     shards: usize,
+    /// Overlap the gradient sum with the backward pass (see `train --overlap`).
+    #[arg(long)]
+    overlap: bool,
     /// Training batch.
     #[arg(long, default_value_t = 32, value_parser = clap::value_parser!(u32).range(1..).map(|v| v as usize))]
     train_batch: usize,
@@ -72,17 +75,18 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
         tc.threads = a.threads;
         tc.shards = a.shards;
         tc.train_n = 0;
-        let mut trainer = Trainer::new(tc)?;
+        let mut trainer = Trainer::new(tc)?.with_overlap(a.overlap);
         trainer.join(comm.clone(), &images)?;
         trainer.step(&images)?; // warm-up
         let (mut times, mut comm_s) = (Vec::new(), Vec::new());
-        let mut comm_bytes = 0;
+        let (mut comm_bytes, mut resummed) = (0, 0);
         for _ in 0..a.reps.max(1) {
             let t0 = Instant::now();
             let s = trainer.step(&images)?;
             times.push(t0.elapsed().as_secs_f64());
             comm_s.push(s.comm_seconds);
             comm_bytes = s.comm_bytes;
+            resummed += s.resummed;
         }
         let train_step_s = median(times);
         let train_comm_s = median(comm_s);
@@ -90,6 +94,7 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
         let mut entry = json!({"train_step_s": train_step_s, "train_batch": a.train_batch,
             "shards": a.shards, "train_comm_s": train_comm_s,
             "train_comm_share": train_comm_s / train_step_s, "comm_bytes_per_step": comm_bytes,
+            "overlap": a.overlap, "resummed_tensors": resummed,
             "parameters": model.parameter_count()});
         if processes > 1 {
             if lead {

@@ -87,6 +87,10 @@ pub struct TrainArgs {
     /// threads gives the same run; at most this many threads (over all processes) work.
     #[arg(long, default_value_t = shipped().shards, value_parser = clap::value_parser!(u32).range(1..=4096).map(|v| v as usize))]
     shards: usize,
+    /// Under MPI, send each bucket of layers' gradients while the backward pass computes
+    /// the earlier layers' (the same bits either way; every process must say the same).
+    #[arg(long)]
+    overlap: bool,
     /// Train on the first N images (0: all).
     #[arg(long, default_value_t = shipped().train_n)]
     train_n: usize,
@@ -480,6 +484,7 @@ fn fit(a: &TrainArgs, p: Prepared, comm: Rc<dyn Collective>) -> Result<(), Error
     } = p;
     let lead = comm.rank() == 0;
     let (size, threads) = (comm.size(), trainer.config.threads);
+    trainer = trainer.with_overlap(a.overlap);
     trainer.join(comm, &train)?;
     if lead && size * threads > trainer.config.shards {
         eprintln!(

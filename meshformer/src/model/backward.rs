@@ -70,6 +70,20 @@ impl Model {
         c: &mut ForwardCache<T>,
         d_vertices: ArrayView2<T>,
     ) -> Result<(), Error> {
+        self.backward_marked(p, grads, c, d_vertices, &mut |_, _| {})
+    }
+
+    /// [`Model::backward`], calling `done(grads, m)` each time every gradient at offset `m`
+    /// and above is final (`m` decreasing, ending at 0): what lets a caller send the late
+    /// layers' gradients while the early ones are still being computed.
+    pub(crate) fn backward_marked<T: Real>(
+        &self,
+        p: &[T],
+        grads: &mut [T],
+        c: &mut ForwardCache<T>,
+        d_vertices: ArrayView2<T>,
+        done: &mut dyn FnMut(&[T], usize),
+    ) -> Result<(), Error> {
         self.check_parameters(p, grads)?;
         if c.samples == 0 {
             return Err(Error::NoForward("Model::backward"));
@@ -82,14 +96,20 @@ impl Model {
                 layout: "samples·n × 2",
             });
         }
+        // The components finish in reverse layout order, one mark each.
+        let mut marks = self.marks.iter().rev();
+        let mut finished = |g: &[T]| done(g, marks.next().copied().unwrap_or(0));
         let dyq = self.head.backward(p, grads, &mut c.head, d_vertices);
+        finished(grads);
         self.dec_ln.backward(p, grads, &mut c.dec_ln, dyq);
+        finished(grads);
         ensure(&mut c.dmem, c.enc_ln.y.nrows(), c.enc_ln.y.ncols());
         c.dmem.fill(T::zero());
         for i in (0..self.dec.len()).rev() {
             let (head, tail) = c.dec.split_at_mut(i + 1);
             let dy = tail.first().map_or(c.dec_ln.dx.view(), |nc| nc.dx.view());
             self.dec[i].backward(p, grads, &mut head[i], c.enc_ln.y.view(), dy, &mut c.dmem);
+            finished(grads);
         }
         let dq = c.dec.first().map_or(c.dec_ln.dx.view(), |fc| fc.dx.view());
         // The tiled query embedding: its gradient is the sum over samples.
@@ -101,11 +121,14 @@ impl Model {
         }
         self.query_embed
             .backward_params(grads, c.feats.view(), c.dq0.view());
+        finished(grads);
         self.enc_ln.backward(p, grads, &mut c.enc_ln, c.dmem.view());
+        finished(grads);
         for i in (0..self.enc.len()).rev() {
             let (head, tail) = c.enc.split_at_mut(i + 1);
             let dy = tail.first().map_or(c.enc_ln.dx.view(), |nc| nc.dx.view());
             self.enc[i].backward(p, grads, &mut head[i], dy);
+            finished(grads);
         }
         let dx = c.enc.first().map_or(c.enc_ln.dx.view(), |fc| fc.dx.view());
         let tokens = dx.nrows() / c.samples;
@@ -118,8 +141,57 @@ impl Model {
                 *gp += *v;
             }
         }
+        finished(grads);
         self.patch_embed
             .backward_params(grads, c.patches.view(), dx);
+        finished(grads);
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Each mark the backward pass reports is true: the gradients from it up are already
+    /// final; the marks descend to 0, one per component.
+    #[test]
+    fn marks_say_which_gradients_are_final() {
+        let mut config = ModelConfig::tiny();
+        config.surf_bias = 1.0;
+        let m = Model::new(config);
+        let p = m.init::<f64>(3);
+        let images: Vec<Vec<f32>> = (0..2)
+            .map(|s| {
+                (0..784)
+                    .map(|i| ((i * (s + 3)) % 11) as f32 / 11.0)
+                    .collect()
+            })
+            .collect();
+        let refs: Vec<&[f32]> = images.iter().map(Vec::as_slice).collect();
+        let mut c = ForwardCache::default();
+        m.forward_into(&p, &refs, &mut c).unwrap();
+        let n = m.config.vertices();
+        let dv = Array2::from_shape_fn((2 * n, 2), |(i, k)| ((i * 7 + k * 3) % 5) as f64 - 2.0);
+        let mut grads = vec![0.0; p.len()];
+        let mut seen: Vec<(usize, Vec<f64>)> = Vec::new();
+        m.backward_marked(&p, &mut grads, &mut c, dv.view(), &mut |g, mark| {
+            seen.push((mark, g[mark..].to_vec()))
+        })
+        .unwrap();
+        assert_eq!(seen.len(), m.marks.len());
+        let marks: Vec<usize> = seen.iter().map(|(k, _)| *k).collect();
+        assert_eq!(marks, m.marks_descending());
+        assert_eq!(marks.last(), Some(&0));
+        assert!(marks.windows(2).all(|w| w[0] > w[1]), "{marks:?}");
+        for (mark, tail) in &seen {
+            assert_eq!(
+                tail.as_slice(),
+                &grads[*mark..],
+                "mark {mark} came too early"
+            );
+        }
+        // And they cut the buffer finely: no component holds most of the parameters.
+        assert!(marks.len() >= 6);
     }
 }

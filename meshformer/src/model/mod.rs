@@ -41,6 +41,9 @@ pub struct Model {
     pub fourier_b: Vec<f64>,
     features: Array2<f64>,
     vert_bias: Array2<f64>,
+    /// Where each component's parameters start in the layout (ascending): the backward
+    /// pass finishes them in reverse, and says so ([`Model::backward_marked`]).
+    marks: Vec<usize>,
 }
 
 /// Everything the backward pass needs from a batch's forward pass, and the buffers of the
@@ -134,6 +137,7 @@ impl Model {
     pub fn with_fourier(config: ModelConfig, fourier_b: Vec<f64>) -> Self {
         let d = config.hidden;
         let mut layout = Layout::default();
+        let mut marks = vec![0];
         let tokens = (config.image / config.patch).pow(2);
         let patch_embed = Linear::new(
             &mut layout,
@@ -141,9 +145,11 @@ impl Model {
             config.patch * config.patch,
             d,
         );
+        marks.push(layout.len());
         let pos = layout.add("encoder.pos", &[tokens, d], Init::Normal { std: 0.02 });
         let enc = (0..config.enc_blocks)
             .map(|i| {
+                marks.push(layout.len());
                 EncoderBlock::new(
                     &mut layout,
                     &format!("encoder.blocks.{i}"),
@@ -153,7 +159,9 @@ impl Model {
                 )
             })
             .collect();
+        marks.push(layout.len());
         let enc_ln = LayerNorm::new(&mut layout, "encoder.ln", d);
+        marks.push(layout.len());
         let query_embed = Linear::new(
             &mut layout,
             "decoder.query_embed",
@@ -162,6 +170,7 @@ impl Model {
         );
         let dec = (0..config.dec_blocks)
             .map(|i| {
+                marks.push(layout.len());
                 DecoderBlock::new(
                     &mut layout,
                     &format!("decoder.blocks.{i}"),
@@ -171,7 +180,9 @@ impl Model {
                 )
             })
             .collect();
+        marks.push(layout.len());
         let dec_ln = LayerNorm::new(&mut layout, "decoder.ln", d);
+        marks.push(layout.len());
         let head = GeometryHead::new(&mut layout, "head", d, config.heads, config.surf_hidden);
         let t = config.template_points();
         let f = config.fourier_freqs;
@@ -200,12 +211,18 @@ impl Model {
             fourier_b,
             features,
             vert_bias,
+            marks,
         }
     }
 
     /// The parameter layout.
     pub fn layout(&self) -> &Layout {
         &self.layout
+    }
+
+    /// The offsets [`Model::backward_marked`] reports, in the order it reports them.
+    pub(crate) fn marks_descending(&self) -> Vec<usize> {
+        self.marks.iter().rev().copied().collect()
     }
 
     /// Number of learned parameters.

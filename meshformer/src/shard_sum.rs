@@ -1,0 +1,616 @@
+//! One step's gradient, summed over the shards of the batch, the threads of this process and
+//! the processes of the job.
+//!
+//! Each thread computes its shards' gradients (each from zero, in chunks of [`CHUNK`]);
+//! [`crate::exact_sum`] adds them in fixed point, so the bits do not depend on who computed
+//! which shard or in which order the sums were taken. The fixed-point exponent of a tensor
+//! comes from its largest entry over **all** shards, so a plain step takes two rounds: a
+//! MAX of the per-tensor maxima, then a SUM of the integers.
+//!
+//! **Overlap** (several processes, [`ShardSum::overlap`] on): the exponents are predicted
+//! from the previous step's, so each bucket of tensors (a few layers, see [`BUCKET`]) is
+//! converted and its MAX and SUM started as soon as the last local shard's backward has
+//! passed it, while the earlier layers' backward goes on. The MAX comes back with the
+//! tensors' true exponents; a tensor whose prediction was wrong is converted again with the
+//! true one and summed once more at the end. Every tensor is therefore summed with the
+//! exponent of its own step, as in a plain step: overlap changes when the bytes travel,
+//! never the bits.
+
+use crate::collective::{Collective, Contribution, Next};
+use crate::data::Images;
+use crate::error::Error;
+use crate::exact_sum;
+use crate::model::Model;
+use crate::pipeline::{LossConfig, SampleStats, StepBuffers, Workspace, batch_step_marked};
+use crate::predict::CHUNK;
+use rayon::prelude::*;
+use std::ops::Range;
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+/// Entries of the fixed-point sum added at a time (32 KiB of i64).
+pub(crate) const BLOCK: usize = 4096;
+
+/// Per-sample statistics sent between processes: IoU, visible, faces, pairs, shape.
+pub(crate) const SAMPLE_FIELDS: usize = 5;
+
+/// The fewest entries of a bucket of the overlapped sum (2 MiB of i64): smaller buckets
+/// would pay MPI's per-call latency more often than the overlap saves.
+pub const BUCKET: usize = 1 << 18;
+
+/// How long the main thread waits for a bucket before it advances the reductions in flight.
+const POLL: Duration = Duration::from_micros(100);
+
+struct Worker {
+    ws: Workspace,
+    bufs: StepBuffers<f32>,
+    /// One gradient per shard this worker takes in a step (the first `taken` are this
+    /// step's).
+    shards: Vec<Vec<f32>>,
+    taken: usize,
+    /// Largest magnitude per tensor over this worker's shards.
+    max: Vec<f64>,
+    /// The fixed-point parts of the overlapped sum, one per bucket (lent to the reduction
+    /// and given back).
+    parts: Vec<Vec<i64>>,
+}
+
+/// A run of whole tensors that the backward pass finishes together.
+#[derive(Debug, Clone)]
+struct Bucket {
+    /// Its entries of the flat buffer.
+    range: Range<usize>,
+    /// Its tensors (indices into the segments).
+    segments: Range<usize>,
+}
+
+/// What a worker tells the main thread during an overlapped step.
+enum Msg {
+    Part(Contribution),
+    Done(Result<Vec<(usize, Vec<SampleStats>)>, Error>),
+}
+
+/// The shards of one step.
+pub(crate) struct Job<'a> {
+    pub model: &'a Model,
+    pub params: &'a [f32],
+    pub images: &'a Images,
+    /// The batch, as indices into `images`.
+    pub batch: &'a [usize],
+    pub shards: usize,
+    pub loss: &'a LossConfig,
+}
+
+/// The sum's statistics.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Summed {
+    /// The batch's per-sample statistics, [`SAMPLE_FIELDS`] per sample.
+    pub samples: Vec<f64>,
+    /// Whether every gradient entry was finite (if not, the gradient is not written).
+    pub finite: bool,
+    /// Seconds this process waited for collectives after its own shards were done.
+    pub comm_seconds: f64,
+    /// Bytes this process contributed to the collectives.
+    pub comm_bytes: usize,
+    /// Tensors whose predicted exponent was wrong (summed a second time).
+    pub mispredicted: usize,
+}
+
+/// Workers, buffers and thread pool of the data-parallel gradient, reused across steps.
+pub(crate) struct ShardSum {
+    workers: Vec<Worker>,
+    /// The flat buffer's tensors: each gets its own fixed-point scale.
+    segments: Vec<Range<usize>>,
+    /// Buckets in the order the backward pass finishes them (descending offsets).
+    buckets: Vec<Bucket>,
+    acc: Vec<i64>,
+    /// Unused parts of the overlapped sum, per bucket.
+    spare: Vec<Vec<Vec<i64>>>,
+    /// The previous step's exponents: the overlapped sum's guess for this step's.
+    pub(crate) predicted: Option<Vec<i32>>,
+    /// Overlap the sum with the backward pass (used on several processes only).
+    pub overlap: bool,
+    pool: rayon::ThreadPool,
+}
+
+impl ShardSum {
+    pub fn new(model: &Model, loss: &LossConfig, threads: usize) -> Result<Self, Error> {
+        let segments: Vec<Range<usize>> = (model.layout().specs().iter())
+            .map(|p| p.offset..p.offset + p.len())
+            .collect();
+        let buckets = buckets(&segments, &model.marks_descending(), BUCKET);
+        let workers = (0..threads)
+            .map(|_| {
+                Ok(Worker {
+                    ws: Workspace::new(loss)?,
+                    bufs: StepBuffers::default(),
+                    shards: Vec::new(),
+                    taken: 0,
+                    max: vec![0.0; segments.len()],
+                    parts: Vec::new(),
+                })
+            })
+            .collect::<Result<_, Error>>()?;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()?;
+        Ok(ShardSum {
+            workers,
+            spare: vec![Vec::new(); buckets.len()],
+            acc: vec![0; model.parameter_count()],
+            segments,
+            buckets,
+            predicted: None,
+            overlap: false,
+            pool,
+        })
+    }
+
+    /// The worker threads.
+    pub fn pool(&self) -> &rayon::ThreadPool {
+        &self.pool
+    }
+
+    /// Writes the gradient of `job`'s batch, summed over every process of `comm`, into
+    /// `grads`. A collective.
+    pub fn gradient(
+        &mut self,
+        job: &Job<'_>,
+        comm: &dyn Collective,
+        grads: &mut [f32],
+    ) -> Result<Summed, Error> {
+        let shards = job.shards;
+        let (rank, size) = (comm.rank(), comm.size());
+        // Shard s goes to process s mod size, then round-robin to its threads.
+        let mine: Vec<usize> = (rank..shards).step_by(size).collect();
+        let threads = self.workers.len();
+        for (t, w) in self.workers.iter_mut().enumerate() {
+            w.taken = mine.iter().skip(t).step_by(threads).count();
+            while w.shards.len() < w.taken {
+                w.shards.push(vec![0.0; grads.len()]);
+            }
+        }
+        let mut summed = match self.predicted.take() {
+            Some(guess) if self.overlap && size > 1 => {
+                self.overlapped(job, comm, &mine, &guess, grads)?
+            }
+            _ => self.plain(job, comm, &mine, grads)?,
+        };
+        summed.comm_bytes += 8 * summed.samples.len();
+        let t0 = Instant::now();
+        // Entries of other processes' samples are zero here, so this sum is exact.
+        comm.sum_f64(&mut summed.samples);
+        summed.comm_seconds += t0.elapsed().as_secs_f64();
+        Ok(summed)
+    }
+
+    /// Computes the shards, then MAX, convert, SUM.
+    fn plain(
+        &mut self,
+        job: &Job<'_>,
+        comm: &dyn Collective,
+        mine: &[usize],
+        grads: &mut [f32],
+    ) -> Result<Summed, Error> {
+        let threads = self.workers.len();
+        let (segments, workers) = (&self.segments, &mut self.workers);
+        let results: Vec<_> = self.pool.install(|| {
+            workers
+                .par_iter_mut()
+                .enumerate()
+                .map(|(t, w)| {
+                    let taken: Vec<usize> = mine.iter().skip(t).step_by(threads).copied().collect();
+                    w.max.fill(0.0);
+                    let mut out = Vec::with_capacity(taken.len());
+                    for (&s, g) in taken.iter().zip(&mut w.shards) {
+                        out.push(shard(job, s, g, &mut w.ws, &mut w.bufs, None)?);
+                        exact_sum::segment_max(g, segments, &mut w.max);
+                    }
+                    Ok(out)
+                })
+                .collect()
+        });
+        let samples = samples_of(job.batch.len(), results)?;
+        let mut max = vec![0.0f64; segments.len()];
+        for w in &self.workers {
+            for (m, x) in max.iter_mut().zip(&w.max) {
+                *m = m.max(*x);
+            }
+        }
+        let t0 = Instant::now();
+        comm.max_f64(&mut max);
+        let mut comm_seconds = t0.elapsed().as_secs_f64();
+        let mut summed = Summed {
+            samples,
+            finite: max.iter().all(|m| m.is_finite()),
+            comm_bytes: 8 * (max.len() + self.acc.len()),
+            ..Summed::default()
+        };
+        if !summed.finite {
+            return Ok(summed);
+        }
+        let exps: Vec<i32> = (max.iter())
+            .map(|&m| exact_sum::exponent(m, job.shards))
+            .collect();
+        self.accumulate(&exps, None);
+        let t1 = Instant::now();
+        comm.sum_i64(&mut self.acc);
+        comm_seconds += t1.elapsed().as_secs_f64();
+        summed.comm_seconds = comm_seconds;
+        self.finish(&exps, grads);
+        self.predicted = Some(exps);
+        Ok(summed)
+    }
+
+    /// Computes the shards while the finished buckets travel.
+    fn overlapped(
+        &mut self,
+        job: &Job<'_>,
+        comm: &dyn Collective,
+        mine: &[usize],
+        guess: &[i32],
+        grads: &mut [f32],
+    ) -> Result<Summed, Error> {
+        let threads = self.workers.len();
+        let nb = self.buckets.len();
+        let active = self.workers.iter().filter(|w| w.taken > 0).count();
+        for w in self.workers.iter_mut().filter(|w| w.taken > 0) {
+            w.parts.resize_with(nb, Vec::new);
+            for (part, spare) in w.parts.iter_mut().zip(&mut self.spare) {
+                if part.is_empty() {
+                    *part = spare.pop().unwrap_or_default();
+                }
+            }
+        }
+        let mut gmax = vec![0.0f64; self.segments.len()];
+        let (segments, buckets) = (&self.segments, &self.buckets);
+        let outs = split_outs(buckets, &mut gmax, &mut self.acc);
+        let (tx, rx) = mpsc::channel::<Msg>();
+        let mut results = Vec::with_capacity(active);
+        let mut finished_at = None;
+        let returned = self.pool.in_place_scope(|scope| {
+            for (t, w) in self
+                .workers
+                .iter_mut()
+                .enumerate()
+                .filter(|(_, w)| w.taken > 0)
+            {
+                let tx = tx.clone();
+                scope.spawn(move |_| {
+                    let taken: Vec<usize> = mine.iter().skip(t).step_by(threads).copied().collect();
+                    let r = overlapped_worker(job, &taken, w, segments, buckets, guess, &tx);
+                    let _ = tx.send(Msg::Done(r));
+                });
+            }
+            drop(tx);
+            let mut combined: Vec<Option<Contribution>> = vec![None; nb];
+            let mut arrived = vec![0usize; nb];
+            let (mut yielded, mut done) = (0, 0);
+            let mut extra = Vec::new();
+            let returned = comm.reduce_buckets(outs, &mut || {
+                loop {
+                    // After a worker failed, the rest go out as they are: the step
+                    // returns its error, but no process is left waiting in a collective.
+                    if yielded < nb && (arrived[yielded] >= active || done == active) {
+                        let c = combined[yielded].take().unwrap_or_else(|| Contribution {
+                            bucket: yielded,
+                            max: vec![0.0; buckets[yielded].segments.len()],
+                            sum: vec![0; buckets[yielded].range.len()],
+                        });
+                        yielded += 1;
+                        return Next::Ready(c);
+                    }
+                    if yielded == nb && done == active {
+                        return Next::Done;
+                    }
+                    match rx.recv_timeout(POLL) {
+                        Ok(Msg::Part(c)) => {
+                            let k = c.bucket;
+                            arrived[k] += 1;
+                            match &mut combined[k] {
+                                Some(acc) => {
+                                    add_part(acc, &c);
+                                    extra.push(c);
+                                }
+                                slot => *slot = Some(c),
+                            }
+                        }
+                        Ok(Msg::Done(r)) => {
+                            done += 1;
+                            results.push(r);
+                            if done == active {
+                                finished_at = Some(Instant::now());
+                            }
+                        }
+                        Err(mpsc::RecvTimeoutError::Timeout) => return Next::Wait,
+                        Err(mpsc::RecvTimeoutError::Disconnected) => done = active,
+                    }
+                }
+            });
+            returned.into_iter().chain(extra).collect::<Vec<_>>()
+        });
+        for c in returned {
+            self.spare[c.bucket].push(c.sum);
+        }
+        let t_wait = finished_at.map_or(0.0, |t| t.elapsed().as_secs_f64());
+        let samples = samples_of(job.batch.len(), results)?;
+        let mut summed = Summed {
+            samples,
+            finite: gmax.iter().all(|m| m.is_finite()),
+            comm_bytes: 8 * (gmax.len() + self.acc.len()),
+            comm_seconds: t_wait,
+            ..Summed::default()
+        };
+        if !summed.finite {
+            return Ok(summed);
+        }
+        let exps: Vec<i32> = (gmax.iter())
+            .map(|&m| exact_sum::exponent(m, job.shards))
+            .collect();
+        let wrong: Vec<usize> = (0..exps.len()).filter(|&k| exps[k] != guess[k]).collect();
+        if !wrong.is_empty() {
+            self.accumulate(&exps, Some(&wrong));
+            let mut again: Vec<i64> = (wrong.iter())
+                .flat_map(|&k| self.acc[self.segments[k].clone()].iter().copied())
+                .collect();
+            let t0 = Instant::now();
+            comm.sum_i64(&mut again);
+            summed.comm_seconds += t0.elapsed().as_secs_f64();
+            summed.comm_bytes += 8 * again.len();
+            let mut rest = &again[..];
+            for &k in &wrong {
+                let r = self.segments[k].clone();
+                let (head, tail) = rest.split_at(r.len());
+                self.acc[r].copy_from_slice(head);
+                rest = tail;
+            }
+        }
+        summed.mispredicted = wrong.len();
+        self.finish(&exps, grads);
+        self.predicted = Some(exps);
+        Ok(summed)
+    }
+
+    /// `acc = Σ round(g · 2^e)` over this process's shards: every entry, or (`only`) the
+    /// entries of some tensors. Threads take pieces of the buffer (not shards), so nothing
+    /// is summed twice.
+    fn accumulate(&mut self, exps: &[i32], only: Option<&[usize]>) {
+        let chosen: Vec<Range<usize>>;
+        let (segments, exps): (&[Range<usize>], Vec<i32>) = match only {
+            None => (&self.segments, exps.to_vec()),
+            Some(ks) => {
+                chosen = ks.iter().map(|&k| self.segments[k].clone()).collect();
+                (&chosen, ks.iter().map(|&k| exps[k]).collect())
+            }
+        };
+        let all: Vec<&[f32]> = (self.workers.iter())
+            .flat_map(|w| w.shards[..w.taken].iter().map(Vec::as_slice))
+            .collect();
+        let piece = self.acc.len().div_ceil(self.workers.len()).max(1);
+        let exps = &exps;
+        self.pool.install(|| {
+            self.acc
+                .par_chunks_mut(piece)
+                .enumerate()
+                .for_each(|(c, acc)| {
+                    // Blocks that stay in cache while every shard is added into them.
+                    for (k, block) in acc.chunks_mut(BLOCK).enumerate() {
+                        let at = c * piece + k * BLOCK;
+                        clear(block, at, segments);
+                        for g in &all {
+                            exact_sum::accumulate(block, at, g, segments, exps);
+                        }
+                    }
+                })
+        });
+    }
+
+    /// `grads = acc · 2^-e`.
+    fn finish(&self, exps: &[i32], grads: &mut [f32]) {
+        let piece = self.acc.len().div_ceil(self.workers.len()).max(1);
+        let (acc, segments) = (&self.acc, &self.segments);
+        self.pool.install(|| {
+            grads
+                .par_chunks_mut(piece)
+                .enumerate()
+                .for_each(|(c, out)| {
+                    let at = c * piece;
+                    exact_sum::finish(&acc[at..at + out.len()], at, segments, exps, out)
+                })
+        });
+    }
+}
+
+/// Zeroes the entries of `block` (entries `at..` of the flat buffer) inside `segments`.
+fn clear(block: &mut [i64], at: usize, segments: &[Range<usize>]) {
+    for r in segments {
+        let (lo, hi) = (r.start.max(at), r.end.min(at + block.len()));
+        if lo < hi {
+            block[lo - at..hi - at].fill(0);
+        }
+    }
+}
+
+/// Shard `s` of the batch into `g` (from zero), with its per-sample statistics and the
+/// index of its first sample. With `marks`, the last chunk's backward reports its marks.
+fn shard(
+    job: &Job<'_>,
+    s: usize,
+    g: &mut [f32],
+    ws: &mut Workspace,
+    bufs: &mut StepBuffers<f32>,
+    mut marks: Option<&mut dyn FnMut(&[f32], usize)>,
+) -> Result<(usize, Vec<SampleStats>), Error> {
+    let b = job.batch.len();
+    let per = b.div_ceil(job.shards);
+    let (lo, hi) = ((s * per).min(b), ((s + 1) * per).min(b));
+    let scale = -1.0 / b as f64;
+    g.fill(0.0);
+    let imgs: Vec<&[f32]> = (job.batch[lo..hi].iter())
+        .map(|&i| job.images.image(i))
+        .collect();
+    let mut stats = Vec::with_capacity(imgs.len());
+    let chunks = imgs.len().div_ceil(CHUNK);
+    // Chunks bound the activations a worker holds at once.
+    for (c, chunk) in imgs.chunks(CHUNK).enumerate() {
+        let mut none = |_: &[f32], _: usize| {};
+        let done: &mut dyn FnMut(&[f32], usize) = match marks.as_mut() {
+            Some(f) if c + 1 == chunks => *f,
+            _ => &mut none,
+        };
+        batch_step_marked(
+            job.model, job.params, g, chunk, scale, job.loss, ws, bufs, &mut stats, done,
+        )?;
+    }
+    Ok((lo, stats))
+}
+
+/// One worker of an overlapped step: its shards, and each bucket sent as soon as the last
+/// shard's backward has finished it.
+fn overlapped_worker(
+    job: &Job<'_>,
+    taken: &[usize],
+    w: &mut Worker,
+    segments: &[Range<usize>],
+    buckets: &[Bucket],
+    guess: &[i32],
+    tx: &mpsc::Sender<Msg>,
+) -> Result<Vec<(usize, Vec<SampleStats>)>, Error> {
+    let mut out = Vec::with_capacity(taken.len());
+    let last = taken.len() - 1;
+    for (k, &s) in taken.iter().enumerate() {
+        let (earlier, rest) = w.shards.split_at_mut(k);
+        let g = &mut rest[0];
+        if k < last {
+            out.push(shard(job, s, g, &mut w.ws, &mut w.bufs, None)?);
+            continue;
+        }
+        let parts = &mut w.parts;
+        let mut sent = 0;
+        let mut send = |current: &[f32], mark: usize| {
+            while sent < buckets.len() && buckets[sent].range.start >= mark {
+                let bk = &buckets[sent];
+                let mut sum = std::mem::take(&mut parts[sent]);
+                sum.clear();
+                sum.resize(bk.range.len(), 0);
+                let mut max = vec![0.0; bk.segments.len()];
+                let segs = &segments[bk.segments.clone()];
+                let exps = &guess[bk.segments.clone()];
+                for g in earlier.iter().map(Vec::as_slice).chain([current]) {
+                    exact_sum::accumulate(&mut sum, bk.range.start, g, segs, exps);
+                    exact_sum::segment_max(g, segs, &mut max);
+                }
+                let _ = tx.send(Msg::Part(Contribution {
+                    bucket: sent,
+                    max,
+                    sum,
+                }));
+                sent += 1;
+            }
+        };
+        out.push(shard(job, s, g, &mut w.ws, &mut w.bufs, Some(&mut send))?);
+    }
+    Ok(out)
+}
+
+/// Adds another worker's part of a bucket into `acc`.
+fn add_part(acc: &mut Contribution, c: &Contribution) {
+    for (a, x) in acc.sum.iter_mut().zip(&c.sum) {
+        *a = a.wrapping_add(*x);
+    }
+    for (a, x) in acc.max.iter_mut().zip(&c.max) {
+        *a = a.max(*x);
+    }
+}
+
+/// The outputs of each bucket: its tensors' maxima and its entries of the sum.
+fn split_outs<'a>(
+    buckets: &[Bucket],
+    max: &'a mut [f64],
+    acc: &'a mut [i64],
+) -> Vec<(&'a mut [f64], &'a mut [i64])> {
+    // Buckets descend; split from the top of both buffers down.
+    let (mut max, mut acc) = (max, acc);
+    let mut outs = Vec::with_capacity(buckets.len());
+    for b in buckets {
+        let (m_lo, m_hi) = std::mem::take(&mut max).split_at_mut(b.segments.start);
+        let (a_lo, a_hi) = std::mem::take(&mut acc).split_at_mut(b.range.start);
+        outs.push((m_hi, a_hi));
+        max = m_lo;
+        acc = a_lo;
+    }
+    outs
+}
+
+/// The per-sample statistics of the shards of this process, in batch order (zero where
+/// another process's shards lie).
+fn samples_of(
+    b: usize,
+    results: Vec<Result<Vec<(usize, Vec<SampleStats>)>, Error>>,
+) -> Result<Vec<f64>, Error> {
+    let mut samples = vec![0.0f64; b * SAMPLE_FIELDS];
+    for r in results {
+        for (lo, stats) in r? {
+            for (k, st) in stats.iter().enumerate() {
+                let row = &mut samples[(lo + k) * SAMPLE_FIELDS..][..SAMPLE_FIELDS];
+                row.copy_from_slice(&[
+                    st.iou,
+                    st.visible as f64,
+                    st.faces as f64,
+                    st.pairs as f64,
+                    st.shape,
+                ]);
+            }
+        }
+    }
+    Ok(samples)
+}
+
+/// Buckets of whole tensors, in descending order, each ending where the backward pass
+/// reports a mark and holding at least `least` entries where the marks allow.
+fn buckets(segments: &[Range<usize>], marks_desc: &[usize], least: usize) -> Vec<Bucket> {
+    let total = segments.last().map_or(0, |r| r.end);
+    let mut out = Vec::new();
+    let mut top = total;
+    for &m in marks_desc {
+        if top - m >= least || (m == 0 && top > 0) {
+            let lo = segments.partition_point(|r| r.start < m);
+            let hi = segments.partition_point(|r| r.start < top);
+            out.push(Bucket {
+                range: m..top,
+                segments: lo..hi,
+            });
+            top = m;
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn buckets_tile_the_buffer_at_marks() {
+        let segments: Vec<Range<usize>> = vec![0..10, 10..30, 30..35, 35..70, 70..100];
+        let b = buckets(&segments, &[70, 35, 30, 10, 0], 30);
+        let ranges: Vec<_> = b.iter().map(|b| b.range.clone()).collect();
+        assert_eq!(ranges, vec![70..100, 35..70, 0..35]);
+        let segs: Vec<_> = b.iter().map(|b| b.segments.clone()).collect();
+        assert_eq!(segs, vec![4..5, 3..4, 0..3]);
+        // Too small a total still makes one bucket.
+        let b = buckets(&segments, &[70, 35, 30, 10, 0], 1000);
+        assert_eq!(b.len(), 1);
+        assert_eq!((b[0].range.clone(), b[0].segments.clone()), (0..100, 0..5));
+    }
+
+    #[test]
+    fn outputs_split_where_the_buckets_do() {
+        let segments: Vec<Range<usize>> = vec![0..10, 10..30, 30..35, 35..70, 70..100];
+        let b = buckets(&segments, &[70, 35, 30, 10, 0], 30);
+        let (mut max, mut acc) = (vec![0.0; 5], vec![0i64; 100]);
+        let outs = split_outs(&b, &mut max, &mut acc);
+        let sizes: Vec<_> = outs.iter().map(|(m, a)| (m.len(), a.len())).collect();
+        assert_eq!(sizes, vec![(1, 30), (1, 35), (3, 35)]);
+    }
+}
