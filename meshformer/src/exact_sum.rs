@@ -12,10 +12,17 @@
 //! **Scale.** With `S` shards and `M_k < 2^m`, `e_k = 62 − m − ⌈log₂ S⌉`, so every rounded
 //! value is below `2^62 / S` and the sum of `S` of them stays inside `i64`.
 //!
+//! **Kept exponents.** Training keeps a tensor's exponent from one step to the next while it
+//! still fits and wastes at most [`SLACK`] bits ([`exponent_after`]): the exponents then
+//! rarely change, which is what lets the overlapped sum convert a tensor before its
+//! maximum over all processes is known. The rule reads only the previous exponent and this
+//! step's maximum, so every layout still computes the same exponents.
+//!
 //! **Error.** Each rounding moves a value by at most `2^-(e_k+1)`, so the total is off by at
-//! most `S · 2^-(e_k+1) ≤ 2^(2⌈log₂ S⌉ − 61) · M_k` before its final rounding to f32: for
-//! S = 4, 2^-57 of the tensor's largest entry, far below the 2^-24 relative rounding of the
-//! f32 sum it replaces. Only entries under about 2^-33 · M_k lose bits they would have kept.
+//! most `S · 2^-(e_k+1) ≤ 2^(2⌈log₂ S⌉ − 61 + SLACK) · M_k` before its final rounding to f32:
+//! for S = 4, 2^-49 of the tensor's largest entry, far below the 2^-24 relative rounding of
+//! the f32 sum it replaces. Only entries under about 2^-25 · M_k lose bits they would have
+//! kept.
 
 use multiversion::multiversion;
 use std::ops::Range;
@@ -54,6 +61,21 @@ pub fn exponent(max: f64, shards: usize) -> i32 {
     let m = ((max.to_bits() >> 52) & 0x7ff) as i32 - 1022;
     let s = (usize::BITS - shards.max(1).saturating_sub(1).leading_zeros()) as i32;
     62 - m - s
+}
+
+/// Bits of precision a kept exponent may give up before it is renewed.
+pub const SLACK: i32 = 8;
+
+/// The exponent of a segment whose previous exponent was `previous` and whose largest
+/// magnitude over all `shards` is now `max`: the previous one while the sum still fits in
+/// `i64` and loses at most [`SLACK`] bits with it (or the segment is all zeros, which any
+/// exponent sums exactly), else [`exponent`] anew.
+pub fn exponent_after(previous: Option<i32>, max: f64, shards: usize) -> i32 {
+    let fresh = exponent(max, shards);
+    match previous {
+        Some(e) if max == 0.0 || (fresh - SLACK..=fresh).contains(&e) => e,
+        _ => fresh,
+    }
 }
 
 /// `2^e` exactly, for the range of exponents f32 gradients need.
@@ -203,6 +225,31 @@ mod tests {
             }
         }
         assert_eq!(exponent(0.0, 4), 0);
+    }
+
+    #[test]
+    fn kept_exponents_fit_and_lose_at_most_the_slack() {
+        for shards in [1usize, 4, 7] {
+            for max in [0.0, 1e-20, 0.3, 1.0, 5.0, 1e20] {
+                let fresh = exponent(max, shards);
+                assert_eq!(exponent_after(None, max, shards), fresh);
+                for prev in fresh - 12..fresh + 4 {
+                    let e = exponent_after(Some(prev), max, shards);
+                    if max == 0.0 {
+                        assert_eq!(e, prev);
+                        continue;
+                    }
+                    // What was kept fits and wastes at most SLACK bits; otherwise renewed.
+                    let kept = prev <= fresh && prev >= fresh - SLACK;
+                    assert_eq!(
+                        e,
+                        if kept { prev } else { fresh },
+                        "prev {prev}, fresh {fresh}"
+                    );
+                    assert!(max * pow2(e) * (shards as f64) < 2f64.powi(62));
+                }
+            }
+        }
     }
 
     #[test]

@@ -411,3 +411,82 @@ pub(crate) fn candidate_edges(triangles: &[[u32; 3]], sample: u32, out: &mut Vec
     out.sort_unstable();
     out.dedup();
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn options_carry_every_field_of_the_config() {
+        let cfg = LossConfig {
+            render: 40,
+            sigma: 3e-3,
+            epsilon: 1e-3,
+            tau: 0.05,
+            k: 5,
+            flips: true,
+            quality: 0.0,
+        };
+        let r = cfg.raster();
+        assert_eq!(
+            (r.width, r.height, r.sigma, r.distance, r.epsilon),
+            (40, 40, 3e-3, DistanceMode::Euclidean, 1e-3)
+        );
+        assert_eq!(r.max_faces_per_pixel, None);
+        let s = cfg.scores();
+        assert_eq!(
+            (s.candidates, s.k, s.tau),
+            (CandidateSet::DelaunayAndFlips, 5, 0.05)
+        );
+        let plain = LossConfig {
+            flips: false,
+            ..cfg
+        }
+        .scores();
+        assert_eq!(plain.candidates, CandidateSet::Delaunay);
+    }
+
+    /// A jittered 9 × 9 grid (n × 2) and a disc as target.
+    fn grid_and_disc(render: usize) -> (Array2<f64>, Vec<f64>) {
+        let v = Array2::from_shape_fn((81, 2), |(i, c)| {
+            let (r, col) = (i / 9, i % 9);
+            let base = if c == 0 { col } else { r } as f64 * 0.2 - 0.8;
+            base + 0.013 * (((i * 7 + c * 3) % 5) as f64 - 2.0)
+        });
+        let target = (0..render * render)
+            .map(|p| {
+                let (x, y) = ((p % render) as f64 + 0.5, (p / render) as f64 + 0.5);
+                let (dx, dy) = (x / render as f64 - 0.5, y / render as f64 - 0.5);
+                f64::from(dx * dx + dy * dy < 0.1)
+            })
+            .collect();
+        (v, target)
+    }
+
+    #[test]
+    fn the_stats_describe_what_the_workspace_holds() {
+        let cfg = LossConfig::default();
+        let mut ws = Workspace::new(&cfg).unwrap();
+        let (v, target) = grid_and_disc(cfg.render);
+        // S = c everywhere: s_surf = 3c, so c = 0 leaves every face at s ≤ 0 (invisible:
+        // the count is of s > 0) and c = 1 shows every face whose s_triag is positive.
+        for c in [0.0, 1.0, -1.0] {
+            let s = Array2::from_elem((81, 81), c);
+            let st = loss_forward(v.view(), s.view(), &target, &cfg, &mut ws).unwrap();
+            let faces = ws.scores().triangulation.faces().len();
+            assert_eq!(st.faces, faces);
+            assert!(faces > 100, "{faces} faces");
+            let shown = ws.scores().s[..faces].iter().filter(|&&x| x > 0.0).count();
+            assert_eq!(st.visible, shown, "S = {c}");
+            if c > 0.0 {
+                assert!(shown > faces / 2, "{shown} of {faces}");
+            } else {
+                assert_eq!(shown, 0);
+            }
+            assert_eq!(ws.render().len(), cfg.render * cfg.render);
+            let iou = soft_raster::soft_iou(ws.render(), &target).unwrap();
+            assert_eq!(st.iou, iou);
+            assert!(st.pairs > 0);
+        }
+    }
+}

@@ -279,3 +279,175 @@ pub fn refine_mesh(
     stats.quality_end = best.0;
     Ok((best.1, best.2, stats))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// A fan of triangles around vertex 0, positively oriented, from a random polygon.
+    fn fan(rs: &[f64], centre: [f64; 2]) -> (Vec<[f64; 2]>, Vec<Face>) {
+        let n = rs.len();
+        let mut x = vec![centre];
+        for (k, r) in rs.iter().enumerate() {
+            let t = 2.0 * std::f64::consts::PI * k as f64 / n as f64;
+            x.push([5.0 + r * t.cos(), 5.0 + r * t.sin()]);
+        }
+        let faces = (0..n as u32)
+            .map(|k| [0, 1 + k, 1 + (k + 1) % n as u32])
+            .collect();
+        (x, faces)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+
+        /// The value is `w · mean(1/q − 1)` by mesh-metrics' own shape, and the gradient
+        /// matches central differences (f64, h = 1e-6; tolerance 1e-6 · (1 + |g|): the
+        /// truncation error h²·|∂³L| of well-shaped faces and the rounding ε/h).
+        #[test]
+        fn quality_term_and_its_gradient(
+            rs in proptest::collection::vec(1.0f64..4.0, 3..9),
+            cx in 4.0f64..6.0, cy in 4.0f64..6.0, w in 0.1f64..3.0,
+        ) {
+            let (x, faces) = fan(&rs, [cx, cy]);
+            let want = w * faces.iter()
+                .map(|f| 1.0 / mesh_metrics::knupp_shape(f.map(|i| x[i as usize])) - 1.0)
+                .sum::<f64>() / faces.len() as f64;
+            let mut g = vec![[0.0; 2]; x.len()];
+            let got = quality(&x, &faces, w, Some(&mut g));
+            prop_assert!((got - want).abs() <= 1e-12 * (1.0 + want.abs()), "{got} vs {want}");
+            prop_assert_eq!(quality(&x, &faces, w, None), got);
+            let h = 1e-6;
+            for i in 0..x.len() {
+                for c in 0..2 {
+                    let (mut xp, mut xm) = (x.clone(), x.clone());
+                    xp[i][c] += h;
+                    xm[i][c] -= h;
+                    let fd = (quality(&xp, &faces, w, None) - quality(&xm, &faces, w, None)) / (2.0 * h);
+                    prop_assert!((g[i][c] - fd).abs() <= 1e-6 * (1.0 + fd.abs()),
+                        "vertex {i}.{c}: {} vs {fd}", g[i][c]);
+                }
+            }
+            // The gradient adds into what is there.
+            let mut twice = g.clone();
+            quality(&x, &faces, w, Some(&mut twice));
+            for (a, b) in twice.iter().zip(&g) {
+                prop_assert!((a[0] - 2.0 * b[0]).abs() <= 1e-12 * (1.0 + b[0].abs()));
+                prop_assert!((a[1] - 2.0 * b[1]).abs() <= 1e-12 * (1.0 + b[1].abs()));
+            }
+        }
+    }
+
+    proptest! {
+        /// The centres near the boundary are those inside some edge's bounding box grown by
+        /// `reach` (borders included), by brute force; edges may leave the image.
+        #[test]
+        fn centres_near_are_those_within_reach_of_an_edge_box(
+            pts in proptest::collection::vec((-3.0f64..15.0, -3.0f64..12.0), 2..6),
+            reach in 0.0f64..2.5, w in 1usize..12, h in 1usize..10,
+        ) {
+            let x: Vec<[f64; 2]> = pts.iter().map(|&(a, b)| [a, b]).collect();
+            let edges: Vec<[u32; 2]> = (1..x.len() as u32).map(|k| [k - 1, k]).collect();
+            let got = centres_near(&x, &edges, reach, w, h);
+            let inside = |c: [f64; 2]| edges.iter().any(|e| {
+                let (a, b) = (x[e[0] as usize], x[e[1] as usize]);
+                (0..2).all(|k| c[k] >= a[k].min(b[k]) - reach && c[k] <= a[k].max(b[k]) + reach)
+            });
+            let want: Vec<[f64; 2]> = (0..w * h)
+                .map(|k| [(k % w) as f64 + 0.5, (k / w) as f64 + 0.5])
+                .filter(|&c| inside(c))
+                .collect();
+            prop_assert_eq!(got, want);
+        }
+    }
+
+    #[test]
+    fn hard_check_counts_wrong_and_doubly_covered_centres() {
+        // Two triangles over the 4 × 2 image's left half, one of them twice.
+        let x = [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]];
+        let once: Vec<Face> = vec![[0, 1, 2], [0, 2, 3]];
+        let mut mask = vec![false; 8];
+        for r in 0..2 {
+            for c in 0..2 {
+                mask[r * 4 + c] = true;
+            }
+        }
+        assert_eq!(hard_check(&x, &once, &mask, 4, 2).unwrap(), (0, 0));
+        let twice: Vec<Face> = vec![[0, 1, 2], [0, 2, 3], [0, 1, 2]];
+        let (wrong, folds) = hard_check(&x, &twice, &mask, 4, 2).unwrap();
+        assert_eq!(wrong, 0);
+        // Its strict interior (1.5, 0.5), and the diagonal centres its copy shares.
+        assert!((1..=3).contains(&folds), "{folds} centres covered twice");
+        // Ink where no face is, and a face where no ink is.
+        mask[3] = true;
+        mask[0] = false;
+        assert_eq!(hard_check(&x, &once, &mask, 4, 2).unwrap(), (2, 0));
+    }
+
+    /// A ring (a disc with a hole) of `w × w`: its classical mesh and its mask.
+    fn ring_mesh(w: usize) -> (Vec<[f64; 2]>, Vec<Face>, Vec<bool>) {
+        let c = w as f64 / 2.0;
+        let px: Vec<f64> = (0..w * w)
+            .map(|k| {
+                let (x, y) = ((k % w) as f64 + 0.5 - c, (k / w) as f64 + 0.5 - c * 0.9);
+                let r = (x * x + 1.3 * y * y).sqrt();
+                f64::from(r < 0.42 * w as f64 && r > 0.15 * w as f64)
+            })
+            .collect();
+        let opts = contour_mesh::MeshOptions::DEFAULT
+            .with_max_vertices(81)
+            .with_angle_limit(RefinedConfig::DEFAULT.start_angle_deg);
+        let m = contour_mesh::mesh_image(&px, w, w, &opts).unwrap();
+        (m.vertices, m.faces, px.iter().map(|&v| v > 0.5).collect())
+    }
+
+    #[test]
+    fn refining_improves_the_shapes_by_motion_and_flips() {
+        let (v, f, mask) = ring_mesh(28);
+        let cfg = RefinedConfig::DEFAULT;
+        let (v1, f1, st) = refine_mesh(&v, &f, &mask, 28, 28, &cfg).unwrap();
+        assert_eq!(st.quality_start, quality(&v, &f, 1.0, None));
+        assert_eq!(st.quality_end, quality(&v1, &f1, 1.0, None));
+        assert!(
+            st.quality_end < 0.8 * st.quality_start,
+            "quality term {} → {}",
+            st.quality_start,
+            st.quality_end
+        );
+        assert!(
+            st.steps_taken > cfg.steps / 2,
+            "{} steps taken",
+            st.steps_taken
+        );
+        assert!(st.flips > 0);
+        assert_eq!((v1.len(), f1.len()), (v.len(), f.len()));
+        // Without flip passes none is counted, and the motion alone still helps.
+        let (_, _, still) = refine_mesh(
+            &v,
+            &f,
+            &mask,
+            28,
+            28,
+            &RefinedConfig {
+                flip_every: 0,
+                ..cfg
+            },
+        )
+        .unwrap();
+        assert_eq!(still.flips, 0);
+        assert!(still.quality_end < st.quality_start);
+        // No steps: the start, untouched.
+        let (v0, f0, none) = refine_mesh(&v, &f, &mask, 28, 28, &cfg.with_steps(0)).unwrap();
+        assert_eq!((v0, f0), (v.clone(), f.clone()));
+        assert_eq!((none.steps_taken, none.flips), (0, 0));
+        assert_eq!(none.quality_end, none.quality_start);
+    }
+
+    #[test]
+    fn with_steps_changes_the_steps_only() {
+        let c = RefinedConfig::DEFAULT.with_steps(7);
+        assert_eq!(c.steps, 7);
+        assert_eq!(RefinedConfig { steps: 150, ..c }, RefinedConfig::DEFAULT);
+    }
+}

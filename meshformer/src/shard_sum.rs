@@ -7,14 +7,17 @@
 //! comes from its largest entry over **all** shards, so a plain step takes two rounds: a
 //! MAX of the per-tensor maxima, then a SUM of the integers.
 //!
-//! **Overlap** (several processes, [`ShardSum::overlap`] on): the exponents are predicted
-//! from the previous step's, so each bucket of tensors (a few layers, see [`BUCKET`]) is
-//! converted and its MAX and SUM started as soon as the last local shard's backward has
-//! passed it, while the earlier layers' backward goes on. The MAX comes back with the
-//! tensors' true exponents; a tensor whose prediction was wrong is converted again with the
-//! true one and summed once more at the end. Every tensor is therefore summed with the
-//! exponent of its own step, as in a plain step: overlap changes when the bytes travel,
-//! never the bits.
+//! A tensor keeps its exponent from step to step while it fits
+//! ([`exact_sum::exponent_after`]), so the exponents are part of the run's state: they are
+//! saved in the checkpoint, and a resumed run continues with them.
+//!
+//! **Overlap** (several processes, [`ShardSum::overlap`] on): each bucket of tensors (a few
+//! layers, see [`BUCKET`]) is converted with the previous step's exponents and its MAX and
+//! SUM are started as soon as the last local shard's backward has passed it, while the
+//! earlier layers' backward goes on. The MAX comes back with this step's maxima, hence its
+//! exponents; a tensor whose exponent changed is converted again and summed once more at
+//! the end. Every tensor is therefore summed with the exponent a plain step would use:
+//! overlap changes when the bytes travel, never the bits.
 
 use crate::collective::{Collective, Contribution, Next};
 use crate::data::Images;
@@ -34,12 +37,14 @@ pub(crate) const BLOCK: usize = 4096;
 /// Per-sample statistics sent between processes: IoU, visible, faces, pairs, shape.
 pub(crate) const SAMPLE_FIELDS: usize = 5;
 
-/// The fewest entries of a bucket of the overlapped sum (2 MiB of i64): smaller buckets
+/// The fewest entries of a bucket of the overlapped sum (512 KiB of i64): smaller buckets
 /// would pay MPI's per-call latency more often than the overlap saves.
-pub const BUCKET: usize = 1 << 18;
+pub const BUCKET: usize = 1 << 16;
 
-/// How long the main thread waits for a bucket before it advances the reductions in flight.
-const POLL: Duration = Duration::from_micros(100);
+/// How long the main thread waits for a bucket before it advances the reductions in flight:
+/// each advance takes CPU from the backward pass (docs/performance.md measured 100 µs,
+/// 300 µs and 1 ms on 2 cores; the longest cost least).
+const POLL: Duration = Duration::from_millis(1);
 
 struct Worker {
     ws: Workspace,
@@ -92,7 +97,7 @@ pub(crate) struct Summed {
     pub comm_seconds: f64,
     /// Bytes this process contributed to the collectives.
     pub comm_bytes: usize,
-    /// Tensors whose predicted exponent was wrong (summed a second time).
+    /// Tensors whose exponent changed in an overlapped step (summed a second time).
     pub mispredicted: usize,
 }
 
@@ -106,8 +111,9 @@ pub(crate) struct ShardSum {
     acc: Vec<i64>,
     /// Unused parts of the overlapped sum, per bucket.
     spare: Vec<Vec<Vec<i64>>>,
-    /// The previous step's exponents: the overlapped sum's guess for this step's.
-    pub(crate) predicted: Option<Vec<i32>>,
+    /// The previous step's exponents (`None` before the first step of a run, or of a
+    /// resumed one whose checkpoint predates them).
+    pub(crate) exps: Option<Vec<i32>>,
     /// Overlap the sum with the backward pass (used on several processes only).
     pub overlap: bool,
     pool: rayon::ThreadPool,
@@ -140,7 +146,7 @@ impl ShardSum {
             acc: vec![0; model.parameter_count()],
             segments,
             buckets,
-            predicted: None,
+            exps: None,
             overlap: false,
             pool,
         })
@@ -170,12 +176,18 @@ impl ShardSum {
                 w.shards.push(vec![0.0; grads.len()]);
             }
         }
-        let mut summed = match self.predicted.take() {
+        let previous = self.exps.take();
+        let result = match &previous {
             Some(guess) if self.overlap && size > 1 => {
-                self.overlapped(job, comm, &mine, &guess, grads)?
+                self.overlapped(job, comm, &mine, guess, grads)
             }
-            _ => self.plain(job, comm, &mine, grads)?,
+            _ => self.plain(job, comm, &mine, previous.as_deref(), grads),
         };
+        if self.exps.is_none() {
+            // A failed step leaves the state as it was.
+            self.exps = previous;
+        }
+        let mut summed = result?;
         summed.comm_bytes += 8 * summed.samples.len();
         let t0 = Instant::now();
         // Entries of other processes' samples are zero here, so this sum is exact.
@@ -190,6 +202,7 @@ impl ShardSum {
         job: &Job<'_>,
         comm: &dyn Collective,
         mine: &[usize],
+        previous: Option<&[i32]>,
         grads: &mut [f32],
     ) -> Result<Summed, Error> {
         let threads = self.workers.len();
@@ -229,16 +242,14 @@ impl ShardSum {
         if !summed.finite {
             return Ok(summed);
         }
-        let exps: Vec<i32> = (max.iter())
-            .map(|&m| exact_sum::exponent(m, job.shards))
-            .collect();
+        let exps = exponents(previous, &max, job.shards);
         self.accumulate(&exps, None);
         let t1 = Instant::now();
         comm.sum_i64(&mut self.acc);
         comm_seconds += t1.elapsed().as_secs_f64();
         summed.comm_seconds = comm_seconds;
         self.finish(&exps, grads);
-        self.predicted = Some(exps);
+        self.exps = Some(exps);
         Ok(summed)
     }
 
@@ -344,9 +355,7 @@ impl ShardSum {
         if !summed.finite {
             return Ok(summed);
         }
-        let exps: Vec<i32> = (gmax.iter())
-            .map(|&m| exact_sum::exponent(m, job.shards))
-            .collect();
+        let exps = exponents(Some(guess), &gmax, job.shards);
         let wrong: Vec<usize> = (0..exps.len()).filter(|&k| exps[k] != guess[k]).collect();
         if !wrong.is_empty() {
             self.accumulate(&exps, Some(&wrong));
@@ -367,7 +376,7 @@ impl ShardSum {
         }
         summed.mispredicted = wrong.len();
         self.finish(&exps, grads);
-        self.predicted = Some(exps);
+        self.exps = Some(exps);
         Ok(summed)
     }
 
@@ -419,6 +428,13 @@ impl ShardSum {
                 })
         });
     }
+}
+
+/// This step's exponents from the previous step's and this step's maxima.
+fn exponents(previous: Option<&[i32]>, max: &[f64], shards: usize) -> Vec<i32> {
+    (max.iter().enumerate())
+        .map(|(k, &m)| exact_sum::exponent_after(previous.map(|p| p[k]), m, shards))
+        .collect()
 }
 
 /// Zeroes the entries of `block` (entries `at..` of the flat buffer) inside `segments`.

@@ -5,12 +5,13 @@
 //! **Determinism, whatever the layout.** The batch of step `t` is drawn from an RNG seeded by
 //! `(seed, t)`, so the sampling state is the step number. The batch is cut into
 //! [`TrainConfig::shards`] contiguous shards; a shard's gradient is always computed the same
-//! way (from zero, in chunks of [`CHUNK`] samples), whichever thread of whichever process
+//! way (from zero, in chunks of `CHUNK` samples), whichever thread of whichever process
 //! takes it, and the shard gradients are added by [`crate::exact_sum`] (fixed point, so
-//! exactly and in any order). So a fixed seed, batch and shard count give bit-identical
-//! parameters on 1 process × 2 threads, 2 × 1 or 2 × 2, and a resumed run continues exactly.
-//! Every process applies the same AdamW update to the same summed gradient; rank 0 alone
-//! writes files.
+//! exactly and in any order; `shard_sum.rs` does it, overlapped with the backward pass if
+//! asked). So a fixed seed, batch and shard count give bit-identical parameters on
+//! 1 process × 2 threads, 2 × 1 or 2 × 2, and a resumed run continues exactly. Every
+//! process applies the same AdamW update to the same summed gradient; rank 0 alone writes
+//! files.
 
 use crate::checkpoint;
 use crate::collective::{Collective, Solo, share};
@@ -238,7 +239,18 @@ impl Trainer {
             v,
             step: state.step,
         };
-        Self::assemble(state.config, ck.model, ck.params, opt)
+        let mut t = Self::assemble(state.config, ck.model, ck.params, opt)?;
+        if let Some(e) = &state.exponents
+            && e.len() != t.model.layout().specs().len()
+        {
+            return Err(bad(&format!(
+                "{} fixed-point exponents for {} tensors",
+                e.len(),
+                t.model.layout().specs().len()
+            )));
+        }
+        t.sum.exps = state.exponents;
+        Ok(t)
     }
 
     /// The same run on another number of worker threads (bit-identical results: the shards,
@@ -246,10 +258,11 @@ impl Trainer {
     pub fn with_threads(self, threads: usize) -> Result<Self, Error> {
         let mut config = self.config;
         config.threads = threads;
-        let (comm, overlap) = (self.comm, self.sum.overlap);
+        let (comm, overlap, exps) = (self.comm, self.sum.overlap, self.sum.exps);
         let mut t = Self::assemble(config, self.model, self.params, self.opt)?;
         t.comm = comm;
         t.sum.overlap = overlap;
+        t.sum.exps = exps;
         Ok(t)
     }
 
@@ -267,6 +280,7 @@ impl Trainer {
             config: self.config.clone(),
             step: self.opt.step,
             schedule: self.config.schedule(),
+            exponents: self.sum.exps.clone(),
         };
         let json = serde_json::to_value(&state)?;
         checkpoint::save(
@@ -494,11 +508,13 @@ impl Trainer {
         self.comm.abort(code)
     }
 
-    /// A checksum of the parameters and the optimiser moments.
+    /// A checksum of the parameters, the optimiser moments and the fixed-point exponents.
     fn state_checksum(&self) -> u64 {
         let h = fnv_f32(fnv(), &self.params);
         let h = fnv_f32(h, &self.opt.m);
-        fnv_f32(h, &self.opt.v)
+        let h = fnv_f32(h, &self.opt.v);
+        let exps = self.sum.exps.iter().flatten();
+        fnv_words(h, &exps.map(|&e| e as u32 as u64).collect::<Vec<_>>())
     }
 }
 
@@ -534,6 +550,10 @@ struct TrainState {
     config: TrainConfig,
     step: u64,
     schedule: Schedule,
+    /// The gradient sum's fixed-point exponents after `step` (kept from step to step, so
+    /// part of what makes a resumed run exact); absent in older checkpoints.
+    #[serde(default)]
+    exponents: Option<Vec<i32>>,
 }
 
 /// Appends one JSON line to a log file.
@@ -569,6 +589,7 @@ impl RunDir {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::exact_sum::SLACK;
 
     /// Rank 0 of a two-process job whose other process holds `tweak` of rank 0's words in
     /// every gather (a different configuration, step, state or data), without MPI.
@@ -670,7 +691,7 @@ mod tests {
     }
 
     #[test]
-    fn overlap_sums_the_same_bits_whatever_the_guess() {
+    fn overlap_sums_the_same_bits_whatever_the_exponents_do() {
         let imgs = images();
         let make = |overlap: bool| {
             let mut c = TrainConfig::recipe(ModelConfig::tiny());
@@ -682,26 +703,37 @@ mod tests {
         };
         let (mut plain, mut over) = (make(false), make(true));
         let tensors = plain.model.layout().specs().len();
-        for step in 0..5 {
+        // Shifts of the previous exponents: kept (within the slack), renewed because the
+        // scale would lose too many bits, renewed because the sum would overflow.
+        let shift = [0, -3, -(SLACK + 4), 40];
+        for step in 0..6 {
             if step >= 2 {
-                // Wrong guesses both ways: too small a scale loses bits, too large a one
-                // overflows; either must be caught and summed again.
-                let guess = over.sum.predicted.as_mut().unwrap();
-                for (k, e) in guess.iter_mut().enumerate() {
-                    *e += [0, 0, 1, -3, 40][(k + step) % 5];
+                for t in [&mut plain, &mut over] {
+                    let e = t.sum.exps.as_mut().unwrap();
+                    for (k, e) in e.iter_mut().enumerate() {
+                        *e += shift[(k + step) % 4];
+                    }
                 }
             }
             let (a, b) = (plain.step(&imgs).unwrap(), over.step(&imgs).unwrap());
             assert_eq!(bits(&plain), bits(&over), "step {}", a.step);
+            assert_eq!(plain.sum.exps, over.sum.exps);
             assert_eq!(a.resummed, 0);
-            let wrong = (0..tensors).filter(|k| (k + step) % 5 >= 2).count();
-            match step {
-                // No guess yet: a plain step.
-                0 => assert_eq!(b.resummed, 0),
-                1 => assert!(b.resummed < tensors, "{} of {tensors}", b.resummed),
-                _ => assert!(b.resummed >= wrong, "{} < {wrong}", b.resummed),
+            if step == 0 {
+                // No exponents yet: a plain step.
+                assert_eq!(b.resummed, 0);
+            } else if step >= 2 {
+                let renewed = (0..tensors).filter(|k| (k + step) % 4 >= 2).count();
+                assert!(b.resummed >= renewed, "{} < {renewed}", b.resummed);
             }
         }
+        // Exponents are state: saved, and resumed from.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("ck.safetensors");
+        over.save(&path).unwrap();
+        let back = Trainer::resume(&path).unwrap();
+        assert_eq!(back.sum.exps, over.sum.exps);
+        assert_eq!(back.state_checksum(), over.state_checksum());
     }
 
     #[test]
