@@ -104,35 +104,42 @@ fn unscale(out: &mut [f32], acc: &[i64], scale: f64) {
     }
 }
 
-/// The part of each segment inside `at..at + len`, with its exponent.
-fn within<'a>(
-    segments: &'a [Range<usize>],
-    exps: &'a [i32],
+/// Each segment `k` that meets `at..at + len`, as `(k, its part inside)`.
+fn within(
+    segments: &[Range<usize>],
     at: usize,
     len: usize,
-) -> impl Iterator<Item = (Range<usize>, i32)> + 'a {
-    segments.iter().zip(exps).filter_map(move |(r, &e)| {
+) -> impl Iterator<Item = (usize, Range<usize>)> + '_ {
+    segments.iter().enumerate().filter_map(move |(k, r)| {
         let (lo, hi) = (r.start.max(at), r.end.min(at + len));
-        (lo < hi).then_some((lo..hi, e))
+        (lo < hi).then_some((k, lo..hi))
     })
+}
+
+/// Zeroes the entries of `acc` (entries `at..at + acc.len()` of the flat buffer) that lie
+/// in `segments`, before [`accumulate`] adds into them.
+pub fn clear(acc: &mut [i64], at: usize, segments: &[Range<usize>]) {
+    for (_, r) in within(segments, at, acc.len()) {
+        acc[r.start - at..r.end - at].fill(0);
+    }
 }
 
 /// Adds `round(g · 2^e_k)` into `acc`, which holds entries `at..at + acc.len()` of the
 /// flat buffer (`g` is the whole buffer), so threads can each take a piece.
 pub fn accumulate(acc: &mut [i64], at: usize, g: &[f32], segments: &[Range<usize>], exps: &[i32]) {
-    for (r, e) in within(segments, exps, at, acc.len()) {
-        add_scaled(&mut acc[r.start - at..r.end - at], &g[r], pow2(e));
+    for (k, r) in within(segments, at, acc.len()) {
+        add_scaled(&mut acc[r.start - at..r.end - at], &g[r], pow2(exps[k]));
     }
 }
 
 /// Writes the f32 values `acc · 2^-e_k` of entries `at..at + acc.len()` into `out` (the
 /// same piece).
 pub fn finish(acc: &[i64], at: usize, segments: &[Range<usize>], exps: &[i32], out: &mut [f32]) {
-    for (r, e) in within(segments, exps, at, acc.len()) {
+    for (k, r) in within(segments, at, acc.len()) {
         unscale(
             &mut out[r.start - at..r.end - at],
             &acc[r.start - at..r.end - at],
-            pow2(-e),
+            pow2(-exps[k]),
         );
     }
 }

@@ -49,10 +49,11 @@ const POLL: Duration = Duration::from_millis(1);
 struct Worker {
     ws: Workspace,
     bufs: StepBuffers<f32>,
-    /// One gradient per shard this worker takes in a step (the first `taken` are this
-    /// step's).
+    /// One gradient per shard this worker takes in a step (the first `taken.len()` are
+    /// this step's).
     shards: Vec<Vec<f32>>,
-    taken: usize,
+    /// This step's shards of this worker, by index in the batch.
+    taken: Vec<usize>,
     /// Largest magnitude per tensor over this worker's shards.
     max: Vec<f64>,
     /// The fixed-point parts of the overlapped sum, one per bucket (lent to the reduction
@@ -131,7 +132,7 @@ impl ShardSum {
                     ws: Workspace::new(loss)?,
                     bufs: StepBuffers::default(),
                     shards: Vec::new(),
-                    taken: 0,
+                    taken: Vec::new(),
                     max: vec![0.0; segments.len()],
                     parts: Vec::new(),
                 })
@@ -171,17 +172,16 @@ impl ShardSum {
         let mine: Vec<usize> = (rank..shards).step_by(size).collect();
         let threads = self.workers.len();
         for (t, w) in self.workers.iter_mut().enumerate() {
-            w.taken = mine.iter().skip(t).step_by(threads).count();
-            while w.shards.len() < w.taken {
+            w.taken.clear();
+            w.taken.extend(mine.iter().skip(t).step_by(threads));
+            while w.shards.len() < w.taken.len() {
                 w.shards.push(vec![0.0; grads.len()]);
             }
         }
         let previous = self.exps.take();
         let result = match &previous {
-            Some(guess) if self.overlap && size > 1 => {
-                self.overlapped(job, comm, &mine, guess, grads)
-            }
-            _ => self.plain(job, comm, &mine, previous.as_deref(), grads),
+            Some(guess) if self.overlap && size > 1 => self.overlapped(job, comm, guess, grads),
+            _ => self.plain(job, comm, previous.as_deref(), grads),
         };
         if self.exps.is_none() {
             // A failed step leaves the state as it was.
@@ -201,21 +201,17 @@ impl ShardSum {
         &mut self,
         job: &Job<'_>,
         comm: &dyn Collective,
-        mine: &[usize],
         previous: Option<&[i32]>,
         grads: &mut [f32],
     ) -> Result<Summed, Error> {
-        let threads = self.workers.len();
         let (segments, workers) = (&self.segments, &mut self.workers);
         let results: Vec<_> = self.pool.install(|| {
             workers
                 .par_iter_mut()
-                .enumerate()
-                .map(|(t, w)| {
-                    let taken: Vec<usize> = mine.iter().skip(t).step_by(threads).copied().collect();
+                .map(|w| {
                     w.max.fill(0.0);
-                    let mut out = Vec::with_capacity(taken.len());
-                    for (&s, g) in taken.iter().zip(&mut w.shards) {
+                    let mut out = Vec::with_capacity(w.taken.len());
+                    for (&s, g) in w.taken.iter().zip(&mut w.shards) {
                         out.push(shard(job, s, g, &mut w.ws, &mut w.bufs, None)?);
                         exact_sum::segment_max(g, segments, &mut w.max);
                     }
@@ -258,14 +254,12 @@ impl ShardSum {
         &mut self,
         job: &Job<'_>,
         comm: &dyn Collective,
-        mine: &[usize],
         guess: &[i32],
         grads: &mut [f32],
     ) -> Result<Summed, Error> {
-        let threads = self.workers.len();
         let nb = self.buckets.len();
-        let active = self.workers.iter().filter(|w| w.taken > 0).count();
-        for w in self.workers.iter_mut().filter(|w| w.taken > 0) {
+        let active = self.workers.iter().filter(|w| !w.taken.is_empty()).count();
+        for w in self.workers.iter_mut().filter(|w| !w.taken.is_empty()) {
             w.parts.resize_with(nb, Vec::new);
             for (part, spare) in w.parts.iter_mut().zip(&mut self.spare) {
                 if part.is_empty() {
@@ -280,16 +274,10 @@ impl ShardSum {
         let mut results = Vec::with_capacity(active);
         let mut finished_at = None;
         let returned = self.pool.in_place_scope(|scope| {
-            for (t, w) in self
-                .workers
-                .iter_mut()
-                .enumerate()
-                .filter(|(_, w)| w.taken > 0)
-            {
+            for w in self.workers.iter_mut().filter(|w| !w.taken.is_empty()) {
                 let tx = tx.clone();
                 scope.spawn(move |_| {
-                    let taken: Vec<usize> = mine.iter().skip(t).step_by(threads).copied().collect();
-                    let r = overlapped_worker(job, &taken, w, segments, buckets, guess, &tx);
+                    let r = overlapped_worker(job, w, segments, buckets, guess, &tx);
                     let _ = tx.send(Msg::Done(r));
                 });
             }
@@ -384,19 +372,21 @@ impl ShardSum {
     /// entries of some tensors. Threads take pieces of the buffer (not shards), so nothing
     /// is summed twice.
     fn accumulate(&mut self, exps: &[i32], only: Option<&[usize]>) {
-        let chosen: Vec<Range<usize>>;
-        let (segments, exps): (&[Range<usize>], Vec<i32>) = match only {
-            None => (&self.segments, exps.to_vec()),
+        let chosen: (Vec<Range<usize>>, Vec<i32>);
+        let (segments, exps): (&[Range<usize>], &[i32]) = match only {
+            None => (&self.segments, exps),
             Some(ks) => {
-                chosen = ks.iter().map(|&k| self.segments[k].clone()).collect();
-                (&chosen, ks.iter().map(|&k| exps[k]).collect())
+                chosen = (
+                    ks.iter().map(|&k| self.segments[k].clone()).collect(),
+                    ks.iter().map(|&k| exps[k]).collect(),
+                );
+                (&chosen.0, &chosen.1)
             }
         };
         let all: Vec<&[f32]> = (self.workers.iter())
-            .flat_map(|w| w.shards[..w.taken].iter().map(Vec::as_slice))
+            .flat_map(|w| w.shards[..w.taken.len()].iter().map(Vec::as_slice))
             .collect();
         let piece = self.acc.len().div_ceil(self.workers.len()).max(1);
-        let exps = &exps;
         self.pool.install(|| {
             self.acc
                 .par_chunks_mut(piece)
@@ -405,7 +395,7 @@ impl ShardSum {
                     // Blocks that stay in cache while every shard is added into them.
                     for (k, block) in acc.chunks_mut(BLOCK).enumerate() {
                         let at = c * piece + k * BLOCK;
-                        clear(block, at, segments);
+                        exact_sum::clear(block, at, segments);
                         for g in &all {
                             exact_sum::accumulate(block, at, g, segments, exps);
                         }
@@ -435,16 +425,6 @@ fn exponents(previous: Option<&[i32]>, max: &[f64], shards: usize) -> Vec<i32> {
     (max.iter().enumerate())
         .map(|(k, &m)| exact_sum::exponent_after(previous.map(|p| p[k]), m, shards))
         .collect()
-}
-
-/// Zeroes the entries of `block` (entries `at..` of the flat buffer) inside `segments`.
-fn clear(block: &mut [i64], at: usize, segments: &[Range<usize>]) {
-    for r in segments {
-        let (lo, hi) = (r.start.max(at), r.end.min(at + block.len()));
-        if lo < hi {
-            block[lo - at..hi - at].fill(0);
-        }
-    }
 }
 
 /// Shard `s` of the batch into `g` (from zero), with its per-sample statistics and the
@@ -485,16 +465,15 @@ fn shard(
 /// shard's backward has finished it.
 fn overlapped_worker(
     job: &Job<'_>,
-    taken: &[usize],
     w: &mut Worker,
     segments: &[Range<usize>],
     buckets: &[Bucket],
     guess: &[i32],
     tx: &mpsc::Sender<Msg>,
 ) -> Result<Vec<(usize, Vec<SampleStats>)>, Error> {
-    let mut out = Vec::with_capacity(taken.len());
-    let last = taken.len() - 1;
-    for (k, &s) in taken.iter().enumerate() {
+    let mut out = Vec::with_capacity(w.taken.len());
+    let last = w.taken.len() - 1;
+    for (k, &s) in w.taken.iter().enumerate() {
         let (earlier, rest) = w.shards.split_at_mut(k);
         let g = &mut rest[0];
         if k < last {

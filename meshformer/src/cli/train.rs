@@ -253,10 +253,7 @@ pub fn run(a: TrainArgs, m: &ArgMatches) -> Result<(), Error> {
             };
             eprintln!("error on rank {rank}{also}: {e}");
         }
-        // Everyone waits for the report before leaving.
-        comm.gather_u64(&[0]);
-        drop(comm);
-        std::process::exit(1);
+        end_together(comm);
     }
     let prepared = prepared?;
     let r = match prepared {
@@ -268,9 +265,7 @@ pub fn run(a: TrainArgs, m: &ArgMatches) -> Result<(), Error> {
             if rank == 0 {
                 eprintln!("error: {e}");
             }
-            comm.gather_u64(&[0]);
-            drop(comm);
-            std::process::exit(1);
+            end_together(comm);
         }
         Err(e) => {
             eprintln!("error on rank {rank} of {size}; ending the job: {e}");
@@ -278,6 +273,14 @@ pub fn run(a: TrainArgs, m: &ArgMatches) -> Result<(), Error> {
         }
         Ok(()) => Ok(()),
     }
+}
+
+/// Ends every process of the job with status 1, once rank 0 has reported: each waits for
+/// the others at a last collective, then finalises MPI (by dropping `comm`).
+fn end_together(comm: Rc<dyn Collective>) -> ! {
+    comm.gather_u64(&[0]);
+    drop(comm);
+    std::process::exit(1)
 }
 
 /// What a run needs once its arguments are checked and its data loaded.
