@@ -286,6 +286,10 @@ mod tests {
     use proptest::prelude::*;
 
     /// A fan of triangles around vertex 0, positively oriented, from a random polygon.
+    ///
+    /// The polygon's vertices lie at radius ≥ 1 from (5, 5), at most 120° apart, so every
+    /// edge is at least 0.5 from (5, 5); a centre within 0.2 of it on each axis keeps every
+    /// face's height above 0.2, and the check's conditioning bounded.
     fn fan(rs: &[f64], centre: [f64; 2]) -> (Vec<[f64; 2]>, Vec<Face>) {
         let n = rs.len();
         let mut x = vec![centre];
@@ -308,7 +312,7 @@ mod tests {
         #[test]
         fn quality_term_and_its_gradient(
             rs in proptest::collection::vec(1.0f64..4.0, 3..9),
-            cx in 4.0f64..6.0, cy in 4.0f64..6.0, w in 0.1f64..3.0,
+            cx in 4.8f64..5.2, cy in 4.8f64..5.2, w in 0.1f64..3.0,
         ) {
             let (x, faces) = fan(&rs, [cx, cy]);
             let want = w * faces.iter()
