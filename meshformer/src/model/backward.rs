@@ -153,6 +153,17 @@ impl Model {
 mod tests {
     use super::*;
 
+    /// Two distinct 28 × 28 test patterns in [0, 1).
+    fn two_images(stride: usize, period: usize) -> Vec<Vec<f32>> {
+        (0..2)
+            .map(|s| {
+                (0..784)
+                    .map(|i| ((i * (s + stride)) % period) as f32 / period as f32)
+                    .collect()
+            })
+            .collect()
+    }
+
     /// Each mark the backward pass reports is true: the gradients from it up are already
     /// final; the marks descend to 0, one per component.
     #[test]
@@ -161,13 +172,7 @@ mod tests {
         config.surf_bias = 1.0;
         let m = Model::new(config);
         let p = m.init::<f64>(3);
-        let images: Vec<Vec<f32>> = (0..2)
-            .map(|s| {
-                (0..784)
-                    .map(|i| ((i * (s + 3)) % 11) as f32 / 11.0)
-                    .collect()
-            })
-            .collect();
+        let images = two_images(3, 11);
         let refs: Vec<&[f32]> = images.iter().map(Vec::as_slice).collect();
         let mut c = ForwardCache::default();
         m.forward_into(&p, &refs, &mut c).unwrap();
@@ -193,5 +198,64 @@ mod tests {
         }
         // And they cut the buffer finely: no component holds most of the parameters.
         assert!(marks.len() >= 6);
+    }
+
+    /// The dense S backward is the pair backward over every pair i ≤ j of every sample (with
+    /// `∂L/∂S_ij + ∂L/∂S_ji` off the diagonal), through the whole model; a dense `∂L/∂S` of
+    /// the wrong shape is a typed error.
+    #[test]
+    fn dense_surface_backward_is_the_pair_backward_over_every_pair() {
+        use crate::geometry_head::SurfacePair;
+        let m = Model::new(ModelConfig::tiny());
+        let p = m.init::<f64>(5);
+        let images = two_images(2, 13);
+        let refs: Vec<&[f32]> = images.iter().map(Vec::as_slice).collect();
+        let n = m.config.vertices();
+        // Not symmetric, so that both halves of each pair must be read.
+        let ds = Array2::from_shape_fn((2 * n, n), |(r, k)| ((r * 5 + k * 3) % 7) as f64 - 3.0);
+        let dv = Array2::from_shape_fn((2 * n, 2), |(i, k)| ((i * 3 + k) % 5) as f64 - 2.0);
+
+        let mut c = ForwardCache::default();
+        m.forward_into(&p, &refs, &mut c).unwrap();
+        m.surface_full(&p, &mut c);
+        let mut dense = vec![0.0; p.len()];
+        m.surface_full_backward(&p, &mut dense, &mut c, ds.view())
+            .unwrap();
+        m.backward(&p, &mut dense, &mut c, dv.view()).unwrap();
+
+        let (mut pairs, mut d_pairs) = (Vec::new(), Vec::new());
+        for sample in 0..2 {
+            for i in 0..n {
+                for j in i..n {
+                    pairs.push(SurfacePair {
+                        sample: sample as u32,
+                        i: i as u32,
+                        j: j as u32,
+                    });
+                    let (a, b) = (ds[[sample * n + i, j]], ds[[sample * n + j, i]]);
+                    d_pairs.push(if i == j { a } else { a + b });
+                }
+            }
+        }
+        m.forward_into(&p, &refs, &mut c).unwrap();
+        m.surface(&p, &mut c, &pairs);
+        let mut by_pairs = vec![0.0; p.len()];
+        m.surface_backward(&p, &mut by_pairs, &mut c, &d_pairs)
+            .unwrap();
+        m.backward(&p, &mut by_pairs, &mut c, dv.view()).unwrap();
+
+        assert!(dense.iter().filter(|g| **g != 0.0).count() > p.len() / 2);
+        for (k, (a, b)) in dense.iter().zip(&by_pairs).enumerate() {
+            assert!(
+                (a - b).abs() <= 1e-12 * (1.0 + b.abs()),
+                "parameter {k}: {a} vs {b}"
+            );
+        }
+
+        let wrong = Array2::<f64>::zeros((2 * n, n + 1));
+        let err = m
+            .surface_full_backward(&p, &mut dense, &mut c, wrong.view())
+            .unwrap_err();
+        assert!(err.to_string().contains("∂L/∂S"), "{err}");
     }
 }
