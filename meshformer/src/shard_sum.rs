@@ -271,8 +271,7 @@ impl ShardSum {
         let (segments, buckets) = (&self.segments, &self.buckets);
         let outs = split_outs(buckets, &mut gmax, &mut self.acc);
         let (tx, rx) = mpsc::channel::<Msg>();
-        let mut results = Vec::with_capacity(active);
-        let mut finished_at = None;
+        let mut gather = Gather::new(buckets, active);
         let returned = self.pool.in_place_scope(|scope| {
             for w in self.workers.iter_mut().filter(|w| !w.taken.is_empty()) {
                 let tx = tx.clone();
@@ -282,56 +281,31 @@ impl ShardSum {
                 });
             }
             drop(tx);
-            let mut combined: Vec<Option<Contribution>> = vec![None; nb];
-            let mut arrived = vec![0usize; nb];
-            let (mut yielded, mut done) = (0, 0);
-            let mut extra = Vec::new();
             let returned = comm.reduce_buckets(outs, &mut || {
                 loop {
-                    // After a worker failed, the rest go out as they are: the step
-                    // returns its error, but no process is left waiting in a collective.
-                    if yielded < nb && (arrived[yielded] >= active || done == active) {
-                        let c = combined[yielded].take().unwrap_or_else(|| Contribution {
-                            bucket: yielded,
-                            max: vec![0.0; buckets[yielded].segments.len()],
-                            sum: vec![0; buckets[yielded].range.len()],
-                        });
-                        yielded += 1;
-                        return Next::Ready(c);
-                    }
-                    if yielded == nb && done == active {
-                        return Next::Done;
+                    if let Some(next) = gather.next() {
+                        return next;
                     }
                     match rx.recv_timeout(POLL) {
-                        Ok(Msg::Part(c)) => {
-                            let k = c.bucket;
-                            arrived[k] += 1;
-                            match &mut combined[k] {
-                                Some(acc) => {
-                                    add_part(acc, &c);
-                                    extra.push(c);
-                                }
-                                slot => *slot = Some(c),
-                            }
-                        }
-                        Ok(Msg::Done(r)) => {
-                            done += 1;
-                            results.push(r);
-                            if done == active {
-                                finished_at = Some(Instant::now());
-                            }
-                        }
+                        Ok(msg) => gather.take(msg),
                         Err(mpsc::RecvTimeoutError::Timeout) => return Next::Wait,
-                        Err(mpsc::RecvTimeoutError::Disconnected) => done = active,
+                        // Every worker has ended (a worker that panicked sent nothing).
+                        Err(mpsc::RecvTimeoutError::Disconnected) => gather.done = active,
                     }
                 }
             });
-            returned.into_iter().chain(extra).collect::<Vec<_>>()
+            returned
+                .into_iter()
+                .chain(gather.extra.drain(..))
+                .collect::<Vec<_>>()
         });
         for c in returned {
             self.spare[c.bucket].push(c.sum);
         }
-        let t_wait = finished_at.map_or(0.0, |t| t.elapsed().as_secs_f64());
+        let t_wait = gather
+            .finished_at
+            .map_or(0.0, |t| t.elapsed().as_secs_f64());
+        let results = gather.results;
         let samples = samples_of(job.batch.len(), results)?;
         let mut summed = Summed {
             samples,
@@ -508,6 +482,88 @@ fn overlapped_worker(
     Ok(out)
 }
 
+/// The main thread's side of an overlapped step: it adds up the workers' parts of each
+/// bucket and hands the buckets to the reduction in order, each as soon as every active
+/// worker has sent its part of it.
+struct Gather<'b> {
+    buckets: &'b [Bucket],
+    /// Workers computing shards this step.
+    active: usize,
+    /// Per bucket, the parts added so far and how many arrived.
+    combined: Vec<Option<Contribution>>,
+    arrived: Vec<usize>,
+    /// Parts added into another (their buffers go back to the spares).
+    extra: Vec<Contribution>,
+    /// Buckets handed to the reduction.
+    yielded: usize,
+    /// Workers that have ended, and what they returned.
+    done: usize,
+    results: Vec<Result<Vec<(usize, Vec<SampleStats>)>, Error>>,
+    /// When the last worker ended: the wait for the collectives counts from there.
+    finished_at: Option<Instant>,
+}
+
+impl<'b> Gather<'b> {
+    fn new(buckets: &'b [Bucket], active: usize) -> Self {
+        Gather {
+            buckets,
+            active,
+            combined: vec![None; buckets.len()],
+            arrived: vec![0; buckets.len()],
+            extra: Vec::new(),
+            yielded: 0,
+            done: 0,
+            results: Vec::with_capacity(active),
+            finished_at: None,
+        }
+    }
+
+    /// Takes one message of a worker.
+    fn take(&mut self, msg: Msg) {
+        match msg {
+            Msg::Part(c) => {
+                let k = c.bucket;
+                self.arrived[k] += 1;
+                match &mut self.combined[k] {
+                    Some(acc) => {
+                        add_part(acc, &c);
+                        self.extra.push(c);
+                    }
+                    slot => *slot = Some(c),
+                }
+            }
+            Msg::Done(r) => {
+                self.done += 1;
+                self.results.push(r);
+                if self.done == self.active {
+                    self.finished_at = Some(Instant::now());
+                }
+            }
+        }
+    }
+
+    /// The next bucket once every active worker's part of it is in, [`Next::Done`] once
+    /// every bucket has gone and every worker has ended, `None` while neither.
+    ///
+    /// After a worker failed, the rest go out as they are (zeros where nothing came): the
+    /// step returns its error, but no process is left waiting in a collective.
+    fn next(&mut self) -> Option<Next> {
+        let k = self.yielded;
+        let all_ended = self.done == self.active;
+        if k < self.buckets.len() && (self.arrived[k] >= self.active || all_ended) {
+            let b = &self.buckets[k];
+            let c = self.combined[k].take().unwrap_or_else(|| Contribution {
+                bucket: k,
+                max: vec![0.0; b.segments.len()],
+                sum: vec![0; b.range.len()],
+            });
+            self.yielded += 1;
+            return Some(Next::Ready(c));
+        }
+        (k == self.buckets.len() && all_ended).then_some(Next::Done)
+    }
+}
+
 /// Adds another worker's part of a bucket into `acc`.
 fn add_part(acc: &mut Contribution, c: &Contribution) {
     for (a, x) in acc.sum.iter_mut().zip(&c.sum) {
@@ -584,6 +640,192 @@ fn buckets(segments: &[Range<usize>], marks_desc: &[usize], least: usize) -> Vec
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::ModelConfig;
+    use std::sync::Mutex;
+
+    /// How long each collective of [`Recorder`] takes.
+    const PAUSE: Duration = Duration::from_millis(5);
+
+    /// Rank 0 of `size` processes whose others hold zeros, so every reduction is the
+    /// identity; it records each call's operation and bytes and takes [`PAUSE`] over it.
+    struct Recorder {
+        size: usize,
+        calls: Mutex<Vec<(&'static str, usize)>>,
+    }
+
+    impl Recorder {
+        fn note(&self, op: &'static str, bytes: usize) {
+            self.calls.lock().unwrap().push((op, bytes));
+            std::thread::sleep(PAUSE);
+        }
+        fn take(&self) -> Vec<(&'static str, usize)> {
+            std::mem::take(&mut *self.calls.lock().unwrap())
+        }
+    }
+
+    impl Collective for Recorder {
+        fn rank(&self) -> usize {
+            0
+        }
+        fn size(&self) -> usize {
+            self.size
+        }
+        fn sum_i64(&self, buf: &mut [i64]) {
+            self.note("sum_i64", 8 * buf.len())
+        }
+        fn max_f64(&self, buf: &mut [f64]) {
+            self.note("max_f64", 8 * buf.len())
+        }
+        fn sum_f64(&self, buf: &mut [f64]) {
+            self.note("sum_f64", 8 * buf.len())
+        }
+        fn gather_u64(&self, local: &[u64]) -> Vec<u64> {
+            local.repeat(self.size)
+        }
+        fn gather_f64(&self, local: &[f64]) -> Vec<f64> {
+            local.repeat(self.size)
+        }
+        fn abort(&self, _: i32) -> ! {
+            unreachable!("no test aborts")
+        }
+    }
+
+    /// What a step reports of its collectives is what went through them: the bytes of
+    /// every call, and at least the time of each call it waited for. One process sums
+    /// plainly (MAX, SUM, statistics) even with overlap on; two overlap by bucket from
+    /// the second step (the first has no exponents to guess from). Each worker holds one
+    /// gradient buffer per shard it takes.
+    #[test]
+    fn a_step_reports_what_went_through_its_collectives() {
+        let model = Model::new(ModelConfig::small());
+        let loss = LossConfig::default();
+        let params = model.init::<f32>(1);
+        let images = Images {
+            count: 4,
+            rows: 28,
+            cols: 28,
+            data: (0..4 * 784).map(|i| (i % 9) as f32 / 9.0).collect(),
+        };
+        let batch = [0, 1, 2, 3];
+        let job = Job {
+            model: &model,
+            params: &params,
+            images: &images,
+            batch: &batch,
+            shards: 4,
+            loss: &loss,
+        };
+        let mut grads = vec![0.0f32; params.len()];
+        for (size, overlap) in [(1, false), (1, true), (2, false), (2, true)] {
+            let comm = Recorder {
+                size,
+                calls: Mutex::new(Vec::new()),
+            };
+            let mut sum = ShardSum::new(&model, &loss, 2).unwrap();
+            sum.overlap = overlap;
+            assert!(sum.buckets.len() > 1, "the check needs several buckets");
+            for step in 1..=2 {
+                if step == 2 {
+                    // Exponents too small to keep: every non-zero tensor is summed again.
+                    let e = sum.exps.as_mut().unwrap();
+                    e.iter_mut().for_each(|e| *e -= exact_sum::SLACK + 1);
+                }
+                let summed = sum.gradient(&job, &comm, &mut grads).unwrap();
+                let calls = comm.take();
+                let case = format!("{size} process(es), overlap {overlap}, step {step}");
+                let ops: Vec<&str> = calls.iter().map(|c| c.0).collect();
+                let bytes: usize = calls.iter().map(|c| c.1).sum();
+                assert_eq!(summed.comm_bytes, bytes, "{case}: {calls:?}");
+                assert_eq!(
+                    calls.last(),
+                    Some(&("sum_f64", 8 * SAMPLE_FIELDS * batch.len())),
+                    "{case}"
+                );
+                if overlap && size > 1 && step > 1 {
+                    // A MAX and a SUM per bucket, then the tensors summed again, if any.
+                    let per_bucket = ops.iter().filter(|o| **o == "max_f64").count();
+                    assert_eq!(per_bucket, sum.buckets.len(), "{case}: {ops:?}");
+                    assert_eq!(calls.len(), 2 * per_bucket + 2, "{case}: {ops:?}");
+                    assert!(summed.mispredicted > 0, "{case}");
+                    // The second SUM and the statistics come after the workers end.
+                    assert!(summed.comm_seconds >= 2.0 * PAUSE.as_secs_f64(), "{case}");
+                } else {
+                    let plain = [
+                        ("max_f64", 8 * sum.segments.len()),
+                        ("sum_i64", 8 * params.len()),
+                    ];
+                    assert_eq!(calls[..2], plain, "{case}");
+                    assert_eq!(calls.len(), 3, "{case}: {ops:?}");
+                    assert_eq!(summed.mispredicted, 0, "{case}");
+                    assert!(summed.comm_seconds >= 3.0 * PAUSE.as_secs_f64(), "{case}");
+                }
+                assert!(summed.finite && grads.iter().any(|&g| g != 0.0), "{case}");
+                // This process's samples (shard s holds sample s here) and zeros elsewhere.
+                for (i, row) in summed.samples.chunks(SAMPLE_FIELDS).enumerate() {
+                    let faces = row[2];
+                    assert_eq!(faces > 0.0, i % size == 0, "{case}: sample {i} {row:?}");
+                }
+                for w in &sum.workers {
+                    assert_eq!(w.shards.len(), w.taken.len(), "{case}");
+                }
+            }
+        }
+    }
+
+    /// Buckets go to the reduction in order, each as soon as every active worker's part
+    /// of it is in (while workers still run), added up; the wait counts from the last
+    /// worker's end; after a failure, what is missing goes out as zeros once all have
+    /// ended, so no process is left waiting.
+    #[test]
+    fn buckets_go_out_as_soon_as_every_part_is_in() {
+        let segments: Vec<Range<usize>> = vec![0..10, 10..30, 30..35, 35..70, 70..100];
+        let b = buckets(&segments, &[70, 35, 30, 10, 0], 30);
+        let part = |k: usize, v: i64, m: f64| {
+            Msg::Part(Contribution {
+                bucket: k,
+                max: vec![m; b[k].segments.len()],
+                sum: vec![v; b[k].range.len()],
+            })
+        };
+        let ready = |n: Option<Next>| match n {
+            Some(Next::Ready(c)) => (c.bucket, c.sum, c.max),
+            other => panic!("{other:?}"),
+        };
+        let mut g = Gather::new(&b, 2);
+        assert_eq!(g.next(), None);
+        g.take(part(0, 1, 0.5));
+        assert_eq!(g.next(), None, "one part of two");
+        g.take(part(0, 2, 0.25));
+        assert_eq!(ready(g.next()), (0, vec![3; 30], vec![0.5]));
+        assert_eq!(g.next(), None);
+        g.take(part(1, 1, 1.0));
+        g.take(part(2, 1, 1.0));
+        g.take(Msg::Done(Ok(Vec::new())));
+        assert!(g.finished_at.is_none(), "one worker of two has ended");
+        assert_eq!(g.next(), None);
+        g.take(part(1, -1, 2.0));
+        assert_eq!(ready(g.next()), (1, vec![0; 35], vec![2.0]));
+        g.take(part(2, 5, 0.0));
+        assert_eq!(ready(g.next()), (2, vec![6; 35], vec![1.0; 3]));
+        assert_eq!(g.next(), None, "a worker still runs");
+        g.take(Msg::Done(Ok(Vec::new())));
+        assert!(g.finished_at.is_some());
+        assert_eq!(g.next(), Some(Next::Done));
+        assert_eq!((g.results.len(), g.extra.len()), (2, 3));
+
+        // Worker 0 fails after its first part; worker 1 sends one part and ends.
+        let mut g = Gather::new(&b, 2);
+        g.take(part(0, 4, 1.0));
+        g.take(Msg::Done(Err(Error::Invalid("a failed shard".into()))));
+        g.take(part(1, 7, 3.0));
+        assert_eq!(g.next(), None, "worker 1 still runs");
+        g.take(Msg::Done(Ok(Vec::new())));
+        assert_eq!(ready(g.next()), (0, vec![4; 30], vec![1.0]));
+        assert_eq!(ready(g.next()), (1, vec![7; 35], vec![3.0]));
+        assert_eq!(ready(g.next()), (2, vec![0; 35], vec![0.0; 3]));
+        assert_eq!(g.next(), Some(Next::Done));
+        assert!(g.results.iter().any(Result::is_err));
+    }
 
     #[test]
     fn buckets_tile_the_buffer_at_marks() {
