@@ -648,6 +648,7 @@ mod tests {
 
     /// Rank 0 of `size` processes whose others hold zeros, so every reduction is the
     /// identity; it records each call's operation and bytes and takes [`PAUSE`] over it.
+    /// Its bucket reduction is a non-blocking one that completes only when waited for.
     struct Recorder {
         size: usize,
         calls: Mutex<Vec<(&'static str, usize)>>,
@@ -687,6 +688,28 @@ mod tests {
         }
         fn abort(&self, _: i32) -> ! {
             unreachable!("no test aborts")
+        }
+        fn reduce_buckets(
+            &self,
+            mut outs: Vec<(&mut [f64], &mut [i64])>,
+            next: &mut dyn FnMut() -> Next,
+        ) -> Vec<Contribution> {
+            let mut back = Vec::new();
+            loop {
+                match next() {
+                    Next::Ready(c) => back.push(c),
+                    Next::Wait => {}
+                    Next::Done => break,
+                }
+            }
+            for c in &back {
+                let (max, sum) = &mut outs[c.bucket];
+                max.copy_from_slice(&c.max);
+                sum.copy_from_slice(&c.sum);
+                self.max_f64(max);
+                self.sum_i64(sum);
+            }
+            back
         }
     }
 
@@ -747,8 +770,9 @@ mod tests {
                     assert_eq!(per_bucket, sum.buckets.len(), "{case}: {ops:?}");
                     assert_eq!(calls.len(), 2 * per_bucket + 2, "{case}: {ops:?}");
                     assert!(summed.mispredicted > 0, "{case}");
-                    // The second SUM and the statistics come after the workers end.
-                    assert!(summed.comm_seconds >= 2.0 * PAUSE.as_secs_f64(), "{case}");
+                    // Here every collective completes after the workers end.
+                    let all = calls.len() as f64 * PAUSE.as_secs_f64();
+                    assert!(summed.comm_seconds >= all, "{case}");
                 } else {
                     let plain = [
                         ("max_f64", 8 * sum.segments.len()),
