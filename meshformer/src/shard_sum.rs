@@ -641,6 +641,7 @@ fn buckets(segments: &[Range<usize>], marks_desc: &[usize], least: usize) -> Vec
 mod tests {
     use super::*;
     use crate::ModelConfig;
+    use crate::pipeline::batch_step;
     use std::sync::Mutex;
 
     /// How long each collective of [`Recorder`] takes.
@@ -713,31 +714,55 @@ mod tests {
         }
     }
 
-    /// What a step reports of its collectives is what went through them: the bytes of
-    /// every call, and at least the time of each call it waited for. One process sums
-    /// plainly (MAX, SUM, statistics) even with overlap on; two overlap by bucket from
-    /// the second step (the first has no exponents to guess from). Each worker holds one
-    /// gradient buffer per shard it takes.
+    /// The summed gradient is the batch's (rank 0's shards of it), and what a step
+    /// reports of its collectives is what went through them: the bytes of every call, and
+    /// at least the time of each call it waited for. One process sums plainly (MAX, SUM,
+    /// statistics) even with overlap on; two overlap by bucket from the second step (the
+    /// first has no exponents to guess from), with a second SUM only for wrong guesses.
+    /// Each worker holds one gradient buffer per shard it takes.
     #[test]
-    fn a_step_reports_what_went_through_its_collectives() {
+    fn the_sum_is_the_batch_gradient_and_its_report_is_true() {
         let model = Model::new(ModelConfig::small());
         let loss = LossConfig::default();
         let params = model.init::<f32>(1);
+        // Shards of more than one chunk, and two shards per worker on either layout.
+        let (shards, per) = (8, CHUNK + 1);
+        let count = shards * per;
         let images = Images {
-            count: 4,
+            count,
             rows: 28,
             cols: 28,
-            data: (0..4 * 784).map(|i| (i % 9) as f32 / 9.0).collect(),
+            data: (0..count * 784)
+                .map(|i| ((i * 7 + i / 784) % 11) as f32 / 11.0)
+                .collect(),
         };
-        let batch = [0, 1, 2, 3];
+        let batch: Vec<usize> = (0..count).rev().collect();
         let job = Job {
             model: &model,
             params: &params,
             images: &images,
             batch: &batch,
-            shards: 4,
+            shards,
             loss: &loss,
         };
+        // Rank 0's part of the batch gradient, shard by shard in one forward pass each.
+        let expected = |size: usize| {
+            let mut g = vec![0.0f32; params.len()];
+            let mut ws = Workspace::new(&loss).unwrap();
+            let (mut bufs, mut stats) = (StepBuffers::default(), Vec::new());
+            for s in (0..shards).step_by(size) {
+                let imgs: Vec<&[f32]> = (batch[s * per..(s + 1) * per].iter())
+                    .map(|&i| images.image(i))
+                    .collect();
+                let scale = -1.0 / count as f64;
+                batch_step(
+                    &model, &params, &mut g, &imgs, scale, &loss, &mut ws, &mut bufs, &mut stats,
+                )
+                .unwrap();
+            }
+            g
+        };
+        let expected = [expected(1), expected(2)];
         let mut grads = vec![0.0f32; params.len()];
         for (size, overlap) in [(1, false), (1, true), (2, false), (2, true)] {
             let comm = Recorder {
@@ -747,7 +772,8 @@ mod tests {
             let mut sum = ShardSum::new(&model, &loss, 2).unwrap();
             sum.overlap = overlap;
             assert!(sum.buckets.len() > 1, "the check needs several buckets");
-            for step in 1..=2 {
+            // Step 2 guesses every exponent wrong, step 3 every one right (same gradient).
+            for step in 1..=3 {
                 if step == 2 {
                     // Exponents too small to keep: every non-zero tensor is summed again.
                     let e = sum.exps.as_mut().unwrap();
@@ -768,8 +794,9 @@ mod tests {
                     // A MAX and a SUM per bucket, then the tensors summed again, if any.
                     let per_bucket = ops.iter().filter(|o| **o == "max_f64").count();
                     assert_eq!(per_bucket, sum.buckets.len(), "{case}: {ops:?}");
-                    assert_eq!(calls.len(), 2 * per_bucket + 2, "{case}: {ops:?}");
-                    assert!(summed.mispredicted > 0, "{case}");
+                    let again = usize::from(step == 2);
+                    assert_eq!(calls.len(), 2 * per_bucket + again + 1, "{case}: {ops:?}");
+                    assert_eq!(summed.mispredicted > 0, step == 2, "{case}");
                     // Here every collective completes after the workers end.
                     let all = calls.len() as f64 * PAUSE.as_secs_f64();
                     assert!(summed.comm_seconds >= all, "{case}");
@@ -784,10 +811,24 @@ mod tests {
                     assert!(summed.comm_seconds >= 3.0 * PAUSE.as_secs_f64(), "{case}");
                 }
                 assert!(summed.finite && grads.iter().any(|&g| g != 0.0), "{case}");
-                // This process's samples (shard s holds sample s here) and zeros elsewhere.
+                // f32 gradients of other groupings of the same images: within 1e-4 of each
+                // tensor's largest entry, or 1e-7 of the largest of all for tensors whose
+                // gradient cancels to rounding noise (some biases' reach 1e-12).
+                let want = &expected[size - 1];
+                let largest = want.iter().fold(0.0f32, |m, x| m.max(x.abs()));
+                for r in &sum.segments {
+                    let top = want[r.clone()].iter().fold(0.0f32, |m, x| m.max(x.abs()));
+                    for i in r.clone() {
+                        let (a, b) = (grads[i], want[i]);
+                        let tol = 1e-4 * top + 1e-7 * largest;
+                        assert!((a - b).abs() <= tol, "{case}: entry {i}: {a} vs {b}");
+                    }
+                }
+                // This process's samples and zeros elsewhere.
                 for (i, row) in summed.samples.chunks(SAMPLE_FIELDS).enumerate() {
                     let faces = row[2];
-                    assert_eq!(faces > 0.0, i % size == 0, "{case}: sample {i} {row:?}");
+                    let mine = (i / per) % size == 0;
+                    assert_eq!(faces > 0.0, mine, "{case}: sample {i} {row:?}");
                 }
                 for w in &sum.workers {
                     assert_eq!(w.shards.len(), w.taken.len(), "{case}");
