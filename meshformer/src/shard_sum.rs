@@ -904,6 +904,8 @@ mod tests {
         let b = buckets(&segments, &[70, 35, 30, 10, 0], 1000);
         assert_eq!(b.len(), 1);
         assert_eq!((b[0].range.clone(), b[0].segments.clone()), (0..100, 0..5));
+        // No entries, no bucket.
+        assert!(buckets(&[], &[0], 1).is_empty());
     }
 
     #[test]
