@@ -228,13 +228,7 @@ impl ShardSum {
         }
         let t0 = Instant::now();
         comm.max_f64(&mut max);
-        let mut comm_seconds = t0.elapsed().as_secs_f64();
-        let mut summed = Summed {
-            samples,
-            finite: max.iter().all(|m| m.is_finite()),
-            comm_bytes: 8 * (max.len() + self.acc.len()),
-            ..Summed::default()
-        };
+        let mut summed = self.report(samples, &max, t0.elapsed().as_secs_f64());
         if !summed.finite {
             return Ok(summed);
         }
@@ -242,8 +236,7 @@ impl ShardSum {
         self.accumulate(&exps, None);
         let t1 = Instant::now();
         comm.sum_i64(&mut self.acc);
-        comm_seconds += t1.elapsed().as_secs_f64();
-        summed.comm_seconds = comm_seconds;
+        summed.comm_seconds += t1.elapsed().as_secs_f64();
         self.finish(&exps, grads);
         self.exps = Some(exps);
         Ok(summed)
@@ -307,13 +300,7 @@ impl ShardSum {
             .map_or(0.0, |t| t.elapsed().as_secs_f64());
         let results = gather.results;
         let samples = samples_of(job.batch.len(), results)?;
-        let mut summed = Summed {
-            samples,
-            finite: gmax.iter().all(|m| m.is_finite()),
-            comm_bytes: 8 * (gmax.len() + self.acc.len()),
-            comm_seconds: t_wait,
-            ..Summed::default()
-        };
+        let mut summed = self.report(samples, &gmax, t_wait);
         if !summed.finite {
             return Ok(summed);
         }
@@ -340,6 +327,17 @@ impl ShardSum {
         self.finish(&exps, grads);
         self.exps = Some(exps);
         Ok(summed)
+    }
+
+    /// A step's statistics after its MAX of `max` and its first SUM of every entry.
+    fn report(&self, samples: Vec<f64>, max: &[f64], comm_seconds: f64) -> Summed {
+        Summed {
+            samples,
+            finite: max.iter().all(|m| m.is_finite()),
+            comm_seconds,
+            comm_bytes: 8 * (max.len() + self.acc.len()),
+            mispredicted: 0,
+        }
     }
 
     /// `acc = Σ round(g · 2^e)` over this process's shards: every entry, or (`only`) the
