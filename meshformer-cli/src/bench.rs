@@ -45,11 +45,24 @@ pub struct BenchArgs {
     /// MNIST directory.
     #[arg(long, default_value = "data/mnist")]
     data: std::path::PathBuf,
+    /// Template sides to time a training step at (the first preset's width), each with
+    /// global attention and with every --windows side that fits (none: skip).
+    #[arg(long, value_delimiter = ',', default_values_t = [9usize, 17, 33], value_parser = clap::value_parser!(u32).range(3..=64).map(|v| v as usize))]
+    sides: Vec<usize>,
+    /// Attention windows timed beside global attention at each side.
+    #[arg(long, value_delimiter = ',', default_values_t = [5usize], value_parser = clap::value_parser!(u32).range(3..=63).map(|v| v as usize))]
+    windows: Vec<usize>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
+}
+
+/// Resets the peak resident set size to the current one (Linux `clear_refs` 5), so that
+/// the next [`peak_rss`] is the peak since now.
+fn reset_peak_rss() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
 }
 
 /// Peak resident set size of this process (Linux `VmHWM`), in bytes.
@@ -75,21 +88,14 @@ pub fn run(a: BenchArgs) -> Result<()> {
         tc.threads = a.threads;
         tc.shards = a.shards;
         tc.train_n = 0;
-        let mut trainer = Trainer::new(tc)?.with_overlap(a.overlap);
-        trainer.join(comm.clone(), &images)?;
-        trainer.step(&images)?; // warm-up
-        let (mut times, mut comm_s) = (Vec::new(), Vec::new());
-        let (mut comm_bytes, mut resummed) = (0, 0);
-        for _ in 0..a.reps.max(1) {
-            let t0 = Instant::now();
-            let s = trainer.step(&images)?;
-            times.push(t0.elapsed().as_secs_f64());
-            comm_s.push(s.comm_seconds);
-            comm_bytes = s.comm_bytes;
-            resummed += s.resummed;
-        }
-        let train_step_s = median(times);
-        let train_comm_s = median(comm_s);
+        let t = time_steps(
+            Trainer::new(tc)?.with_overlap(a.overlap),
+            a.reps,
+            &comm,
+            &images,
+        )?;
+        let (train_step_s, train_comm_s, comm_bytes, resummed) =
+            (t.step_s, t.comm_s, t.comm_bytes, t.resummed);
         let model = Model::new(cfg);
         let mut entry = json!({"train_step_s": train_step_s, "train_batch": a.train_batch,
             "shards": a.shards, "train_comm_s": train_comm_s,
@@ -146,6 +152,10 @@ pub fn run(a: BenchArgs) -> Result<()> {
             );
         }
     }
+    if let Some(first) = a.presets.first().filter(|_| !a.sides.is_empty()) {
+        let templates = time_templates(&a, *first, &comm, &images)?;
+        out.insert("templates".into(), templates);
+    }
     out.insert("peak_rss_bytes".into(), json!(peak_rss()));
     out.insert("threads".into(), json!(a.threads));
     out.insert("processes".into(), json!(processes));
@@ -158,4 +168,91 @@ pub fn run(a: BenchArgs) -> Result<()> {
         eprintln!("peak RSS {:.1} MB", peak_rss().unwrap_or(0) as f64 / 1e6);
     }
     Ok(())
+}
+
+/// Median timings of a trainer's steps (after one untimed step).
+struct StepTimes {
+    step_s: f64,
+    comm_s: f64,
+    comm_bytes: usize,
+    resummed: usize,
+}
+
+fn time_steps(
+    mut trainer: Trainer,
+    reps: usize,
+    comm: &std::rc::Rc<dyn meshformer::collective::Collective>,
+    images: &meshformer::Images,
+) -> Result<StepTimes> {
+    trainer.join(comm.clone(), images)?;
+    trainer.step(images)?; // warm-up
+    let (mut times, mut comm_s) = (Vec::new(), Vec::new());
+    let (mut comm_bytes, mut resummed) = (0, 0);
+    for _ in 0..reps.max(1) {
+        let t0 = Instant::now();
+        let s = trainer.step(images)?;
+        times.push(t0.elapsed().as_secs_f64());
+        comm_s.push(s.comm_seconds);
+        comm_bytes = s.comm_bytes;
+        resummed += s.resummed;
+    }
+    Ok(StepTimes {
+        step_s: median(times),
+        comm_s: median(comm_s),
+        comm_bytes,
+        resummed,
+    })
+}
+
+/// A training step of `preset`'s width at each template side, with global attention and
+/// with each window that fits: `{"global": {"9": {...}}, "window_5": {...}}`, each entry
+/// with the step time, the time per vertex, its ratio to the smallest side's and the peak
+/// resident memory of that configuration's steps.
+fn time_templates(
+    a: &BenchArgs,
+    preset: Preset,
+    comm: &std::rc::Rc<dyn meshformer::collective::Collective>,
+    images: &meshformer::Images,
+) -> Result<serde_json::Value> {
+    let mut attentions: Vec<Option<usize>> = vec![None];
+    attentions.extend(a.windows.iter().map(|&w| Some(w)));
+    let mut out = serde_json::Map::new();
+    for window in attentions {
+        let key = window.map_or_else(|| "global".to_string(), |w| format!("window_{w}"));
+        let mut sizes = serde_json::Map::new();
+        let mut base: Option<f64> = None;
+        for &side in &a.sides {
+            let mut cfg = preset.config();
+            cfg.grid = side;
+            cfg.window = window;
+            if window.is_some_and(|w| w > side) {
+                continue;
+            }
+            let mut tc = TrainConfig::recipe(cfg);
+            tc.batch = a.train_batch;
+            tc.threads = a.threads;
+            tc.shards = a.shards;
+            tc.train_n = 0;
+            reset_peak_rss();
+            let t = time_steps(Trainer::new(tc)?, a.reps, comm, images)?;
+            let per_vertex = t.step_s / (side * side) as f64;
+            let ratio = per_vertex / *base.get_or_insert(per_vertex);
+            if !a.json && comm.rank() == 0 {
+                eprintln!(
+                    "{key:<9} side {side:>2} ({:>4} vertices) train step {:.4} s, {:.3} ms per vertex ({ratio:.2}× the smallest side's)",
+                    side * side,
+                    t.step_s,
+                    1e3 * per_vertex
+                );
+            }
+            sizes.insert(
+                side.to_string(),
+                json!({"vertices": side * side, "train_step_s": t.step_s,
+                    "step_s_per_vertex": per_vertex, "per_vertex_ratio": ratio,
+                    "peak_rss_bytes": peak_rss()}),
+            );
+        }
+        out.insert(key, serde_json::Value::Object(sizes));
+    }
+    Ok(json!({"preset": preset.name(), "train_batch": a.train_batch, "sizes": out}))
 }

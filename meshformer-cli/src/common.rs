@@ -69,6 +69,25 @@ pub fn budget(s: &str) -> std::result::Result<usize, String> {
     }
 }
 
+/// An attention window as given: a side, or global attention.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Window(pub Option<usize>);
+
+/// An attention window: an odd whole number of at least 3, or `global`. (Whether it fits
+/// the template side is the library's check.)
+pub fn window(s: &str) -> std::result::Result<Window, String> {
+    if s.eq_ignore_ascii_case("global") {
+        return Ok(Window(None));
+    }
+    match s.parse::<usize>() {
+        Ok(w) if w >= 3 && w % 2 == 1 => Ok(Window(Some(w))),
+        Ok(w) => Err(format!(
+            "{w} is not an odd window side of at least 3; `global` attends to every vertex"
+        )),
+        Err(_) => Err(format!("{s:?} is neither a whole number nor `global`")),
+    }
+}
+
 /// Clap value parsers for numeric flags: each names its range, and clap names the flag.
 pub mod ranges {
     fn number(s: &str) -> Result<f64, String> {

@@ -216,13 +216,7 @@ pub fn run_attention(a: AttentionArgs) -> Result<()> {
         }
     }
     // Self-attention of the geometry head (softmax of A, mean over heads) as dot sizes.
-    let hp = &cache.head.probs;
-    let mut selfw = vec![0.0f64; n];
-    for p in hp {
-        for j in 0..n {
-            selfw[j] += p[[a.vertex, j]] as f64 / hp.len() as f64;
-        }
-    }
+    let selfw = model.head_attention(&cache, 0, a.vertex);
     let verts = out.points();
     let mesh = mesh_from(verts.clone(), out.surface_f64())?;
     let base = picture(&mesh, img, VIEW_SIDE, VIEW_SIDE, SCALE)?;

@@ -138,6 +138,19 @@ pub struct TrainArgs {
     /// Template of the query points.
     #[arg(long, value_parser = crate::common::choice(&Template::ALL, Template::name), ignore_case = true, default_value_t = Template::Hex)]
     template: Template,
+    /// Template side n: n × n query points and vertices (the preset's unless given: 9 for
+    /// small, 17 for fine).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(3..=64).map(|v| v as usize))]
+    side: Option<usize>,
+    /// The decoder's attention window: w × w template neighbours per vertex (odd, 3 to the
+    /// side), or `global` (the preset's unless given).
+    #[arg(long, value_parser = crate::common::window)]
+    window: Option<crate::common::Window>,
+    /// Start from this model file's parameters instead of a random initialisation (an
+    /// architecture that differs only in the template, e.g. the small model continued on
+    /// the fine preset's 17 × 17 template).
+    #[arg(long)]
+    init_from: Option<PathBuf>,
 }
 
 /// Signals received: the first asks for a checkpoint at the next step boundary (through
@@ -173,6 +186,9 @@ fn request(a: &TrainArgs, m: &ArgMatches) -> RunRequest {
     definition.preset = when(given("preset"), a.preset);
     definition.template = when(given("template"), a.template);
     definition.surf_bias = when(given("surf_bias"), a.surf_bias);
+    definition.side = a.side;
+    definition.window = a.window.map(|w| w.0);
+    definition.init_from = a.init_from.clone();
     definition.batch = when(given("batch"), a.batch);
     definition.lr = when(given("lr"), a.lr);
     definition.warmup = when(given("warmup"), a.warmup);

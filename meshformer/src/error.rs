@@ -118,6 +118,9 @@ pub enum Error {
         /// The names there are.
         expected: String,
     },
+    /// An architecture that cannot be built, naming the field.
+    #[error("{0}")]
+    Architecture(String),
     /// Something that must hold at least one item holds none (a batch, a training set) or
     /// a count that must be at least 1 is 0.
     #[error("empty {0}: at least one is needed")]

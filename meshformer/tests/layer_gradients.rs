@@ -10,9 +10,11 @@ use meshformer::layers::blocks::{
 use meshformer::layers::gelu::{gelu_backward, gelu_forward};
 use meshformer::layers::layer_norm::{LayerNorm, LayerNormCache};
 use meshformer::layers::linear::Linear;
+use meshformer::layers::local_attention::Neighbourhood;
 use meshformer::layers::mlp::{Mlp, MlpCache};
 use ndarray::Array2;
 use proptest::prelude::*;
+use std::sync::Arc;
 
 fn values(n: usize, seed: u64, scale: f64) -> Vec<f64> {
     let mut s = seed.wrapping_add(0x9E3779B97F4A7C15);
@@ -69,6 +71,39 @@ fn check(
         }
     }
     Ok(())
+}
+
+/// Self-attention's parameter and input gradients.
+fn check_self_attention(a: &Attention, p: &[f64], n: usize, samples: usize, d: usize, seed: u64) -> Result<(), TestCaseError> {
+    check(p, &[mat(samples * n, d, seed + 1)],
+        &|p, x| { let mut c = AttentionCache::default(); a.forward(p, x[0].view(), None, samples, &mut c); c.out },
+        &|p, g, x, dy| {
+            let mut c = AttentionCache::default();
+            a.forward(p, x[0].view(), None, samples, &mut c);
+            a.backward(p, g, &mut c, x[0].view(), None, dy.view());
+            vec![c.dx]
+        })
+}
+
+/// The geometry head's gradients, both outputs at once: y = [vertices | S] (n × (2 + n)).
+fn check_head(h: &GeometryHead, p: &[f64], n: usize, samples: usize, d: usize, seed: u64) -> Result<(), TestCaseError> {
+    let bias = mat(n, 2, seed + 3).mapv(|v| v * 0.5);
+    let joined = |v: Array2<f64>, s: Array2<f64>| ndarray::concatenate(ndarray::Axis(1), &[v.view(), s.view()]).unwrap();
+    check(p, &[mat(samples * n, d, seed + 1)],
+        &|p, x| {
+            let mut c = GeometryHeadCache::default();
+            h.forward(p, x[0].view(), bias.view(), samples, &mut c);
+            h.surface_full(p, &mut c);
+            joined(c.verts, c.surface)
+        },
+        &|p, g, x, dy| {
+            let mut c = GeometryHeadCache::default();
+            h.forward(p, x[0].view(), bias.view(), samples, &mut c);
+            let dv = dy.slice(ndarray::s![.., 0..2]).to_owned();
+            let ds = dy.slice(ndarray::s![.., 2..]).to_owned();
+            h.surface_full_backward(p, g, &mut c, ds.view());
+            vec![h.backward(p, g, &mut c, dv.view()).to_owned()]
+        })
 }
 
 proptest! {
@@ -133,15 +168,7 @@ proptest! {
         let d = heads * dk;
         let mut l = Layout::default();
         let a = Attention::new(&mut l, "attn", d, heads);
-        let p = values(l.len(), seed, 0.8);
-        check(&p, &[mat(samples * n, d, seed + 1)],
-            &|p, x| { let mut c = AttentionCache::default(); a.forward(p, x[0].view(), None, samples, &mut c); c.out },
-            &|p, g, x, dy| {
-                let mut c = AttentionCache::default();
-                a.forward(p, x[0].view(), None, samples, &mut c);
-                a.backward(p, g, &mut c, x[0].view(), None, dy.view());
-                vec![c.dx]
-            })?;
+        check_self_attention(&a, &values(l.len(), seed, 0.8), n, samples, d, seed)?;
     }
 
     #[test]
@@ -179,27 +206,61 @@ proptest! {
 
     #[test]
     fn geometry_head(n in 2usize..11, samples in 1usize..3, heads in 1usize..3, dk in 1usize..4, hid in 1usize..5, seed in 0u64..1000) {
-        // Both outputs at once: y = [vertices | S] (n × (2 + n)).
         let d = heads * dk;
         let mut l = Layout::default();
         let h = GeometryHead::new(&mut l, "head", d, heads, hid);
+        check_head(&h, &values(l.len(), seed, 0.8), n, samples, d, seed)?;
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(12))]
+
+    #[test]
+    fn attention_local(side in 1usize..6, window in 1usize..5, samples in 1usize..3, heads in 1usize..3, dk in 1usize..4, seed in 0u64..1000) {
+        let d = heads * dk;
+        let mut l = Layout::default();
+        let nb = Arc::new(Neighbourhood::grid(side, window));
+        let a = Attention::new(&mut l, "attn", d, heads).with_neighbourhood(Some(nb));
+        check_self_attention(&a, &values(l.len(), seed, 0.8), side * side, samples, d, seed)?;
+    }
+
+    #[test]
+    fn geometry_head_local(side in 2usize..5, window in 1usize..5, samples in 1usize..3, heads in 1usize..3, dk in 1usize..4, hid in 1usize..5, seed in 0u64..1000) {
+        let d = heads * dk;
+        let mut l = Layout::default();
+        let nb = Arc::new(Neighbourhood::grid(side, window));
+        let h = GeometryHead::new(&mut l, "head", d, heads, hid).with_neighbourhood(Some(nb));
+        check_head(&h, &values(l.len(), seed, 0.8), side * side, samples, d, seed)?;
+    }
+
+    /// A window covering the whole grid is global attention: the same outputs and
+    /// gradients, and a smaller one differs.
+    #[test]
+    fn a_window_over_the_whole_grid_is_global_attention(side in 2usize..6, samples in 1usize..3, heads in 1usize..3, dk in 1usize..4, seed in 0u64..1000) {
+        let (n, d) = (side * side, heads * dk);
+        let mut l = Layout::default();
+        let global = Attention::new(&mut l, "attn", d, heads);
+        let whole = global.clone().with_neighbourhood(Some(Arc::new(Neighbourhood::grid(side, side + 2))));
         let p = values(l.len(), seed, 0.8);
-        let bias = mat(n, 2, seed + 3).mapv(|v| v * 0.5);
-        let joined = |v: Array2<f64>, s: Array2<f64>| ndarray::concatenate(ndarray::Axis(1), &[v.view(), s.view()]).unwrap();
-        check(&p, &[mat(samples * n, d, seed + 1)],
-            &|p, x| {
-                let mut c = GeometryHeadCache::default();
-                h.forward(p, x[0].view(), bias.view(), samples, &mut c);
-                h.surface_full(p, &mut c);
-                joined(c.verts, c.surface)
-            },
-            &|p, g, x, dy| {
-                let mut c = GeometryHeadCache::default();
-                h.forward(p, x[0].view(), bias.view(), samples, &mut c);
-                let dv = dy.slice(ndarray::s![.., 0..2]).to_owned();
-                let ds = dy.slice(ndarray::s![.., 2..]).to_owned();
-                h.surface_full_backward(p, g, &mut c, ds.view());
-                vec![h.backward(p, g, &mut c, dv.view()).to_owned()]
-            })?;
+        let x = mat(samples * n, d, seed + 1);
+        let dy = mat(samples * n, d, seed + 2);
+        let run = |a: &Attention| {
+            let mut c = AttentionCache::default();
+            a.forward(&p, x.view(), None, samples, &mut c);
+            let mut g = vec![0.0; p.len()];
+            a.backward(&p, &mut g, &mut c, x.view(), None, dy.view());
+            (c.out, c.dx, g)
+        };
+        let (a, b) = (run(&global), run(&whole));
+        let close = |u: &[f64], v: &[f64]| u.iter().zip(v).all(|(x, y)| (x - y).abs() <= 1e-12 * (1.0 + x.abs()));
+        prop_assert!(close(a.0.as_slice().unwrap(), b.0.as_slice().unwrap()));
+        prop_assert!(close(a.1.as_slice().unwrap(), b.1.as_slice().unwrap()));
+        prop_assert!(close(&a.2, &b.2));
+        if side >= 3 {
+            let narrow = global.clone().with_neighbourhood(Some(Arc::new(Neighbourhood::grid(side, side - 1))));
+            let c = run(&narrow);
+            prop_assert!(!close(a.0.as_slice().unwrap(), c.0.as_slice().unwrap()));
+        }
     }
 }

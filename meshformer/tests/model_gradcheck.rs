@@ -33,7 +33,20 @@ fn loss(
 
 #[test]
 fn every_parameter_tensor_matches_finite_differences() {
+    every_tensor_matches(ModelConfig::tiny());
+}
+
+/// The same check on a 17 × 17 template (289 vertices) with a 5 × 5 attention window in
+/// the decoder and the geometry head.
+#[test]
+fn every_parameter_tensor_matches_finite_differences_at_side_17_with_local_attention() {
     let mut config = ModelConfig::tiny();
+    config.grid = 17;
+    config.window = Some(5);
+    every_tensor_matches(config);
+}
+
+fn every_tensor_matches(mut config: ModelConfig) {
     // Start with faces visible so every path carries gradient.
     config.surf_bias = 1.0;
     let model = Model::new(config);

@@ -185,3 +185,79 @@ fn missing_vendored_data_says_where_it_looked() {
     }
     assert!(!dir.path().join("run").exists());
 }
+
+/// A run on another template side with a local attention window: the side and window are
+/// the run's, a resume that changes either is refused by name, an impossible window is an
+/// error naming the field, and a warm start takes another side's parameters as they are.
+#[test]
+fn template_side_window_and_warm_start_are_part_of_the_run() {
+    let stop = AtomicBool::new(false);
+    let coarse = tempfile::tempdir().unwrap();
+    train(&tiny(coarse.path(), 2), &mut Silent, &stop).unwrap();
+    let coarse_ck = coarse.path().join("checkpoint.safetensors");
+
+    let dir = tempfile::tempdir().unwrap();
+    let mut req = tiny(dir.path(), 2);
+    req.definition.side = Some(5);
+    req.definition.window = Some(Some(3));
+    req.definition.init_from = Some(coarse_ck.clone());
+    req.length.stop_after = Some(1);
+    train(&req, &mut Silent, &stop).unwrap();
+    let ck = meshformer::checkpoint::load(&dir.path().join("checkpoint.safetensors")).unwrap();
+    assert_eq!((ck.model.config.grid, ck.model.config.window), (5, Some(3)));
+    // The warm start began at the coarse run's parameters: one step moved them only a little.
+    let start = meshformer::checkpoint::load(&coarse_ck).unwrap().params;
+    let moved = ck.params.iter().zip(&start).filter(|(a, b)| a != b).count();
+    let far = ck
+        .params
+        .iter()
+        .zip(&start)
+        .filter(|(a, b)| (*a - *b).abs() > 0.01)
+        .count();
+    assert!(
+        moved > 0 && far < start.len() / 100,
+        "{moved} moved, {far} far"
+    );
+
+    for (field, change) in [("--side 9", 0), ("--window global", 1)] {
+        let mut other = tiny(dir.path(), 2).with_mode(StartMode::Resume);
+        match change {
+            0 => other.definition.side = Some(9),
+            _ => other.definition.window = Some(None),
+        }
+        match train(&other, &mut Silent, &stop) {
+            Err(e @ Error::ResumeRefused { .. }) => {
+                assert!(e.to_string().contains(field), "{e}")
+            }
+            r => panic!("{r:?}"),
+        }
+    }
+    let mut same = tiny(dir.path(), 2).with_mode(StartMode::Resume);
+    same.definition.side = Some(5);
+    same.definition.window = Some(Some(3));
+    let end = train(&same, &mut Silent, &stop).unwrap();
+    assert!(matches!(end, RunEnd::Finished { step: 2, .. }), "{end:?}");
+
+    let wide = tempfile::tempdir().unwrap();
+    let mut req = tiny(wide.path(), 2);
+    req.definition.window = Some(Some(5));
+    match train(&req, &mut Silent, &stop) {
+        Err(e @ Error::Architecture(_)) => {
+            assert!(e.to_string().contains("window must be"), "{e}")
+        }
+        r => panic!("{r:?}"),
+    }
+    assert!(!wide.path().join("checkpoint.safetensors").exists());
+
+    // A model of another width does not fit, and says which tensor.
+    let small = tempfile::tempdir().unwrap();
+    let mut req = tiny(small.path(), 2);
+    req.definition.preset = Some(Preset::Small);
+    req.definition.init_from = Some(coarse_ck);
+    match train(&req, &mut Silent, &stop) {
+        Err(e @ Error::Checkpoint { .. }) => {
+            assert!(e.to_string().contains("does not fit"), "{e}")
+        }
+        r => panic!("{r:?}"),
+    }
+}

@@ -215,27 +215,83 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<Checkpoint, Error> {
 /// Rejects architectures that cannot be built (so a corrupt description is an error, not a
 /// panic or a huge allocation).
 pub fn validate_config(c: &ModelConfig) -> Result<(), String> {
-    let ok = c.image == crate::io::data::VIEW_SIDE
-        && c.patch > 0
-        && c.image.is_multiple_of(c.patch)
-        && (1..=4096).contains(&c.hidden)
-        && (1..=64).contains(&c.heads)
-        && c.hidden.is_multiple_of(c.heads)
-        && c.enc_blocks <= 64
-        && c.dec_blocks <= 64
-        && (1..=16384).contains(&c.enc_mlp)
-        && (1..=16384).contains(&c.dec_mlp)
-        && (2..=64).contains(&c.grid)
-        && (1..=16384).contains(&c.fourier_freqs)
-        && (1..=4096).contains(&c.surf_hidden)
-        && c.vertex_kappa > 0.0
-        && c.vertex_kappa < 1.0
-        && c.fourier_sigma.is_finite()
-        && c.surf_bias.is_finite()
-        && c.surf_w_scale.is_finite();
-    if ok {
-        Ok(())
-    } else {
-        Err(format!("unsupported architecture {c:?}"))
+    let view = crate::io::data::VIEW_SIDE;
+    let window_ok = c
+        .window
+        .is_none_or(|w| w % 2 == 1 && (3..=c.grid).contains(&w));
+    // (field, holds, what it must be): the first that fails names the error.
+    let checks = [
+        ("image", c.image == view, format!("the view side {view}")),
+        (
+            "patch",
+            c.patch > 0 && c.image.is_multiple_of(c.patch),
+            "a divisor of the view side".into(),
+        ),
+        ("hidden", (1..=4096).contains(&c.hidden), "1 to 4096".into()),
+        ("heads", (1..=64).contains(&c.heads), "1 to 64".into()),
+        (
+            "hidden",
+            c.hidden.is_multiple_of(c.heads.max(1)),
+            "a multiple of heads".into(),
+        ),
+        ("enc_blocks", c.enc_blocks <= 64, "at most 64".into()),
+        ("dec_blocks", c.dec_blocks <= 64, "at most 64".into()),
+        (
+            "enc_mlp",
+            (1..=16384).contains(&c.enc_mlp),
+            "1 to 16384".into(),
+        ),
+        (
+            "dec_mlp",
+            (1..=16384).contains(&c.dec_mlp),
+            "1 to 16384".into(),
+        ),
+        (
+            "grid",
+            (2..=64).contains(&c.grid),
+            "a template side of 2 to 64".into(),
+        ),
+        (
+            "window",
+            window_ok,
+            "an odd window side from 3 to the template side".into(),
+        ),
+        (
+            "fourier_freqs",
+            (1..=16384).contains(&c.fourier_freqs),
+            "1 to 16384".into(),
+        ),
+        (
+            "surf_hidden",
+            (1..=4096).contains(&c.surf_hidden),
+            "1 to 4096".into(),
+        ),
+        (
+            "vertex_kappa",
+            c.vertex_kappa > 0.0 && c.vertex_kappa < 1.0,
+            "in (0, 1)".into(),
+        ),
+        (
+            "fourier_sigma",
+            c.fourier_sigma.is_finite(),
+            "finite".into(),
+        ),
+        ("surf_bias", c.surf_bias.is_finite(), "finite".into()),
+        ("surf_w_scale", c.surf_w_scale.is_finite(), "finite".into()),
+    ];
+    match checks.into_iter().find(|(_, ok, _)| !ok) {
+        None => Ok(()),
+        Some((field, _, want)) => Err(format!(
+            "unsupported architecture: {field} must be {want}, not {}",
+            field_value(c, field)
+        )),
     }
+}
+
+/// A field of the architecture as the checkpoint's JSON writes it.
+fn field_value(c: &ModelConfig, field: &str) -> String {
+    serde_json::to_value(c)
+        .ok()
+        .and_then(|v| v.get(field).map(|x| x.to_string()))
+        .unwrap_or_else(|| "nothing".into())
 }

@@ -10,19 +10,22 @@ pub enum Preset {
     Tiny,
     /// The shipped model's architecture.
     Small,
+    /// The small architecture on a 17 × 17 template (289 vertices).
+    Fine,
     /// The paper's architecture.
     Paper,
 }
 
 impl Preset {
     /// Every preset, smallest first.
-    pub const ALL: [Preset; 3] = [Preset::Tiny, Preset::Small, Preset::Paper];
+    pub const ALL: [Preset; 4] = [Preset::Tiny, Preset::Small, Preset::Fine, Preset::Paper];
 
     /// Its name (as in checkpoints and on the command line).
     pub fn name(self) -> &'static str {
         match self {
             Preset::Tiny => "tiny",
             Preset::Small => "small",
+            Preset::Fine => "fine",
             Preset::Paper => "paper",
         }
     }
@@ -32,6 +35,7 @@ impl Preset {
         match self {
             Preset::Tiny => ModelConfig::tiny(),
             Preset::Small => ModelConfig::small(),
+            Preset::Fine => ModelConfig::fine(),
             Preset::Paper => ModelConfig::paper(),
         }
     }
@@ -92,6 +96,11 @@ pub struct ModelConfig {
     pub grid: usize,
     /// Template kind.
     pub template: Template,
+    /// Side w of the decoder's attention window over the template (w × w neighbours per
+    /// vertex, in its self-attention and the geometry head's vertex softmax), or `None`:
+    /// global attention.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window: Option<usize>,
     /// Fourier frequencies (features = 2 × this).
     pub fourier_freqs: usize,
     /// Standard deviation of the Fourier matrix B.
@@ -123,6 +132,7 @@ impl ModelConfig {
             dec_mlp: 512,
             grid: 9,
             template: Template::Hex,
+            window: None,
             fourier_freqs: 128,
             fourier_sigma: 10.0,
             fourier_seed: 0,
@@ -143,6 +153,16 @@ impl ModelConfig {
             dec_blocks: 2,
             dec_mlp: 128,
             ..Self::paper()
+        }
+    }
+
+    /// The fine preset: the small architecture on a 17 × 17 template (289 vertices). No
+    /// parameter depends on the template, so a small model's parameters start it.
+    pub fn fine() -> Self {
+        ModelConfig {
+            name: "fine".into(),
+            grid: 17,
+            ..Self::small()
         }
     }
 

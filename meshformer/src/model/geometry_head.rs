@@ -27,15 +27,17 @@
 //! Backward: with `D_h` the total gradient reaching `A_h` (softmax path, plus the S path at
 //! the evaluated pairs), `dQ_h = (D_h + D_hᵀ) Q_h / √d_k`.
 
-use crate::model::layers::attention::{attend, softmax_rows_backward};
+use crate::model::layers::attention::{attend_within, softmax_rows_backward};
 use crate::model::layers::layer_norm::{LayerNorm, LayerNormCache};
 use crate::model::layers::linear::Linear;
+use crate::model::layers::local_attention::{Neighbourhood, attend_local_backward};
 use crate::model::layers::mlp::{Mlp, MlpCache};
 use crate::model::layers::{ensure, lane_dot};
 use crate::model::params::Layout;
 use crate::model::real::Real;
 use ndarray::linalg::general_mat_mul;
 use ndarray::{Array2, ArrayView2, Zip, s};
+use std::sync::Arc;
 
 /// The geometry head.
 #[derive(Debug, Clone)]
@@ -47,6 +49,9 @@ pub struct GeometryHead {
     /// The S-MLP over the head axis (heads → hidden → 1).
     pub surf: Mlp,
     heads: usize,
+    /// Each vertex's keys in the vertex softmax, or `None`: every vertex. S needs no
+    /// neighbourhood: it is evaluated at whatever pairs are asked.
+    local: Option<Arc<Neighbourhood>>,
 }
 
 /// One unordered vertex pair `i ≤ j` of one sample of a batch, where S is evaluated.
@@ -87,6 +92,7 @@ pub struct GeometryHeadCache<T> {
     dy: Array2<T>,
     dq: Array2<T>,
     dvv: Array2<T>,
+    dk: Array2<T>,
     da: Array2<T>,
     dxn: Array2<T>,
 }
@@ -114,6 +120,30 @@ impl GeometryHead {
             out: Linear::new(layout, &format!("{name}.out"), d, 2),
             surf: Mlp::new(layout, &format!("{name}.surf"), heads, surf_hidden, 1),
             heads,
+            local: None,
+        }
+    }
+
+    /// The same head with its vertex softmax restricted to each vertex's neighbourhood
+    /// (see [`crate::model::layers::local_attention`]); the parameters are the same.
+    pub fn with_neighbourhood(mut self, nb: Option<Arc<Neighbourhood>>) -> Self {
+        self.local = nb;
+        self
+    }
+
+    /// The vertex softmax of the last forward pass at vertex `i` of sample `smp`, head `h`,
+    /// over all n vertices (zero outside a neighbourhood).
+    pub fn attention_row<T: Real>(
+        &self,
+        c: &GeometryHeadCache<T>,
+        smp: usize,
+        h: usize,
+        i: usize,
+    ) -> Vec<f64> {
+        let p = &c.probs[smp * self.heads + h];
+        match &self.local {
+            None => p.row(i).iter().map(|v| v.f64()).collect(),
+            Some(nb) => nb.scatter_row(p, i),
         }
     }
 
@@ -136,7 +166,8 @@ impl GeometryHead {
         c.s_pairs.clear();
         c.s_dz.clear();
         // Symmetric attention: the keys are the queries.
-        attend(
+        attend_within(
+            self.local.as_deref(),
             &c.q,
             &c.q,
             &c.vv,
@@ -294,6 +325,47 @@ impl GeometryHead {
             .for_each(|o, &g, &v| *o = g * (T::one() - v * v));
         self.out
             .backward(p, grads, c.y.view(), c.dout.view(), &mut c.dy);
+        match &self.local {
+            None => self.attend_backward(c, n),
+            Some(nb) => {
+                attend_local_backward(
+                    &c.q, &c.q, &c.vv, nb, self.heads, samples, &c.probs, &c.dy, &mut c.da,
+                    &mut c.dq, &mut c.dk, &mut c.dvv,
+                );
+                // The keys are the queries; then the S path at its pairs, where
+                // ∂A_h[i,j]/∂q_i = q_j/√d_k and ∂A_h[i,j]/∂q_j = q_i/√d_k.
+                c.dq += &c.dk;
+                let q = c.q.as_slice().expect("buffers are standard layout");
+                let dq = c.dq.as_slice_mut().expect("buffers are standard layout");
+                for (pr, dz) in c.s_pairs.iter().zip(c.s_dz.chunks_exact(self.heads)) {
+                    let base = pr.sample as usize * n;
+                    let (ri, rj) = ((base + pr.i as usize) * d, (base + pr.j as usize) * d);
+                    for (h, &g) in dz.iter().enumerate() {
+                        let g = scale * g;
+                        for c in h * dk..(h + 1) * dk {
+                            let (qi, qj) = (q[ri + c], q[rj + c]);
+                            dq[ri + c] += g * qj;
+                            dq[rj + c] += g * qi;
+                        }
+                    }
+                }
+            }
+        }
+        c.s_pairs.clear();
+        c.s_dz.clear();
+        self.qk
+            .backward(p, grads, c.ln.y.view(), c.dq.view(), &mut c.dxn);
+        self.v.backward_params(grads, c.ln.y.view(), c.dvv.view());
+        self.v.backward_input(p, c.dvv.view(), &mut c.dxn, true);
+        self.ln.backward(p, grads, &mut c.ln, c.dxn.view());
+        c.ln.dx.view()
+    }
+
+    /// dQ and dV of the global head from `c.dy` and the recorded S-path gradients.
+    fn attend_backward<T: Real>(&self, c: &mut GeometryHeadCache<T>, n: usize) {
+        let (samples, d) = (c.samples, c.q.ncols());
+        let dk = d / self.heads;
+        let scale = T::of(1.0 / (dk as f64).sqrt());
         ensure(&mut c.dq, samples * n, d);
         ensure(&mut c.dvv, samples * n, d);
         ensure(&mut c.da, n, n);
@@ -318,14 +390,6 @@ impl GeometryHead {
                 general_mat_mul(scale, &c.da.t(), &qh, T::one(), &mut dqh);
             }
         }
-        c.s_pairs.clear();
-        c.s_dz.clear();
-        self.qk
-            .backward(p, grads, c.ln.y.view(), c.dq.view(), &mut c.dxn);
-        self.v.backward_params(grads, c.ln.y.view(), c.dvv.view());
-        self.v.backward_input(p, c.dvv.view(), &mut c.dxn, true);
-        self.ln.backward(p, grads, &mut c.ln, c.dxn.view());
-        c.ln.dx.view()
     }
 }
 

@@ -17,11 +17,13 @@ use crate::model::layers::blocks::{
 use crate::model::layers::ensure;
 use crate::model::layers::layer_norm::{LayerNorm, LayerNormCache};
 use crate::model::layers::linear::Linear;
+use crate::model::layers::local_attention::Neighbourhood;
 use crate::model::params::{Init, Layout, mat};
 use crate::model::real::Real;
 use ndarray::{Array2, ArrayView2};
 use rand::{RngExt, SeedableRng, rngs::StdRng};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 mod backward;
 mod config;
@@ -178,6 +180,9 @@ impl Model {
             2 * config.fourier_freqs,
             d,
         );
+        let local = config
+            .window
+            .map(|w| Arc::new(Neighbourhood::grid(config.grid, w)));
         let dec = (0..config.dec_blocks)
             .map(|i| {
                 marks.push(layout.len());
@@ -188,12 +193,14 @@ impl Model {
                     config.heads,
                     config.dec_mlp,
                 )
+                .with_neighbourhood(local.clone())
             })
             .collect();
         marks.push(layout.len());
         let dec_ln = LayerNorm::new(&mut layout, "decoder.ln", d);
         marks.push(layout.len());
-        let head = GeometryHead::new(&mut layout, "head", d, config.heads, config.surf_hidden);
+        let head = GeometryHead::new(&mut layout, "head", d, config.heads, config.surf_hidden)
+            .with_neighbourhood(local);
         let t = config.template_points();
         let f = config.fourier_freqs;
         let mut features = Array2::zeros((t.len(), 2 * f));
@@ -223,6 +230,22 @@ impl Model {
             vert_bias,
             marks,
         }
+    }
+
+    /// The geometry head's vertex softmax at vertex `i` of sample `smp` after a forward
+    /// pass, averaged over the heads, over all vertices (zero outside an attention window).
+    pub fn head_attention<T: Real>(&self, c: &ForwardCache<T>, smp: usize, i: usize) -> Vec<f64> {
+        let heads = self.config.heads;
+        let mut out = vec![0.0; self.config.vertices()];
+        for h in 0..heads {
+            for (o, v) in out
+                .iter_mut()
+                .zip(self.head.attention_row(&c.head, smp, h, i))
+            {
+                *o += v / heads as f64;
+            }
+        }
+        out
     }
 
     /// The parameter layout.

@@ -18,6 +18,7 @@
 //! lead process writes files and calls the hooks.
 
 use crate::error::Error;
+use crate::io::checkpoint;
 use crate::io::data::{Images, Split, load_mnist, load_pair, locate_data};
 use crate::io::files::append_jsonl;
 use crate::mesh::eval::EvalReport;
@@ -51,6 +52,14 @@ pub struct RunDefinition {
     pub preset: Option<Preset>,
     /// Template of the query points.
     pub template: Option<Template>,
+    /// Template side n (n² vertices); unset, the preset's.
+    pub side: Option<usize>,
+    /// The decoder's attention window over the template (`Some(None)`: global); unset,
+    /// the preset's.
+    pub window: Option<Option<usize>>,
+    /// A model file whose parameters start the run instead of a random initialisation
+    /// (its layout must match the run's architecture; the template side may differ).
+    pub init_from: Option<PathBuf>,
     /// Initial bias of the S-MLP output.
     pub surf_bias: Option<f64>,
     /// Samples per step.
@@ -243,6 +252,17 @@ impl RunRequest {
                 d.template.map(|t| t.name()),
                 c.model.template.name(),
             ),
+            field("side", d.side, c.model.grid),
+            field(
+                "window",
+                d.window.map(window_name),
+                window_name(c.model.window),
+            ),
+            field(
+                "init_from",
+                d.init_from.as_ref().map(|p| p.display().to_string()),
+                c.init_from.clone().unwrap_or_else(|| "none".into()),
+            ),
         ]
         .into_iter()
         .flatten()
@@ -256,6 +276,12 @@ impl RunRequest {
         let d = &self.definition;
         let mut model = d.preset.unwrap_or(Preset::Small).config();
         model.template = d.template.unwrap_or(Template::Hex);
+        if let Some(n) = d.side {
+            model.grid = n;
+        }
+        if let Some(w) = d.window {
+            model.window = w;
+        }
         if let Some(b) = d.surf_bias {
             model.surf_bias = b;
         }
@@ -304,8 +330,14 @@ impl RunRequest {
         cfg.loss.flips = d.flips.unwrap_or(shipped.loss.flips);
         cfg.loss.quality = d.quality.unwrap_or(shipped.loss.quality);
         cfg.data = Some(self.data_source());
+        cfg.init_from = d.init_from.as_ref().map(|p| p.display().to_string());
         cfg
     }
+}
+
+/// A window as the command line writes it.
+fn window_name(w: Option<usize>) -> String {
+    w.map_or_else(|| "global".into(), |w| w.to_string())
 }
 
 fn steps_for_epochs(epochs: f64, train_n: usize, count: usize, batch: usize) -> u64 {
@@ -655,7 +687,12 @@ impl Run {
                 t
             }
             None => {
-                let t = Trainer::new(req.config(train.count, &mut notices))?;
+                let cfg = req.config(train.count, &mut notices);
+                checkpoint::validate_config(&cfg.model).map_err(Error::Architecture)?;
+                let t = match &req.definition.init_from {
+                    None => Trainer::new(cfg)?,
+                    Some(path) => Trainer::warm_start(cfg, &checkpoint::load(path)?, path)?,
+                };
                 if lead {
                     std::fs::create_dir_all(&dir.0).map_err(|e| Error::io(&dir.0, e))?;
                     // A restart (or an empty directory): the old log goes with the old run.

@@ -14,7 +14,7 @@
 //! files.
 
 use crate::error::Error;
-use crate::io::checkpoint;
+use crate::io::checkpoint::{self, Checkpoint};
 use crate::io::data::Images;
 use crate::loss::LossConfig;
 use crate::mesh::eval::{EvalReport, ImageEval, evaluate_each};
@@ -68,6 +68,10 @@ pub struct TrainConfig {
     /// that `--resume` reads the same data); `None` for runs made through the library.
     #[serde(default)]
     pub data: Option<String>,
+    /// The model file whose parameters started the run (`None`: a random initialisation
+    /// from the seed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init_from: Option<String>,
 }
 
 impl TrainConfig {
@@ -89,6 +93,7 @@ impl TrainConfig {
             train_n: 10_000,
             clip: 0.0,
             data: None,
+            init_from: None,
         }
     }
 
@@ -185,6 +190,58 @@ impl Trainer {
         let params = model.init::<f32>(config.seed);
         let opt = AdamW::new(config.adamw, params.len());
         Self::assemble(config, model, params, opt)
+    }
+
+    /// A fresh run whose parameters start as those of `from` (read from `path`), for
+    /// example a coarse model continued on a finer template: the architecture may differ
+    /// from `from`'s only in the template, since no parameter depends on it.
+    pub fn warm_start(config: TrainConfig, from: &Checkpoint, path: &Path) -> Result<Self, Error> {
+        let model = Model::new(config.model.clone());
+        let bad = |detail: String| Error::Checkpoint {
+            path: path.into(),
+            detail,
+        };
+        let (ours, theirs) = (model.layout().specs(), from.model.layout().specs());
+        if let Some((a, b)) = ours
+            .iter()
+            .zip(theirs)
+            .find(|(a, b)| a.name != b.name || a.shape != b.shape)
+        {
+            return Err(bad(format!(
+                "its tensor {} {:?} does not fit this run's {} {:?}",
+                b.name, b.shape, a.name, a.shape
+            )));
+        }
+        if ours.len() != theirs.len() {
+            return Err(bad(format!(
+                "it has {} tensors, this run's architecture {}",
+                theirs.len(),
+                ours.len()
+            )));
+        }
+        let (a, b) = (&config.model, &from.model.config);
+        if (a.heads, a.vertex_kappa, a.image, a.patch)
+            != (b.heads, b.vertex_kappa, b.image, b.patch)
+        {
+            return Err(bad(format!(
+                "its heads, κ, view or patch ({}, {}, {}, {}) differ from this run's ({}, {}, {}, {})",
+                b.heads,
+                b.vertex_kappa,
+                b.image,
+                b.patch,
+                a.heads,
+                a.vertex_kappa,
+                a.image,
+                a.patch
+            )));
+        }
+        if from.model.fourier_b != model.fourier_b {
+            return Err(bad(
+                "its Fourier matrix differs from this run's (fourier_seed, fourier_sigma)".into(),
+            ));
+        }
+        let opt = AdamW::new(config.adamw, from.params.len());
+        Self::assemble(config, model, from.params.clone(), opt)
     }
 
     fn assemble(

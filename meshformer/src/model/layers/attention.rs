@@ -15,11 +15,13 @@
 //! ```
 
 use super::linear::Linear;
+use super::local_attention::{Neighbourhood, attend_local, attend_local_backward};
 use super::{ensure, lane_dot, lane_sum};
 use crate::model::params::Layout;
 use crate::model::real::Real;
 use ndarray::linalg::general_mat_mul;
 use ndarray::{Array2, ArrayView2, s};
+use std::sync::Arc;
 
 /// Multi-head attention with separate q, k, v, o projections.
 #[derive(Debug, Clone)]
@@ -29,6 +31,8 @@ pub struct Attention {
     v: Linear,
     o: Linear,
     heads: usize,
+    /// Each query row's keys (self-attention over the template), or `None`: every row.
+    local: Option<Arc<Neighbourhood>>,
 }
 
 /// Activations and gradients of an attention layer.
@@ -129,6 +133,24 @@ pub(crate) fn attend<T: Real>(
     }
 }
 
+/// [`attend`], or [`attend_local`] over `local`'s neighbourhoods.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn attend_within<T: Real>(
+    local: Option<&Neighbourhood>,
+    q: &Array2<T>,
+    k: &Array2<T>,
+    v: &Array2<T>,
+    heads: usize,
+    samples: usize,
+    probs: &mut Vec<Array2<T>>,
+    y: &mut Array2<T>,
+) {
+    match local {
+        None => attend(q, k, v, heads, samples, probs, y),
+        Some(nb) => attend_local(q, k, v, nb, heads, samples, probs, y),
+    }
+}
+
 impl Attention {
     /// Registers `name.{q,k,v,o}` of width `d` with `heads` heads.
     pub fn new(layout: &mut Layout, name: &str, d: usize, heads: usize) -> Self {
@@ -139,7 +161,15 @@ impl Attention {
             v: Linear::new(layout, &format!("{name}.v"), d, d),
             o: Linear::new(layout, &format!("{name}.o"), d, d),
             heads,
+            local: None,
         }
+    }
+
+    /// The same layer attending only to each row's neighbourhood (see
+    /// [`super::local_attention`]); the parameters are the same.
+    pub fn with_neighbourhood(mut self, nb: Option<Arc<Neighbourhood>>) -> Self {
+        self.local = nb;
+        self
     }
 
     /// Attention of queries `x` (samples·n × d) over `mem` (samples·m × d), sample by
@@ -158,7 +188,8 @@ impl Attention {
         self.k.forward(p, mem, &mut c.k);
         self.v.forward(p, mem, &mut c.v);
         c.samples = samples;
-        attend(
+        attend_within(
+            self.local.as_deref(),
             &c.q,
             &c.k,
             &c.v,
@@ -182,6 +213,31 @@ impl Attention {
         dout: ArrayView2<T>,
     ) {
         self.o.backward(p, grads, c.y.view(), dout, &mut c.dy);
+        match &self.local {
+            None => self.attend_backward(c),
+            Some(nb) => attend_local_backward(
+                &c.q, &c.k, &c.v, nb, self.heads, c.samples, &c.probs, &c.dy, &mut c.dp, &mut c.dq,
+                &mut c.dk, &mut c.dv,
+            ),
+        }
+        self.q.backward(p, grads, x, c.dq.view(), &mut c.dx);
+        match mem {
+            None => {
+                self.k.backward_params(grads, x, c.dk.view());
+                self.k.backward_input(p, c.dk.view(), &mut c.dx, true);
+                self.v.backward_params(grads, x, c.dv.view());
+                self.v.backward_input(p, c.dv.view(), &mut c.dx, true);
+            }
+            Some(mem) => {
+                self.k.backward(p, grads, mem, c.dk.view(), &mut c.dmem);
+                self.v.backward_params(grads, mem, c.dv.view());
+                self.v.backward_input(p, c.dv.view(), &mut c.dmem, true);
+            }
+        }
+    }
+
+    /// dQ, dK, dV of global attention from `c.dy`.
+    fn attend_backward<T: Real>(&self, c: &mut AttentionCache<T>) {
         let d = c.q.ncols();
         let dk = d / self.heads;
         let scale = T::of(1.0 / (dk as f64).sqrt());
@@ -216,20 +272,6 @@ impl Attention {
                     T::zero(),
                     &mut c.dk.slice_mut(sm),
                 );
-            }
-        }
-        self.q.backward(p, grads, x, c.dq.view(), &mut c.dx);
-        match mem {
-            None => {
-                self.k.backward_params(grads, x, c.dk.view());
-                self.k.backward_input(p, c.dk.view(), &mut c.dx, true);
-                self.v.backward_params(grads, x, c.dv.view());
-                self.v.backward_input(p, c.dv.view(), &mut c.dx, true);
-            }
-            Some(mem) => {
-                self.k.backward(p, grads, mem, c.dk.view(), &mut c.dmem);
-                self.v.backward_params(grads, mem, c.dv.view());
-                self.v.backward_input(p, c.dv.view(), &mut c.dmem, true);
             }
         }
     }

@@ -8,10 +8,12 @@
 use super::attention::{Attention, AttentionCache};
 use super::ensure;
 use super::layer_norm::{LayerNorm, LayerNormCache};
+use super::local_attention::Neighbourhood;
 use super::mlp::{Mlp, MlpCache};
 use crate::model::params::Layout;
 use crate::model::real::Real;
 use ndarray::{Array2, ArrayView2, Zip};
+use std::sync::Arc;
 
 /// `out = a + b`, reusing `out`.
 fn add_into<T: Real>(out: &mut Array2<T>, a: ArrayView2<T>, b: ArrayView2<T>) {
@@ -135,6 +137,13 @@ impl DecoderBlock {
             ln3: LayerNorm::new(layout, &format!("{name}.ln3"), d),
             mlp: Mlp::new(layout, &format!("{name}.mlp"), d, hidden, d),
         }
+    }
+
+    /// The same block with its self-attention restricted to each query's neighbourhood
+    /// (cross-attention to the image stays global).
+    pub fn with_neighbourhood(mut self, nb: Option<Arc<Neighbourhood>>) -> Self {
+        self.self_attn = self.self_attn.with_neighbourhood(nb);
+        self
     }
 
     /// Forward over queries `x` with encoder output `mem`, both `samples` stacked blocks;

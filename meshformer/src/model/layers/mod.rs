@@ -16,6 +16,7 @@ pub mod blocks;
 pub mod gelu;
 pub mod layer_norm;
 pub mod linear;
+pub mod local_attention;
 pub mod mlp;
 
 /// Makes `a` a `rows × cols` buffer, reallocating (zeroed) only when its shape differs; when
