@@ -230,8 +230,7 @@ impl MesherArgs {
             .with_max_vertices(self.max_vertices)
             .with_drop_smallest(self.drop_smallest);
         if let Some(deg) = self.min_angle {
-            s.classical = s.classical.with_angle_limit(deg);
-            s.refined.start_angle_deg = deg;
+            s = s.with_min_angle(deg);
         }
         if let Some(area) = self.max_area {
             s.classical = s.classical.with_max_area(area);

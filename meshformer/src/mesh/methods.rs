@@ -84,6 +84,14 @@ impl MeshSettings {
     pub fn max_vertices(&self) -> usize {
         self.classical.max_vertices
     }
+
+    /// A minimum angle in degrees: the classical mesher's limit, and the angle the refined
+    /// mesher starts from (it refines the classical mesh).
+    pub fn with_min_angle(mut self, degrees: f64) -> Self {
+        self.classical = self.classical.with_angle_limit(degrees);
+        self.refined.start_angle_deg = degrees;
+        self
+    }
 }
 
 /// Meshes `image` with `classical` or `refined` (the methods that need no model); `mask`

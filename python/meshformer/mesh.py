@@ -1,0 +1,52 @@
+"""Meshing an image with one of the three meshers, as ``meshformer mesh`` does.
+
+- ``"model"``: the learned mesh of the shipped model (or a model file), on the image's
+  28 × 28 view, mapped back to its frame;
+- ``"classical"``: a constrained Delaunay mesh of the ink's traced contours;
+- ``"refined"``: the classical mesh with its boundary vertices moved onto the ink's edges.
+
+>>> import numpy as np
+>>> from meshformer import mesh_image
+>>> img = np.zeros((28, 28)); img[6:22, 10:18] = 1.0
+>>> m = mesh_image(img, "classical")
+>>> m["iou"], m["faces"].shape[1]
+(1.0, 3)
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from . import _check, _core
+
+METHODS = ("model", "classical", "refined")
+
+
+def mesh_image(image, method: str = "refined", *, max_vertices: int | None = None,
+               min_angle: float | None = None, max_area: float | None = None,
+               refined_steps: int | None = None, model: str | os.PathLike | None = None) -> dict:
+    """Meshes an ``(H, W)`` image with values in [0, 1] (ink ≥ 0.5).
+
+    Returns a dict of ``vertices`` (NDC, x right, y down, the image covering [-1, 1]²),
+    ``vertices_px`` (pixels, origin at the top-left corner, pixel (r, c) centred at
+    (c + 0.5, r + 0.5)), ``faces`` (F, 3) and the metrics of the command line's JSON:
+    ``pixel_accuracy``, ``iou``, ``genus_match``, ``triangles``. ``model`` is ``"small"``
+    (the shipped model, the default) or a model file's path.
+    """
+    im = _check.floats("image", image, 2)
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {', '.join(METHODS)}, not {method!r}")
+    if min(im.shape) < 1:
+        raise ValueError(f"image must have at least one pixel, not shape {im.shape}")
+    if max_vertices is not None and (not isinstance(max_vertices, (int, np.integer)) or max_vertices < 3):
+        raise ValueError(f"max_vertices must be None or an int ≥ 3, not {max_vertices!r}")
+    if min_angle is not None:
+        min_angle = _check.positive("min_angle", min_angle, allow_zero=True)
+    if max_area is not None:
+        max_area = _check.positive("max_area", max_area)
+    if refined_steps is not None and (not isinstance(refined_steps, (int, np.integer)) or refined_steps < 0):
+        raise ValueError(f"refined_steps must be None or an int ≥ 0, not {refined_steps!r}")
+    return _core.mesh_image(im, method, max_vertices, min_angle, max_area, refined_steps,
+                            None if model is None else os.fspath(model))

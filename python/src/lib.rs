@@ -1,0 +1,464 @@
+//! `meshformer._core`: the Rust crates as functions over contiguous numpy arrays.
+//!
+//! Every function takes float64 and int64 arrays already checked for shape, dtype and
+//! finiteness by the Python layer (`meshformer/_check.py`), so a wrong argument is a
+//! `TypeError` or `ValueError` naming it before Rust is reached; what only Rust can judge
+//! (a degenerate triangulation, an image too large) comes back as `ValueError` with the
+//! crate's message. The GIL is released while Rust computes, and batches run over rayon's
+//! threads, one mesh per task.
+
+use meshformer::{MeshSettings, Method, NativeImage};
+use ndarray::{Array1, Array2, Array3, ArrayView2, ArrayView3};
+use numpy::PyReadonlyArray3;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use rayon::prelude::*;
+use soft_raster::{DistanceMode, SoftOptions, SoftRaster};
+
+/// A Rust error as a Python `ValueError` with the crate's message.
+fn value_error(e: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+fn points(v: ArrayView2<f64>) -> Vec<[f64; 2]> {
+    v.rows().into_iter().map(|r| [r[0], r[1]]).collect()
+}
+
+fn faces_of(f: ArrayView2<i64>) -> Vec<[u32; 3]> {
+    f.rows()
+        .into_iter()
+        .map(|r| [r[0] as u32, r[1] as u32, r[2] as u32])
+        .collect()
+}
+
+fn raster_options(
+    height: usize,
+    width: usize,
+    sigma: f64,
+    epsilon: f64,
+    max_faces: Option<usize>,
+) -> SoftOptions {
+    SoftOptions::DEFAULT
+        .with_size(width, height)
+        .with_sigma(sigma)
+        .with_distance(DistanceMode::Euclidean)
+        .with_epsilon(epsilon)
+        .with_max_faces_per_pixel(max_faces)
+}
+
+/// One batch item's inputs: vertices (V, 2), faces (F, 3) and logits (F,).
+struct Item {
+    vertices: Vec<[f64; 2]>,
+    faces: Vec<[u32; 3]>,
+    logits: Vec<f64>,
+}
+
+fn items(v: ArrayView3<f64>, f: ArrayView3<i64>, l: ArrayView2<f64>) -> Vec<Item> {
+    (0..v.shape()[0])
+        .map(|b| Item {
+            vertices: points(v.index_axis(ndarray::Axis(0), b)),
+            // Shared faces arrive as a batch of one.
+            faces: faces_of(f.index_axis(ndarray::Axis(0), if f.shape()[0] == 1 { 0 } else { b })),
+            logits: l.row(b).to_vec(),
+        })
+        .collect()
+}
+
+/// Soft silhouettes of a batch: vertices (B, V, 2), faces (B or 1, F, 3), logits (B, F) →
+/// images (B, H, W).
+#[pyfunction]
+#[pyo3(signature = (vertices, faces, logits, height, width, sigma, epsilon, max_faces=None))]
+#[allow(clippy::too_many_arguments)]
+fn soft_silhouette<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray3<'py, f64>,
+    faces: PyReadonlyArray3<'py, i64>,
+    logits: PyReadonlyArray2<'py, f64>,
+    height: usize,
+    width: usize,
+    sigma: f64,
+    epsilon: f64,
+    max_faces: Option<usize>,
+) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    let batch = items(vertices.as_array(), faces.as_array(), logits.as_array());
+    let opts = raster_options(height, width, sigma, epsilon, max_faces);
+    let out = py.detach(|| -> Result<Array3<f64>, soft_raster::RasterError> {
+        let images: Vec<Vec<f64>> = batch
+            .par_iter()
+            .map(|it| {
+                let mut r = SoftRaster::new(opts)?;
+                Ok(r.forward(&it.vertices, &it.faces, &it.logits)?.to_vec())
+            })
+            .collect::<Result<_, soft_raster::RasterError>>()?;
+        let flat: Vec<f64> = images.into_iter().flatten().collect();
+        Ok(Array3::from_shape_vec((batch.len(), height, width), flat).expect("B·H·W values"))
+    });
+    Ok(out.map_err(value_error)?.into_pyarray(py))
+}
+
+/// Backward of [`soft_silhouette`]: ∂L/∂images (B, H, W) → (∂L/∂vertices (B, V, 2),
+/// ∂L/∂logits (B, F)). The forward is run again inside (the rasterizer's per-pixel state is
+/// not kept between calls).
+#[pyfunction]
+#[pyo3(signature = (vertices, faces, logits, grad, sigma, epsilon, max_faces=None))]
+#[allow(clippy::too_many_arguments)]
+fn soft_silhouette_backward<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray3<'py, f64>,
+    faces: PyReadonlyArray3<'py, i64>,
+    logits: PyReadonlyArray2<'py, f64>,
+    grad: PyReadonlyArray3<'py, f64>,
+    sigma: f64,
+    epsilon: f64,
+    max_faces: Option<usize>,
+) -> PyResult<(Bound<'py, PyArray3<f64>>, Bound<'py, PyArray2<f64>>)> {
+    let batch = items(vertices.as_array(), faces.as_array(), logits.as_array());
+    let g = grad.as_array();
+    let (height, width) = (g.shape()[1], g.shape()[2]);
+    let grads: Vec<Vec<f64>> = g
+        .outer_iter()
+        .map(|im| im.iter().copied().collect())
+        .collect();
+    let opts = raster_options(height, width, sigma, epsilon, max_faces);
+    let (nv, nf) = (vertices.as_array().shape()[1], logits.as_array().shape()[1]);
+    let out = py.detach(|| {
+        let parts: Vec<(Vec<[f64; 2]>, Vec<f64>)> = batch
+            .par_iter()
+            .zip(grads.par_iter())
+            .map(|(it, gi)| {
+                let mut r = SoftRaster::new(opts)?;
+                r.forward(&it.vertices, &it.faces, &it.logits)?;
+                let (mut dv, mut dl) = (vec![[0.0; 2]; nv], vec![0.0; nf]);
+                r.backward(gi, &mut dv, &mut dl)?;
+                Ok((dv, dl))
+            })
+            .collect::<Result<_, soft_raster::RasterError>>()?;
+        let b = parts.len();
+        let dv = Array3::from_shape_vec(
+            (b, nv, 2),
+            parts
+                .iter()
+                .flat_map(|p| p.0.iter().flatten().copied())
+                .collect(),
+        )
+        .expect("B·V·2 values");
+        let dl = Array2::from_shape_vec((b, nf), parts.into_iter().flat_map(|p| p.1).collect())
+            .expect("B·F values");
+        Ok::<_, soft_raster::RasterError>((dv, dl))
+    });
+    let (dv, dl) = out.map_err(value_error)?;
+    Ok((dv.into_pyarray(py), dl.into_pyarray(py)))
+}
+
+/// Soft IoU of each row of `pred` against the same row of `target` (both (B, N)).
+#[pyfunction]
+fn soft_iou<'py>(
+    py: Python<'py>,
+    pred: PyReadonlyArray2<'py, f64>,
+    target: PyReadonlyArray2<'py, f64>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let (p, t) = (pred.as_array(), target.as_array());
+    let out: Vec<f64> = p
+        .outer_iter()
+        .zip(t.outer_iter())
+        .map(|(a, b)| soft_raster::soft_iou(&a.to_vec(), &b.to_vec()))
+        .collect::<Result<_, _>>()
+        .map_err(value_error)?;
+    Ok(Array1::from(out).into_pyarray(py))
+}
+
+/// ∂(Σ_b w_b·IoU_b)/∂pred for weights `w` (B,): (B, N).
+#[pyfunction]
+fn soft_iou_backward<'py>(
+    py: Python<'py>,
+    pred: PyReadonlyArray2<'py, f64>,
+    target: PyReadonlyArray2<'py, f64>,
+    weight: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let (p, t, w) = (pred.as_array(), target.as_array(), weight.as_array());
+    let mut out = Array2::<f64>::zeros(p.raw_dim());
+    for (b, mut row) in out.outer_iter_mut().enumerate() {
+        let mut d = vec![0.0; p.shape()[1]];
+        soft_raster::soft_iou_backward(&p.row(b).to_vec(), &t.row(b).to_vec(), w[b], &mut d)
+            .map_err(value_error)?;
+        row.assign(&Array1::from(d));
+    }
+    Ok(out.into_pyarray(py))
+}
+
+/// The exact coverage mask of a mesh at the pixel centres of an (H, W) image.
+#[pyfunction]
+fn hard_mask<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    faces: PyReadonlyArray2<'py, i64>,
+    height: usize,
+    width: usize,
+) -> PyResult<Bound<'py, PyArray2<bool>>> {
+    let (v, f) = (points(vertices.as_array()), faces_of(faces.as_array()));
+    let m = py
+        .detach(|| soft_raster::hard_mask(&v, &f, None, width, height))
+        .map_err(value_error)?;
+    Ok(Array2::from_shape_vec((height, width), m)
+        .expect("H·W values")
+        .into_pyarray(py))
+}
+
+/// The Delaunay triangulation of (V, 2) points: CCW faces (F, 3).
+#[pyfunction]
+fn triangulate<'py>(
+    py: Python<'py>,
+    points_: PyReadonlyArray2<'py, f64>,
+) -> PyResult<Bound<'py, PyArray2<i64>>> {
+    let p = points(points_.as_array());
+    let t = py
+        .detach(|| soft_delaunay::triangulate(&p))
+        .map_err(value_error)?;
+    Ok(faces_array(t.faces()).into_pyarray(py))
+}
+
+fn faces_array(f: &[[u32; 3]]) -> Array2<i64> {
+    Array2::from_shape_fn((f.len(), 3), |(i, k)| f[i][k] as i64)
+}
+
+fn score_options(flips: bool, k: usize, tau: f64) -> soft_delaunay::ScoreOptions {
+    soft_delaunay::ScoreOptions::DEFAULT
+        .with_candidates(if flips {
+            soft_delaunay::CandidateSet::DelaunayAndFlips
+        } else {
+            soft_delaunay::CandidateSet::Delaunay
+        })
+        .with_k(k)
+        .with_tau(tau)
+}
+
+/// Face scores of points (V, 2) with a surface matrix (V, V): a dict of `triangles`
+/// (T, 3), `s_triag`, `s_surf` and `s` (T,).
+#[pyfunction]
+fn face_scores<'py>(
+    py: Python<'py>,
+    points_: PyReadonlyArray2<'py, f64>,
+    surface: PyReadonlyArray2<'py, f64>,
+    flips: bool,
+    k: usize,
+    tau: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let p = points(points_.as_array());
+    let s: Vec<f64> = surface.as_array().iter().copied().collect();
+    let mut fs = soft_delaunay::FaceScores::default();
+    py.detach(|| fs.compute(&p, &s, score_options(flips, k, tau)))
+        .map_err(value_error)?;
+    let d = PyDict::new(py);
+    d.set_item("triangles", faces_array(&fs.triangles).into_pyarray(py))?;
+    d.set_item("s_triag", Array1::from(fs.s_triag).into_pyarray(py))?;
+    d.set_item("s_surf", Array1::from(fs.s_surf).into_pyarray(py))?;
+    d.set_item("s", Array1::from(fs.s).into_pyarray(py))?;
+    Ok(d)
+}
+
+/// Backward of [`face_scores`]: ∂L/∂s (T,) → (∂L/∂points (V, 2), ∂L/∂surface (V, V)).
+#[pyfunction]
+fn face_scores_backward<'py>(
+    py: Python<'py>,
+    points_: PyReadonlyArray2<'py, f64>,
+    surface: PyReadonlyArray2<'py, f64>,
+    grad: PyReadonlyArray1<'py, f64>,
+    flips: bool,
+    k: usize,
+    tau: f64,
+) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>)> {
+    let p = points(points_.as_array());
+    let n = p.len();
+    let s: Vec<f64> = surface.as_array().iter().copied().collect();
+    let g = grad.as_slice()?.to_vec();
+    let out = py.detach(|| {
+        let mut fs = soft_delaunay::FaceScores::default();
+        fs.compute(&p, &s, score_options(flips, k, tau))
+            .map_err(|e| e.to_string())?;
+        if g.len() != fs.triangles.len() {
+            return Err(format!(
+                "grad has {} values for the {} scored triangles",
+                g.len(),
+                fs.triangles.len()
+            ));
+        }
+        let (mut dp, mut ds) = (vec![[0.0; 2]; n], vec![0.0; n * n]);
+        fs.backward(&p, &g, &mut dp, &mut ds)
+            .map_err(|e| e.to_string())?;
+        Ok((dp, ds))
+    });
+    let (dp, ds) = out.map_err(value_error)?;
+    let dp = Array2::from_shape_fn((n, 2), |(i, c)| dp[i][c]);
+    let ds = Array2::from_shape_vec((n, n), ds).expect("V·V values");
+    Ok((dp.into_pyarray(py), ds.into_pyarray(py)))
+}
+
+/// Knupp's shape quality of each face (F,).
+#[pyfunction]
+fn knupp_shape<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    faces: PyReadonlyArray2<'py, i64>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let (v, f) = (points(vertices.as_array()), faces_of(faces.as_array()));
+    let q: Vec<f64> = f
+        .iter()
+        .map(|t| mesh_metrics::knupp_shape(tri(&v, t)))
+        .collect();
+    Ok(Array1::from(q).into_pyarray(py))
+}
+
+fn tri(v: &[[f64; 2]], t: &[u32; 3]) -> [[f64; 2]; 3] {
+    [v[t[0] as usize], v[t[1] as usize], v[t[2] as usize]]
+}
+
+/// ∂(Σ_f w_f·shape_f)/∂vertices (V, 2) for weights `w` (F,).
+#[pyfunction]
+fn knupp_shape_backward<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray2<'py, f64>,
+    faces: PyReadonlyArray2<'py, i64>,
+    weight: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let (v, f) = (points(vertices.as_array()), faces_of(faces.as_array()));
+    let w = weight.as_array();
+    let mut out = Array2::<f64>::zeros((v.len(), 2));
+    for (t, &wt) in f.iter().zip(w.iter()) {
+        let (_, g) = mesh_metrics::knupp_shape_grad(tri(&v, t));
+        for (corner, gc) in t.iter().zip(g) {
+            out[[*corner as usize, 0]] += wt * gc[0];
+            out[[*corner as usize, 1]] += wt * gc[1];
+        }
+    }
+    Ok(out.into_pyarray(py))
+}
+
+/// A mesh of an (H, W) image in [0, 1] with `method` ("model", "classical", "refined"): a
+/// dict of `vertices` (NDC), `vertices_px`, `faces` and the metrics the command line reports.
+#[pyfunction]
+#[pyo3(signature = (image, method, max_vertices=None, min_angle=None, max_area=None, refined_steps=None, model=None))]
+#[allow(clippy::too_many_arguments)]
+fn mesh_image<'py>(
+    py: Python<'py>,
+    image: PyReadonlyArray2<'py, f64>,
+    method: &str,
+    max_vertices: Option<usize>,
+    min_angle: Option<f64>,
+    max_area: Option<f64>,
+    refined_steps: Option<usize>,
+    model: Option<&str>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let im = image.as_array();
+    let (height, width) = (im.shape()[0], im.shape()[1]);
+    let native = NativeImage {
+        width,
+        height,
+        pixels: im.iter().map(|&v| v as f32).collect(),
+    };
+    let method: Method = method.parse().map_err(value_error)?;
+    let mut s = MeshSettings::new(method);
+    if let Some(n) = max_vertices {
+        s.classical = s.classical.with_max_vertices(n);
+    }
+    if let Some(deg) = min_angle {
+        s = s.with_min_angle(deg);
+    }
+    if let Some(a) = max_area {
+        s.classical = s.classical.with_max_area(a);
+    }
+    if let Some(n) = refined_steps {
+        s.refined = s.refined.with_steps(n);
+    }
+    let ck = match (method, model) {
+        (Method::Model, name) => Some(load_model(name)?),
+        _ => None,
+    };
+    let out = py.detach(|| {
+        let mesh = meshformer::mesh_native(
+            &native,
+            ck.as_ref().map(|c| (&c.model, c.params.as_slice())),
+            &s,
+        )?;
+        let mut shapes = Vec::new();
+        let ev = meshformer::evaluate_mesh(&mesh, &native.pixels, width, height, &mut shapes)?;
+        Ok::<_, meshformer::Error>((mesh, ev))
+    });
+    let (mesh, ev) = out.map_err(value_error)?;
+    let d = PyDict::new(py);
+    let n = mesh.vertices.len();
+    let ndc = Array2::from_shape_fn((n, 2), |(i, c)| mesh.vertices[i][c]);
+    let px = Array2::from_shape_fn((n, 2), |(i, c)| {
+        meshformer::data::ndc_to_pixel(mesh.vertices[i], width, height)[c]
+    });
+    d.set_item("vertices", ndc.into_pyarray(py))?;
+    d.set_item("vertices_px", px.into_pyarray(py))?;
+    d.set_item("faces", faces_array(&mesh.faces).into_pyarray(py))?;
+    d.set_item("pixel_accuracy", ev.accuracy)?;
+    d.set_item("iou", ev.iou)?;
+    d.set_item("genus_match", ev.genus_match)?;
+    d.set_item("triangles", ev.triangles)?;
+    Ok(d)
+}
+
+/// The model's meshes of a batch of 28 × 28 images (B, 28, 28) in one forward pass: a list
+/// of dicts of `vertices` (NDC), `faces` (visible), `all_faces` and `s_surf`.
+#[pyfunction]
+#[pyo3(signature = (images, model=None))]
+fn predict<'py>(
+    py: Python<'py>,
+    images: PyReadonlyArray3<'py, f64>,
+    model: Option<&str>,
+) -> PyResult<Bound<'py, pyo3::types::PyList>> {
+    let ck = load_model(model)?;
+    let im = images.as_array();
+    let flat: Vec<Vec<f32>> = im
+        .outer_iter()
+        .map(|m| m.iter().map(|&v| v as f32).collect())
+        .collect();
+    let meshes = py
+        .detach(|| {
+            let refs: Vec<&[f32]> = flat.iter().map(Vec::as_slice).collect();
+            let mut cache = meshformer::ForwardCache::default();
+            meshformer::predict_batch(&ck.model, &ck.params, &refs, &mut cache, false)
+        })
+        .map_err(value_error)?;
+    let out = pyo3::types::PyList::empty(py);
+    for m in meshes {
+        let d = PyDict::new(py);
+        let n = m.vertices.len();
+        let v = Array2::from_shape_fn((n, 2), |(i, c)| m.vertices[i][c]);
+        d.set_item("vertices", v.into_pyarray(py))?;
+        d.set_item("faces", faces_array(&m.faces).into_pyarray(py))?;
+        d.set_item("all_faces", faces_array(&m.all_faces).into_pyarray(py))?;
+        d.set_item("s_surf", Array1::from(m.s_surf).into_pyarray(py))?;
+        out.append(d)?;
+    }
+    Ok(out)
+}
+
+fn load_model(name: Option<&str>) -> PyResult<meshformer::checkpoint::Checkpoint> {
+    match name {
+        None | Some("small") => meshformer::checkpoint::shipped().map_err(value_error),
+        Some(path) => meshformer::checkpoint::load(std::path::Path::new(path)).map_err(value_error),
+    }
+}
+
+/// The Rust core of the `meshformer` package.
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(soft_silhouette, m)?)?;
+    m.add_function(wrap_pyfunction!(soft_silhouette_backward, m)?)?;
+    m.add_function(wrap_pyfunction!(soft_iou, m)?)?;
+    m.add_function(wrap_pyfunction!(soft_iou_backward, m)?)?;
+    m.add_function(wrap_pyfunction!(hard_mask, m)?)?;
+    m.add_function(wrap_pyfunction!(triangulate, m)?)?;
+    m.add_function(wrap_pyfunction!(face_scores, m)?)?;
+    m.add_function(wrap_pyfunction!(face_scores_backward, m)?)?;
+    m.add_function(wrap_pyfunction!(knupp_shape, m)?)?;
+    m.add_function(wrap_pyfunction!(knupp_shape_backward, m)?)?;
+    m.add_function(wrap_pyfunction!(mesh_image, m)?)?;
+    m.add_function(wrap_pyfunction!(predict, m)?)?;
+    Ok(())
+}

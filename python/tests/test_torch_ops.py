@@ -1,0 +1,131 @@
+"""gradcheck (float64, central differences) and opcheck for every op, on random meshes and on
+the nasty cases of the Rust tests: a zero-area face, a vertex on a pixel centre, culled pairs,
+a face limit that binds; and the op against eq. 7 written in plain PyTorch."""
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+import meshformer.torch as mt  # noqa: E402
+from reference import soft_silhouette as reference_silhouette  # noqa: E402
+
+F64 = torch.float64
+
+
+def random_mesh(batch=2, v=6, f=4, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    verts = (torch.rand(batch, v, 2, generator=g, dtype=F64) * 1.6 - 0.8).requires_grad_()
+    faces = torch.stack([torch.randperm(v, generator=g)[:3] for _ in range(f)])
+    logits = (torch.randn(batch, f, generator=g, dtype=F64) * 2).requires_grad_()
+    return verts, faces, logits
+
+
+def nasty_meshes():
+    # A sliver of area ~1e-5 (three nearly collinear vertices) and a face far outside the
+    # image, whose pairs are all culled at ε > 0.
+    verts = torch.tensor([[[-0.3, -0.5], [0.5, -0.4], [0.1, 0.6],
+                           [-0.9, -0.8], [-0.5, -0.68], [0.0, -0.5299],
+                           [3.0, 3.0], [3.2, 3.0], [3.0, 3.3]]], dtype=F64, requires_grad=True)
+    faces = torch.tensor([[0, 1, 2], [3, 4, 5], [6, 7, 8]])
+    logits = torch.tensor([[1.0, 2.0, 0.5]], dtype=F64, requires_grad=True)
+    return verts, faces, logits
+
+
+def test_a_vertex_on_a_pixel_centre_has_a_finite_gradient_and_is_smooth_beside_it():
+    # Pixel (2, 2) of an 8 × 8 image is centred at (−0.375, −0.375): the distance has a kink
+    # there (the one-sided derivatives differ), so the gradient is checked finite; 1e-3 away
+    # the kink is gone and gradcheck passes.
+    f, lg = torch.tensor([[0, 1, 2]]), torch.tensor([[1.0]], dtype=F64)
+    for x in (-0.375, -0.374):
+        v = torch.tensor([[[x, x], [0.5, -0.4], [0.1, 0.6]]], dtype=F64, requires_grad=True)
+        img = mt.soft_silhouette(v, f, lg, 8, 8, sigma=0.1, epsilon=0.0)
+        (g,) = torch.autograd.grad(img.sum(), v)
+        assert torch.isfinite(g).all()
+    fn = lambda v: mt.soft_silhouette(v, f, lg, 8, 8, sigma=0.1, epsilon=0.0)  # noqa: E731
+    assert torch.autograd.gradcheck(fn, (v,), eps=1e-6, atol=1e-5, rtol=1e-4)
+
+
+def test_an_exactly_degenerate_face_renders_nothing_and_gets_no_gradient():
+    v = torch.tensor([[[-0.5, -0.5], [0.0, 0.0], [0.5, 0.5]]], dtype=F64, requires_grad=True)
+    lg = torch.tensor([[3.0]], dtype=F64, requires_grad=True)
+    img = mt.soft_silhouette(v, torch.tensor([[0, 1, 2]]), lg, 8, 8, sigma=0.1, epsilon=0.0)
+    assert torch.equal(img, torch.zeros_like(img))
+    gv, gl = torch.autograd.grad(img.sum(), (v, lg))
+    assert torch.equal(gv, torch.zeros_like(gv)) and torch.equal(gl, torch.zeros_like(gl))
+
+
+CASES = [("random", random_mesh()), ("random-b1", random_mesh(1, 5, 3, seed=3)), ("nasty", nasty_meshes())]
+
+
+@pytest.mark.parametrize("name,mesh", CASES, ids=[c[0] for c in CASES])
+@pytest.mark.parametrize("epsilon,max_faces", [(0.0, None), (1e-4, None), (0.0, 1)])
+def test_silhouette_gradcheck_and_opcheck(name, mesh, epsilon, max_faces):
+    v, f, lg = mesh
+    # σ large enough that a pixel's distance changes smoothly within the step.
+    fn = lambda v, lg: mt.soft_silhouette(v, f, lg, 8, 8, sigma=0.1, epsilon=epsilon, max_faces=max_faces)  # noqa: E731
+    assert torch.autograd.gradcheck(fn, (v, lg), eps=1e-6, atol=1e-5, rtol=1e-4)
+    res = torch.library.opcheck(torch.ops.meshformer.soft_silhouette.default,
+                                (v, f[None], lg, 8, 8, 0.1, epsilon, -1 if max_faces is None else max_faces))
+    assert all(r == "SUCCESS" for r in res.values()), res
+
+
+def test_silhouette_equals_eq7_in_plain_pytorch_with_its_gradients():
+    v, f, lg = random_mesh(3, 8, 6, seed=5)
+    ours = mt.soft_silhouette(v, f, lg, 12, 10, sigma=0.05, epsilon=0.0)
+    ref = reference_silhouette(v, f, lg, 12, 10, 0.05)
+    assert torch.allclose(ours, ref, atol=1e-12)
+    w = torch.rand(ref.shape, dtype=F64, generator=torch.Generator().manual_seed(1))
+    g_ours = torch.autograd.grad((ours * w).sum(), (v, lg))
+    g_ref = torch.autograd.grad((ref * w).sum(), (v, lg))
+    for a, b in zip(g_ours, g_ref):
+        assert torch.allclose(a, b, atol=1e-9), (a - b).abs().max()
+
+
+def test_per_item_faces_equal_running_each_item_alone():
+    v, _, lg = random_mesh(2, 6, 4, seed=2)
+    faces = torch.stack([torch.tensor([[0, 1, 2], [1, 2, 3], [3, 4, 5], [0, 2, 4]]),
+                         torch.tensor([[5, 4, 3], [0, 1, 5], [2, 3, 4], [1, 3, 5]])])
+    both = mt.soft_silhouette(v, faces, lg, 8, 8)
+    for b in range(2):
+        alone = mt.soft_silhouette(v[b:b + 1], faces[b], lg[b:b + 1], 8, 8)
+        assert torch.equal(both[b], alone[0])
+
+
+def test_float32_is_computed_in_float64_and_returned_in_float32():
+    v, f, lg = random_mesh()
+    out32 = mt.soft_silhouette(v.detach().float(), f, lg.detach().float(), 8, 8)
+    out64 = mt.soft_silhouette(v.detach(), f, lg.detach(), 8, 8)
+    assert out32.dtype == torch.float32
+    assert torch.allclose(out32.double(), out64, atol=1e-6)
+
+
+def test_soft_iou_gradcheck_and_opcheck():
+    g = torch.Generator().manual_seed(4)
+    pred = torch.rand(3, 5, 6, dtype=F64, generator=g).requires_grad_()
+    target = (torch.rand(3, 5, 6, dtype=F64, generator=g) > 0.5).to(F64)
+    assert torch.autograd.gradcheck(lambda p: mt.soft_iou(p, target), (pred,))
+    res = torch.library.opcheck(torch.ops.meshformer.soft_iou.default, (pred, target))
+    assert all(r == "SUCCESS" for r in res.values()), res
+    manual = (pred * target).sum((1, 2)) / ((pred + target - pred * target).sum((1, 2)) + 1e-6)
+    assert torch.allclose(mt.soft_iou(pred, target), manual, atol=1e-12)
+
+
+def test_knupp_shape_gradcheck_and_opcheck():
+    v, f, _ = random_mesh(2, 6, 4, seed=7)
+    assert torch.autograd.gradcheck(lambda v: mt.knupp_shape(v, f), (v,))
+    res = torch.library.opcheck(torch.ops.meshformer.knupp_shape.default, (v, f[None]))
+    assert all(r == "SUCCESS" for r in res.values()), res
+
+
+def test_face_scores_gradcheck_and_opcheck():
+    g = torch.Generator().manual_seed(8)
+    pts = (torch.rand(7, 2, dtype=F64, generator=g) * 2 - 1).requires_grad_()
+    surf = torch.randn(7, 7, dtype=F64, generator=g).requires_grad_()
+    tri, s = mt.face_scores(pts, surf, flips=True, k=4)
+    assert tri.dtype == torch.int64 and tri.shape == (s.shape[0], 3)
+    # Away from the min's switch and the kNN's reorderings the scores are smooth.
+    assert torch.autograd.gradcheck(lambda p, q: mt.face_scores(p, q, True, 4)[1], (pts, surf),
+                                    eps=1e-7, atol=1e-5, rtol=1e-4)
+    res = torch.library.opcheck(torch.ops.meshformer.face_scores.default, (pts, surf, True, 4, 1e-2),
+                                test_utils=("test_schema", "test_autograd_registration", "test_faketensor"))
+    assert all(r == "SUCCESS" for r in res.values()), res
