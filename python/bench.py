@@ -17,10 +17,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-import meshformer
-import meshformer.torch as mt
+# This folder holds the package's source (without its compiled core): the installed package
+# is the one to time.
+HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != HERE]
 
-sys.path.insert(0, str(Path(__file__).parent / "tests"))
+import meshformer  # noqa: E402
+import meshformer.torch as mt  # noqa: E402
+
+sys.path.insert(0, str(HERE / "tests"))
 from reference import soft_silhouette as plain_silhouette  # noqa: E402
 
 

@@ -17,7 +17,7 @@ pub fn refuse_overwrite(path: &std::path::Path, force: bool) -> Result<()> {
 /// Loads a model file; without `--model`, the shipped model built into the library.
 pub fn load_model(path: Option<&PathBuf>) -> Result<(Model, Vec<f32>)> {
     let ck = match path {
-        Some(p) => meshformer::checkpoint::load(p)?,
+        Some(p) => meshformer::checkpoint::named_or_file(p)?,
         None => meshformer::checkpoint::shipped()?,
     };
     Ok((ck.model, ck.params))

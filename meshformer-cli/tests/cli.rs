@@ -166,3 +166,42 @@ fn train_then_mesh_and_eval_a_tiny_model() {
     ]);
     fails_with(&out, "invalid value 'bmp'");
 }
+
+/// The built-in models are selected by name; their meshes have their templates' vertex
+/// counts; a name that is neither a built-in model nor a file says so.
+#[test]
+fn built_in_models_are_selected_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, vertices) in [("small", 81), ("fine", 289)] {
+        let out_dir = dir.path().join(name);
+        let out = meshformer(&[
+            "mesh",
+            "data/mnist/t10k-images-idx3-ubyte.gz",
+            "--limit",
+            "1",
+            "--model",
+            name,
+            "--format",
+            "json",
+            "--out",
+            out_dir.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let json = std::fs::read_dir(&out_dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .find(|p| p.extension().is_some_and(|e| e == "json"))
+            .unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(json).unwrap()).unwrap();
+        let used = v["vertices"].as_array().unwrap().len();
+        assert!(used > 3 && used <= vertices, "{name}: {used} vertices");
+    }
+    fails_with(
+        &meshformer(&["eval", "--model", "medium", "--limit", "1"]),
+        "medium",
+    );
+}

@@ -74,22 +74,47 @@ fn check(
 }
 
 /// Self-attention's parameter and input gradients.
-fn check_self_attention(a: &Attention, p: &[f64], n: usize, samples: usize, d: usize, seed: u64) -> Result<(), TestCaseError> {
-    check(p, &[mat(samples * n, d, seed + 1)],
-        &|p, x| { let mut c = AttentionCache::default(); a.forward(p, x[0].view(), None, samples, &mut c); c.out },
+fn check_self_attention(
+    a: &Attention,
+    p: &[f64],
+    n: usize,
+    samples: usize,
+    d: usize,
+    seed: u64,
+) -> Result<(), TestCaseError> {
+    check(
+        p,
+        &[mat(samples * n, d, seed + 1)],
+        &|p, x| {
+            let mut c = AttentionCache::default();
+            a.forward(p, x[0].view(), None, samples, &mut c);
+            c.out
+        },
         &|p, g, x, dy| {
             let mut c = AttentionCache::default();
             a.forward(p, x[0].view(), None, samples, &mut c);
             a.backward(p, g, &mut c, x[0].view(), None, dy.view());
             vec![c.dx]
-        })
+        },
+    )
 }
 
 /// The geometry head's gradients, both outputs at once: y = [vertices | S] (n × (2 + n)).
-fn check_head(h: &GeometryHead, p: &[f64], n: usize, samples: usize, d: usize, seed: u64) -> Result<(), TestCaseError> {
+fn check_head(
+    h: &GeometryHead,
+    p: &[f64],
+    n: usize,
+    samples: usize,
+    d: usize,
+    seed: u64,
+) -> Result<(), TestCaseError> {
     let bias = mat(n, 2, seed + 3).mapv(|v| v * 0.5);
-    let joined = |v: Array2<f64>, s: Array2<f64>| ndarray::concatenate(ndarray::Axis(1), &[v.view(), s.view()]).unwrap();
-    check(p, &[mat(samples * n, d, seed + 1)],
+    let joined = |v: Array2<f64>, s: Array2<f64>| {
+        ndarray::concatenate(ndarray::Axis(1), &[v.view(), s.view()]).unwrap()
+    };
+    check(
+        p,
+        &[mat(samples * n, d, seed + 1)],
         &|p, x| {
             let mut c = GeometryHeadCache::default();
             h.forward(p, x[0].view(), bias.view(), samples, &mut c);
@@ -103,7 +128,8 @@ fn check_head(h: &GeometryHead, p: &[f64], n: usize, samples: usize, d: usize, s
             let ds = dy.slice(ndarray::s![.., 2..]).to_owned();
             h.surface_full_backward(p, g, &mut c, ds.view());
             vec![h.backward(p, g, &mut c, dv.view()).to_owned()]
-        })
+        },
+    )
 }
 
 proptest! {

@@ -25,3 +25,10 @@ def mesh_image(image: F64, method: str, max_vertices: Optional[int] = None,
                min_angle: Optional[float] = None, max_area: Optional[float] = None,
                refined_steps: Optional[int] = None, model: Optional[str] = None) -> dict: ...
 def predict(images: F64, model: Optional[str] = None) -> list: ...
+def train(out: str, mode: str, preset: Optional[str] = None, steps: Optional[int] = None,
+          batch: Optional[int] = None, train_n: Optional[int] = None, lr: Optional[float] = None,
+          seed: Optional[int] = None, side: Optional[int] = None, window: Optional[int] = None,
+          init_from: Optional[str] = None, eval_every: Optional[int] = None,
+          eval_n: Optional[int] = None, checkpoint_every: Optional[int] = None,
+          minutes: Optional[float] = None, stop_after: Optional[int] = None,
+          threads: Optional[int] = None, data: Optional[str] = None) -> dict: ...

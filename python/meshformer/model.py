@@ -20,9 +20,33 @@ from . import _check, _core
 def predict(images, model: str | os.PathLike | None = None) -> list:
     """The model's meshes of ``(B, 28, 28)`` images in [0, 1]: a list of dicts of
     ``vertices`` (NDC), ``faces`` (the visible faces), ``all_faces`` (every Delaunay face)
-    and ``s_surf`` (each Delaunay face's surface score). ``model`` is ``"small"`` (the
-    shipped model, the default) or a model file's path."""
+    and ``s_surf`` (each Delaunay face's surface score). ``model`` is a built-in
+    model (``"small"``, the default, or ``"fine"``) or a model file's path."""
     im = _check.floats("images", images, 3)
     if im.shape[1:] != (28, 28) or im.shape[0] < 1:
         raise ValueError(f"images must be (B, 28, 28) with B ≥ 1, not {im.shape}")
     return _core.predict(im, None if model is None else os.fspath(model))
+
+
+def train(out: str | os.PathLike, *, resume: bool = False, force: bool = False,
+          preset: str | None = None, steps: int | None = None, batch: int | None = None,
+          train_n: int | None = None, lr: float | None = None, seed: int | None = None,
+          side: int | None = None, window: int | None = None,
+          init_from: str | os.PathLike | None = None, eval_every: int | None = None,
+          eval_n: int | None = None, checkpoint_every: int | None = None,
+          minutes: float | None = None, stop_after: int | None = None,
+          threads: int | None = None, data: str | os.PathLike | None = None) -> dict:
+    """Trains (or resumes) a run in directory ``out`` exactly as ``meshformer train`` does:
+    ``checkpoint.safetensors``, ``metrics.jsonl`` and ``curve.png`` are written there; a
+    directory that holds a run is refused unless ``resume`` (continue it exactly; a changed
+    definition is refused by name) or ``force`` (start over). Arguments left ``None`` take
+    the recipe's value (or the run's, on resume). Ctrl-C stops at the end of the step with a
+    checkpoint. Returns ``{"end": "finished" | "stopped" | "interrupted" |
+    "already_complete", "step": int, "checkpoint": str | None}``."""
+    if resume and force:
+        raise ValueError("resume and force exclude each other")
+    mode = "resume" if resume else "restart" if force else "new"
+    return _core.train(os.fspath(out), mode, preset, steps, batch, train_n, lr, seed, side,
+                       window, None if init_from is None else os.fspath(init_from), eval_every,
+                       eval_n, checkpoint_every, minutes, stop_after, threads,
+                       None if data is None else os.fspath(data))

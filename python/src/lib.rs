@@ -438,11 +438,105 @@ fn predict<'py>(
     Ok(out)
 }
 
+/// Ctrl-C reaches a run through its stop flag: Python's signal check after every step.
+struct PyHooks<'a> {
+    stop: &'a std::sync::atomic::AtomicBool,
+}
+
+impl meshformer::RunHooks for PyHooks<'_> {
+    fn progress(&mut self, _p: &meshformer::Progress) {
+        if Python::attach(|py| py.check_signals()).is_err() {
+            self.stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        }
+    }
+}
+
+/// A training run in directory `out`, with `meshformer train`'s semantics: a new run
+/// refuses a directory that holds one unless `mode` is "restart"; "resume" continues it
+/// exactly and refuses a changed definition by name. Returns how it ended.
+#[pyfunction]
+#[pyo3(signature = (out, mode, preset=None, steps=None, batch=None, train_n=None, lr=None, seed=None, side=None, window=None, init_from=None, eval_every=None, eval_n=None, checkpoint_every=None, minutes=None, stop_after=None, threads=None, data=None))]
+#[allow(clippy::too_many_arguments)]
+fn train<'py>(
+    py: Python<'py>,
+    out: std::path::PathBuf,
+    mode: &str,
+    preset: Option<&str>,
+    steps: Option<u64>,
+    batch: Option<usize>,
+    train_n: Option<usize>,
+    lr: Option<f64>,
+    seed: Option<u64>,
+    side: Option<usize>,
+    window: Option<usize>,
+    init_from: Option<std::path::PathBuf>,
+    eval_every: Option<u64>,
+    eval_n: Option<usize>,
+    checkpoint_every: Option<u64>,
+    minutes: Option<f64>,
+    stop_after: Option<u64>,
+    threads: Option<usize>,
+    data: Option<std::path::PathBuf>,
+) -> PyResult<Bound<'py, PyDict>> {
+    use meshformer::{Cadence, RunDefinition, RunEnd, RunLength, RunRequest, StartMode};
+    let mode = match mode {
+        "new" => StartMode::New,
+        "resume" => StartMode::Resume,
+        "restart" => StartMode::Restart,
+        m => {
+            return Err(value_error(format!(
+                "mode must be new, resume or restart, not {m:?}"
+            )));
+        }
+    };
+    let mut d = RunDefinition::default();
+    d.preset = preset.map(str::parse).transpose().map_err(value_error)?;
+    d.batch = batch;
+    d.train_n = train_n;
+    d.lr = lr;
+    d.seed = seed;
+    d.side = side;
+    d.window = window.map(Some);
+    d.init_from = init_from;
+    let mut length = RunLength::default();
+    length.steps = steps;
+    length.minutes = minutes;
+    length.stop_after = stop_after;
+    let mut cadence = Cadence::DEFAULT;
+    cadence.eval_every = eval_every.unwrap_or(cadence.eval_every);
+    cadence.eval_n = eval_n.unwrap_or(cadence.eval_n);
+    cadence.checkpoint_every = checkpoint_every.unwrap_or(cadence.checkpoint_every);
+    let mut req = RunRequest::new(out)
+        .with_mode(mode)
+        .with_definition(d)
+        .with_length(length)
+        .with_cadence(cadence);
+    req.threads = threads;
+    req.mnist = data;
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let end = py
+        .detach(|| meshformer::train(&req, &mut PyHooks { stop: &stop }, &stop))
+        .map_err(value_error)?;
+    let r = PyDict::new(py);
+    let (how, step, checkpoint) = match end {
+        RunEnd::Finished { step, checkpoint } => ("finished", step, Some(checkpoint)),
+        RunEnd::Stopped { step, checkpoint } => ("stopped", step, Some(checkpoint)),
+        RunEnd::Interrupted { step, checkpoint } => ("interrupted", step, Some(checkpoint)),
+        RunEnd::AlreadyComplete { step } => ("already_complete", step, None),
+        _ => ("ended", 0, None),
+    };
+    r.set_item("end", how)?;
+    r.set_item("step", step)?;
+    r.set_item("checkpoint", checkpoint.map(|c| c.display().to_string()))?;
+    Ok(r)
+}
+
 fn load_model(name: Option<&str>) -> PyResult<meshformer::checkpoint::Checkpoint> {
     match name {
-        None | Some("small") => meshformer::checkpoint::shipped().map_err(value_error),
-        Some(path) => meshformer::checkpoint::load(std::path::Path::new(path)).map_err(value_error),
+        None => meshformer::checkpoint::shipped(),
+        Some(spec) => meshformer::checkpoint::named_or_file(std::path::Path::new(spec)),
     }
+    .map_err(value_error)
 }
 
 /// The Rust core of the `meshformer` package.
@@ -460,5 +554,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(knupp_shape_backward, m)?)?;
     m.add_function(wrap_pyfunction!(mesh_image, m)?)?;
     m.add_function(wrap_pyfunction!(predict, m)?)?;
+    m.add_function(wrap_pyfunction!(train, m)?)?;
     Ok(())
 }

@@ -124,11 +124,37 @@ pub fn load(path: &Path) -> Result<Checkpoint, Error> {
 /// The shipped model's file name, as it stands in the repository's `models/`.
 pub const SHIPPED_NAME: &str = "models/meshformer-small.safetensors";
 
-/// The shipped model (the small preset trained on MNIST), built into the library so that
-/// a program or an installed command meshes without a path (the file is under 1 MB).
+/// The models built into the library (each under 1 MB), so that a program or an installed
+/// command meshes without a path: name, file in the repository's `models/`, bytes.
+const BUILT_IN: [(&str, &str, &[u8]); 2] = [
+    (
+        "small",
+        SHIPPED_NAME,
+        include_bytes!("../../../models/meshformer-small.safetensors"),
+    ),
+    (
+        "fine",
+        "models/meshformer-fine.safetensors",
+        include_bytes!("../../../models/meshformer-fine.safetensors"),
+    ),
+];
+
+/// The names of the built-in models, the default first.
+pub const SHIPPED_MODELS: [&str; 2] = [BUILT_IN[0].0, BUILT_IN[1].0];
+
+/// The shipped model (the small preset trained on MNIST), built into the library.
 pub fn shipped() -> Result<Checkpoint, Error> {
-    const BYTES: &[u8] = include_bytes!("../../../models/meshformer-small.safetensors");
-    parse(Path::new(SHIPPED_NAME), BYTES)
+    let (_, file, bytes) = BUILT_IN[0];
+    parse(Path::new(file), bytes)
+}
+
+/// A built-in model by name (`small`, `fine`), or else the model file at that path (a file
+/// named like a built-in model is reached as `./small`).
+pub fn named_or_file(spec: &Path) -> Result<Checkpoint, Error> {
+    match BUILT_IN.iter().find(|(name, _, _)| spec == Path::new(name)) {
+        Some((_, file, bytes)) => parse(Path::new(file), bytes),
+        None => load(spec),
+    }
 }
 
 /// [`load`] on bytes already read; `path` names them in errors.

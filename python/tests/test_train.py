@@ -1,0 +1,38 @@
+"""Training from Python has `meshformer train`'s semantics: the run's files, refusals by name,
+and a run resumed in pieces equal to the run done in one go."""
+
+from pathlib import Path
+
+import pytest
+
+from meshformer import model
+
+ROOT = Path(__file__).resolve().parents[2]
+DATA = ROOT / "data" / "mnist"
+TINY = dict(preset="tiny", batch=4, train_n=64, eval_every=2, eval_n=8, checkpoint_every=2,
+            data=DATA)
+
+
+def test_train_resume_and_refusals(tmp_path):
+    piece = tmp_path / "piece"
+    r = model.train(piece, steps=4, stop_after=2, **TINY)
+    assert r["end"] == "stopped" and r["step"] == 2
+    assert (piece / "checkpoint.safetensors").exists() and (piece / "metrics.jsonl").exists()
+    with pytest.raises(ValueError, match="holds a run"):
+        model.train(piece, steps=4, **TINY)
+    with pytest.raises(ValueError, match="--lr 0.5"):
+        model.train(piece, steps=4, resume=True, **{**TINY, "lr": 0.5})
+    assert model.train(piece, steps=4, resume=True, **TINY) == {
+        "end": "finished", "step": 4, "checkpoint": str(piece / "checkpoint.safetensors")}
+    whole = tmp_path / "whole"
+    model.train(whole, steps=4, **TINY)
+    # The same parameters: the same meshes, bit for bit.
+    import numpy as np
+
+    img = np.zeros((1, 28, 28))
+    img[0, 6:22, 10:18] = 1.0
+    pa = model.predict(img, model=piece / "checkpoint.safetensors")[0]["vertices"]
+    pb = model.predict(img, model=whole / "checkpoint.safetensors")[0]["vertices"]
+    assert np.array_equal(pa, pb)
+    with pytest.raises(ValueError, match="resume and force"):
+        model.train(piece, resume=True, force=True)
