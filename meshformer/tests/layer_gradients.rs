@@ -243,7 +243,7 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(12))]
 
     #[test]
-    fn attention_local(side in 1usize..6, window in 1usize..5, samples in 1usize..3, heads in 1usize..3, dk in 1usize..4, seed in 0u64..1000) {
+    fn attention_local(side in 1usize..6, window in 1usize..5, samples in 1usize..4, heads in 1usize..4, dk in 1usize..4, seed in 0u64..1000) {
         let d = heads * dk;
         let mut l = Layout::default();
         let nb = Arc::new(Neighbourhood::grid(side, window));
@@ -287,6 +287,55 @@ proptest! {
             let narrow = global.clone().with_neighbourhood(Some(Arc::new(Neighbourhood::grid(side, side - 1))));
             let c = run(&narrow);
             prop_assert!(!close(a.0.as_slice().unwrap(), c.0.as_slice().unwrap()));
+        }
+    }
+}
+
+proptest! {
+    /// Each vertex's window: `min(w, side)²` distinct keys, itself among them, within the
+    /// window's reach, centred on it wherever the grid leaves room (so shifted only at the
+    /// borders), and contiguous rows and columns.
+    #[test]
+    fn neighbourhoods_are_centred_windows_shifted_at_the_borders(side in 1usize..12, w in 1usize..9) {
+        let nb = Neighbourhood::grid(side, w);
+        let k = w.min(side);
+        prop_assert_eq!(nb.rows(), side * side);
+        prop_assert_eq!(nb.per_row(), k * k);
+        for i in 0..side * side {
+            let (r, c) = ((i / side) as i64, (i % side) as i64);
+            let keys = nb.keys(i);
+            let mut sorted = keys.to_vec();
+            sorted.sort_unstable();
+            sorted.dedup();
+            prop_assert_eq!(sorted.len(), k * k);
+            prop_assert!(keys.contains(&(i as u32)));
+            let rows: Vec<i64> = keys.iter().map(|&j| j as i64 / side as i64).collect();
+            let cols: Vec<i64> = keys.iter().map(|&j| j as i64 % side as i64).collect();
+            let (r0, r1) = (*rows.iter().min().unwrap(), *rows.iter().max().unwrap());
+            let (c0, c1) = (*cols.iter().min().unwrap(), *cols.iter().max().unwrap());
+            prop_assert_eq!((r1 - r0 + 1, c1 - c0 + 1), (k as i64, k as i64));
+            let half = (k / 2) as i64;
+            let room = |x: i64| x >= half && x + half < side as i64;
+            if room(r) && k % 2 == 1 {
+                prop_assert_eq!((r0, r1), (r - half, r + half));
+            }
+            if room(c) && k % 2 == 1 {
+                prop_assert_eq!((c0, c1), (c - half, c + half));
+            }
+        }
+        // A row of window probabilities spreads over the grid: its values at its keys, zero
+        // elsewhere.
+        let probs = Array2::from_shape_fn((side * side, k * k), |(i, j)| (i * 31 + j * 7) as f64);
+        for i in 0..side * side {
+            let dense = nb.scatter_row(&probs, i);
+            prop_assert_eq!(dense.len(), side * side);
+            for (j, &key) in nb.keys(i).iter().enumerate() {
+                prop_assert_eq!(dense[key as usize], probs[[i, j]]);
+            }
+            let outside = (0..side * side).filter(|v| !nb.keys(i).contains(&(*v as u32)));
+            for v in outside {
+                prop_assert_eq!(dense[v], 0.0);
+            }
         }
     }
 }
