@@ -83,11 +83,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
     let mut out = serde_json::Map::new();
     for preset in &a.presets {
         let (cfg, name) = (preset.config(), preset.name());
-        let mut tc = TrainConfig::recipe(cfg.clone());
-        tc.batch = a.train_batch;
-        tc.threads = a.threads;
-        tc.shards = a.shards;
-        tc.train_n = 0;
+        let tc = bench_config(&a, cfg.clone());
         let t = time_steps(
             Trainer::new(tc)?.with_overlap(a.overlap),
             a.reps,
@@ -170,6 +166,16 @@ pub fn run(a: BenchArgs) -> Result<()> {
     Ok(())
 }
 
+/// The recipe of `cfg` at the bench's batch, threads and shards, on all training images.
+fn bench_config(a: &BenchArgs, cfg: meshformer::ModelConfig) -> TrainConfig {
+    let mut tc = TrainConfig::recipe(cfg);
+    tc.batch = a.train_batch;
+    tc.threads = a.threads;
+    tc.shards = a.shards;
+    tc.train_n = 0;
+    tc
+}
+
 /// Median timings of a trainer's steps (after one untimed step).
 struct StepTimes {
     step_s: f64,
@@ -222,19 +228,14 @@ fn time_templates(
         let mut sizes = serde_json::Map::new();
         let mut base: Option<f64> = None;
         for &side in &a.sides {
-            let mut cfg = preset.config();
-            cfg.grid = side;
-            cfg.window = window;
             if window.is_some_and(|w| w > side) {
                 continue;
             }
-            let mut tc = TrainConfig::recipe(cfg);
-            tc.batch = a.train_batch;
-            tc.threads = a.threads;
-            tc.shards = a.shards;
-            tc.train_n = 0;
+            let mut cfg = preset.config();
+            cfg.grid = side;
+            cfg.window = window;
             reset_peak_rss();
-            let t = time_steps(Trainer::new(tc)?, a.reps, comm, images)?;
+            let t = time_steps(Trainer::new(bench_config(a, cfg))?, a.reps, comm, images)?;
             let per_vertex = t.step_s / (side * side) as f64;
             let ratio = per_vertex / *base.get_or_insert(per_vertex);
             if !a.json && comm.rank() == 0 {

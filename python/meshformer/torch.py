@@ -126,7 +126,7 @@ def _(grad, pred, target):
     return pred.new_empty(pred.shape)
 
 
-def _iou_setup(ctx, inputs, output):
+def _save_inputs(ctx, inputs, output):
     ctx.save_for_backward(*inputs)
 
 
@@ -135,7 +135,7 @@ def _iou_grad(ctx, grad):
     return _iou_backward(grad, pred, target), None
 
 
-_iou.register_autograd(_iou_grad, setup_context=_iou_setup)
+_iou.register_autograd(_iou_grad, setup_context=_save_inputs)
 
 
 def soft_iou(pred: Tensor, target: Tensor) -> Tensor:
@@ -173,16 +173,12 @@ def _(grad, vertices, faces):
     return vertices.new_empty(vertices.shape)
 
 
-def _shape_setup(ctx, inputs, output):
-    ctx.save_for_backward(*inputs)
-
-
 def _shape_grad(ctx, grad):
     vertices, faces = ctx.saved_tensors
     return _shape_backward(grad, vertices, faces), None
 
 
-_shape.register_autograd(_shape_grad, setup_context=_shape_setup)
+_shape.register_autograd(_shape_grad, setup_context=_save_inputs)
 
 
 def knupp_shape(vertices: Tensor, faces: Tensor) -> Tensor:

@@ -26,6 +26,12 @@ fn points(v: ArrayView2<f64>) -> Vec<[f64; 2]> {
     v.rows().into_iter().map(|r| [r[0], r[1]]).collect()
 }
 
+/// A row of a C-order array, in place.
+fn row<'a>(r: &'a ndarray::ArrayView1<'_, f64>) -> &'a [f64] {
+    r.as_slice()
+        .expect("rows of a C-order array are contiguous")
+}
+
 fn faces_of(f: ArrayView2<i64>) -> Vec<[u32; 3]> {
     f.rows()
         .into_iter()
@@ -117,9 +123,11 @@ fn soft_silhouette_backward<'py>(
     let batch = items(vertices.as_array(), faces.as_array(), logits.as_array());
     let g = grad.as_array();
     let (height, width) = (g.shape()[1], g.shape()[2]);
-    let grads: Vec<Vec<f64>> = g
-        .outer_iter()
-        .map(|im| im.iter().copied().collect())
+    // One image's ∂L/∂I per item, read in place (the Python layer passes C order).
+    let grads: Vec<&[f64]> = g
+        .as_slice()
+        .expect("C-contiguous")
+        .chunks(height * width)
         .collect();
     let opts = raster_options(height, width, sigma, epsilon, max_faces);
     let (nv, nf) = (vertices.as_array().shape()[1], logits.as_array().shape()[1]);
@@ -163,7 +171,7 @@ fn soft_iou<'py>(
     let out: Vec<f64> = p
         .outer_iter()
         .zip(t.outer_iter())
-        .map(|(a, b)| soft_raster::soft_iou(&a.to_vec(), &b.to_vec()))
+        .map(|(a, b)| soft_raster::soft_iou(row(&a), row(&b)))
         .collect::<Result<_, _>>()
         .map_err(value_error)?;
     Ok(Array1::from(out).into_pyarray(py))
@@ -179,11 +187,10 @@ fn soft_iou_backward<'py>(
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let (p, t, w) = (pred.as_array(), target.as_array(), weight.as_array());
     let mut out = Array2::<f64>::zeros(p.raw_dim());
-    for (b, mut row) in out.outer_iter_mut().enumerate() {
-        let mut d = vec![0.0; p.shape()[1]];
-        soft_raster::soft_iou_backward(&p.row(b).to_vec(), &t.row(b).to_vec(), w[b], &mut d)
+    for (b, mut d) in out.outer_iter_mut().enumerate() {
+        let d = d.as_slice_mut().expect("a fresh array is C-contiguous");
+        soft_raster::soft_iou_backward(row(&p.row(b)), row(&t.row(b)), w[b], d)
             .map_err(value_error)?;
-        row.assign(&Array1::from(d));
     }
     Ok(out.into_pyarray(py))
 }
@@ -305,13 +312,9 @@ fn knupp_shape<'py>(
     let (v, f) = (points(vertices.as_array()), faces_of(faces.as_array()));
     let q: Vec<f64> = f
         .iter()
-        .map(|t| mesh_metrics::knupp_shape(tri(&v, t)))
+        .map(|t| mesh_metrics::knupp_shape(t.map(|i| v[i as usize])))
         .collect();
     Ok(Array1::from(q).into_pyarray(py))
-}
-
-fn tri(v: &[[f64; 2]], t: &[u32; 3]) -> [[f64; 2]; 3] {
-    [v[t[0] as usize], v[t[1] as usize], v[t[2] as usize]]
 }
 
 /// ∂(Σ_f w_f·shape_f)/∂vertices (V, 2) for weights `w` (F,).
@@ -326,7 +329,7 @@ fn knupp_shape_backward<'py>(
     let w = weight.as_array();
     let mut out = Array2::<f64>::zeros((v.len(), 2));
     for (t, &wt) in f.iter().zip(w.iter()) {
-        let (_, g) = mesh_metrics::knupp_shape_grad(tri(&v, t));
+        let (_, g) = mesh_metrics::knupp_shape_grad(t.map(|i| v[i as usize]));
         for (corner, gc) in t.iter().zip(g) {
             out[[*corner as usize, 0]] += wt * gc[0];
             out[[*corner as usize, 1]] += wt * gc[1];
