@@ -1,15 +1,21 @@
-"""Our meshers against Triangle on the same contours, one thread, one sitting; prints JSON.
+"""Our meshers against Triangle, one thread, one sitting, the same pictures; prints JSON.
 
 For the first N MNIST test digits upsampled F× (bilinear, as `meshformer eval --upsample`
-does), `meshformer mesh --method classical` writes each mesh as JSON; its boundary edges are
-the contours, and Triangle (the `triangle` package) meshes exactly those segments with
-`pq<angle>`, a hole point beside every boundary edge. Our times come from `meshformer eval`
-on the same images (`ms_per_image`, one thread); Triangle's from its `triangulate` calls
-alone. Quality: the median and 5th percentile of the Knupp shape 2·√3·A / Σ edge².
+does), Triangle (the `triangle` package) meshes with `pq<angle>`, a point in every hole:
+- `triangle_same_contours`: the boundary edges of our `classical` mesh at the same budget
+  (the same contour vertices; its triangulation time alone);
+- `triangle_exact_contours`: those of our budget-free, pixel-exact contours;
+- `triangle_from_picture`: scikit-image's marching-squares contours of the picture, the
+  time covering tracing and triangulation, as a Python user would mesh it.
+Ours come from `meshformer eval` on the same images, one thread: `mesh_ms_per_image` is the
+mesher alone, `ms_per_image` adds the evaluation. Quality: the median and 5th percentile of
+the Knupp shape 2·√3·A / Σ edge².
 
     python benches/triangle_compare.py [--images 300] [--upsample 4] [--angle 20]
+        [--max-vertices 81|N|none] [--min-angle DEG]
 
-Needs `pip install triangle numpy` and a release build (`cargo build --release -p meshformer-cli`).
+Needs `pip install triangle numpy` (and scikit-image for the row of Triangle meshing the
+picture from its own contours) and a release build (`cargo build --release -p meshformer-cli`).
 """
 
 import argparse
@@ -122,62 +128,128 @@ def eval_ms(method, idx, n, extra):
     return json.loads(out.stdout)
 
 
+def triangle_on(meshes, n, angle):
+    """Triangle `pq<angle>` on the contours of our `n` JSON meshes in `meshes`: time,
+    shapes, vertex counts and the largest relative area difference to our mesh."""
+    seconds, all_shapes, vertices, area_gap = 0.0, [], [], 0.0
+    for k in range(n):
+        j = json.loads((meshes / f"digits_{k}.json").read_text())
+        allpx = np.array(j["vertices_px"], dtype=float).reshape(-1, 2)
+        edges = np.array(boundary(j["faces"]), dtype=np.int64).reshape(-1, 2)
+        if len(edges) == 0:
+            continue
+        # The contours alone: the boundary vertices, re-indexed (no interior points).
+        used, segs = np.unique(edges, return_inverse=True)
+        px, segs = allpx[used], segs.reshape(-1, 2).astype(np.int32)
+        holes = hole_points(px, segs)
+        pslg = {"vertices": px, "segments": segs}
+        if len(holes):
+            pslg["holes"] = holes
+        t0 = time.perf_counter()
+        t = triangle.triangulate(pslg, f"pq{angle:g}Q")
+        seconds += time.perf_counter() - t0
+        if "triangles" in t:
+            all_shapes.extend(shapes(t["vertices"], t["triangles"]))
+            vertices.append(len(t["vertices"]))
+            # Both meshes cover the same region: the holes were found.
+            ours_area = areas(allpx, j["faces"]).sum()
+            area_gap = max(area_gap, abs(areas(t["vertices"], t["triangles"]).sum() - ours_area) / ours_area)
+    return {
+        "switches": f"pq{angle:g}",
+        "ms_per_image": 1000 * seconds / n,
+        "f_shape_median": float(np.median(all_shapes)),
+        "f_shape_p05": float(np.percentile(all_shapes, 5)),
+        "vertices_mean": float(np.mean(vertices)),
+        "largest_area_gap_to_ours": area_gap,
+    }
+
+
+def triangle_from_pictures(imgs, angle):
+    """Triangle as a Python user meshes a picture: scikit-image's marching squares at 0.5
+    (pixel-exact contours, no simplification), then `pq<angle>` with a point in every hole;
+    the time covers both. None without scikit-image."""
+    try:
+        from skimage import measure
+    except ImportError:
+        return None
+    seconds, all_shapes, vertices = 0.0, [], []
+    for im in imgs:
+        t0 = time.perf_counter()
+        loops = [c[:-1, ::-1] - 0.5 for c in measure.find_contours(np.pad(im, 1), 0.5)]
+        signed = [0.5 * np.sum(c[:, 0] * np.roll(c[:, 1], -1) - np.roll(c[:, 0], -1) * c[:, 1])
+                  for c in loops]
+        outline = np.sign(max(signed, key=abs))
+        segs, holes, base = [], [], 0
+        for c, a in zip(loops, signed):
+            n = len(c)
+            segs.extend((base + i, base + (i + 1) % n) for i in range(n))
+            base += n
+            if np.sign(a) != outline:
+                # Inside a loop is on its left when its area is positive.
+                d = np.diff(c, axis=0, append=c[:1])
+                i = int(np.argmax((d ** 2).sum(1)))
+                left = np.array([-d[i, 1], d[i, 0]]) * np.sign(a)
+                holes.append(c[i] + d[i] / 2 + 1e-3 * left / np.linalg.norm(d[i]))
+        pslg = {"vertices": np.concatenate(loops), "segments": np.array(segs, dtype=np.int32)}
+        if holes:
+            pslg["holes"] = np.array(holes)
+        t = triangle.triangulate(pslg, f"pq{angle:g}Q")
+        seconds += time.perf_counter() - t0
+        all_shapes.extend(shapes(t["vertices"], t["triangles"]))
+        vertices.append(len(t["vertices"]))
+    return {
+        "switches": f"pq{angle:g}",
+        "ms_per_image": 1000 * seconds / len(imgs),
+        "f_shape_median": float(np.median(all_shapes)),
+        "f_shape_p05": float(np.percentile(all_shapes, 5)),
+        "vertices_mean": float(np.mean(vertices)),
+    }
+
+
+def classical_meshes(idx, n, out, budget):
+    subprocess.run(
+        [str(BIN), "mesh", str(idx), "--method", "classical", "--format", "json", "--limit",
+         str(n), "--out", str(out)] + budget,
+        check=True, capture_output=True,
+    )
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--images", type=int, default=300)
     ap.add_argument("--upsample", type=int, default=4)
     ap.add_argument("--angle", type=float, default=20.0)
     ap.add_argument("--max-vertices", default="81")
+    ap.add_argument("--min-angle", type=float, default=None,
+                    help="our meshers' --min-angle (default: theirs)")
     a = ap.parse_args()
     imgs = np.stack([upsample(i, a.upsample) for i in mnist_test(a.images)])
     with tempfile.TemporaryDirectory() as d:
         idx = Path(d) / "digits.idx"
         write_idx(idx, imgs)
         budget = ["--max-vertices", a.max_vertices]
-        subprocess.run(
-            [str(BIN), "mesh", str(idx), "--method", "classical", "--format", "json", "--limit",
-             str(a.images), "--out", str(Path(d) / "m")] + budget,
-            check=True, capture_output=True,
-        )
+        if a.min_angle is not None:
+            budget += ["--min-angle", f"{a.min_angle:g}"]
         ours = {m: eval_ms(m, idx, a.images, budget) for m in ("classical", "refined")}
-        tri_seconds, tri_shapes, tri_vertices, area_gap = 0.0, [], [], 0.0
-        for k in range(a.images):
-            j = json.loads((Path(d) / "m" / f"digits_{k}.json").read_text())
-            allpx = np.array(j["vertices_px"], dtype=float).reshape(-1, 2)
-            edges = np.array(boundary(j["faces"]), dtype=np.int64).reshape(-1, 2)
-            if len(edges) == 0:
-                continue
-            # The contours alone: the boundary vertices, re-indexed (no interior points).
-            used, segs = np.unique(edges, return_inverse=True)
-            px, segs = allpx[used], segs.reshape(-1, 2).astype(np.int32)
-            holes = hole_points(px, segs)
-            pslg = {"vertices": px, "segments": segs}
-            if len(holes):
-                pslg["holes"] = holes
-            t0 = time.perf_counter()
-            t = triangle.triangulate(pslg, f"pq{a.angle:g}Q")
-            tri_seconds += time.perf_counter() - t0
-            if "triangles" in t:
-                tri_shapes.extend(shapes(t["vertices"], t["triangles"]))
-                tri_vertices.append(len(t["vertices"]))
-                # Both meshes cover the same region: the holes were found.
-                ours_area = areas(allpx, j["faces"]).sum()
-                area_gap = max(area_gap, abs(areas(t["vertices"], t["triangles"]).sum() - ours_area) / ours_area)
-    report = {
-        "images": a.images,
-        "side": int(imgs.shape[1]),
-        "max_vertices": a.max_vertices,
-        "triangle": {
-            "switches": f"pq{a.angle:g}",
-            "ms_per_image": 1000 * tri_seconds / a.images,
-            "f_shape_median": float(np.median(tri_shapes)),
-            "f_shape_p05": float(np.percentile(tri_shapes, 5)),
-            "vertices_mean": float(np.mean(tri_vertices)),
-            "largest_area_gap_to_ours": area_gap,
-        },
-    }
+        report = {
+            "images": a.images,
+            "side": int(imgs.shape[1]),
+            "max_vertices": a.max_vertices,
+            # On the contours of our classical mesh with the same budget: the same vertices.
+            "triangle_same_contours": triangle_on(
+                classical_meshes(idx, a.images, Path(d) / "m", budget), a.images, a.angle),
+            # On the pixel-exact contours (no budget), as Triangle needs them to keep every
+            # centre on its side: what it takes to mesh the picture exactly.
+            "triangle_exact_contours": triangle_on(
+                classical_meshes(idx, a.images, Path(d) / "exact",
+                                 ["--max-vertices", "none", "--min-angle", "0"]),
+                a.images, a.angle),
+            "triangle_from_picture": triangle_from_pictures(imgs, a.angle),
+        }
+    keys = ("ms_per_image", "mesh_ms_per_image", "f_shape_median", "f_shape_p05", "vertices_mean", "iou")
     for m, r in ours.items():
-        report[m] = {k: r[k] for k in ("ms_per_image", "f_shape_median", "f_shape_p05", "vertices_mean", "iou")}
+        report[m] = {k: r[k] for k in keys}
     print(json.dumps(report, indent=1))
 
 

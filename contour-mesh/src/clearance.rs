@@ -63,9 +63,31 @@ fn segment_distance(a: Point, b: Point, c: Point) -> (f64, f64, Point) {
     ((c[0] - p[0]).hypot(c[1] - p[1]), t, p)
 }
 
+/// `v.floor() as i64`, inlined: the portable x86-64 target calls libm for `floor`, and the
+/// penalty takes two per edge.
+#[inline]
+fn floor(v: f64) -> i64 {
+    let t = v as i64;
+    t.saturating_sub(((t as f64) > v) as i64)
+}
+
+/// The square of [`segment_distance`]'s distance, without its root.
+fn segment_distance_squared(a: Point, b: Point, c: Point) -> f64 {
+    let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+    let l2 = ex * ex + ey * ey;
+    let t = if l2 > 0.0 {
+        (((c[0] - a[0]) * ex + (c[1] - a[1]) * ey) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let (dx, dy) = (c[0] - a[0] - t * ex, c[1] - a[1] - t * ey);
+    dx * dx + dy * dy
+}
+
 /// Pixel centres given in row-major order, indexed by pixel, so that an edge visits only the
 /// centres in its box, and in the order of the list (the sums come out bit for bit as a
 /// visit of the whole list would make them).
+#[derive(Debug, Clone)]
 struct CentreGrid {
     col0: i64,
     row0: i64,
@@ -81,7 +103,7 @@ impl CentreGrid {
     fn of(centres: &[Point]) -> Option<Self> {
         let pixel = |v: f64| {
             let k = v - 0.5;
-            (k == k.floor() && k.abs() < 1e9).then_some(k as i64)
+            (k.abs() < 1e9 && (k as i64) as f64 == k).then_some(k as i64)
         };
         let mut cells = Vec::with_capacity(centres.len());
         for c in centres {
@@ -115,8 +137,8 @@ impl CentreGrid {
     /// (a superset by one pixel each way; the caller applies the exact test).
     fn within(&self, xmin: f64, xmax: f64, ymin: f64, ymax: f64, out: &mut Vec<usize>) {
         let span = |lo: f64, hi: f64, start: i64, n: i64| {
-            let a = ((lo - 0.5).floor() as i64 - 1 - start).max(0);
-            let b = ((hi - 0.5).ceil() as i64 + 1 - start).min(n - 1);
+            let a = (floor(lo - 0.5) - 1 - start).max(0);
+            let b = (-floor(0.5 - hi) + 1 - start).min(n - 1);
             (a, b)
         };
         let (r0, r1) = span(ymin, ymax, self.row0, self.rows);
@@ -132,8 +154,117 @@ impl CentreGrid {
     }
 }
 
+/// Pixel centres indexed once for many evaluations of the clearance penalty `P` (module
+/// docs) at one margin, as an optimisation that moves vertices needs: the centres change
+/// rarely, the vertices every step.
+///
+/// ```
+/// use contour_mesh::Clearance;
+/// let near = Clearance::new(&[[1.5, 0.5], [0.5, 2.5]], 0.4)?;
+/// // The edge (0, 0.4)–(3, 0.4) passes 0.1 from (1.5, 0.5): ((0.4 − 0.1)/0.4)².
+/// let p = near.penalty(&[[0.0, 0.4], [3.0, 0.4]], &[[0, 1]], 1.0, None)?;
+/// assert!((p - 0.5625).abs() < 1e-12);
+/// # Ok::<(), contour_mesh::ContourError>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct Clearance {
+    centres: Vec<Point>,
+    grid: Option<CentreGrid>,
+    margin: f64,
+}
+
+impl Clearance {
+    /// The centres (any points; pixel centres in row-major order are indexed by pixel) and
+    /// the margin `m` (finite, > 0).
+    pub fn new(centres: &[Point], margin: f64) -> Result<Self, ContourError> {
+        if !(margin > 0.0 && margin.is_finite()) {
+            return Err(ContourError::InvalidOption {
+                name: "margin",
+                value: margin,
+                expected: "a finite number > 0",
+            });
+        }
+        Ok(Clearance {
+            centres: centres.to_vec(),
+            grid: CentreGrid::of(centres),
+            margin,
+        })
+    }
+
+    /// `weight · P` over the boundary `edges` of `vertices`, adding `weight · ∂P/∂vertices`
+    /// into `grad` when it is given (one entry per vertex).
+    pub fn penalty(
+        &self,
+        vertices: &[Point],
+        edges: &[[u32; 2]],
+        weight: f64,
+        grad: Option<&mut [Point]>,
+    ) -> Result<f64, ContourError> {
+        for (face, e) in edges.iter().enumerate() {
+            if let Some(&vertex) = e.iter().find(|&&v| v as usize >= vertices.len()) {
+                return Err(ContourError::FaceIndexOutOfRange {
+                    face,
+                    vertex,
+                    vertices: vertices.len(),
+                });
+            }
+        }
+        let mut grad = grad;
+        if let Some(g) = grad.as_deref()
+            && g.len() != vertices.len()
+        {
+            return Err(ContourError::InvalidOption {
+                name: "grad length",
+                value: g.len() as f64,
+                expected: "one entry per vertex",
+            });
+        }
+        let (centres, margin) = (&self.centres, self.margin);
+        let mut near = Vec::new();
+        let mut total = 0.0;
+        for e in edges {
+            let (a, b) = (vertices[e[0] as usize], vertices[e[1] as usize]);
+            let (xmin, xmax) = (a[0].min(b[0]) - margin, a[0].max(b[0]) + margin);
+            let (ymin, ymax) = (a[1].min(b[1]) - margin, a[1].max(b[1]) + margin);
+            near.clear();
+            match &self.grid {
+                Some(g) => g.within(xmin, xmax, ymin, ymax, &mut near),
+                None => near.extend(0..centres.len()),
+            }
+            for &k in &near {
+                let c = centres[k];
+                if c[0] < xmin || c[0] > xmax || c[1] < ymin || c[1] > ymax {
+                    continue;
+                }
+                // Most centres in the box are far from the segment: rule them out on the
+                // squared distance, with room for its rounding, before the exact `hypot`.
+                if segment_distance_squared(a, b, c) > margin * margin * (1.0 + 1e-9) {
+                    continue;
+                }
+                let (d, t, p) = segment_distance(a, b, c);
+                if d >= margin {
+                    continue;
+                }
+                let r = (margin - d) / margin;
+                total += r * r;
+                if let Some(g) = grad.as_deref_mut()
+                    && d > 0.0
+                {
+                    let dp_dd = -2.0 * r / margin * weight;
+                    let u = [(c[0] - p[0]) / d, (c[1] - p[1]) / d];
+                    for k in 0..2 {
+                        g[e[0] as usize][k] += dp_dd * -(1.0 - t) * u[k];
+                        g[e[1] as usize][k] += dp_dd * -t * u[k];
+                    }
+                }
+            }
+        }
+        Ok(weight * total)
+    }
+}
+
 /// The clearance penalty `P` of the module docs, adding `weight · ∂P/∂vertices` into `grad`
-/// when it is given. Returns `weight · P`.
+/// when it is given. Returns `weight · P`. One evaluation of [`Clearance::penalty`].
 ///
 /// ```
 /// use contour_mesh::clearance_penalty;
@@ -154,68 +285,7 @@ pub fn clearance_penalty(
     weight: f64,
     grad: Option<&mut [Point]>,
 ) -> Result<f64, ContourError> {
-    if !(margin > 0.0 && margin.is_finite()) {
-        return Err(ContourError::InvalidOption {
-            name: "margin",
-            value: margin,
-            expected: "a finite number > 0",
-        });
-    }
-    for (face, e) in edges.iter().enumerate() {
-        if let Some(&vertex) = e.iter().find(|&&v| v as usize >= vertices.len()) {
-            return Err(ContourError::FaceIndexOutOfRange {
-                face,
-                vertex,
-                vertices: vertices.len(),
-            });
-        }
-    }
-    let mut grad = grad;
-    if let Some(g) = grad.as_deref()
-        && g.len() != vertices.len()
-    {
-        return Err(ContourError::InvalidOption {
-            name: "grad length",
-            value: g.len() as f64,
-            expected: "one entry per vertex",
-        });
-    }
-    let grid = CentreGrid::of(centres);
-    let mut near = Vec::new();
-    let mut total = 0.0;
-    for e in edges {
-        let (a, b) = (vertices[e[0] as usize], vertices[e[1] as usize]);
-        let (xmin, xmax) = (a[0].min(b[0]) - margin, a[0].max(b[0]) + margin);
-        let (ymin, ymax) = (a[1].min(b[1]) - margin, a[1].max(b[1]) + margin);
-        near.clear();
-        match &grid {
-            Some(g) => g.within(xmin, xmax, ymin, ymax, &mut near),
-            None => near.extend(0..centres.len()),
-        }
-        for &k in &near {
-            let c = centres[k];
-            if c[0] < xmin || c[0] > xmax || c[1] < ymin || c[1] > ymax {
-                continue;
-            }
-            let (d, t, p) = segment_distance(a, b, c);
-            if d >= margin {
-                continue;
-            }
-            let r = (margin - d) / margin;
-            total += r * r;
-            if let Some(g) = grad.as_deref_mut()
-                && d > 0.0
-            {
-                let dp_dd = -2.0 * r / margin * weight;
-                let u = [(c[0] - p[0]) / d, (c[1] - p[1]) / d];
-                for k in 0..2 {
-                    g[e[0] as usize][k] += dp_dd * -(1.0 - t) * u[k];
-                    g[e[1] as usize][k] += dp_dd * -t * u[k];
-                }
-            }
-        }
-    }
-    Ok(weight * total)
+    Clearance::new(centres, margin)?.penalty(vertices, edges, weight, grad)
 }
 
 #[cfg(test)]
@@ -246,6 +316,25 @@ mod tests {
             for (a, b) in g1.iter().zip(&g2) {
                 prop_assert_eq!([a[0].to_bits(), a[1].to_bits()], [b[0].to_bits(), b[1].to_bits()]);
             }
+        }
+    }
+
+    #[test]
+    fn the_inlined_floor_is_floor() {
+        for v in [
+            -2.5,
+            -2.0,
+            -1e-300,
+            -0.0,
+            0.0,
+            0.3,
+            1.0,
+            7.9999,
+            1e300,
+            -1e300,
+            f64::NAN,
+        ] {
+            assert_eq!(floor(v), v.floor() as i64, "{v}");
         }
     }
 

@@ -25,8 +25,9 @@
 //!   [`drop_specks`]: telling ink from paper in pictures as they come.
 //! - [`flip_for_quality`]: edge flips that raise the worse shape of two triangles, and
 //!   [`clearance_penalty`]: a differentiable penalty (with its gradient) that holds a
-//!   boundary away from pixel centres — the pieces for callers that move vertices to
-//!   improve a mesh without giving up a pixel.
+//!   boundary away from pixel centres, and [`CentreCoverage`]: which centres a moving mesh
+//!   covers, updated from its boundary's motion — the pieces for callers that move vertices
+//!   to improve a mesh without giving up a pixel.
 //!
 //! ## Example
 //! ```
@@ -47,6 +48,7 @@
 #![deny(missing_docs)]
 
 mod clearance;
+mod coverage;
 mod error;
 mod flips;
 mod ink;
@@ -55,7 +57,8 @@ mod options;
 mod simplify;
 mod trace;
 
-pub use clearance::{boundary_edges, clearance_penalty};
+pub use clearance::{Clearance, boundary_edges, clearance_penalty};
+pub use coverage::CentreCoverage;
 pub use error::{ContourError, MAX_PIXELS, MAX_SIDE};
 pub use flips::{flip_for_quality, shape_signed};
 pub use ink::{Threshold, drop_specks, ink_mask, otsu_level};

@@ -33,6 +33,8 @@ pub struct ImageEval {
     pub vertices: usize,
     /// Mesh components and holes equal the thresholded input's.
     pub genus_match: bool,
+    /// Seconds the mesher took for this image (its share of its batch for the model).
+    pub mesh_seconds: f64,
 }
 
 /// Evaluates one mesh (in the image's NDC) against its `width × height` input at the
@@ -71,6 +73,7 @@ pub fn evaluate_mesh(
         triangles: mesh.faces.len(),
         vertices: mt.vertices,
         genus_match: mt.components == it.components && mt.holes == it.holes,
+        mesh_seconds: 0.0,
     })
 }
 
@@ -106,6 +109,9 @@ pub struct EvalReport {
     pub seconds: f64,
     /// Wall time per image in milliseconds, all threads working (throughput, not latency).
     pub ms_per_image: f64,
+    /// Milliseconds the mesher took per image, each image timed on its thread (latency;
+    /// no evaluation, no reading).
+    pub mesh_ms_per_image: f64,
     /// The f_shape values (not serialised; for the histogram).
     #[serde(skip)]
     pub shapes: Vec<f64>,
@@ -152,6 +158,8 @@ pub fn evaluate_each(
         .into_par_iter()
         .map_init(ForwardCache::default, |cache, c| {
             let imgs = images.chunk(c, CHUNK);
+            let t0 = std::time::Instant::now();
+            let mut times = Vec::with_capacity(imgs.len());
             let meshes: Vec<PredictedMesh> = match (settings.method, model) {
                 (Method::Model, Some((model, params))) => {
                     let views: Vec<_> = imgs.iter().map(|i| native(i).view()).collect();
@@ -159,26 +167,43 @@ pub fn evaluate_each(
                     // Fitting optimises every entry of S, so it needs the whole matrix.
                     let fitting = settings.fit.steps > 0;
                     let predicted = predict_batch(model, params, &refs, cache, fitting)?;
-                    predicted
+                    let predicted: Vec<PredictedMesh> = predicted
                         .into_iter()
                         .zip(&views)
                         .map(|(mesh, (view, t))| {
                             let mesh = fit_prediction(mesh, view, settings.fit)?;
                             Ok(view_to_native(mesh, t, w, h))
                         })
-                        .collect::<Result<_, Error>>()?
+                        .collect::<Result<_, Error>>()?;
+                    // One batch for all: each image its share.
+                    let each = t0.elapsed().as_secs_f64() / imgs.len().max(1) as f64;
+                    times.resize(imgs.len(), each);
+                    predicted
                 }
                 _ => imgs
                     .iter()
-                    .map(|i| mesh_native(&native(i), model, settings))
+                    .map(|i| {
+                        let image = native(i);
+                        let t = std::time::Instant::now();
+                        let mesh = mesh_native(&image, model, settings);
+                        times.push(t.elapsed().as_secs_f64());
+                        mesh
+                    })
                     .collect::<Result<_, Error>>()?,
             };
             imgs.iter()
                 .zip(meshes)
-                .map(|(img, mesh)| {
+                .zip(times)
+                .map(|((img, mesh), seconds)| {
                     let mut shapes = Vec::new();
                     let e = evaluate_mesh(&mesh, img, w, h, &mut shapes)?;
-                    Ok((e, shapes))
+                    Ok((
+                        ImageEval {
+                            mesh_seconds: seconds,
+                            ..e
+                        },
+                        shapes,
+                    ))
                 })
                 .collect()
         })
@@ -214,14 +239,18 @@ impl EvalReport {
             genus_match: per.iter().filter(|(e, _)| e.genus_match).count() as f64 / n,
             seconds,
             ms_per_image: seconds * 1e3 / n,
+            mesh_ms_per_image: per.iter().map(|(e, _)| e.mesh_seconds).sum::<f64>() * 1e3 / n,
             shapes,
         }
     }
 }
 
 impl ImageEval {
+    /// How many numbers [`ImageEval::to_f64s`] writes.
+    pub const FIELDS: usize = 9;
+
     /// Fields as numbers, for sending between processes ([`ImageEval::from_f64s`] inverts).
-    pub fn to_f64s(&self) -> [f64; 8] {
+    pub fn to_f64s(&self) -> [f64; Self::FIELDS] {
         [
             self.accuracy,
             self.accuracy_56,
@@ -231,10 +260,11 @@ impl ImageEval {
             self.triangles as f64,
             self.vertices as f64,
             f64::from(u8::from(self.genus_match)),
+            self.mesh_seconds,
         ]
     }
     /// The evaluation [`ImageEval::to_f64s`] wrote.
-    pub fn from_f64s(v: [f64; 8]) -> ImageEval {
+    pub fn from_f64s(v: [f64; Self::FIELDS]) -> ImageEval {
         ImageEval {
             accuracy: v[0],
             accuracy_56: v[1],
@@ -244,6 +274,7 @@ impl ImageEval {
             triangles: v[5] as usize,
             vertices: v[6] as usize,
             genus_match: v[7] != 0.0,
+            mesh_seconds: v[8],
         }
     }
 }

@@ -17,8 +17,8 @@
 //!
 //! Gradient: `∂L/∂x = −w_q/|F| · ∂q/∂x / q² + w_c · ∂P/∂x`. Adam steps with a
 //! cosine-decayed rate. A step is taken only if no face inverts, no more centres disagree
-//! with the threshold than at the start and no centre is covered twice (hard raster at the
-//! image's pixel centres); otherwise it is halved, up to six times, then skipped. Every few
+//! with the threshold than at the start and no centre is covered twice (contour-mesh's
+//! `CentreCoverage`, which rechecks only the centres the boundary's edges swept); otherwise it is halved, up to six times, then skipped. Every few
 //! steps, interior edges are flipped where that raises the worse shape of their two faces
 //! (contour-mesh's `flip_for_quality`, which leaves the covered region unchanged).
 //!
@@ -34,11 +34,11 @@
 //! The result is the state with the smallest quality term seen.
 
 use crate::error::Error;
-use crate::io::data::pixel_to_ndc;
 use crate::optim::Adam;
-use contour_mesh::{Face, boundary_edges, clearance_penalty, flip_for_quality, shape_signed};
+use contour_mesh::{
+    CentreCoverage, Clearance, Face, boundary_edges, flip_for_quality, shape_signed,
+};
 use mesh_metrics::knupp_shape_grad;
-use soft_raster::hard_coverage;
 
 /// Settings of [`refine_mesh`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -109,7 +109,7 @@ pub struct RefinedStats {
     pub quality_end: f64,
 }
 
-/// Quality term `w · mean_f (1/q_f − 1)`, its gradient added into `grad` when given.
+/// Quality term `mean_f (1/q_f − 1)`; `w` times its gradient added into `grad` when given.
 fn quality(x: &[[f64; 2]], faces: &[Face], weight: f64, grad: Option<&mut [[f64; 2]]>) -> f64 {
     let n = faces.len().max(1) as f64;
     let mut total = 0.0;
@@ -126,26 +126,7 @@ fn quality(x: &[[f64; 2]], faces: &[Face], weight: f64, grad: Option<&mut [[f64;
             }
         }
     }
-    weight * total / n
-}
-
-/// Pixel centres (of `width × height`) that disagree with `mask`, and those covered twice.
-fn hard_check(
-    x: &[[f64; 2]],
-    faces: &[Face],
-    mask: &[bool],
-    width: usize,
-    height: usize,
-) -> Result<(usize, usize), Error> {
-    let ndc: Vec<[f64; 2]> = x.iter().map(|&p| pixel_to_ndc(p, width, height)).collect();
-    let count = hard_coverage(&ndc, faces, None, width, height)?;
-    let wrong = count
-        .iter()
-        .zip(mask)
-        .filter(|(c, m)| (**c > 0) != **m)
-        .count();
-    let folds = count.iter().filter(|&&c| c > 1).count();
-    Ok((wrong, folds))
+    total / n
 }
 
 /// Pixel centres (pixel frame) within `reach` of a boundary edge's bounding box.
@@ -198,7 +179,8 @@ pub fn refine_mesh(
     }
     let mut x = vertices.to_vec();
     let mut faces = faces.to_vec();
-    let (start_mismatch, start_folds) = hard_check(&x, &faces, mask, width, height)?;
+    let mut cover = CentreCoverage::new(&x, &faces, mask, width, height)?;
+    let (start_mismatch, start_folds) = (cover.wrong(), cover.folds());
     let q0 = quality(&x, &faces, 1.0, None);
     let mut stats = RefinedStats {
         start_mismatch,
@@ -215,24 +197,25 @@ pub fn refine_mesh(
     let mut best = (q0, x.clone(), faces.clone());
     let (mut g, mut dir) = (vec![0.0; 2 * n], vec![0.0; 2 * n]);
     let mut grad = vec![[0.0; 2]; n];
-    let mut centres = Vec::new();
+    let mut near = Clearance::new(&[], cfg.margin)?;
     for step in 0..cfg.steps {
         if step % cfg.flip_every.max(1) == 0 {
             if cfg.flip_every > 0 {
                 stats.flips += flip_for_quality(&x, &mut faces)?;
             }
-            centres = centres_near(&x, &edges, cfg.margin + 1.5, width, height);
+            near = Clearance::new(
+                &centres_near(&x, &edges, cfg.margin + 1.5, width, height),
+                cfg.margin,
+            )?;
         }
         grad.fill([0.0; 2]);
-        quality(&x, &faces, cfg.quality_weight, Some(&mut grad));
-        clearance_penalty(
-            &x,
-            &edges,
-            &centres,
-            cfg.margin,
-            cfg.clearance_weight,
-            Some(&mut grad),
-        )?;
+        // The state this step starts from (the last step's result, flipped) competes for
+        // the best, its quality a by-product of the gradient.
+        let q = quality(&x, &faces, cfg.quality_weight, Some(&mut grad));
+        if q < best.0 {
+            best = (q, x.clone(), faces.clone());
+        }
+        near.penalty(&x, &edges, cfg.clearance_weight, Some(&mut grad))?;
         for i in 0..n {
             g[2 * i] = grad[i][0];
             g[2 * i + 1] = grad[i][1];
@@ -257,8 +240,9 @@ pub fn refine_mesh(
                 ) <= 1e-3
             });
             if !inverted {
-                let (wrong, folds) = hard_check(&proposal, &faces, mask, width, height)?;
+                let (wrong, folds) = cover.propose(&x, &proposal);
                 if wrong <= start_mismatch && folds <= start_folds {
+                    cover.accept();
                     x = proposal;
                     stats.steps_taken += 1;
                     break;
@@ -266,10 +250,10 @@ pub fn refine_mesh(
             }
             lr *= 0.5;
         }
-        let q = quality(&x, &faces, 1.0, None);
-        if q < best.0 {
-            best = (q, x.clone(), faces.clone());
-        }
+    }
+    let q = quality(&x, &faces, 1.0, None);
+    if q < best.0 {
+        best = (q, x.clone(), faces.clone());
     }
     // Flips after the last motion, kept if they help (they never change the coverage).
     let mut last = best.2.clone();
@@ -308,16 +292,17 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(64))]
 
-        /// The value is `w · mean(1/q − 1)` by mesh-metrics' own shape, and the gradient
-        /// matches central differences (f64, h = 1e-6; tolerance 1e-6 · (1 + |g|): the
-        /// truncation error h²·|∂³L| of well-shaped faces and the rounding ε/h).
+        /// The value is `mean(1/q − 1)` by mesh-metrics' own shape, and the gradient (`w`
+        /// times the value's) matches central differences (f64, h = 1e-6; tolerance
+        /// 1e-6 · (1 + |g|): the truncation error h²·|∂³L| of well-shaped faces and the
+        /// rounding ε/h).
         #[test]
         fn quality_term_and_its_gradient(
             rs in proptest::collection::vec(1.0f64..4.0, 3..9),
             cx in 4.8f64..5.2, cy in 4.8f64..5.2, w in 0.1f64..3.0,
         ) {
             let (x, faces) = fan(&rs, [cx, cy]);
-            let want = w * faces.iter()
+            let want = faces.iter()
                 .map(|f| 1.0 / mesh_metrics::knupp_shape(f.map(|i| x[i as usize])) - 1.0)
                 .sum::<f64>() / faces.len() as f64;
             let mut g = vec![[0.0; 2]; x.len()];
@@ -330,7 +315,8 @@ mod tests {
                     let (mut xp, mut xm) = (x.clone(), x.clone());
                     xp[i][c] += h;
                     xm[i][c] -= h;
-                    let fd = (quality(&xp, &faces, w, None) - quality(&xm, &faces, w, None)) / (2.0 * h);
+                    // The gradient is the weighted term's.
+                    let fd = w * (quality(&xp, &faces, w, None) - quality(&xm, &faces, w, None)) / (2.0 * h);
                     prop_assert!((g[i][c] - fd).abs() <= 1e-6 * (1.0 + fd.abs()),
                         "vertex {i}.{c}: {} vs {fd}", g[i][c]);
                 }
@@ -366,29 +352,6 @@ mod tests {
                 .collect();
             prop_assert_eq!(got, want);
         }
-    }
-
-    #[test]
-    fn hard_check_counts_wrong_and_doubly_covered_centres() {
-        // Two triangles over the 4 × 2 image's left half, one of them twice.
-        let x = [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]];
-        let once: Vec<Face> = vec![[0, 1, 2], [0, 2, 3]];
-        let mut mask = vec![false; 8];
-        for r in 0..2 {
-            for c in 0..2 {
-                mask[r * 4 + c] = true;
-            }
-        }
-        assert_eq!(hard_check(&x, &once, &mask, 4, 2).unwrap(), (0, 0));
-        let twice: Vec<Face> = vec![[0, 1, 2], [0, 2, 3], [0, 1, 2]];
-        let (wrong, folds) = hard_check(&x, &twice, &mask, 4, 2).unwrap();
-        assert_eq!(wrong, 0);
-        // Its strict interior (1.5, 0.5), and the diagonal centres its copy shares.
-        assert!((1..=3).contains(&folds), "{folds} centres covered twice");
-        // Ink where no face is, and a face where no ink is.
-        mask[3] = true;
-        mask[0] = false;
-        assert_eq!(hard_check(&x, &once, &mask, 4, 2).unwrap(), (2, 0));
     }
 
     /// A ring (a disc with a hole) of `w × w`: its classical mesh and its mask.

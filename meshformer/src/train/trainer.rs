@@ -450,7 +450,7 @@ impl Trainer {
             .sum
             .pool()
             .install(|| evaluate_each(model, &mine, &settings))?;
-        // Each image as its 8 fields, its face count, then its shapes.
+        // Each image as its fields, its face count, then its shapes.
         let mut flat = Vec::new();
         for (e, shapes) in &local {
             flat.extend(e.to_f64s());
@@ -460,12 +460,16 @@ impl Trainer {
         let all = self.comm.gather_f64(&flat);
         let mut per = Vec::with_capacity(images.count);
         let mut rest = all.as_slice();
-        while rest.len() >= 9 {
-            let mut fields = [0.0; 8];
-            fields.copy_from_slice(&rest[..8]);
-            let k = rest[8] as usize;
-            per.push((ImageEval::from_f64s(fields), rest[9..9 + k].to_vec()));
-            rest = &rest[9 + k..];
+        const N: usize = ImageEval::FIELDS;
+        while rest.len() > N {
+            let mut fields = [0.0; N];
+            fields.copy_from_slice(&rest[..N]);
+            let k = rest[N] as usize;
+            per.push((
+                ImageEval::from_f64s(fields),
+                rest[N + 1..N + 1 + k].to_vec(),
+            ));
+            rest = &rest[N + 1 + k..];
         }
         Ok(EvalReport::of(
             Method::Model,

@@ -1,0 +1,346 @@
+//! Which pixel centres a moving mesh covers, updated from the boundary's motion alone.
+//!
+//! With every face positively oriented, the number of faces over a point `p` equals the
+//! winding number of the boundary around `p`: summed over the faces, each interior edge
+//! appears once in each direction and cancels. When the vertices move along straight lines
+//! from `x` to `x′`, the boundary sweeps, edge by edge, the quads `a b b′ a′`, and
+//!
+//! ```text
+//! w′(p) = w(p) − Σ_{e = (a, b) on the boundary} wind(a → b → b′ → a′, p)
+//! ```
+//!
+//! (summed round a boundary loop, the quads' sides `b → b′` and `a′ → a` cancel, leaving
+//! the old loop minus the new one). A quad lies in the box of its four corners, so only the
+//! centres in those boxes can change: a step is checked at a cost that follows the
+//! boundary's length and the step's length, not the image's area.
+//!
+//! Windings use the half-open crossing rule with exact orientation tests, so the update is
+//! exact: the counts after any sequence of steps are those computed from scratch.
+
+use crate::error::{ContourError, validate_faces};
+use crate::simplify::{orient, winding};
+use crate::{Face, Point};
+
+/// The faces-over-each-centre counts of a mesh of a `width × height` image and how many
+/// centres disagree with a mask, kept in step with vertex motion (module docs). Faces
+/// must stay positively oriented; the caller checks that (for example with
+/// [`shape_signed`](crate::shape_signed)) before [`CentreCoverage::propose`].
+///
+/// ```
+/// use contour_mesh::CentreCoverage;
+/// // A 4 × 2 image whose left half is ink, meshed by a square over it.
+/// let mask = [true, true, false, false, true, true, false, false];
+/// let x = [[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]];
+/// let faces = [[0, 1, 2], [0, 2, 3]];
+/// let mut cover = CentreCoverage::new(&x, &faces, &mask, 4, 2)?;
+/// assert_eq!((cover.wrong(), cover.folds()), (0, 0));
+/// // Widening the square over column 2 puts two background centres under it.
+/// let wider = [[0.0, 0.0], [3.0, 0.0], [3.0, 2.0], [0.0, 2.0]];
+/// assert_eq!(cover.propose(&x, &wider), (2, 0));
+/// cover.reject();
+/// assert_eq!(cover.wrong(), 0);
+/// # Ok::<(), contour_mesh::ContourError>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct CentreCoverage {
+    width: usize,
+    height: usize,
+    mask: Vec<bool>,
+    /// Boundary edges as their faces list them (the mesh on their left).
+    edges: Vec<[u32; 2]>,
+    /// Faces over each centre (the boundary's winding number), row-major.
+    count: Vec<i32>,
+    /// The proposed step's change per centre, non-zero only at `touched`.
+    delta: Vec<i32>,
+    touched: Vec<u32>,
+    wrong: usize,
+    folds: usize,
+    /// `wrong` and `folds` after the proposed step.
+    pending: (usize, usize),
+}
+
+/// Whether a centre covered `n` times disagrees with its mask value, and whether it is
+/// covered more than once.
+fn tally(n: i32, ink: bool) -> (usize, usize) {
+    (((n > 0) != ink) as usize, (n > 1) as usize)
+}
+
+impl CentreCoverage {
+    /// The counts of the mesh `(x, faces)` (pixel frame, faces positively oriented) over
+    /// the centres of a `width × height` image, against `mask` (row-major, `true` = should
+    /// be covered).
+    pub fn new(
+        x: &[Point],
+        faces: &[Face],
+        mask: &[bool],
+        width: usize,
+        height: usize,
+    ) -> Result<Self, ContourError> {
+        if mask.len() != width * height {
+            return Err(ContourError::PixelCount {
+                width,
+                height,
+                expected: width * height,
+                got: mask.len(),
+            });
+        }
+        let edges = crate::clearance::boundary_edges(x.len(), faces)?;
+        validate_faces(x.len(), faces)?;
+        let count = scanline_winding(x, &edges, width, height);
+        let (mut wrong, mut folds) = (0, 0);
+        for (&n, &m) in count.iter().zip(mask) {
+            let (w, f) = tally(n, m);
+            wrong += w;
+            folds += f;
+        }
+        Ok(CentreCoverage {
+            width,
+            height,
+            mask: mask.to_vec(),
+            edges,
+            delta: vec![0; count.len()],
+            count,
+            touched: Vec::new(),
+            wrong,
+            folds,
+            pending: (wrong, folds),
+        })
+    }
+
+    /// Centres whose coverage disagrees with the mask.
+    pub fn wrong(&self) -> usize {
+        self.wrong
+    }
+
+    /// Centres covered by more than one face.
+    pub fn folds(&self) -> usize {
+        self.folds
+    }
+
+    /// Faces over each centre, row-major.
+    pub fn counts(&self) -> &[i32] {
+        &self.count
+    }
+
+    /// The `(wrong, folds)` the mesh would have with its vertices moved from `from` (the
+    /// positions the counts are of) to `to`; [`accept`](Self::accept) or
+    /// [`reject`](Self::reject) it next. Both slices hold every vertex.
+    pub fn propose(&mut self, from: &[Point], to: &[Point]) -> (usize, usize) {
+        self.reject();
+        let (w, h) = (self.width as i64, self.height as i64);
+        for e in &self.edges {
+            let (a, b) = (e[0] as usize, e[1] as usize);
+            if from[a] == to[a] && from[b] == to[b] {
+                continue;
+            }
+            let quad = [from[a], from[b], to[b], to[a]];
+            // The quad lies within the farther corner's move of the old edge's line, so
+            // centres beyond it are skipped on a rounded (squared) distance with room to
+            // spare; the rest get the exact test.
+            let moved2 = |i: usize| {
+                let (dx, dy) = (to[i][0] - from[i][0], to[i][1] - from[i][1]);
+                dx * dx + dy * dy
+            };
+            let (ex, ey) = (from[b][0] - from[a][0], from[b][1] - from[a][1]);
+            let len2 = ex * ex + ey * ey;
+            let reach2 = (moved2(a).max(moved2(b)) * (1.0 + 1e-8) + 1e-18) * len2;
+            let lo = |k: usize| quad.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min);
+            let hi = |k: usize| quad.iter().map(|p| p[k]).fold(f64::NEG_INFINITY, f64::max);
+            // Centres k + 0.5 within [lo, hi].
+            let c0 = ((lo(0) - 0.5).ceil() as i64).max(0);
+            let c1 = ((hi(0) - 0.5).floor() as i64).min(w - 1);
+            let r0 = ((lo(1) - 0.5).ceil() as i64).max(0);
+            let r1 = ((hi(1) - 0.5).floor() as i64).min(h - 1);
+            for r in r0..=r1 {
+                for c in c0..=c1 {
+                    let p = [c as f64 + 0.5, r as f64 + 0.5];
+                    let cross = ex * (p[1] - from[a][1]) - ey * (p[0] - from[a][0]);
+                    if len2 > 0.0 && cross * cross > reach2 {
+                        continue;
+                    }
+                    let wind = winding(quad.iter().copied(), p);
+                    if wind != 0 {
+                        let k = (r * w + c) as usize;
+                        if self.delta[k] == 0 {
+                            self.touched.push(k as u32);
+                        }
+                        self.delta[k] += wind;
+                    }
+                }
+            }
+        }
+        let (mut wrong, mut folds) = (self.wrong, self.folds);
+        for &k in &self.touched {
+            let k = k as usize;
+            let (w0, f0) = tally(self.count[k], self.mask[k]);
+            let (w1, f1) = tally(self.count[k] - self.delta[k], self.mask[k]);
+            wrong = wrong + w1 - w0;
+            folds = folds + f1 - f0;
+        }
+        self.pending = (wrong, folds);
+        self.pending
+    }
+
+    /// Takes the proposed step: the counts become those of its `to` positions.
+    pub fn accept(&mut self) {
+        for &k in &self.touched {
+            self.count[k as usize] -= self.delta[k as usize];
+            self.delta[k as usize] = 0;
+        }
+        self.touched.clear();
+        (self.wrong, self.folds) = self.pending;
+    }
+
+    /// Drops the proposed step (a no-op without one).
+    pub fn reject(&mut self) {
+        for &k in &self.touched {
+            self.delta[k as usize] = 0;
+        }
+        self.touched.clear();
+        self.pending = (self.wrong, self.folds);
+    }
+}
+
+/// The winding number of the directed `edges` around every centre, row by row: an edge
+/// crossing a row (half-open in y) adds its sign to the centres left of the crossing,
+/// found with the same exact test as [`winding`].
+fn scanline_winding(x: &[Point], edges: &[[u32; 2]], width: usize, height: usize) -> Vec<i32> {
+    // Per row, a difference array over columns: +s at 0, −s after the last centre it counts.
+    let mut diff = vec![0i32; (width + 1) * height];
+    for e in edges {
+        let (a, b) = (x[e[0] as usize], x[e[1] as usize]);
+        let (lo, hi) = (a[1].min(b[1]), a[1].max(b[1]));
+        let r0 = ((lo - 0.5).ceil().max(0.0)) as usize;
+        let r1 = (((hi - 0.5).ceil()).min(height as f64)).max(0.0) as usize;
+        for r in r0..r1.max(r0) {
+            let y = r as f64 + 0.5;
+            let counts = |c: usize| -> i32 {
+                let p = [c as f64 + 0.5, y];
+                if a[1] <= y && b[1] > y && orient(a, b, p) > 0.0 {
+                    1
+                } else if a[1] > y && b[1] <= y && orient(a, b, p) < 0.0 {
+                    -1
+                } else {
+                    0
+                }
+            };
+            let s = if a[1] <= y && b[1] > y {
+                1
+            } else if a[1] > y && b[1] <= y {
+                -1
+            } else {
+                continue;
+            };
+            // The centres that count are a prefix of the row: start at the crossing, then
+            // settle the one or two centres next to it exactly.
+            let xc = a[0] + (y - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
+            let mut k = ((xc - 0.5).ceil().clamp(0.0, width as f64)) as usize;
+            while k > 0 && counts(k - 1) == 0 {
+                k -= 1;
+            }
+            while k < width && counts(k) != 0 {
+                k += 1;
+            }
+            diff[r * (width + 1)] += s;
+            diff[r * (width + 1) + k] -= s;
+        }
+    }
+    let mut count = vec![0i32; width * height];
+    for r in 0..height {
+        let mut run = 0;
+        for c in 0..width {
+            run += diff[r * (width + 1) + c];
+            count[r * width + c] = run;
+        }
+    }
+    count
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Faces over each centre, counted face by face with the crossing rule.
+    fn brute(x: &[Point], faces: &[Face], width: usize, height: usize) -> Vec<i32> {
+        let mut out = vec![0; width * height];
+        for r in 0..height {
+            for c in 0..width {
+                let p = [c as f64 + 0.5, r as f64 + 0.5];
+                out[r * width + c] = faces
+                    .iter()
+                    .map(|f| winding(f.iter().map(|&i| x[i as usize]), p))
+                    .sum();
+            }
+        }
+        out
+    }
+
+    /// A `n × n` grid of vertices over `[1, 1 + n·s]²` (two faces per square), positively
+    /// oriented in the pixel frame.
+    fn grid(n: usize, s: f64) -> (Vec<Point>, Vec<Face>) {
+        let x = (0..n * n)
+            .map(|i| [1.0 + (i % n) as f64 * s, 1.0 + (i / n) as f64 * s])
+            .collect();
+        let mut faces = Vec::new();
+        for r in 0..n - 1 {
+            for c in 0..n - 1 {
+                let v = |dr: usize, dc: usize| ((r + dr) * n + c + dc) as u32;
+                faces.push([v(0, 0), v(1, 1), v(0, 1)]);
+                faces.push([v(0, 0), v(1, 0), v(1, 1)]);
+            }
+        }
+        (x, faces)
+    }
+
+    proptest! {
+        #[test]
+        fn steps_keep_the_counts_of_the_moved_mesh(
+            moves in proptest::collection::vec(
+                proptest::collection::vec((-0.9f64..0.9, -0.9f64..0.9), 16), 1..6),
+            accept in proptest::collection::vec(any::<bool>(), 6),
+            snap in any::<bool>(),
+        ) {
+            // Moves that may fold the grid: counts are windings, so they stay exact
+            // (negative or above one) even where faces invert.
+            let (w, h) = (14, 13);
+            let (mut x, faces) = grid(4, 3.0);
+            let mask: Vec<bool> = (0..w * h).map(|k| k % 3 == 0).collect();
+            let mut cover = CentreCoverage::new(&x, &faces, &mask, w, h).unwrap();
+            prop_assert_eq!(cover.counts(), &brute(&x, &faces, w, h)[..]);
+            for (m, &take) in moves.iter().zip(&accept) {
+                let to: Vec<Point> = x
+                    .iter()
+                    .zip(m)
+                    .map(|(p, d)| {
+                        // Snapped moves land vertices on half-pixels, so edges run through
+                        // centres and the tie rule is exercised.
+                        let q = [p[0] + d.0, p[1] + d.1];
+                        if snap { q.map(|v| (v * 2.0).round() / 2.0) } else { q }
+                    })
+                    .collect();
+                let after = brute(&to, &faces, w, h);
+                let wrong = after.iter().zip(&mask).filter(|(n, m)| (**n > 0) != **m).count();
+                let folds = after.iter().filter(|&&n| n > 1).count();
+                prop_assert_eq!(cover.propose(&x, &to), (wrong, folds));
+                if take {
+                    cover.accept();
+                    x = to;
+                    prop_assert_eq!(cover.counts(), &after[..]);
+                } else {
+                    cover.reject();
+                }
+                prop_assert_eq!(cover.counts(), &brute(&x, &faces, w, h)[..]);
+                prop_assert_eq!(cover.wrong(), cover.counts().iter().zip(&mask)
+                    .filter(|(n, m)| (**n > 0) != **m).count());
+            }
+        }
+    }
+
+    #[test]
+    fn a_mask_of_the_wrong_size_is_refused() {
+        let (x, faces) = grid(2, 1.0);
+        let e = CentreCoverage::new(&x, &faces, &[true; 3], 2, 2).unwrap_err();
+        assert!(matches!(e, ContourError::PixelCount { got: 3, .. }));
+    }
+}
