@@ -93,6 +93,19 @@ pub enum ContourError {
         /// How many more it would drop.
         more: usize,
     },
+    /// A label image's pixel-exact region boundaries need more vertices than the budget
+    /// (label images are not simplified past pixel-exact: regions share their boundaries).
+    #[error(
+        "the label image's {regions} regions need {needed} boundary vertices to keep every pixel centre in its region, over the budget of {max_vertices}: raise the budget (or give none)"
+    )]
+    LabelBudgetTooSmall {
+        /// Distinct labels.
+        regions: usize,
+        /// Vertices of the pixel-exact region boundaries.
+        needed: usize,
+        /// The budget given.
+        max_vertices: usize,
+    },
     /// The picture has ink and contours, but no face came out of them.
     #[error("{ink_pixels} ink pixels in {contours} contours gave no face")]
     EmptyMesh {
@@ -119,6 +132,15 @@ pub(crate) fn validate_image(
     width: usize,
     height: usize,
 ) -> Result<(), ContourError> {
+    validate_size(pixels.len(), width, height)?;
+    if let Some((index, &value)) = pixels.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return Err(ContourError::NonFinitePixel { index, value });
+    }
+    Ok(())
+}
+
+/// Checks an image's size against the limits and its `len` values.
+pub(crate) fn validate_size(len: usize, width: usize, height: usize) -> Result<(), ContourError> {
     if width == 0
         || height == 0
         || width > MAX_SIDE
@@ -127,16 +149,13 @@ pub(crate) fn validate_image(
     {
         return Err(ContourError::InvalidImageSize { width, height });
     }
-    if pixels.len() != width * height {
+    if len != width * height {
         return Err(ContourError::PixelCount {
             width,
             height,
             expected: width * height,
-            got: pixels.len(),
+            got: len,
         });
-    }
-    if let Some((index, &value)) = pixels.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-        return Err(ContourError::NonFinitePixel { index, value });
     }
     Ok(())
 }

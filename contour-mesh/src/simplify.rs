@@ -76,19 +76,27 @@ pub(crate) fn winding(poly: impl Iterator<Item = Point> + Clone, p: Point) -> i3
 
 /// Criterion 1 of the module docs for the shortcut `a → b` (pixel frame).
 pub(crate) fn separates(grid: &InkGrid, a: Point, b: Point, margin: f64) -> bool {
-    corners_ok(grid, a, b, margin, true)
+    corners_ok(|x, y| Some(grid.at(x, y)), a, b, margin, true)
 }
 
 /// Whether every centre at the corners of the cells `a → b` crosses is at least `margin`
 /// from its line (either side): the budget pass's segments never pass through a centre,
 /// so which side a centre is on never depends on a tie rule.
 pub(crate) fn clear_of_centres(grid: &InkGrid, a: Point, b: Point, margin: f64) -> bool {
-    corners_ok(grid, a, b, margin, false)
+    corners_ok(|x, y| Some(grid.at(x, y)), a, b, margin, false)
 }
 
-/// The corners of the cells the segment `a → b` crosses, each checked: with `sides`, ink
-/// at least `margin` to the left and background to the right; without, `margin` away.
-fn corners_ok(grid: &InkGrid, a: Point, b: Point, margin: f64, sides: bool) -> bool {
+/// The corners of the cells the segment `a → b` crosses, each checked. With `sides`, the
+/// grid point `(x, y)` (grid frame) must be at least `margin` to the left when
+/// `side(x, y)` is `Some(true)`, to the right when `Some(false)`, and `None` fails; without,
+/// every corner must be `margin` away.
+pub(crate) fn corners_ok(
+    side: impl Fn(i64, i64) -> Option<bool>,
+    a: Point,
+    b: Point,
+    margin: f64,
+    sides: bool,
+) -> bool {
     let (ax, ay, bx, by) = (a[0] + 0.5, a[1] + 0.5, b[0] + 0.5, b[1] + 0.5);
     let (dx, dy) = (bx - ax, by - ay);
     let len = dx.hypot(dy);
@@ -99,11 +107,12 @@ fn corners_ok(grid: &InkGrid, a: Point, b: Point, margin: f64, sides: bool) -> b
     let side_ok = |x: i64, y: i64| -> bool {
         let cross = dx * (y as f64 - ay) - dy * (x as f64 - ax);
         if !sides {
-            cross.abs() > need
-        } else if grid.at(x, y) {
-            cross > need
-        } else {
-            cross < -need
+            return cross.abs() > need;
+        }
+        match side(x, y) {
+            Some(true) => cross > need,
+            Some(false) => cross < -need,
+            None => false,
         }
     };
     let (xmin, xmax) = (ax.min(bx), ax.max(bx));
@@ -145,7 +154,7 @@ fn other_segments(rings: &[Vec<Point>], skip: usize) -> Vec<[Point; 2]> {
         .collect()
 }
 
-fn touches_any(segs: &[[Point; 2]], a: Point, b: Point) -> bool {
+pub(crate) fn touches_any(segs: &[[Point; 2]], a: Point, b: Point) -> bool {
     let (xmin, xmax) = (a[0].min(b[0]), a[0].max(b[0]));
     let (ymin, ymax) = (a[1].min(b[1]), a[1].max(b[1]));
     segs.iter().any(|s| {

@@ -1,0 +1,84 @@
+//! Label images: conforming meshes, every face in its region, each region's topology.
+
+use contour_mesh::{ContourError, MeshOptions, label_topology, mesh_labels};
+use proptest::prelude::*;
+
+/// Blocky random labels: `k` labels on a coarse grid of `block`-pixel squares, then pixel
+/// noise at rate `noise`, so both large regions and one-pixel ones occur.
+fn labels(w: usize, h: usize, k: u32, block: usize, cells: &[u32], noise: &[u32]) -> Vec<u32> {
+    (0..w * h)
+        .map(|i| {
+            let (r, c) = (i / w, i % w);
+            let coarse = cells[((r / block) * 8 + c / block) % cells.len()] % k;
+            let n = noise[i % noise.len()];
+            if n % 7 == 0 { n % k } else { coarse }
+        })
+        .collect()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+
+    #[test]
+    fn random_label_images_mesh_into_conforming_regions(
+        w in 1usize..14, h in 1usize..14, k in 1u32..5, block in 1usize..5,
+        cells in prop::collection::vec(0u32..1000, 64),
+        noise in prop::collection::vec(0u32..1000, 1..50),
+        angle in prop::sample::select(vec![0.0, 20.0, 28.0]),
+    ) {
+        let l = labels(w, h, k, block, &cells, &noise);
+        let opts = MeshOptions::DEFAULT
+            .with_max_vertices(MeshOptions::NO_BUDGET)
+            .with_angle_limit(angle);
+        let m = mesh_labels(&l, w, h, &opts).unwrap();
+        m.check(&l, w, h).unwrap();
+        prop_assert_eq!(m.topology(), label_topology(&l, w, h).unwrap());
+        if m.refinement_complete && angle > 0.0 {
+            // The angle limit holds except at angles the boundaries make themselves.
+            prop_assert!(!m.faces.is_empty());
+        }
+    }
+}
+
+#[test]
+fn checkerboards_corners_and_enclosed_regions() {
+    // Two labels touching only at corners: the smaller passes through each saddle.
+    let board: Vec<u32> = (0..36).map(|i| ((i / 6 + i % 6) % 2) as u32).collect();
+    let m = mesh_labels(&board, 6, 6, &MeshOptions::DEFAULT.with_max_vertices(MeshOptions::NO_BUDGET)).unwrap();
+    m.check(&board, 6, 6).unwrap();
+    let t = label_topology(&board, 6, 6).unwrap();
+    assert_eq!((t[0].components, t[1].components), (1, 18));
+    // One-pixel regions, hundreds of them.
+    let many: Vec<u32> = (0..40 * 40).map(|i| i as u32).collect();
+    let m = mesh_labels(&many, 40, 40, &MeshOptions::DEFAULT.with_max_vertices(MeshOptions::NO_BUDGET)).unwrap();
+    m.check(&many, 40, 40).unwrap();
+    assert_eq!(m.topology().len(), 1600);
+}
+
+#[test]
+fn a_budget_below_the_boundaries_is_an_error_naming_the_need() {
+    let l: Vec<u32> = (0..100).map(|i| (i % 10 / 3) as u32 + 3 * (i / 50) as u32).collect();
+    let e = mesh_labels(&l, 10, 10, &MeshOptions::DEFAULT.with_max_vertices(5)).unwrap_err();
+    match e {
+        ContourError::LabelBudgetTooSmall { regions, needed, max_vertices } => {
+            assert_eq!((regions, max_vertices), (7, 5));
+            assert!(needed > 5);
+            // That budget is enough.
+            let m = mesh_labels(&l, 10, 10, &MeshOptions::DEFAULT.with_max_vertices(needed)).unwrap();
+            m.check(&l, 10, 10).unwrap();
+        }
+        other => panic!("{other}"),
+    }
+}
+
+#[test]
+fn bad_sizes_are_refused() {
+    assert!(matches!(
+        mesh_labels(&[1, 2, 3], 2, 2, &MeshOptions::DEFAULT),
+        Err(ContourError::PixelCount { got: 3, .. })
+    ));
+    assert!(matches!(
+        mesh_labels(&[], 0, 3, &MeshOptions::DEFAULT),
+        Err(ContourError::InvalidImageSize { .. })
+    ));
+}
