@@ -193,19 +193,18 @@ pub fn label_topology(
                 }
                 let (d02, d13) = passing(c);
                 // The region's diagonal joins where it passes; the rest's where the
-                // region's does not pass across it.
-                let pass_02 = inside[0] && d02;
-                let pass_13 = inside[1] && d13;
-                if inside[0] && inside[2] && pass_02 {
+                // region's other diagonal does not pass across it.
+                let (region_02, region_13) = (inside[0] && d02, inside[1] && d13);
+                if region_02 {
                     join(&mut parent, ids[0], ids[2]);
                 }
-                if inside[1] && inside[3] && pass_13 {
+                if region_13 {
                     join(&mut parent, ids[1], ids[3]);
                 }
-                if !inside[0] && !inside[2] && !(inside[1] && pass_13) {
+                if !(inside[0] || inside[2] || region_13) {
                     join(&mut parent, ids[0], ids[2]);
                 }
-                if !inside[1] && !inside[3] && !(inside[0] && pass_02) {
+                if !(inside[1] || inside[3] || region_02) {
                     join(&mut parent, ids[1], ids[3]);
                 }
             }
@@ -449,7 +448,9 @@ fn simplify_chains(grid: &Labels<'_>, chains: &mut [Chain], margin: f64) {
     let segments = |c: &Chain| -> Vec<[Point; 2]> {
         let n = c.points.len();
         let m = if c.ends.is_some() { n - 1 } else { n };
-        (0..m).map(|k| [c.points[k], c.points[(k + 1) % n]]).collect()
+        (0..m)
+            .map(|k| [c.points[k], c.points[(k + 1) % n]])
+            .collect()
     };
     // A chain's probe: a vertex that is no junction (containment is decided there).
     let probe = |c: &Chain| c.points[usize::from(c.ends.is_some())];
@@ -469,7 +470,9 @@ fn simplify_chains(grid: &Labels<'_>, chains: &mut [Chain], margin: f64) {
         let (left, right) = (chain.left, chain.right);
         let side = |x: i64, y: i64| {
             let l = grid.at(x, y);
-            (l == left).then_some(true).or((l == right).then_some(false))
+            (l == left)
+                .then_some(true)
+                .or((l == right).then_some(false))
         };
         // Rings start at their leftmost vertex, a convex corner any simplification keeps.
         let s = if closed {
@@ -490,17 +493,18 @@ fn simplify_chains(grid: &Labels<'_>, chains: &mut [Chain], margin: f64) {
         let (w, h) = (grid.width as f64, grid.height as f64);
         let frame = left == OUT || right == OUT;
         let along = |p: Point, q: Point| {
-            (p[0] == q[0] && (p[0] == 0.0 || p[0] == w)) || (p[1] == q[1] && (p[1] == 0.0 || p[1] == h))
+            (p[0] == q[0] && (p[0] == 0.0 || p[0] == w))
+                || (p[1] == q[1] && (p[1] == 0.0 || p[1] == h))
         };
         let ok = |kept: &[usize], a: usize, j: usize| -> bool {
             let (pa, pb) = (v(a), v(j));
-            if (frame && !along(pa, pb)) || !corners_ok(side, pa, pb, margin, true)
+            if (frame && !along(pa, pb))
+                || !corners_ok(side, pa, pb, margin, true)
                 || segs.any(own, pa, pb, |t| segments_touch(pa, pb, t[0], t[1]))
             {
                 return false;
             }
-            let mut rest: Vec<[Point; 2]> =
-                kept.windows(2).map(|w| [v(w[0]), v(w[1])]).collect();
+            let mut rest: Vec<[Point; 2]> = kept.windows(2).map(|w| [v(w[0]), v(w[1])]).collect();
             rest.extend((j..last).map(|k| [v(k), v(k + 1)]));
             rest.retain(|t| t[0] != pa && t[1] != pa && t[0] != pb && t[1] != pb);
             if crate::simplify::touches_any(&rest, pa, pb) {
@@ -520,10 +524,7 @@ fn simplify_chains(grid: &Labels<'_>, chains: &mut [Chain], margin: f64) {
                 .then(|| v(j + 1))
                 .into_iter()
                 .chain((kept.len() >= 2).then(|| v(kept[kept.len() - 2])));
-            if own_rest
-                .into_iter()
-                .any(|p| winding(loop_.clone(), p) != 0)
-            {
+            if own_rest.into_iter().any(|p| winding(loop_.clone(), p) != 0) {
                 return false;
             }
             !probes.any(own, lo, hi, |t| winding(loop_.clone(), t[0]) != 0)
@@ -704,7 +705,10 @@ pub fn mesh_labels(
                 PositionInTriangulation::OnFace(f) => Some(f),
                 PositionInTriangulation::OnEdge(e) => {
                     let e = cdt.directed_edge(e);
-                    e.face().as_inner().or(e.rev().face().as_inner()).map(|f| f.fix())
+                    e.face()
+                        .as_inner()
+                        .or(e.rev().face().as_inner())
+                        .map(|f| f.fix())
                 }
                 PositionInTriangulation::OnVertex(v) => cdt
                     .vertex(v)

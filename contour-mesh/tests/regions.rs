@@ -11,7 +11,7 @@ fn labels(w: usize, h: usize, k: u32, block: usize, cells: &[u32], noise: &[u32]
             let (r, c) = (i / w, i % w);
             let coarse = cells[((r / block) * 8 + c / block) % cells.len()] % k;
             let n = noise[i % noise.len()];
-            if n % 7 == 0 { n % k } else { coarse }
+            if n.is_multiple_of(7) { n % k } else { coarse }
         })
         .collect()
 }
@@ -44,27 +44,46 @@ proptest! {
 fn checkerboards_corners_and_enclosed_regions() {
     // Two labels touching only at corners: the smaller passes through each saddle.
     let board: Vec<u32> = (0..36).map(|i| ((i / 6 + i % 6) % 2) as u32).collect();
-    let m = mesh_labels(&board, 6, 6, &MeshOptions::DEFAULT.with_max_vertices(MeshOptions::NO_BUDGET)).unwrap();
+    let m = mesh_labels(
+        &board,
+        6,
+        6,
+        &MeshOptions::DEFAULT.with_max_vertices(MeshOptions::NO_BUDGET),
+    )
+    .unwrap();
     m.check(&board, 6, 6).unwrap();
     let t = label_topology(&board, 6, 6).unwrap();
     assert_eq!((t[0].components, t[1].components), (1, 18));
     // One-pixel regions, hundreds of them.
     let many: Vec<u32> = (0..40 * 40).map(|i| i as u32).collect();
-    let m = mesh_labels(&many, 40, 40, &MeshOptions::DEFAULT.with_max_vertices(MeshOptions::NO_BUDGET)).unwrap();
+    let m = mesh_labels(
+        &many,
+        40,
+        40,
+        &MeshOptions::DEFAULT.with_max_vertices(MeshOptions::NO_BUDGET),
+    )
+    .unwrap();
     m.check(&many, 40, 40).unwrap();
     assert_eq!(m.topology().len(), 1600);
 }
 
 #[test]
 fn a_budget_below_the_boundaries_is_an_error_naming_the_need() {
-    let l: Vec<u32> = (0..100).map(|i| (i % 10 / 3) as u32 + 3 * (i / 50) as u32).collect();
+    let l: Vec<u32> = (0..100)
+        .map(|i| (i % 10 / 3) as u32 + 3 * (i / 50) as u32)
+        .collect();
     let e = mesh_labels(&l, 10, 10, &MeshOptions::DEFAULT.with_max_vertices(5)).unwrap_err();
     match e {
-        ContourError::LabelBudgetTooSmall { regions, needed, max_vertices } => {
+        ContourError::LabelBudgetTooSmall {
+            regions,
+            needed,
+            max_vertices,
+        } => {
             assert_eq!((regions, max_vertices), (7, 5));
             assert!(needed > 5);
             // That budget is enough.
-            let m = mesh_labels(&l, 10, 10, &MeshOptions::DEFAULT.with_max_vertices(needed)).unwrap();
+            let m =
+                mesh_labels(&l, 10, 10, &MeshOptions::DEFAULT.with_max_vertices(needed)).unwrap();
             m.check(&l, 10, 10).unwrap();
         }
         other => panic!("{other}"),

@@ -39,6 +39,11 @@ pub struct MeshArgs {
     /// Drop components of ink of fewer pixels before meshing (each named); 0 keeps all.
     #[arg(long, default_value_t = 0)]
     min_component_area: usize,
+    /// Mesh a label image: every distinct grey level a region, in one conforming mesh with
+    /// shared boundaries, each face tagged with its region (in JSON, MSH and VTU). With
+    /// `--method classical`; the ink options do not apply.
+    #[arg(long, conflicts_with_all = ["threshold", "min_component_area", "drop_smallest"])]
+    regions: bool,
     /// At most this many images from each IDX file.
     #[arg(long, default_value_t = 16, value_parser = clap::value_parser!(u64).range(1..))]
     limit: u64,
@@ -97,6 +102,7 @@ pub fn run(a: MeshArgs) -> Result<()> {
         },
     };
     settings.min_component = a.min_component_area;
+    settings.regions = a.regions;
     let mut opts = WriteOptions::new(&a.out);
     opts.formats = a.format.clone();
     opts.force = a.force;
@@ -125,8 +131,12 @@ pub fn run(a: MeshArgs) -> Result<()> {
                 job.source.display(),
             );
         }
+        let regions = match w.mesh.region_values.len() {
+            0 => String::new(),
+            k => format!(", {k} regions"),
+        };
         println!(
-            "{}: {}x{} image, {} vertices, {} faces ({})",
+            "{}: {}x{} image, {} vertices, {} faces{regions} ({})",
             w.name,
             job.image.width,
             job.image.height,

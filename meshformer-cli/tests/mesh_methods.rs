@@ -525,3 +525,97 @@ fn minimum_angle_and_maximum_area_hold_without_a_budget() {
         assert!(!Path::new(&p("bad")).exists());
     }
 }
+
+/// A label image through `mesh --regions`: every grey level a region whose faces cover
+/// exactly its pixels' centres, shared boundaries, and the refusals of what does not apply.
+#[test]
+fn label_images_mesh_into_tagged_regions() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_string_lossy().into_owned();
+    // Four grey levels: paper, a square, a ring in it touching a second square at a corner.
+    let level = |x: u32, y: u32| -> u8 {
+        let (cx, cy) = (x as f64 - 19.5, y as f64 - 15.5);
+        let r = cx.hypot(cy);
+        if (8.0..12.0).contains(&r) {
+            40
+        } else if (5..35).contains(&x) && (3..28).contains(&y) {
+            120
+        } else if (35..44).contains(&x) && (28..32).contains(&y) {
+            200
+        } else {
+            255
+        }
+    };
+    std::fs::write(
+        p("labels.png"),
+        png(48, 32, |x, y| {
+            let g = level(x, y);
+            [g, g, g, 255]
+        }),
+    )
+    .unwrap();
+    let out = classical_json(
+        &p("labels.png"),
+        &p("out"),
+        &["--regions", "--max-vertices", "none"],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("4 regions"));
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(p("out/labels.json")).unwrap()).unwrap();
+    let faces: Vec<[u32; 3]> = serde_json::from_value(j["faces"].clone()).unwrap();
+    let v: Vec<[f64; 2]> = serde_json::from_value(j["vertices_px"].clone()).unwrap();
+    let regions: Vec<u32> = serde_json::from_value(j["regions"].clone()).unwrap();
+    let values: Vec<f64> = serde_json::from_value(j["region_values"].clone()).unwrap();
+    assert_eq!((regions.len(), values.len()), (faces.len(), 4));
+    // Region k is the k-th smallest value: the ink-bright image (dark levels high).
+    let grey_of_region = |k: u32| 255.0 * (1.0 - values[k as usize - 1]);
+    for y in 0..32u32 {
+        for x in 0..48u32 {
+            let c = [x as f64 + 0.5, y as f64 + 0.5];
+            let holding: Vec<u32> = faces
+                .iter()
+                .zip(&regions)
+                .filter(|(f, _)| {
+                    let [a, b, d] = f.map(|i| v[i as usize]);
+                    let o = |p: [f64; 2], q: [f64; 2]| {
+                        (q[0] - p[0]) * (c[1] - p[1]) - (q[1] - p[1]) * (c[0] - p[0])
+                    };
+                    o(a, b) >= 0.0 && o(b, d) >= 0.0 && o(d, a) >= 0.0
+                })
+                .map(|(_, &r)| r)
+                .collect();
+            assert!(!holding.is_empty(), "centre {c:?} in no face");
+            for r in holding {
+                assert!(
+                    (grey_of_region(r) - level(x, y) as f64).abs() < 0.6,
+                    "centre {c:?}"
+                );
+            }
+        }
+    }
+    // `mesh --regions` with the method and other arguments, then the input.
+    let regions = |method: &str, extra: &[&str]| {
+        let mut a = vec!["mesh", "--regions", "--method", method];
+        a.extend(extra);
+        let input = p("labels.png");
+        a.push(&input);
+        meshformer(&a)
+    };
+    fails_with(
+        &regions("refined", &["--out", &p("r")]),
+        "regions are meshed by the classical method only, not by refined",
+    );
+    fails_with(
+        &regions("classical", &["--threshold", "otsu"]),
+        "cannot be used with",
+    );
+    fails_with(
+        &regions("classical", &["--max-vertices", "10", "--out", &p("b")]),
+        "regions need",
+    );
+}

@@ -128,6 +128,12 @@ pub enum Error {
     /// The `model` method without a model.
     #[error("the model method needs a model")]
     NoModel,
+    /// Regions asked of a method that meshes one silhouette.
+    #[error("regions are meshed by the classical method only, not by {method}")]
+    RegionsMethod {
+        /// The method asked.
+        method: &'static str,
+    },
     /// More shards than samples in a batch.
     #[error("{shards} shards of a batch of {batch}: a shard needs at least one sample")]
     TooManyShards {

@@ -108,3 +108,60 @@ def test_gmsh_reads_the_msh_file(written):
         assert groups == {"boundary": (1, 1), "region 1": (2, 1)}
     finally:
         gmsh.finalize()
+
+
+@pytest.fixture(scope="module")
+def regions(tmp_path_factory):
+    """The label image (five grey levels) meshed with --regions into MSH, VTU and JSON."""
+    out = tmp_path_factory.mktemp("regions")
+    subprocess.run(
+        [str(BIN), "mesh", str(ROOT / "docs" / "regions.png"), "--method", "classical",
+         "--regions", "--max-vertices", "none", "--format", "msh,vtu,json", "--out", str(out)],
+        check=True, capture_output=True,
+    )
+    j = json.loads((out / "regions.json").read_text())
+    px = np.array(j["vertices_px"], dtype=float).reshape(-1, 2)
+    points = np.column_stack([px[:, 0], j["height"] - px[:, 1]])
+    faces = np.array(j["faces"], dtype=np.int64).reshape(-1, 3)[:, [0, 2, 1]]
+    return out, points, faces, np.array(j["regions"]), j["region_values"]
+
+
+def interfaces(faces, regions):
+    """Edges between faces of two regions, as the face of the smaller region lists them."""
+    seen = {}
+    for f, r in zip(faces, regions):
+        for a, b in ((f[0], f[1]), (f[1], f[2]), (f[2], f[0])):
+            seen.setdefault((min(a, b), max(a, b)), []).append((r, (a, b)))
+    return sorted(tuple(int(x) for x in min(v)[1]) for v in seen.values()
+                  if len(v) == 2 and v[0][0] != v[1][0])
+
+
+def test_readers_get_every_region_and_the_interfaces(regions):
+    import gmsh
+
+    out, points, faces, region, values = regions
+    assert sorted(set(region.tolist())) == [1, 2, 3, 4, 5] and len(values) == 5
+    msh = meshio.read(out / "regions.msh")
+    np.testing.assert_allclose(msh.points[:, :2], points, rtol=0, atol=1e-9)
+    tri = [i for i, c in enumerate(msh.cells) if c.type == "triangle"]
+    np.testing.assert_array_equal(np.concatenate([msh.cells[i].data for i in tri]), faces)
+    phys = msh.cell_data["gmsh:physical"]
+    np.testing.assert_array_equal(np.concatenate([phys[i] for i in tri]), region)
+    lines = {int(phys[i][0]): sorted(map(tuple, msh.cells[i].data.tolist()))
+             for i, c in enumerate(msh.cells) if c.type == "line"}
+    assert lines[1] == boundary(faces)
+    assert lines[2] == interfaces(faces, region)
+    vtu = meshio.read(out / "regions.vtu")
+    np.testing.assert_array_equal(vtu.cell_data["region"][0], region)
+    gmsh.initialize(["-v", "0"])
+    try:
+        gmsh.open(str(out / "regions.msh"))
+        groups = {gmsh.model.getPhysicalName(d, t): (d, t) for d, t in gmsh.model.getPhysicalGroups()}
+        assert groups == {"boundary": (1, 1), "interface": (1, 2),
+                          **{f"region {k}": (2, k) for k in range(1, 6)}}
+        for k in range(1, 6):
+            # Each region's triangles on its own surface entity.
+            _, tags, nodes = gmsh.model.mesh.getElements(2, k)
+            np.testing.assert_array_equal(nodes[0].reshape(-1, 3) - 1, faces[region == k])
+    finally:
+        gmsh.finalize()

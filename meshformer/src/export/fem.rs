@@ -6,9 +6,13 @@
 //! room for a note: a `$MeshformerFrame` section in MSH (Gmsh skips sections it does not
 //! know), an XML comment in VTU, `comment` lines in PLY, `#` lines in OFF.
 //!
-//! Regions: every visible face is region 1 (MSH physical surface 1 "region 1", VTU cell data
-//! `region`). Boundary: the edges that belong to one face only, oriented with the mesh on
-//! their left, are MSH line elements in physical curve 1 "boundary".
+//! Regions: each face's region ([`PredictedMesh::region`]: 1 for a silhouette's mesh, one
+//! per grey level for a label image's) is an MSH physical surface `k` named "region k", on
+//! surface entity `k`, and VTU cell data `region`. Boundary: the edges of one face only,
+//! oriented with the mesh on their left, are MSH line elements in physical curve 1
+//! "boundary"; the edges between faces of two regions, oriented as the face of the smaller
+//! region lists them, are line elements in physical curve 2 "interface" (present only
+//! where regions meet).
 
 use crate::io::data::ndc_to_pixel;
 use crate::mesh::predict::PredictedMesh;
@@ -16,9 +20,6 @@ use std::fmt::Write;
 
 /// The frame note of these files.
 const FRAME: &str = "x right, y up, z = 0, in pixels, origin at the image's bottom-left corner; triangles counter-clockwise seen from +z";
-
-/// The region of every face (one region until label images are meshed).
-const REGION: u32 = 1;
 
 /// The vertices in the y-up pixel frame and the faces counter-clockwise in it.
 pub(crate) fn y_up(
@@ -45,6 +46,27 @@ pub(crate) fn boundary(n_vertices: usize, faces: &[[u32; 3]]) -> Vec<[u32; 2]> {
     contour_mesh::boundary_edges(n_vertices, faces).unwrap_or_default()
 }
 
+/// The edges between faces of two regions, each once, as the face of the smaller region
+/// lists it, sorted.
+pub(crate) fn interfaces(faces: &[[u32; 3]], region: impl Fn(usize) -> u32) -> Vec<[u32; 2]> {
+    let mut all: Vec<([u32; 2], u32, [u32; 2])> = faces
+        .iter()
+        .enumerate()
+        .flat_map(|(k, f)| {
+            let r = region(k);
+            (0..3).map(move |i| {
+                let e = [f[i], f[(i + 1) % 3]];
+                ([e[0].min(e[1]), e[0].max(e[1])], r, e)
+            })
+        })
+        .collect();
+    all.sort_unstable();
+    all.chunk_by(|a, b| a.0 == b.0)
+        .filter(|w| w.len() == 2 && w[0].1 != w[1].1)
+        .map(|w| w[0].2)
+        .collect()
+}
+
 /// The vertex lines (`x y 0`) and face lines (`3 a b c`, 0-based) shared by PLY and OFF.
 fn push_vertices_and_faces(s: &mut String, points: &[[f64; 2]], faces: &[[u32; 3]]) {
     for p in points {
@@ -55,23 +77,41 @@ fn push_vertices_and_faces(s: &mut String, points: &[[f64; 2]], faces: &[[u32; 3
     }
 }
 
-/// Gmsh MSH 4.1 (ASCII): nodes on surface entity 1, triangles in physical surface 1
-/// ("region 1"), boundary edges as 2-node lines on curve entity 1 in physical curve 1
-/// ("boundary"). Node and element tags start at 1 in the order of the mesh's vertices,
-/// then faces, then boundary edges.
+/// Gmsh MSH 4.1 (ASCII): nodes on the first region's surface entity, each region's
+/// triangles on its own surface entity in its physical surface, boundary edges as 2-node
+/// lines on curve entity 1 in physical curve 1 ("boundary"), interfaces on curve entity 2
+/// in physical curve 2 ("interface"). Node tags start at 1 in the order of the mesh's
+/// vertices; element tags in the order of its faces (which list each region's together),
+/// then boundary edges, then interfaces.
 pub fn to_msh(mesh: &PredictedMesh, width: usize, height: usize) -> String {
     let (points, faces) = y_up(mesh, width, height);
     let edges = boundary(points.len(), &faces);
-    let (n, f, e) = (points.len(), faces.len(), edges.len());
+    let between = interfaces(&faces, |k| mesh.region(k));
+    let mut regions: Vec<u32> = (0..faces.len()).map(|k| mesh.region(k)).collect();
+    regions.dedup();
+    let mut distinct = regions.clone();
+    distinct.sort_unstable();
+    distinct.dedup();
+    if distinct.is_empty() {
+        distinct.push(1);
+    }
+    let (n, f, e, i) = (points.len(), faces.len(), edges.len(), between.len());
+    let curves: Vec<(u32, &str, &[[u32; 2]])> = std::iter::once((1, "boundary", &edges[..]))
+        .chain((i > 0).then_some((2, "interface", &between[..])))
+        .collect();
     let mut s = String::from("$MeshFormat\n4.1 0 8\n$EndMeshFormat\n");
     let _ = write!(
         s,
         "$MeshformerFrame\nmeshformer mesh of a {width}x{height} image\n{FRAME}\n$EndMeshformerFrame\n"
     );
-    let _ = write!(
-        s,
-        "$PhysicalNames\n2\n1 1 \"boundary\"\n2 {REGION} \"region {REGION}\"\n$EndPhysicalNames\n"
-    );
+    let _ = writeln!(s, "$PhysicalNames\n{}", curves.len() + distinct.len());
+    for (tag, name, _) in &curves {
+        let _ = writeln!(s, "1 {tag} \"{name}\"");
+    }
+    for r in &distinct {
+        let _ = writeln!(s, "2 {r} \"region {r}\"");
+    }
+    s.push_str("$EndPhysicalNames\n");
     let (lo, hi) = points.iter().fold(
         ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
         |(lo, hi), p| {
@@ -87,11 +127,20 @@ pub fn to_msh(mesh: &PredictedMesh, width: usize, height: usize) -> String {
         (lo, hi)
     };
     let bbox = format!("{} {} 0 {} {} 0", lo[0], lo[1], hi[0], hi[1]);
+    let _ = writeln!(s, "$Entities\n0 {} {} 0", curves.len(), distinct.len());
+    for (tag, _, _) in &curves {
+        let _ = writeln!(s, "{tag} {bbox} 1 {tag} 0");
+    }
+    for r in &distinct {
+        let _ = writeln!(s, "{r} {bbox} 1 {r} 0");
+    }
+    s.push_str("$EndEntities\n");
     let _ = write!(
         s,
-        "$Entities\n0 1 1 0\n1 {bbox} 1 1 0\n1 {bbox} 1 {REGION} 0\n$EndEntities\n"
+        "$Nodes\n1 {n} {} {n}\n2 {} 0 {n}\n",
+        n.min(1),
+        distinct[0]
     );
-    let _ = write!(s, "$Nodes\n1 {n} {} {n}\n2 1 0 {n}\n", n.min(1));
     for t in 1..=n {
         let _ = writeln!(s, "{t}");
     }
@@ -99,19 +148,30 @@ pub fn to_msh(mesh: &PredictedMesh, width: usize, height: usize) -> String {
         let _ = writeln!(s, "{} {} 0", p[0], p[1]);
     }
     s.push_str("$EndNodes\n");
-    let _ = write!(
-        s,
-        "$Elements\n2 {} {} {}\n2 1 2 {f}\n",
-        f + e,
-        (f + e).min(1),
-        f + e
-    );
-    for (k, t) in faces.iter().enumerate() {
-        let _ = writeln!(s, "{} {} {} {}", k + 1, t[0] + 1, t[1] + 1, t[2] + 1);
+    let total = f + e + i;
+    let blocks = regions.len().max(1) + curves.len();
+    let _ = writeln!(s, "$Elements\n{blocks} {total} {} {total}", total.min(1));
+    // One block per run of a region (the faces list each region's together).
+    let mut k = 0;
+    while k < f || (k == 0 && f == 0) {
+        let r = mesh.region(k);
+        let end = (k..f).find(|&j| mesh.region(j) != r).unwrap_or(f);
+        let _ = writeln!(s, "2 {r} 2 {}", end - k);
+        for (j, t) in faces.iter().enumerate().take(end).skip(k) {
+            let _ = writeln!(s, "{} {} {} {}", j + 1, t[0] + 1, t[1] + 1, t[2] + 1);
+        }
+        if f == 0 {
+            break;
+        }
+        k = end;
     }
-    let _ = writeln!(s, "1 1 1 {e}");
-    for (k, l) in edges.iter().enumerate() {
-        let _ = writeln!(s, "{} {} {}", f + k + 1, l[0] + 1, l[1] + 1);
+    let mut tag = f;
+    for (curve, _, lines) in &curves {
+        let _ = writeln!(s, "1 {curve} 1 {}", lines.len());
+        for l in lines.iter() {
+            tag += 1;
+            let _ = writeln!(s, "{tag} {} {}", l[0] + 1, l[1] + 1);
+        }
     }
     s.push_str("$EndElements\n");
     s
@@ -140,8 +200,8 @@ pub fn to_vtu(mesh: &PredictedMesh, width: usize, height: usize) -> String {
         s.push_str("5\n");
     }
     s.push_str("</DataArray>\n</Cells>\n<CellData Scalars=\"region\">\n<DataArray type=\"Int32\" Name=\"region\" format=\"ascii\">\n");
-    for _ in 0..f {
-        let _ = writeln!(s, "{REGION}");
+    for k in 0..f {
+        let _ = writeln!(s, "{}", mesh.region(k));
     }
     s.push_str("</DataArray>\n</CellData>\n</Piece>\n</UnstructuredGrid>\n</VTKFile>\n");
     s

@@ -4,13 +4,15 @@
 //! - JSON: `vertices` in the image's NDC (x right, y down, the image covering `[-1, 1]²`)
 //!   and `vertices_px` in its pixel frame (x right, y down, origin at the top-left corner,
 //!   pixel `(r, c)` centred at `(c + 0.5, r + 0.5)`), so a mesh overlays the original file;
-//!   `width`, `height` and a `frame` note beside them.
+//!   `width`, `height` and a `frame` note beside them; `regions`, each face's region (1
+//!   for a silhouette), and for a label image's mesh `region_values`, the image value of
+//!   each region (`region_values[k − 1]` for region `k`).
 //! - SVG: the pixel frame (`viewBox="0 0 width height"`), the image under the mesh.
 //! - OBJ: a y-up frame for 3D tools — x right, y up, z = 0, in pixels, origin at the
 //!   image's bottom-left corner — faces counter-clockwise seen from +z (normal `vn 0 0 1`
 //!   at every vertex), texture coordinates mapping the image.
 //! - MSH, VTU, PLY, OFF: the same y-up frame; MSH and VTU carry the region of each face,
-//!   MSH the boundary edges as line elements.
+//!   MSH the boundary edges and the interfaces between regions as line elements.
 //! - PNG: the image with filled visible faces and the wireframe of hidden ones.
 //!
 //! A new format is a variant of [`Format`] and one `to_*` function here. `route.rs` is the
@@ -126,6 +128,8 @@ pub fn to_json(mesh: &PredictedMesh, width: usize, height: usize) -> String {
         "vertices": mesh.vertices,
         "vertices_px": px,
         "faces": mesh.faces,
+        "regions": (0..mesh.faces.len()).map(|k| mesh.region(k)).collect::<Vec<_>>(),
+        "region_values": mesh.region_values,
     })
     .to_string()
 }

@@ -178,6 +178,20 @@ pub fn write_meshes(
             source: Box::new(e),
         };
         let (w, h) = (image.width, image.height);
+        if settings.regions {
+            let mesh = crate::mesh::methods::mesh_regions(image, settings).map_err(in_file)?;
+            let files = write_formats(&mesh, image, &formats, &path(&j.name, &Format::Json), opts)?;
+            let written = Written {
+                name: j.name.clone(),
+                mesh,
+                blank: false,
+                dropped: Vec::new(),
+                specks: Vec::new(),
+                files,
+            };
+            each(j, &written);
+            continue;
+        }
         let px: Vec<f64> = image.pixels.iter().map(|&v| v as f64).collect();
         let mut mask =
             contour_mesh::ink_mask(&px, w, h, &settings.ink).map_err(|e| in_file(e.into()))?;
@@ -212,16 +226,7 @@ pub fn write_meshes(
         } else {
             mesh_masked(meshed, &mask, model, &meshing).map_err(in_file)?
         };
-        let scale = opts
-            .scale
-            .unwrap_or_else(|| (336 / image.width.max(image.height).max(1)).clamp(1, 64) as u32);
-        let mut files = Vec::new();
-        for f in &formats {
-            let p = path(&j.name, f);
-            let bytes = f.encode(&mesh, &image.pixels, image.width, image.height, scale)?;
-            write_atomic(&p, &bytes)?;
-            files.push(p);
-        }
+        let files = write_formats(&mesh, image, &formats, &path(&j.name, &Format::Json), opts)?;
         let written = Written {
             name: j.name.clone(),
             mesh,
@@ -233,4 +238,26 @@ pub fn write_meshes(
         each(j, &written);
     }
     Ok(())
+}
+
+/// Encodes `mesh` of `image` in every format and writes each atomically beside `stem`
+/// (its extension replaced); returns the paths written.
+fn write_formats(
+    mesh: &PredictedMesh,
+    image: &NativeImage,
+    formats: &[Format],
+    stem: &Path,
+    opts: &WriteOptions,
+) -> Result<Vec<PathBuf>, Error> {
+    let scale = opts
+        .scale
+        .unwrap_or_else(|| (336 / image.width.max(image.height).max(1)).clamp(1, 64) as u32);
+    let mut files = Vec::new();
+    for f in formats {
+        let p = stem.with_extension(f.extension());
+        let bytes = f.encode(mesh, &image.pixels, image.width, image.height, scale)?;
+        write_atomic(&p, &bytes)?;
+        files.push(p);
+    }
+    Ok(files)
 }

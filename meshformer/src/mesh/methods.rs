@@ -65,6 +65,9 @@ pub struct MeshSettings {
     pub ink: Threshold,
     /// Ink components of fewer pixels are dropped before meshing, each reported (0: none).
     pub min_component: usize,
+    /// Mesh every distinct value of the image as a region ([`mesh_regions`]) instead of
+    /// its ink; the threshold settings then do not apply.
+    pub regions: bool,
 }
 
 impl MeshSettings {
@@ -77,6 +80,7 @@ impl MeshSettings {
             refined: RefinedConfig::DEFAULT,
             ink: Threshold::DEFAULT,
             min_component: 0,
+            regions: false,
         }
     }
 
@@ -124,6 +128,46 @@ pub(crate) fn mesh_geometric(
     Ok((PredictedMesh::from_faces(vertices, faces), dropped))
 }
 
+/// Meshes every distinct value of `image` as a region, with shared boundaries
+/// (contour-mesh's `mesh_labels` with the classical options): region `k` is the `k`-th
+/// smallest value (`region_values[k − 1]`), faces listed by region. The classical method
+/// only: the other two mesh one silhouette.
+///
+/// ```
+/// use meshformer::{MeshSettings, Method, NativeImage, mesh_regions};
+/// // Three grey levels in three bands.
+/// let pixels = (0..60).map(|i| [0.0, 0.5, 1.0][(i % 10) / 4]).collect();
+/// let image = NativeImage { width: 10, height: 6, pixels };
+/// let m = mesh_regions(&image, &MeshSettings::new(Method::Classical))?;
+/// assert_eq!(m.region_values, vec![0.0, 0.5, 1.0]);
+/// assert!(m.regions.windows(2).all(|w| w[0] <= w[1]) && m.regions.contains(&3));
+/// # Ok::<(), meshformer::Error>(())
+/// ```
+pub fn mesh_regions(image: &NativeImage, s: &MeshSettings) -> Result<PredictedMesh, Error> {
+    if s.method != Method::Classical {
+        return Err(Error::RegionsMethod {
+            method: s.method.name(),
+        });
+    }
+    let (w, h) = (image.width, image.height);
+    let mut values = image.pixels.clone();
+    values.sort_by(f32::total_cmp);
+    values.dedup_by(|a, b| a.total_cmp(b).is_eq());
+    let labels: Vec<u32> = image
+        .pixels
+        .iter()
+        .map(|v| values.partition_point(|u| u.total_cmp(v).is_lt()) as u32)
+        .collect();
+    let m = contour_mesh::mesh_labels(&labels, w, h, &s.classical)?;
+    let mut order: Vec<usize> = (0..m.faces.len()).collect();
+    order.sort_by_key(|&k| m.labels[k]);
+    let vertices = m.vertices.iter().map(|&p| pixel_to_ndc(p, w, h)).collect();
+    let mut mesh = PredictedMesh::from_faces(vertices, order.iter().map(|&k| m.faces[k]).collect());
+    mesh.regions = order.iter().map(|&k| m.labels[k] + 1).collect();
+    mesh.region_values = values;
+    Ok(mesh)
+}
+
 /// Maps a mesh predicted on the 28×28 view of a `width × height` image onto the image's own
 /// NDC, `t` being the view's transform ([`NativeImage::view`]).
 pub fn view_to_native(
@@ -166,6 +210,9 @@ pub fn mesh_native(
     model: Option<(&Model, &[f32])>,
     s: &MeshSettings,
 ) -> Result<PredictedMesh, Error> {
+    if s.regions {
+        return mesh_regions(image, s);
+    }
     Ok(mesh_masked(image, &image.ink_mask(s.classical.threshold), model, s)?.0)
 }
 

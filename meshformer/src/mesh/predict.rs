@@ -26,6 +26,14 @@ pub struct PredictedMesh {
     pub s_surf: Vec<f64>,
     /// The surface matrix, row-major n × n.
     pub surface: Vec<f64>,
+    /// The region of each visible face, from 1; empty when every face is region 1 (the
+    /// meshers of one silhouette).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub regions: Vec<u32>,
+    /// The image value of each region (`region_values[k − 1]` for region `k`), with
+    /// `regions`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub region_values: Vec<f32>,
 }
 
 impl PredictedMesh {
@@ -38,7 +46,14 @@ impl PredictedMesh {
             faces,
             vertices,
             surface: Vec::new(),
+            regions: Vec::new(),
+            region_values: Vec::new(),
         }
+    }
+
+    /// The region of visible face `k` (1 unless the mesh has regions).
+    pub fn region(&self, k: usize) -> u32 {
+        self.regions.get(k).copied().unwrap_or(1)
     }
 }
 
@@ -133,5 +148,7 @@ fn mesh_with_faces(
         all_faces,
         s_surf,
         surface,
+        regions: Vec::new(),
+        region_values: Vec::new(),
     })
 }
