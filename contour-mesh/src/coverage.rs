@@ -52,7 +52,9 @@ pub struct CentreCoverage {
     count: Vec<i32>,
     /// The proposed step's change per centre, non-zero only at `touched`.
     delta: Vec<i32>,
+    /// The centres some swept quad winds round, each once (its change may sum to zero).
     touched: Vec<u32>,
+    in_touched: Vec<bool>,
     wrong: usize,
     folds: usize,
     /// `wrong` and `folds` after the proposed step.
@@ -99,6 +101,7 @@ impl CentreCoverage {
             mask: mask.to_vec(),
             edges,
             delta: vec![0; count.len()],
+            in_touched: vec![false; count.len()],
             count,
             touched: Vec::new(),
             wrong,
@@ -161,7 +164,8 @@ impl CentreCoverage {
                     let wind = winding(quad.iter().copied(), p);
                     if wind != 0 {
                         let k = (r * w + c) as usize;
-                        if self.delta[k] == 0 {
+                        if !self.in_touched[k] {
+                            self.in_touched[k] = true;
                             self.touched.push(k as u32);
                         }
                         self.delta[k] += wind;
@@ -186,6 +190,7 @@ impl CentreCoverage {
         for &k in &self.touched {
             self.count[k as usize] -= self.delta[k as usize];
             self.delta[k as usize] = 0;
+            self.in_touched[k as usize] = false;
         }
         self.touched.clear();
         (self.wrong, self.folds) = self.pending;
@@ -195,6 +200,7 @@ impl CentreCoverage {
     pub fn reject(&mut self) {
         for &k in &self.touched {
             self.delta[k as usize] = 0;
+            self.in_touched[k as usize] = false;
         }
         self.touched.clear();
         self.pending = (self.wrong, self.folds);
@@ -276,8 +282,8 @@ mod tests {
         out
     }
 
-    /// A `n × n` grid of vertices over `[1, 1 + n·s]²` (two faces per square), positively
-    /// oriented in the pixel frame.
+    /// A `n × n` grid of vertices over `[1, 1 + (n − 1)·s]²` (two faces per square),
+    /// positively oriented in the pixel frame.
     fn grid(n: usize, s: f64) -> (Vec<Point>, Vec<Face>) {
         let x = (0..n * n)
             .map(|i| [1.0 + (i % n) as f64 * s, 1.0 + (i / n) as f64 * s])
@@ -286,18 +292,21 @@ mod tests {
         for r in 0..n - 1 {
             for c in 0..n - 1 {
                 let v = |dr: usize, dc: usize| ((r + dr) * n + c + dc) as u32;
-                faces.push([v(0, 0), v(1, 1), v(0, 1)]);
-                faces.push([v(0, 0), v(1, 0), v(1, 1)]);
+                faces.push([v(0, 0), v(0, 1), v(1, 1)]);
+                faces.push([v(0, 0), v(1, 1), v(1, 0)]);
             }
         }
         (x, faces)
     }
 
     proptest! {
+        #![proptest_config(ProptestConfig::with_cases(512))]
+
         #[test]
         fn steps_keep_the_counts_of_the_moved_mesh(
             moves in proptest::collection::vec(
-                proptest::collection::vec((-0.9f64..0.9, -0.9f64..0.9), 16), 1..6),
+                proptest::collection::vec((-1.0f64..1.0, -1.0f64..1.0), 16), 1..6),
+            reach in prop::sample::select(vec![0.2, 0.9, 3.0]),
             accept in proptest::collection::vec(any::<bool>(), 6),
             snap in any::<bool>(),
         ) {
@@ -315,7 +324,7 @@ mod tests {
                     .map(|(p, d)| {
                         // Snapped moves land vertices on half-pixels, so edges run through
                         // centres and the tie rule is exercised.
-                        let q = [p[0] + d.0, p[1] + d.1];
+                        let q = [p[0] + reach * d.0, p[1] + reach * d.1];
                         if snap { q.map(|v| (v * 2.0).round() / 2.0) } else { q }
                     })
                     .collect();
@@ -333,6 +342,7 @@ mod tests {
                 prop_assert_eq!(cover.counts(), &brute(&x, &faces, w, h)[..]);
                 prop_assert_eq!(cover.wrong(), cover.counts().iter().zip(&mask)
                     .filter(|(n, m)| (**n > 0) != **m).count());
+                prop_assert_eq!(cover.folds(), cover.counts().iter().filter(|&&n| n > 1).count());
             }
         }
     }
