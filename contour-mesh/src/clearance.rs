@@ -51,7 +51,7 @@ pub fn boundary_edges(n_vertices: usize, faces: &[Face]) -> Result<Vec<[u32; 2]>
 
 /// Distance from `c` to segment `ab`, the segment parameter of the nearest point, and the
 /// nearest point.
-fn segment_distance(a: Point, b: Point, c: Point) -> (f64, f64, Point) {
+pub(crate) fn segment_distance(a: Point, b: Point, c: Point) -> (f64, f64, Point) {
     let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
     let l2 = ex * ex + ey * ey;
     let t = if l2 > 0.0 {

@@ -263,7 +263,7 @@ fn simplified(
         by_size.truncate(contours - budget / 3);
         return Err(budget_too_small(contours, 3 * contours, opts, &by_size));
     }
-    simplify_exact(&grid, &mut rings, opts.margin);
+    simplify_exact(&grid, &mut rings, opts.margin, opts.tolerance);
     let mut dropped = Vec::new();
     if rings.iter().map(Vec::len).sum::<usize>() > budget {
         let (gone, needed) = reduce_to_budget(&grid, &mut rings, budget);

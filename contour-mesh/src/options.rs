@@ -41,6 +41,13 @@ pub struct MeshOptions {
     /// Largest triangle area, in square pixels (at least 1), or `None`: refinement splits
     /// larger triangles while the budget allows, as Triangle's `a` switch does.
     pub max_area: Option<f64>,
+    /// How far, in pixels, a simplified contour may stray from the traced one (Hausdorff
+    /// distance, finite, ≥ 0). 0 keeps every pixel centre on its side; more trades centres
+    /// near the contour ([`ImageMesh::mismatched_centres`](crate::ImageMesh) counts them)
+    /// for fewer vertices. No contour is removed or made to touch another, whatever the
+    /// tolerance: a ring keeps at least three vertices and its orientation. Label images
+    /// (`mesh_labels`) stay pixel-exact.
+    pub tolerance: f64,
 }
 
 impl MeshOptions {
@@ -61,6 +68,7 @@ impl MeshOptions {
         boundary_share: 0.8,
         drop_smallest: false,
         max_area: None,
+        tolerance: 0.0,
     };
 
     /// The `max_vertices` that sets no budget: every contour is kept pixel-exact and
@@ -150,6 +158,27 @@ impl MeshOptions {
         self
     }
 
+    /// With a boundary tolerance, in pixels.
+    ///
+    /// ```
+    /// use contour_mesh::{MeshOptions, mesh_image};
+    /// // A disc of radius 20: a 1.5-pixel tolerance needs fewer contour vertices.
+    /// let px: Vec<f64> = (0..48 * 48)
+    ///     .map(|i| ((i / 48) as f64 - 23.5).hypot((i % 48) as f64 - 23.5))
+    ///     .map(|r| if r <= 20.0 { 1.0 } else { 0.0 })
+    ///     .collect();
+    /// let o = MeshOptions::DEFAULT.with_max_vertices(MeshOptions::NO_BUDGET);
+    /// let exact = mesh_image(&px, 48, 48, &o)?;
+    /// let loose = mesh_image(&px, 48, 48, &o.with_tolerance(1.5))?;
+    /// assert_eq!(exact.mismatched_centres, 0);
+    /// assert!(loose.rings[0].len() < exact.rings[0].len());
+    /// # Ok::<(), contour_mesh::ContourError>(())
+    /// ```
+    pub fn with_tolerance(mut self, pixels: f64) -> Self {
+        self.tolerance = pixels;
+        self
+    }
+
     /// Dropping the smallest contours when the budget cannot hold them all, or not.
     ///
     /// ```
@@ -213,6 +242,9 @@ impl MeshOptions {
         }
         if !(self.boundary_share > 0.0 && self.boundary_share <= 1.0) {
             return bad("boundary_share", self.boundary_share, "in (0, 1]");
+        }
+        if !(self.tolerance >= 0.0 && self.tolerance.is_finite()) {
+            return bad("tolerance", self.tolerance, "a finite distance >= 0 pixels");
         }
         if let Some(a) = self.max_area
             && !(a >= 1.0 && a.is_finite())

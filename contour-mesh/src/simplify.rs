@@ -12,7 +12,10 @@
 //!    move centres across).
 //!
 //! Between two such separators no centre can lie without a contour between them, and 2–3
-//! exclude contours there, so the pass changes the side of no centre. Each ring is walked
+//! exclude contours there, so the pass changes the side of no centre. With a boundary
+//! tolerance `t > 0`, criterion 1 becomes: every replaced vertex within `t` of the shortcut
+//! (so the two are within `t` in Hausdorff distance); 2–3 still hold, so no contour is lost
+//! or made to touch another. Each ring is walked
 //! greedily from its leftmost vertex, taking the farthest shortcut each time.
 //!
 //! **Budget pass.** If the rings still hold more vertices than the budget, vertices are
@@ -21,6 +24,7 @@
 //! segments touch and never running through a centre. A ring down to 3 vertices is dropped whole only if nothing else can go.
 
 use crate::Point;
+use crate::clearance::segment_distance;
 use crate::trace::{InkGrid, ring_area};
 
 /// Orientation of `c` relative to `a → b`: positive when `c` is to the left, exact sign.
@@ -167,7 +171,12 @@ pub(crate) fn touches_any(segs: &[[Point; 2]], a: Point, b: Point) -> bool {
 }
 
 /// The exact pass over every ring (module docs). Rings keep their orientation.
-pub(crate) fn simplify_exact(grid: &InkGrid, rings: &mut [Vec<Point>], margin: f64) {
+pub(crate) fn simplify_exact(
+    grid: &InkGrid,
+    rings: &mut [Vec<Point>],
+    margin: f64,
+    tolerance: f64,
+) {
     for ri in 0..rings.len() {
         let others = other_segments(rings, ri);
         let probes: Vec<Point> = rings
@@ -179,6 +188,7 @@ pub(crate) fn simplify_exact(grid: &InkGrid, rings: &mut [Vec<Point>], margin: f
         let clear = Clearance {
             grid,
             margin,
+            tolerance,
             others: &others,
             probes: &probes,
         };
@@ -219,7 +229,9 @@ pub(crate) fn simplify_exact(grid: &InkGrid, rings: &mut [Vec<Point>], margin: f
             a = best;
         }
         let new: Vec<Point> = kept.iter().map(|&i| v(i)).collect();
-        if new.len() >= 3 {
+        // A loose tolerance may leave a small ring so few vertices that it turns over:
+        // keep it as traced then.
+        if new.len() >= 3 && (ring_area(&new) > 0.0) == (ring_area(ring) > 0.0) {
             rings[ri] = new;
         }
     }
@@ -232,6 +244,8 @@ pub(crate) fn simplify_exact(grid: &InkGrid, rings: &mut [Vec<Point>], margin: f
 struct Clearance<'a> {
     grid: &'a InkGrid,
     margin: f64,
+    /// With a tolerance > 0, criterion 1 becomes: the chain lies within it of the shortcut.
+    tolerance: f64,
     others: &'a [[Point; 2]],
     probes: &'a [Point],
 }
@@ -247,11 +261,21 @@ fn shortcut_ok(
     let Clearance {
         grid,
         margin,
+        tolerance,
         others,
         probes,
     } = *clear;
     let (pa, pb) = (v(a), v(j % n));
-    if !separates(grid, pa, pb, margin) || touches_any(others, pa, pb) {
+    let close = if tolerance > 0.0 {
+        // The chain within the tolerance of the shortcut makes the Hausdorff distance
+        // between them at most the tolerance (the chain's projection covers the shortcut).
+        // It never runs through a centre either, so no side depends on a tie rule.
+        (a + 1..j).all(|i| segment_distance(pa, pb, v(i % n)).0 <= tolerance)
+            && clear_of_centres(grid, pa, pb, TIE_CLEARANCE)
+    } else {
+        separates(grid, pa, pb, margin)
+    };
+    if !close || touches_any(others, pa, pb) {
         return false;
     }
     // Own ring after the replacement: the kept chain up to a, then the original from j

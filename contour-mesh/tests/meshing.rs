@@ -110,6 +110,47 @@ proptest! {
         check(&px, w, h, &m, &opts, true);
     }
 
+    /// With a boundary tolerance: the invariants and the image's components and holes, and
+    /// every centre that changed side within the tolerance of the contours.
+    #[test]
+    fn tolerant_meshes_move_only_centres_near_their_contours(
+        (w, h, px) in image(), tolerance in prop::sample::select(vec![0.3, 1.0, 2.5]),
+    ) {
+        let opts = MeshOptions::DEFAULT
+            .with_max_vertices(MeshOptions::NO_BUDGET)
+            .with_tolerance(tolerance);
+        let m = mesh_image(&px, w, h, &opts).unwrap();
+        check(&px, w, h, &m, &opts, false);
+        let mask: Vec<bool> = px.iter().map(|&v| v >= 0.5).collect();
+        let t = mesh_topology(m.vertices.len(), &m.faces).unwrap();
+        let it = binary_image_topology(&mask, w, h).unwrap();
+        prop_assert_eq!((t.components, t.holes), (it.components, it.holes));
+        let inside = |p: [f64; 2]| {
+            m.rings.iter().map(|r| {
+                (0..r.len()).filter(|&k| {
+                    let (a, b) = (r[k], r[(k + 1) % r.len()]);
+                    (a[1] <= p[1]) != (b[1] <= p[1])
+                        && p[0] < a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0])
+                }).count()
+            }).sum::<usize>() % 2 == 1
+        };
+        let near = |p: [f64; 2]| m.rings.iter().flat_map(|r| (0..r.len()).map(move |k| (r[k], r[(k + 1) % r.len()])))
+            .map(|(a, b)| {
+                let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+                let u = (((p[0] - a[0]) * ex + (p[1] - a[1]) * ey) / (ex * ex + ey * ey)).clamp(0.0, 1.0);
+                (p[0] - a[0] - u * ex).hypot(p[1] - a[1] - u * ey)
+            })
+            .fold(f64::INFINITY, f64::min);
+        for r in 0..h {
+            for c in 0..w {
+                let p = [c as f64 + 0.5, r as f64 + 0.5];
+                if inside(p) != mask[r * w + c] {
+                    prop_assert!(near(p) <= tolerance + 1e-9, "centre {:?} moved, {} away", p, near(p));
+                }
+            }
+        }
+    }
+
     /// Under the default budget: every invariant but exactness, and the mismatch reported
     /// truthfully.
     #[test]
@@ -202,11 +243,32 @@ fn bad_input_is_refused_with_a_reason() {
         o.with_threshold(f64::INFINITY),
         o.with_margin(0.5),
         o.with_boundary_share(0.0),
+        o.with_tolerance(-1.0),
+        o.with_tolerance(f64::NAN),
     ] {
         let e = mesh_image(&[1.0; 4], 2, 2, &bad).unwrap_err();
         assert!(matches!(e, ContourError::InvalidOption { .. }), "{e}");
         assert!(e.to_string().contains("out of range"));
     }
+    // A tolerance wider than a component or hole does not swallow it: each keeps its
+    // contour (a ring of at least three vertices) and the mesh the image's topology.
+    let (w, h, px) = from_rows(&[
+        "..........",
+        ".#.######.",
+        "....#..#..",
+        "....####..",
+        "..........",
+    ]);
+    let m = mesh_image(
+        &px,
+        w,
+        h,
+        &o.with_tolerance(50.0)
+            .with_max_vertices(MeshOptions::NO_BUDGET),
+    )
+    .unwrap();
+    let t = mesh_topology(m.vertices.len(), &m.faces).unwrap();
+    assert_eq!((m.rings.len(), t.components, t.holes), (3, 2, 1));
 }
 
 #[test]

@@ -1,5 +1,5 @@
 #![no_main]
-//! The classical mesher on arbitrary small images and budgets, checked by independent
+//! The classical mesher on arbitrary small images, budgets and tolerances, checked by independent
 //! means: soft-raster's exact hard raster at the pixel centres and mesh-metrics' topology
 //! of the mesh and of the thresholded image.
 use contour_mesh::{ContourError, MeshOptions, mesh_image};
@@ -27,9 +27,11 @@ fuzz_target!(|data: &[u8]| {
             .with_max_vertices(100_000)
             .with_boundary_share(1.0)
     } else {
+        // Some budgeted inputs also take a boundary tolerance (0 to 3.75 pixels).
         MeshOptions::DEFAULT
             .with_max_vertices(budget)
             .with_drop_smallest(drop)
+            .with_tolerance((data[0] >> 4) as f64 / 4.0)
     };
     let m = match mesh_image(px, w, h, &opts) {
         Ok(m) => m,

@@ -201,6 +201,11 @@ pub struct MesherArgs {
     /// (Triangle's `a`).
     #[arg(long, value_parser = ranges::positive, allow_negative_numbers = true)]
     max_area: Option<f64>,
+    /// How far, in pixels, `classical`'s contours may stray from the traced ones (Hausdorff)
+    /// for fewer vertices; 0 (the default) keeps every pixel centre on its side. No
+    /// component or hole is lost whatever the tolerance. `refined` starts from such a mesh.
+    #[arg(long, default_value_t = 0.0, value_parser = ranges::non_negative, allow_negative_numbers = true)]
+    tolerance: f64,
 }
 
 impl MesherArgs {
@@ -232,6 +237,7 @@ impl MesherArgs {
         if let Some(deg) = self.min_angle {
             s = s.with_min_angle(deg);
         }
+        s.classical = s.classical.with_tolerance(self.tolerance);
         if let Some(area) = self.max_area {
             s.classical = s.classical.with_max_area(area);
         }

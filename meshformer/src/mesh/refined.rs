@@ -77,7 +77,7 @@ impl RefinedConfig {
         quality_weight: 1.0,
         flip_every: 10,
         start_angle_deg: 30.0,
-        start_boundary_share: 0.7,
+        start_boundary_share: 0.65,
     };
 
     /// With another number of steps.
