@@ -209,9 +209,11 @@ impl CentreCoverage {
 
 /// The winding number of the directed `edges` around every centre, row by row: an edge
 /// crossing a row (half-open in y) adds its sign to the centres left of the crossing,
-/// found with the same exact test as [`winding`].
+/// found with the same exact test as [`winding`]. The edges are a mesh's boundary, closed
+/// loops, so the signs of the edges crossing a row sum to zero.
 fn scanline_winding(x: &[Point], edges: &[[u32; 2]], width: usize, height: usize) -> Vec<i32> {
-    // Per row, a difference array over columns: +s at 0, −s after the last centre it counts.
+    // Per row, a difference array over columns: an edge counting the centres before
+    // column k puts −s at k (its +s at column 0 is cancelled by the other crossings').
     let mut diff = vec![0i32; (width + 1) * height];
     for e in edges {
         let (a, b) = (x[e[0] as usize], x[e[1] as usize]);
@@ -247,7 +249,6 @@ fn scanline_winding(x: &[Point], edges: &[[u32; 2]], width: usize, height: usize
             while k < width && counts(k) != 0 {
                 k += 1;
             }
-            diff[r * (width + 1)] += s;
             diff[r * (width + 1) + k] -= s;
         }
     }
@@ -282,11 +283,11 @@ mod tests {
         out
     }
 
-    /// A `n × n` grid of vertices over `[1, 1 + (n − 1)·s]²` (two faces per square),
+    /// A `n × n` grid of vertices over `[o, o + (n − 1)·s]²` (two faces per square),
     /// positively oriented in the pixel frame.
-    fn grid(n: usize, s: f64) -> (Vec<Point>, Vec<Face>) {
+    fn grid(n: usize, s: f64, o: f64) -> (Vec<Point>, Vec<Face>) {
         let x = (0..n * n)
-            .map(|i| [1.0 + (i % n) as f64 * s, 1.0 + (i / n) as f64 * s])
+            .map(|i| [o + (i % n) as f64 * s, o + (i / n) as f64 * s])
             .collect();
         let mut faces = Vec::new();
         for r in 0..n - 1 {
@@ -309,11 +310,14 @@ mod tests {
             reach in prop::sample::select(vec![0.2, 0.9, 3.0]),
             accept in proptest::collection::vec(any::<bool>(), 6),
             snap in any::<bool>(),
+            origin in prop::sample::select(vec![1.0, 1.5, 1.25]),
         ) {
             // Moves that may fold the grid: counts are windings, so they stay exact
             // (negative or above one) even where faces invert.
             let (w, h) = (14, 13);
-            let (mut x, faces) = grid(4, 3.0);
+            // An origin at 1.5 puts vertices on rows and columns of centres, so the first
+            // count meets the crossing rule's ties.
+            let (mut x, faces) = grid(4, 3.0, origin);
             let mask: Vec<bool> = (0..w * h).map(|k| k % 3 == 0).collect();
             let mut cover = CentreCoverage::new(&x, &faces, &mask, w, h).unwrap();
             prop_assert_eq!(cover.counts(), &brute(&x, &faces, w, h)[..]);
@@ -349,7 +353,7 @@ mod tests {
 
     #[test]
     fn a_mask_of_the_wrong_size_is_refused() {
-        let (x, faces) = grid(2, 1.0);
+        let (x, faces) = grid(2, 1.0, 0.0);
         let e = CentreCoverage::new(&x, &faces, &[true; 3], 2, 2).unwrap_err();
         assert!(matches!(e, ContourError::PixelCount { got: 3, .. }));
     }
