@@ -1,7 +1,7 @@
 """Our meshers against Triangle, one thread, one sitting, the same pictures; prints JSON.
 
 For the first N MNIST test digits upsampled F× (bilinear, as `meshformer eval --upsample`
-does), Triangle (the `triangle` package) meshes with `pq<angle>`, a point in every hole:
+does), or one picture resized to a side (`--picture`, needs Pillow), Triangle (the `triangle` package) meshes with `pq<angle>`, a point in every hole:
 - `triangle_same_contours`: the boundary edges of our `classical` mesh at the same budget
   (the same contour vertices; its triangulation time alone);
 - `triangle_exact_contours`: those of our budget-free, pixel-exact contours;
@@ -12,7 +12,7 @@ mesher alone, `ms_per_image` adds the evaluation. Quality: the median and 5th pe
 the Knupp shape 2·√3·A / Σ edge².
 
     python benches/triangle_compare.py [--images 300] [--upsample 4] [--angle 20]
-        [--max-vertices 81|N|none] [--min-angle DEG]
+        [--max-vertices 81|N|none] [--min-angle DEG] [--picture PNG --side 1024]
 
 Needs `pip install triangle numpy` (and scikit-image for the row of Triangle meshing the
 picture from its own contours) and a release build (`cargo build --release -p meshformer-cli`).
@@ -120,12 +120,22 @@ def shapes(points, faces):
 
 
 def eval_ms(method, idx, n, extra):
+    """`meshformer eval --json` on one thread, with the process's peak memory (MB)."""
     env = dict(os.environ, RAYON_NUM_THREADS="1")
-    out = subprocess.run(
-        [str(BIN), "eval", "--images", str(idx), "--method", method, "--json", "--limit", str(n)] + extra,
-        check=True, capture_output=True, env=env, text=True,
-    )
-    return json.loads(out.stdout)
+    with tempfile.TemporaryFile("w+") as out:
+        p = subprocess.Popen(
+            [str(BIN), "eval", "--images", str(idx), "--method", method, "--json", "--limit",
+             str(n)] + extra,
+            stdout=out, stderr=subprocess.DEVNULL, env=env,
+        )
+        _, status, usage = os.wait4(p.pid, 0)
+        p.returncode = os.waitstatus_to_exitcode(status)
+        if p.returncode != 0:
+            raise SystemExit(f"meshformer eval --method {method} failed ({p.returncode})")
+        out.seek(0)
+        report = json.loads(out.read())
+    report["peak_rss_mb"] = usage.ru_maxrss / 1024
+    return report
 
 
 def triangle_on(meshes, n, angle):
@@ -223,8 +233,18 @@ def main():
     ap.add_argument("--max-vertices", default="81")
     ap.add_argument("--min-angle", type=float, default=None,
                     help="our meshers' --min-angle (default: theirs)")
+    ap.add_argument("--picture", type=Path, default=None,
+                    help="mesh this PNG (resized to --side, dark ink on light paper) instead of MNIST")
+    ap.add_argument("--side", type=int, default=1024)
     a = ap.parse_args()
-    imgs = np.stack([upsample(i, a.upsample) for i in mnist_test(a.images)])
+    if a.picture is not None:
+        from PIL import Image
+
+        grey = Image.open(a.picture).convert("L").resize((a.side, a.side), Image.BILINEAR)
+        imgs = (1.0 - np.asarray(grey, dtype=np.float64) / 255.0)[None]
+        a.images = 1
+    else:
+        imgs = np.stack([upsample(i, a.upsample) for i in mnist_test(a.images)])
     with tempfile.TemporaryDirectory() as d:
         idx = Path(d) / "digits.idx"
         write_idx(idx, imgs)
@@ -247,7 +267,8 @@ def main():
                 a.images, a.angle),
             "triangle_from_picture": triangle_from_pictures(imgs, a.angle),
         }
-    keys = ("ms_per_image", "mesh_ms_per_image", "f_shape_median", "f_shape_p05", "vertices_mean", "iou")
+    keys = ("ms_per_image", "mesh_ms_per_image", "f_shape_median", "f_shape_p05", "vertices_mean", "iou",
+            "peak_rss_mb")
     for m, r in ours.items():
         report[m] = {k: r[k] for k in keys}
     print(json.dumps(report, indent=1))

@@ -18,7 +18,7 @@
 //! exact: the counts after any sequence of steps are those computed from scratch.
 
 use crate::error::{ContourError, validate_faces};
-use crate::simplify::{orient, winding};
+use crate::simplify::{bounds, orient, winding};
 use crate::{Face, Point};
 
 /// The faces-over-each-centre counts of a mesh of a `width × height` image and how many
@@ -147,13 +147,12 @@ impl CentreCoverage {
             let (ex, ey) = (from[b][0] - from[a][0], from[b][1] - from[a][1]);
             let len2 = ex * ex + ey * ey;
             let reach2 = (moved2(a).max(moved2(b)) * (1.0 + 1e-8) + 1e-18) * len2;
-            let lo = |k: usize| quad.iter().map(|p| p[k]).fold(f64::INFINITY, f64::min);
-            let hi = |k: usize| quad.iter().map(|p| p[k]).fold(f64::NEG_INFINITY, f64::max);
+            let (lo, hi) = bounds(quad.iter().copied());
             // Centres k + 0.5 within [lo, hi].
-            let c0 = ((lo(0) - 0.5).ceil() as i64).max(0);
-            let c1 = ((hi(0) - 0.5).floor() as i64).min(w - 1);
-            let r0 = ((lo(1) - 0.5).ceil() as i64).max(0);
-            let r1 = ((hi(1) - 0.5).floor() as i64).min(h - 1);
+            let c0 = ((lo[0] - 0.5).ceil() as i64).max(0);
+            let c1 = ((hi[0] - 0.5).floor() as i64).min(w - 1);
+            let r0 = ((lo[1] - 0.5).ceil() as i64).max(0);
+            let r1 = ((hi[1] - 0.5).floor() as i64).min(h - 1);
             for r in r0..=r1 {
                 for c in c0..=c1 {
                     let p = [c as f64 + 0.5, r as f64 + 0.5];

@@ -55,31 +55,48 @@ pub struct DroppedRing {
 
 impl DroppedRing {
     /// `ring` is pixel-exact: the centres it encloses are its component's (or hole's).
+    /// Counted row by row from the ring's own crossings, so a ring costs its length and
+    /// its rows, not its box's area times its length (the outline of a noise picture spans
+    /// the frame).
     fn of(ring: &[Point]) -> Self {
         let hole = crate::trace::ring_area(ring) < 0.0;
-        let (lo, hi) = ring.iter().fold(
-            ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
-            |(lo, hi), p| {
-                (
-                    [lo[0].min(p[0]), lo[1].min(p[1])],
-                    [hi[0].max(p[0]), hi[1].max(p[1])],
-                )
-            },
-        );
+        let n = ring.len();
+        let (lo, hi) = crate::simplify::bounds(ring.iter().copied());
+        let (row0, row1) = (lo[1].max(0.0) as usize, hi[1].max(0.0) as usize + 1);
+        // Crossings of each row's centre line (half-open in y, as the winding rule).
+        let mut rows: Vec<Vec<f64>> = vec![Vec::new(); row1 - row0 + 1];
+        for k in 0..n {
+            let (a, b) = (ring[k], ring[(k + 1) % n]);
+            let (lo, hi) = (a[1].min(b[1]), a[1].max(b[1]));
+            let first = ((lo - 0.5).ceil().max(0.0)) as usize;
+            let mut r = first.max(row0);
+            while r <= row1 && (r as f64 + 0.5) < hi {
+                let y = r as f64 + 0.5;
+                if y >= lo {
+                    rows[r - row0].push(a[0] + (y - a[1]) / (b[1] - a[1]) * (b[0] - a[0]));
+                }
+                r += 1;
+            }
+        }
         let mut pixels = 0;
         let mut bbox = [usize::MAX, usize::MAX, 0, 0];
-        for r in lo[1].max(0.0).floor() as usize..hi[1].max(0.0).ceil() as usize {
-            for c in lo[0].max(0.0).floor() as usize..hi[0].max(0.0).ceil() as usize {
-                let centre = [c as f64 + 0.5, r as f64 + 0.5];
-                if crate::simplify::winding(ring.iter().copied(), centre) != 0 {
-                    pixels += 1;
-                    bbox = [
-                        bbox[0].min(c),
-                        bbox[1].min(r),
-                        bbox[2].max(c),
-                        bbox[3].max(r),
-                    ];
+        for (i, xs) in rows.iter_mut().enumerate() {
+            xs.sort_by(f64::total_cmp);
+            let r = row0 + i;
+            for pair in xs.chunks_exact(2) {
+                // Centres c + 0.5 strictly between the two crossings.
+                let c0 = (pair[0] - 0.5).floor().max(-1.0) as i64 + 1;
+                let c1 = (pair[1] - 0.5).ceil() as i64 - 1;
+                if c1 < c0 {
+                    continue;
                 }
+                pixels += (c1 - c0 + 1) as usize;
+                bbox = [
+                    bbox[0].min(c0 as usize),
+                    bbox[1].min(r),
+                    bbox[2].max(c1 as usize),
+                    bbox[3].max(r),
+                ];
             }
         }
         DroppedRing { pixels, hole, bbox }
@@ -391,4 +408,37 @@ pub fn mesh_image(
         refinement_complete: result.refinement_complete,
         dropped,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// A ring's pixels and box, counted from its crossings, are those of the winding
+        /// number at every centre.
+        #[test]
+        fn a_dropped_ring_counts_the_centres_it_winds_round(
+            w in 1usize..20, h in 1usize..20,
+            bits in prop::collection::vec(any::<bool>(), 400),
+        ) {
+            let px: Vec<f64> = (0..w * h).map(|i| bits[i] as u8 as f64).collect();
+            let opts = MeshOptions::DEFAULT.with_max_vertices(MeshOptions::NO_BUDGET);
+            for ring in contours(&px, w, h, &opts).unwrap() {
+                let got = DroppedRing::of(&ring);
+                let (mut pixels, mut bbox) = (0, [usize::MAX, usize::MAX, 0, 0]);
+                for r in 0..h {
+                    for c in 0..w {
+                        let p = [c as f64 + 0.5, r as f64 + 0.5];
+                        if crate::simplify::winding(ring.iter().copied(), p) != 0 {
+                            pixels += 1;
+                            bbox = [bbox[0].min(c), bbox[1].min(r), bbox[2].max(c), bbox[3].max(r)];
+                        }
+                    }
+                }
+                prop_assert_eq!((got.pixels, got.bbox), (pixels, bbox));
+            }
+        }
+    }
 }

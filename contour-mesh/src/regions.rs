@@ -26,7 +26,7 @@
 
 use crate::error::{ContourError, validate_size};
 use crate::options::MeshOptions;
-use crate::simplify::{corners_ok, orient, segments_touch, winding};
+use crate::simplify::{Buckets, bounds, corners_ok, orient, segments_touch, winding};
 use crate::{Face, ImageMesh, Point};
 use spade::{
     AngleLimit, ConstrainedDelaunayTriangulation, Point2, PositionInTriangulation,
@@ -378,69 +378,6 @@ fn trace_chains(grid: &Labels<'_>) -> (Vec<Chain>, Vec<(u32, Point)>) {
     (chains, junctions)
 }
 
-/// Segments (and points) bucketed on a square grid, tagged by chain, for the crossing and
-/// containment tests of the simplification.
-struct Buckets {
-    size: f64,
-    cols: usize,
-    rows: usize,
-    cells: Vec<Vec<(u32, [Point; 2])>>,
-}
-
-impl Buckets {
-    fn new(width: usize, height: usize) -> Self {
-        let size = 4.0;
-        let cols = (width as f64 / size) as usize + 2;
-        let rows = (height as f64 / size) as usize + 2;
-        Buckets {
-            size,
-            cols,
-            rows,
-            cells: vec![Vec::new(); cols * rows],
-        }
-    }
-
-    fn span(&self, a: Point, b: Point) -> (usize, usize, usize, usize) {
-        let cell = |v: f64, n: usize| ((v.max(0.0) / self.size) as usize).min(n - 1);
-        (
-            cell(a[0].min(b[0]), self.cols),
-            cell(a[0].max(b[0]), self.cols),
-            cell(a[1].min(b[1]), self.rows),
-            cell(a[1].max(b[1]), self.rows),
-        )
-    }
-
-    fn insert(&mut self, chain: u32, s: [Point; 2]) {
-        let (c0, c1, r0, r1) = self.span(s[0], s[1]);
-        for r in r0..=r1 {
-            for c in c0..=c1 {
-                self.cells[r * self.cols + c].push((chain, s));
-            }
-        }
-    }
-
-    fn remove(&mut self, chain: u32, s: [Point; 2]) {
-        let (c0, c1, r0, r1) = self.span(s[0], s[1]);
-        for r in r0..=r1 {
-            for c in c0..=c1 {
-                self.cells[r * self.cols + c].retain(|&(k, t)| !(k == chain && t == s));
-            }
-        }
-    }
-
-    /// Whether any entry of another chain than `own` in the box of `a b` satisfies `hit`.
-    fn any(&self, own: u32, a: Point, b: Point, hit: impl Fn([Point; 2]) -> bool) -> bool {
-        let (c0, c1, r0, r1) = self.span(a, b);
-        (r0..=r1).any(|r| {
-            (c0..=c1).any(|c| {
-                self.cells[r * self.cols + c]
-                    .iter()
-                    .any(|&(k, s)| k != own && hit(s))
-            })
-        })
-    }
-}
-
 /// The exact pass over every chain (module docs): each chain's kept vertices.
 fn simplify_chains(grid: &Labels<'_>, chains: &mut [Chain], margin: f64) {
     let mut segs = Buckets::new(grid.width, grid.height);
@@ -507,19 +444,11 @@ fn simplify_chains(grid: &Labels<'_>, chains: &mut [Chain], margin: f64) {
             let mut rest: Vec<[Point; 2]> = kept.windows(2).map(|w| [v(w[0]), v(w[1])]).collect();
             rest.extend((j..last).map(|k| [v(k), v(k + 1)]));
             rest.retain(|t| t[0] != pa && t[1] != pa && t[0] != pb && t[1] != pb);
-            if crate::simplify::touches_any(&rest, pa, pb) {
+            if crate::simplify::touches_any(rest.iter().copied(), pa, pb) {
                 return false;
             }
             let loop_ = (a..=j).map(v);
-            let (lo, hi) = loop_.clone().fold(
-                ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
-                |(lo, hi), p| {
-                    (
-                        [lo[0].min(p[0]), lo[1].min(p[1])],
-                        [hi[0].max(p[0]), hi[1].max(p[1])],
-                    )
-                },
-            );
+            let (lo, hi) = bounds(loop_.clone());
             let own_rest = (j < last)
                 .then(|| v(j + 1))
                 .into_iter()
@@ -884,12 +813,11 @@ impl LabelMesh {
         let mut covered = vec![0u32; width * height];
         for (k, f) in self.faces.iter().enumerate() {
             let t = f.map(|i| self.vertices[i as usize]);
-            let lo = |d: usize| t.iter().map(|p| p[d]).fold(f64::INFINITY, f64::min);
-            let hi = |d: usize| t.iter().map(|p| p[d]).fold(f64::NEG_INFINITY, f64::max);
-            let c0 = ((lo(0) - 0.5).ceil().max(0.0)) as usize;
-            let r0 = ((lo(1) - 0.5).ceil().max(0.0)) as usize;
-            let c1 = ((hi(0) - 0.5).floor().min(w - 1.0)) as i64;
-            let r1 = ((hi(1) - 0.5).floor().min(h - 1.0)) as i64;
+            let (lo, hi) = bounds(t.iter().copied());
+            let c0 = ((lo[0] - 0.5).ceil().max(0.0)) as usize;
+            let r0 = ((lo[1] - 0.5).ceil().max(0.0)) as usize;
+            let c1 = ((hi[0] - 0.5).floor().min(w - 1.0)) as i64;
+            let r1 = ((hi[1] - 0.5).floor().min(h - 1.0)) as i64;
             for r in r0 as i64..=r1 {
                 for c in c0 as i64..=c1 {
                     let p = [c as f64 + 0.5, r as f64 + 0.5];

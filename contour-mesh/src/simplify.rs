@@ -158,16 +158,86 @@ fn other_segments(rings: &[Vec<Point>], skip: usize) -> Vec<[Point; 2]> {
         .collect()
 }
 
-pub(crate) fn touches_any(segs: &[[Point; 2]], a: Point, b: Point) -> bool {
+pub(crate) fn touches_any(segs: impl IntoIterator<Item = [Point; 2]>, a: Point, b: Point) -> bool {
     let (xmin, xmax) = (a[0].min(b[0]), a[0].max(b[0]));
     let (ymin, ymax) = (a[1].min(b[1]), a[1].max(b[1]));
-    segs.iter().any(|s| {
+    segs.into_iter().any(|s| {
         s[0][0].max(s[1][0]) >= xmin
             && s[0][0].min(s[1][0]) <= xmax
             && s[0][1].max(s[1][1]) >= ymin
             && s[0][1].min(s[1][1]) <= ymax
             && segments_touch(a, b, s[0], s[1])
     })
+}
+
+/// Segments (and points, as segments of length 0) bucketed on a square grid, tagged by
+/// the ring or chain they belong to, so that the crossing and containment tests of a
+/// shortcut visit only what lies near it.
+pub(crate) struct Buckets {
+    size: f64,
+    cols: usize,
+    rows: usize,
+    cells: Vec<Vec<(u32, [Point; 2])>>,
+}
+
+impl Buckets {
+    pub(crate) fn new(width: usize, height: usize) -> Self {
+        let size = 4.0;
+        let cols = (width as f64 / size) as usize + 2;
+        let rows = (height as f64 / size) as usize + 2;
+        Buckets {
+            size,
+            cols,
+            rows,
+            cells: vec![Vec::new(); cols * rows],
+        }
+    }
+
+    fn span(&self, a: Point, b: Point) -> (usize, usize, usize, usize) {
+        let cell = |v: f64, n: usize| ((v.max(0.0) / self.size) as usize).min(n - 1);
+        (
+            cell(a[0].min(b[0]), self.cols),
+            cell(a[0].max(b[0]), self.cols),
+            cell(a[1].min(b[1]), self.rows),
+            cell(a[1].max(b[1]), self.rows),
+        )
+    }
+
+    pub(crate) fn insert(&mut self, chain: u32, s: [Point; 2]) {
+        let (c0, c1, r0, r1) = self.span(s[0], s[1]);
+        for r in r0..=r1 {
+            for c in c0..=c1 {
+                self.cells[r * self.cols + c].push((chain, s));
+            }
+        }
+    }
+
+    pub(crate) fn remove(&mut self, chain: u32, s: [Point; 2]) {
+        let (c0, c1, r0, r1) = self.span(s[0], s[1]);
+        for r in r0..=r1 {
+            for c in c0..=c1 {
+                self.cells[r * self.cols + c].retain(|&(k, t)| !(k == chain && t == s));
+            }
+        }
+    }
+
+    /// Whether any entry of another ring or chain than `own` in the box of `a b` satisfies `hit`.
+    pub(crate) fn any(
+        &self,
+        own: u32,
+        a: Point,
+        b: Point,
+        hit: impl Fn([Point; 2]) -> bool,
+    ) -> bool {
+        let (c0, c1, r0, r1) = self.span(a, b);
+        (r0..=r1).any(|r| {
+            (c0..=c1).any(|c| {
+                self.cells[r * self.cols + c]
+                    .iter()
+                    .any(|&(k, s)| k != own && hit(s))
+            })
+        })
+    }
 }
 
 /// The exact pass over every ring (module docs). Rings keep their orientation.
@@ -177,20 +247,26 @@ pub(crate) fn simplify_exact(
     margin: f64,
     tolerance: f64,
 ) {
+    let (w, h) = (grid.wp - 2, grid.hp - 2);
+    let mut segs = Buckets::new(w, h);
+    let mut probes = Buckets::new(w, h);
+    let segments = |r: &[Point]| -> Vec<[Point; 2]> {
+        (0..r.len()).map(|k| [r[k], r[(k + 1) % r.len()]]).collect()
+    };
+    for (i, r) in rings.iter().enumerate() {
+        for s in segments(r) {
+            segs.insert(i as u32, s);
+        }
+        probes.insert(i as u32, [r[0]; 2]);
+    }
     for ri in 0..rings.len() {
-        let others = other_segments(rings, ri);
-        let probes: Vec<Point> = rings
-            .iter()
-            .enumerate()
-            .filter(|&(i, _)| i != ri)
-            .map(|(_, r)| r[0])
-            .collect();
         let clear = Clearance {
             grid,
             margin,
             tolerance,
-            others: &others,
+            others: &segs,
             probes: &probes,
+            own: ri as u32,
         };
         let ring = &rings[ri];
         let n = ring.len();
@@ -232,7 +308,16 @@ pub(crate) fn simplify_exact(
         // A loose tolerance may leave a small ring so few vertices that it turns over:
         // keep it as traced then.
         if new.len() >= 3 && (ring_area(&new) > 0.0) == (ring_area(ring) > 0.0) {
+            let own = ri as u32;
+            for s in segments(&rings[ri]) {
+                segs.remove(own, s);
+            }
+            probes.remove(own, [rings[ri][0]; 2]);
             rings[ri] = new;
+            for s in segments(&rings[ri]) {
+                segs.insert(own, s);
+            }
+            probes.insert(own, [rings[ri][0]; 2]);
         }
     }
 }
@@ -240,14 +325,17 @@ pub(crate) fn simplify_exact(
 /// Criteria 1–3 for replacing original vertices `a+1 … j−1` of the ring `v` (indices
 /// relative to the start; `kept` are the vertices kept before `a`, all `≤ a`).
 /// What a shortcut of one ring must keep clear of: the pixel centres (at `margin`), the
-/// other rings' segments, and one vertex of each other ring (`probes`, for containment).
+/// other rings' segments, and one vertex of each other ring (`probes`, for containment),
+/// bucketed.
 struct Clearance<'a> {
     grid: &'a InkGrid,
     margin: f64,
     /// With a tolerance > 0, criterion 1 becomes: the chain lies within it of the shortcut.
     tolerance: f64,
-    others: &'a [[Point; 2]],
-    probes: &'a [Point],
+    /// Every ring's segments and one vertex of each, by ring; `own` is the ring shortened.
+    others: &'a Buckets,
+    probes: &'a Buckets,
+    own: u32,
 }
 
 fn shortcut_ok(
@@ -264,6 +352,7 @@ fn shortcut_ok(
         tolerance,
         others,
         probes,
+        own: ring,
     } = *clear;
     let (pa, pb) = (v(a), v(j % n));
     let close = if tolerance > 0.0 {
@@ -275,15 +364,19 @@ fn shortcut_ok(
     } else {
         separates(grid, pa, pb, margin)
     };
-    if !close || touches_any(others, pa, pb) {
+    if !close || others.any(ring, pa, pb, |s| segments_touch(pa, pb, s[0], s[1])) {
         return false;
     }
     // Own ring after the replacement: the kept chain up to a, then the original from j
     // back round to the start; segments sharing an endpoint with the shortcut are skipped.
-    let mut own: Vec<[Point; 2]> = kept.windows(2).map(|w| [v(w[0]), v(w[1])]).collect();
-    own.extend((j..n).map(|k| [v(k), v((k + 1) % n)]));
-    own.retain(|s| s[0] != pa && s[1] != pa && s[0] != pb && s[1] != pb);
-    if touches_any(&own, pa, pb) {
+    // Visited in place: copying them for every tried shortcut made long rings quadratic
+    // in allocation as well as in tests.
+    let own = kept
+        .windows(2)
+        .map(|w| [v(w[0]), v(w[1])])
+        .chain((j..n).map(|k| [v(k), v((k + 1) % n)]))
+        .filter(|s| s[0] != pa && s[1] != pa && s[0] != pb && s[1] != pb);
+    if touches_any(own, pa, pb) {
         return false;
     }
     // Criterion 3: no other ring, nor the rest of this one, inside the loop chain + shortcut.
@@ -292,15 +385,24 @@ fn shortcut_ok(
         .then(|| v(j + 1))
         .into_iter()
         .chain((kept.len() >= 2).then(|| v(kept[kept.len() - 2])));
-    if probes
-        .iter()
-        .copied()
-        .chain(rest)
-        .any(|p| winding(chain.clone(), p) != 0)
-    {
+    if rest.into_iter().any(|p| winding(chain.clone(), p) != 0) {
         return false;
     }
-    true
+    let (lo, hi) = bounds(chain.clone());
+    !probes.any(ring, lo, hi, |t| winding(chain.clone(), t[0]) != 0)
+}
+
+/// The smallest box holding `points`: its lowest and highest corners.
+pub(crate) fn bounds(points: impl Iterator<Item = Point>) -> (Point, Point) {
+    points.fold(
+        ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
+        |(lo, hi), p| {
+            (
+                [lo[0].min(p[0]), lo[1].min(p[1])],
+                [hi[0].max(p[0]), hi[1].max(p[1])],
+            )
+        },
+    )
 }
 
 /// Centres strictly inside triangle `t` (pixel frame), counted on the grid.
@@ -310,10 +412,7 @@ fn centres_inside(t: [Point; 3]) -> usize {
         return 0;
     }
     let s = o.signum();
-    let xmin = t.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min);
-    let xmax = t.iter().map(|p| p[0]).fold(f64::NEG_INFINITY, f64::max);
-    let ymin = t.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
-    let ymax = t.iter().map(|p| p[1]).fold(f64::NEG_INFINITY, f64::max);
+    let ([xmin, ymin], [xmax, ymax]) = bounds(t.iter().copied());
     let mut count = 0;
     // Centres in the pixel frame are at k + 0.5.
     let (c0, c1) = ((xmin - 0.5).ceil() as i64, (xmax - 0.5).floor() as i64);
@@ -402,7 +501,7 @@ pub(crate) fn reduce_to_budget(
                 segs.push([s0, s1]);
             }
         }
-        if !clear_of_centres(grid, p, q, TIE_CLEARANCE) || touches_any(&segs, p, q) {
+        if !clear_of_centres(grid, p, q, TIE_CLEARANCE) || touches_any(segs.iter().copied(), p, q) {
             costs[ri][k] = None;
             continue;
         }
