@@ -157,7 +157,8 @@ impl CentreCoverage {
                 for c in c0..=c1 {
                     let p = [c as f64 + 0.5, r as f64 + 0.5];
                     let cross = ex * (p[1] - from[a][1]) - ey * (p[0] - from[a][0]);
-                    if len2 > 0.0 && cross * cross > reach2 {
+                    // (A degenerate edge has cross = reach2 = 0 and is never skipped.)
+                    if cross * cross > reach2 {
                         continue;
                     }
                     let wind = winding(quad.iter().copied(), p);
@@ -221,16 +222,6 @@ fn scanline_winding(x: &[Point], edges: &[[u32; 2]], width: usize, height: usize
         let r1 = (((hi - 0.5).ceil()).min(height as f64)).max(0.0) as usize;
         for r in r0..r1.max(r0) {
             let y = r as f64 + 0.5;
-            let counts = |c: usize| -> i32 {
-                let p = [c as f64 + 0.5, y];
-                if a[1] <= y && b[1] > y && orient(a, b, p) > 0.0 {
-                    1
-                } else if a[1] > y && b[1] <= y && orient(a, b, p) < 0.0 {
-                    -1
-                } else {
-                    0
-                }
-            };
             let s = if a[1] <= y && b[1] > y {
                 1
             } else if a[1] > y && b[1] <= y {
@@ -238,14 +229,20 @@ fn scanline_winding(x: &[Point], edges: &[[u32; 2]], width: usize, height: usize
             } else {
                 continue;
             };
+            // The crossing rule's side test: an edge crossing in increasing y counts the
+            // centres with orient > 0, one crossing in decreasing y those with orient < 0.
+            let counts = |c: usize| {
+                let o = orient(a, b, [c as f64 + 0.5, y]);
+                if s > 0 { o > 0.0 } else { o < 0.0 }
+            };
             // The centres that count are a prefix of the row: start at the crossing, then
             // settle the one or two centres next to it exactly.
             let xc = a[0] + (y - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
             let mut k = ((xc - 0.5).ceil().clamp(0.0, width as f64)) as usize;
-            while k > 0 && counts(k - 1) == 0 {
+            while k > 0 && !counts(k - 1) {
                 k -= 1;
             }
-            while k < width && counts(k) != 0 {
+            while k < width && counts(k) {
                 k += 1;
             }
             diff[r * (width + 1) + k] -= s;
