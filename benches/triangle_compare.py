@@ -8,7 +8,9 @@ does), or one picture resized to a side (`--picture`, needs Pillow), Triangle (t
 - `triangle_from_picture`: scikit-image's marching-squares contours of the picture, the
   time covering tracing and triangulation, as a Python user would mesh it.
 Ours come from `meshformer eval` on the same images, one thread: `mesh_ms_per_image` is the
-mesher alone, `ms_per_image` adds the evaluation. Quality: the median and 5th percentile of
+mesher alone, `ms_per_image` adds the evaluation; `classical_small_angles` counts the
+corners of our classical triangles under the minimum angle, and those of them at contour
+vertices whose own corner is under it (which no triangle can avoid). Quality: the median and 5th percentile of
 the Knupp shape 2·√3·A / Σ edge².
 
     python benches/triangle_compare.py [--images 300] [--upsample 4] [--angle 20]
@@ -203,7 +205,9 @@ def triangle_from_pictures(imgs, angle):
         pslg = {"vertices": np.concatenate(loops), "segments": np.array(segs, dtype=np.int32)}
         if holes:
             pslg["holes"] = np.array(holes)
-        t = triangle.triangulate(pslg, f"pq{angle:g}Q")
+        # At 30° Triangle's refinement around the contours' sharp pixel corners runs away
+        # (past 24 GB on one digit): cap its Steiner points at 50 per contour vertex.
+        t = triangle.triangulate(pslg, f"pq{angle:g}S{50 * len(pslg['vertices'])}Q")
         seconds += time.perf_counter() - t0
         all_shapes.extend(shapes(t["vertices"], t["triangles"]))
         vertices.append(len(t["vertices"]))
@@ -214,6 +218,36 @@ def triangle_from_pictures(imgs, angle):
         "f_shape_p05": float(np.percentile(all_shapes, 5)),
         "vertices_mean": float(np.mean(vertices)),
     }
+
+
+def small_angles(meshes, n, limit):
+    """Triangle corners under `limit` degrees in our JSON meshes: all of them, and those at
+    a contour vertex whose own corner (inside the mesh) is under the limit, which no
+    triangle there can avoid."""
+    below = forced = 0
+    for k in range(n):
+        j = json.loads((meshes / f"digits_{k}.json").read_text())
+        px = np.array(j["vertices_px"], dtype=float).reshape(-1, 2)
+        faces = np.array(j["faces"], dtype=np.int64).reshape(-1, 3)
+        if len(faces) == 0:
+            continue
+        # The mesh's corner at each boundary vertex: the sum of its faces' angles there.
+        corner = np.zeros(len(px))
+        angles = np.zeros(faces.shape)
+        for i in range(3):
+            a, b, c = px[faces[:, i]], px[faces[:, (i + 1) % 3]], px[faces[:, (i + 2) % 3]]
+            u, v = b - a, c - a
+            cos = (u * v).sum(1) / np.linalg.norm(u, axis=1) / np.linalg.norm(v, axis=1)
+            angles[:, i] = np.degrees(np.arccos(np.clip(cos, -1, 1)))
+            np.add.at(corner, faces[:, i], angles[:, i])
+        on_boundary = np.zeros(len(px), bool)
+        for a, b in boundary(faces.tolist()):
+            on_boundary[a] = on_boundary[b] = True
+        small = angles < limit - 1e-9
+        below += int(small.sum())
+        at = faces[small]
+        forced += int((on_boundary[at] & (corner[at] < limit - 1e-9)).sum())
+    return {"limit_deg": limit, "corners_below": below, "at_contour_corners_below_the_limit": forced}
 
 
 def classical_meshes(idx, n, out, budget):
@@ -259,6 +293,8 @@ def main():
             # On the contours of our classical mesh with the same budget: the same vertices.
             "triangle_same_contours": triangle_on(
                 classical_meshes(idx, a.images, Path(d) / "m", budget), a.images, a.angle),
+            "classical_small_angles": small_angles(
+                Path(d) / "m", a.images, a.min_angle if a.min_angle is not None else 20.0),
             # On the pixel-exact contours (no budget), as Triangle needs them to keep every
             # centre on its side: what it takes to mesh the picture exactly.
             "triangle_exact_contours": triangle_on(

@@ -5,9 +5,7 @@ use crate::options::MeshOptions;
 use crate::simplify::{mismatched_centres, orient, reduce_to_budget, simplify_exact};
 use crate::trace::{InkGrid, trace_rings};
 use crate::{Face, Point};
-use spade::{
-    AngleLimit, ConstrainedDelaunayTriangulation, Point2, RefinementParameters, Triangulation,
-};
+use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation};
 use std::collections::HashSet;
 
 /// A mesh of an image's ink, in the pixel frame (x right, y down, pixel `(r, c)` centred at
@@ -358,14 +356,9 @@ pub fn mesh_image(
             boundary - cdt.num_vertices().min(boundary)
         )));
     }
-    let mut params = RefinementParameters::<f64>::new()
-        .exclude_outer_faces(true)
-        .with_angle_limit(AngleLimit::from_deg(opts.angle_limit_deg))
-        .with_min_required_area(opts.min_refine_area)
-        .with_max_additional_vertices(opts.max_vertices.saturating_sub(boundary));
-    if let Some(a) = opts.max_area {
-        params = params.with_max_allowed_area(a);
-    }
+    let params = opts
+        .refinement(boundary, width * height)
+        .exclude_outer_faces(true);
     let result = cdt.refine(params);
     let excluded: HashSet<_> = result.excluded_faces.into_iter().collect();
     let mut index = vec![u32::MAX; cdt.num_vertices()];

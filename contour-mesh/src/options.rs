@@ -1,6 +1,7 @@
 //! [`MeshOptions`]: the settings of [`mesh_image`](crate::mesh_image).
 
 use crate::error::ContourError;
+use spade::{AngleLimit, RefinementParameters};
 
 /// Settings of [`mesh_image`](crate::mesh_image). Start from [`MeshOptions::DEFAULT`] and
 /// change fields with the `with_*` setters; [`mesh_image`](crate::mesh_image) validates them.
@@ -26,8 +27,9 @@ pub struct MeshOptions {
     /// Least distance, in pixels, kept between a simplified contour and any pixel centre
     /// (in [0, 0.07]; the traced contour itself keeps at least 0.07).
     pub margin: f64,
-    /// Triangles smaller than this (in square pixels, ≥ 0) are not refined further, so the
-    /// budget is not spent on slivers between nearly touching contours.
+    /// Under a vertex budget, triangles smaller than this (in square pixels, ≥ 0) are not
+    /// refined further, so the budget is not spent on slivers between nearly touching
+    /// contours. Without a budget every triangle is refined to the angle limit.
     pub min_refine_area: f64,
     /// Share of `max_vertices` the contours may keep, in (0, 1]: when the pixel-exact
     /// contours need more, the budget pass reduces them to this share, leaving the rest for
@@ -211,6 +213,30 @@ impl MeshOptions {
     /// ```
     pub fn boundary_budget(&self) -> usize {
         ((self.boundary_share * self.max_vertices as f64).floor() as usize).max(3)
+    }
+
+    /// spade's refinement for a triangulation of `boundary` contour vertices over `pixels`
+    /// pixels: the angle limit, the maximum area, and what is left of the budget. Without
+    /// a budget, no area floor, and at most 16 added vertices per pixel, far more than any
+    /// angle limit up to 34° needs, so that refinement always ends (it reports whether it
+    /// completed).
+    pub(crate) fn refinement(&self, boundary: usize, pixels: usize) -> RefinementParameters<f64> {
+        let (floor, room) = if self.max_vertices == Self::NO_BUDGET {
+            (0.0, 16 * pixels.max(1))
+        } else {
+            (
+                self.min_refine_area,
+                self.max_vertices.saturating_sub(boundary),
+            )
+        };
+        let params = RefinementParameters::<f64>::new()
+            .with_angle_limit(AngleLimit::from_deg(self.angle_limit_deg))
+            .with_min_required_area(floor)
+            .with_max_additional_vertices(room);
+        match self.max_area {
+            Some(a) => params.with_max_allowed_area(a),
+            None => params,
+        }
     }
 
     pub(crate) fn validate(&self) -> Result<(), ContourError> {

@@ -28,10 +28,7 @@ use crate::error::{ContourError, validate_size};
 use crate::options::MeshOptions;
 use crate::simplify::{Buckets, bounds, corners_ok, orient, segments_touch, winding};
 use crate::{Face, ImageMesh, Point};
-use spade::{
-    AngleLimit, ConstrainedDelaunayTriangulation, Point2, PositionInTriangulation,
-    RefinementParameters, Triangulation,
-};
+use spade::{ConstrainedDelaunayTriangulation, Point2, PositionInTriangulation, Triangulation};
 
 /// The label of the padding: never a pixel's (pixels carry `u32` labels).
 const OUT: u64 = u64::MAX;
@@ -576,14 +573,9 @@ pub fn mesh_labels(
             boundary - cdt.num_vertices().min(boundary)
         )));
     }
-    let mut params = RefinementParameters::<f64>::new()
-        .exclude_outer_faces(false)
-        .with_angle_limit(AngleLimit::from_deg(opts.angle_limit_deg))
-        .with_min_required_area(opts.min_refine_area)
-        .with_max_additional_vertices(opts.max_vertices.saturating_sub(boundary));
-    if let Some(a) = opts.max_area {
-        params = params.with_max_allowed_area(a);
-    }
+    let params = opts
+        .refinement(boundary, width * height)
+        .exclude_outer_faces(false);
     let result = cdt.refine(params);
     // Pieces: faces joined across edges that are no boundary.
     let n_faces = cdt.num_inner_faces();

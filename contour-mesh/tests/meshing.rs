@@ -110,6 +110,36 @@ proptest! {
         check(&px, w, h, &m, &opts, true);
     }
 
+    /// Without a budget, at 30°: pixel-exact, refinement completes, and every triangle
+    /// with a corner under 30° touches the contours (spade's refinement settles the
+    /// interior; beside contour segments a few such corners remain, none at MNIST's digits,
+    /// as benches/triangle_compare.py counts).
+    #[test]
+    fn without_a_budget_the_angle_limit_holds_away_from_the_contours((w, h, px) in image()) {
+        let opts = MeshOptions::DEFAULT.with_max_vertices(MeshOptions::NO_BUDGET).with_angle_limit(30.0);
+        let m = mesh_image(&px, w, h, &opts).unwrap();
+        check(&px, w, h, &m, &opts, true);
+        prop_assert!(m.refinement_complete);
+        let angle = |f: &[u32; 3], i: usize| {
+            let [a, b, c] = [f[i], f[(i + 1) % 3], f[(i + 2) % 3]].map(|k| m.vertices[k as usize]);
+            let (u, v) = ([b[0] - a[0], b[1] - a[1]], [c[0] - a[0], c[1] - a[1]]);
+            (u[0] * v[1] - u[1] * v[0]).abs().atan2(u[0] * v[0] + u[1] * v[1]).to_degrees()
+        };
+        let mut corner = vec![0.0; m.vertices.len()];
+        for f in &m.faces {
+            for i in 0..3 {
+                corner[f[i] as usize] += angle(f, i);
+            }
+        }
+        for f in &m.faces {
+            let touches = f.iter().any(|&v| corner[v as usize] < 360.0 - 1e-6);
+            for i in 0..3 {
+                let a = angle(f, i);
+                prop_assert!(a >= 30.0 - 1e-6 || touches, "a {}° corner inside, in face {:?}", a, f);
+            }
+        }
+    }
+
     /// With a boundary tolerance: the invariants and the image's components and holes, and
     /// every centre that changed side within the tolerance of the contours.
     #[test]
