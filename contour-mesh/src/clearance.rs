@@ -49,6 +49,48 @@ pub fn boundary_edges(n_vertices: usize, faces: &[Face]) -> Result<Vec<[u32; 2]>
     Ok(out)
 }
 
+/// The edges between faces of two regions (`labels` holds each face's), each once, as the
+/// face of the smaller label lists it, sorted by their unordered vertex pair: with
+/// [`boundary_edges`], the boundaries of a mesh of regions.
+///
+/// ```
+/// use contour_mesh::interface_edges;
+/// // A square of two triangles in two regions: the diagonal is their interface.
+/// let e = interface_edges(4, &[[0, 1, 2], [0, 2, 3]], &[5, 2])?;
+/// assert_eq!(e, vec![[2, 0]]);
+/// # Ok::<(), contour_mesh::ContourError>(())
+/// ```
+pub fn interface_edges(
+    n_vertices: usize,
+    faces: &[Face],
+    labels: &[u32],
+) -> Result<Vec<[u32; 2]>, ContourError> {
+    validate_faces(n_vertices, faces)?;
+    if labels.len() != faces.len() {
+        return Err(ContourError::InvalidOption {
+            name: "labels length",
+            value: labels.len() as f64,
+            expected: "one label per face",
+        });
+    }
+    let mut all: Vec<([u32; 2], u32, [u32; 2])> = faces
+        .iter()
+        .zip(labels)
+        .flat_map(|(f, &l)| {
+            (0..3).map(move |i| {
+                let e = [f[i], f[(i + 1) % 3]];
+                ([e[0].min(e[1]), e[0].max(e[1])], l, e)
+            })
+        })
+        .collect();
+    all.sort_unstable();
+    Ok(all
+        .chunk_by(|a, b| a.0 == b.0)
+        .filter(|w| w.len() == 2 && w[0].1 != w[1].1)
+        .map(|w| w[0].2)
+        .collect())
+}
+
 /// Distance from `c` to segment `ab`, the segment parameter of the nearest point, and the
 /// nearest point.
 pub(crate) fn segment_distance(a: Point, b: Point, c: Point) -> (f64, f64, Point) {

@@ -46,6 +46,43 @@ pub fn shape_signed(a: Point, b: Point, c: Point) -> f64 {
 /// # Ok::<(), contour_mesh::ContourError>(())
 /// ```
 pub fn flip_for_quality(vertices: &[Point], faces: &mut [Face]) -> Result<usize, ContourError> {
+    flip_where(vertices, faces, |_, _| true)
+}
+
+/// [`flip_for_quality`] on a mesh of regions, `labels` holding each face's: only edges
+/// between two faces of one region flip (both new faces keep it), so every region covers
+/// the same area and the boundaries between regions stay.
+///
+/// ```
+/// use contour_mesh::flip_within_regions;
+/// let v = [[0.0, 0.0], [2.0, -0.5], [4.0, 0.0], [2.0, 0.5]];
+/// // The thin rhombus of `flip_for_quality`, its halves in two regions: nothing flips.
+/// let mut f = vec![[0, 1, 2], [0, 2, 3]];
+/// assert_eq!(flip_within_regions(&v, &mut f, &[1, 2])?, 0);
+/// assert_eq!(flip_within_regions(&v, &mut f, &[1, 1])?, 1);
+/// # Ok::<(), contour_mesh::ContourError>(())
+/// ```
+pub fn flip_within_regions(
+    vertices: &[Point],
+    faces: &mut [Face],
+    labels: &[u32],
+) -> Result<usize, ContourError> {
+    if labels.len() != faces.len() {
+        return Err(ContourError::InvalidOption {
+            name: "labels length",
+            value: labels.len() as f64,
+            expected: "one label per face",
+        });
+    }
+    flip_where(vertices, faces, |k, k2| labels[k] == labels[k2])
+}
+
+/// The flip passes over the interior edges whose faces `k`, `k2` satisfy `may(k, k2)`.
+fn flip_where(
+    vertices: &[Point],
+    faces: &mut [Face],
+    may: impl Fn(usize, usize) -> bool,
+) -> Result<usize, ContourError> {
     validate_faces(vertices.len(), faces)?;
     let mut owner: HashMap<(u32, u32), usize> = HashMap::with_capacity(3 * faces.len());
     for (k, f) in faces.iter().enumerate() {
@@ -70,6 +107,9 @@ pub fn flip_for_quality(vertices: &[Point], faces: &mut [Face]) -> Result<usize,
                 let Some(&k2) = owner.get(&(v, u)) else {
                     continue;
                 };
+                if !may(k, k2) {
+                    continue;
+                }
                 let f2 = faces[k2];
                 let j = (0..3).find(|&j| f2[j] == v).unwrap_or(0);
                 let b = f2[(j + 2) % 3];

@@ -58,10 +58,10 @@ mod regions;
 mod simplify;
 mod trace;
 
-pub use clearance::{Clearance, boundary_edges, clearance_penalty};
+pub use clearance::{Clearance, boundary_edges, clearance_penalty, interface_edges};
 pub use coverage::CentreCoverage;
 pub use error::{ContourError, MAX_PIXELS, MAX_SIDE};
-pub use flips::{flip_for_quality, shape_signed};
+pub use flips::{flip_for_quality, flip_within_regions, shape_signed};
 pub use ink::{Threshold, drop_specks, ink_mask, otsu_level};
 pub use mesh::{DroppedRing, ImageMesh, contours, mesh_image};
 pub use options::MeshOptions;

@@ -41,7 +41,7 @@ pub struct MeshArgs {
     min_component_area: usize,
     /// Mesh a label image: every distinct grey level a region, in one conforming mesh with
     /// shared boundaries, each face tagged with its region (in JSON, MSH and VTU). With
-    /// `--method classical`; the ink options do not apply.
+    /// `--method classical` or `refined`; the ink options do not apply.
     #[arg(long, conflicts_with_all = ["threshold", "min_component_area", "drop_smallest"])]
     regions: bool,
     /// At most this many images from each IDX file.

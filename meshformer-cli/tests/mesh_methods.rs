@@ -565,39 +565,43 @@ fn label_images_mesh_into_tagged_regions() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(String::from_utf8_lossy(&out.stdout).contains("4 regions"));
-    let j: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(p("out/labels.json")).unwrap()).unwrap();
-    let faces: Vec<[u32; 3]> = serde_json::from_value(j["faces"].clone()).unwrap();
-    let v: Vec<[f64; 2]> = serde_json::from_value(j["vertices_px"].clone()).unwrap();
-    let regions: Vec<u32> = serde_json::from_value(j["regions"].clone()).unwrap();
-    let values: Vec<f64> = serde_json::from_value(j["region_values"].clone()).unwrap();
-    assert_eq!((regions.len(), values.len()), (faces.len(), 4));
-    // Region k is the k-th smallest value: the ink-bright image (dark levels high).
-    let grey_of_region = |k: u32| 255.0 * (1.0 - values[k as usize - 1]);
-    for y in 0..32u32 {
-        for x in 0..48u32 {
-            let c = [x as f64 + 0.5, y as f64 + 0.5];
-            let holding: Vec<u32> = faces
-                .iter()
-                .zip(&regions)
-                .filter(|(f, _)| {
-                    let [a, b, d] = f.map(|i| v[i as usize]);
-                    let o = |p: [f64; 2], q: [f64; 2]| {
-                        (q[0] - p[0]) * (c[1] - p[1]) - (q[1] - p[1]) * (c[0] - p[0])
-                    };
-                    o(a, b) >= 0.0 && o(b, d) >= 0.0 && o(d, a) >= 0.0
-                })
-                .map(|(_, &r)| r)
-                .collect();
-            assert!(!holding.is_empty(), "centre {c:?} in no face");
-            for r in holding {
-                assert!(
-                    (grey_of_region(r) - level(x, y) as f64).abs() < 0.6,
-                    "centre {c:?}"
-                );
+    // Every pixel centre lies only in faces of its own grey level's region.
+    let check_regions = |path: &str| {
+        let j: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+        let faces: Vec<[u32; 3]> = serde_json::from_value(j["faces"].clone()).unwrap();
+        let v: Vec<[f64; 2]> = serde_json::from_value(j["vertices_px"].clone()).unwrap();
+        let regions: Vec<u32> = serde_json::from_value(j["regions"].clone()).unwrap();
+        let values: Vec<f64> = serde_json::from_value(j["region_values"].clone()).unwrap();
+        assert_eq!((regions.len(), values.len()), (faces.len(), 4));
+        // Region k is the k-th smallest value: the ink-bright image (dark levels high).
+        let grey_of_region = |k: u32| 255.0 * (1.0 - values[k as usize - 1]);
+        for y in 0..32u32 {
+            for x in 0..48u32 {
+                let c = [x as f64 + 0.5, y as f64 + 0.5];
+                let holding: Vec<u32> = faces
+                    .iter()
+                    .zip(&regions)
+                    .filter(|(f, _)| {
+                        let [a, b, d] = f.map(|i| v[i as usize]);
+                        let o = |p: [f64; 2], q: [f64; 2]| {
+                            (q[0] - p[0]) * (c[1] - p[1]) - (q[1] - p[1]) * (c[0] - p[0])
+                        };
+                        o(a, b) >= 0.0 && o(b, d) >= 0.0 && o(d, a) >= 0.0
+                    })
+                    .map(|(_, &r)| r)
+                    .collect();
+                assert!(!holding.is_empty(), "centre {c:?} in no face");
+                for r in holding {
+                    assert!(
+                        (grey_of_region(r) - level(x, y) as f64).abs() < 0.6,
+                        "centre {c:?}"
+                    );
+                }
             }
         }
-    }
+    };
+    check_regions(&p("out/labels.json"));
     // `mesh --regions` with the method and other arguments, then the input.
     let regions = |method: &str, extra: &[&str]| {
         let mut a = vec!["mesh", "--regions", "--method", method];
@@ -607,8 +611,45 @@ fn label_images_mesh_into_tagged_regions() {
         meshformer(&a)
     };
     fails_with(
-        &regions("refined", &["--out", &p("r")]),
-        "regions are meshed by the classical method only, not by refined",
+        &regions("model", &["--out", &p("m")]),
+        "regions are meshed by the classical and refined methods, not by model",
+    );
+    // refined keeps every centre in its region too, with better triangles.
+    let out = regions(
+        "refined",
+        &[
+            "--max-vertices",
+            "none",
+            "--format",
+            "json",
+            "--out",
+            &p("r"),
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let shapes = |path: &str| -> Vec<f64> {
+        let j: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+        let faces: Vec<[u32; 3]> = serde_json::from_value(j["faces"].clone()).unwrap();
+        let v: Vec<[f64; 2]> = serde_json::from_value(j["vertices_px"].clone()).unwrap();
+        let mut q: Vec<f64> = faces
+            .iter()
+            .map(|f| mesh_metrics::knupp_shape(f.map(|i| v[i as usize])))
+            .collect();
+        q.sort_by(f64::total_cmp);
+        q
+    };
+    check_regions(&p("r/labels.json"));
+    let (c, r) = (shapes(&p("out/labels.json")), shapes(&p("r/labels.json")));
+    assert!(
+        r[r.len() / 20] > c[c.len() / 20],
+        "5th percentile {} vs {}",
+        r[r.len() / 20],
+        c[c.len() / 20]
     );
     fails_with(
         &regions("classical", &["--threshold", "otsu"]),

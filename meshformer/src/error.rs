@@ -129,10 +129,23 @@ pub enum Error {
     #[error("the model method needs a model")]
     NoModel,
     /// Regions asked of a method that meshes one silhouette.
-    #[error("regions are meshed by the classical method only, not by {method}")]
+    #[error("regions are meshed by the classical and refined methods, not by {method}")]
     RegionsMethod {
         /// The method asked.
         method: &'static str,
+    },
+    /// More regions than the refined mesher's step test can track over the image.
+    #[error(
+        "refining {regions} regions of a {width}x{height} image tracks more than {} region centres: use --method classical, or fewer regions",
+        crate::mesh::refined::REGION_CENTRES_MAX
+    )]
+    TooManyRegions {
+        /// Distinct labels.
+        regions: usize,
+        /// Image width.
+        width: usize,
+        /// Image height.
+        height: usize,
     },
     /// More shards than samples in a batch.
     #[error("{shards} shards of a batch of {batch}: a shard needs at least one sample")]

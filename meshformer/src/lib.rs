@@ -64,7 +64,7 @@ pub use mesh::eval::{EvalReport, ImageEval, evaluate, evaluate_mesh, evaluate_me
 pub use mesh::fit::{FitConfig, fit_mesh};
 pub use mesh::methods::{MeshSettings, Method, mesh_native, mesh_regions};
 pub use mesh::predict::{PredictedMesh, mesh_from, predict, predict_batch, predict_images};
-pub use mesh::refined::{RefinedConfig, RefinedStats, refine_mesh};
+pub use mesh::refined::{RefinedConfig, RefinedStats, refine_mesh, refine_regions};
 pub use model::params::{Init, Layout, ParamSpec};
 pub use model::real::Real;
 pub use model::{ForwardCache, MeshOutput, Model, ModelConfig, Preset, Template};

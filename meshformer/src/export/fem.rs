@@ -46,27 +46,6 @@ pub(crate) fn boundary(n_vertices: usize, faces: &[[u32; 3]]) -> Vec<[u32; 2]> {
     contour_mesh::boundary_edges(n_vertices, faces).unwrap_or_default()
 }
 
-/// The edges between faces of two regions, each once, as the face of the smaller region
-/// lists it, sorted.
-pub(crate) fn interfaces(faces: &[[u32; 3]], region: impl Fn(usize) -> u32) -> Vec<[u32; 2]> {
-    let mut all: Vec<([u32; 2], u32, [u32; 2])> = faces
-        .iter()
-        .enumerate()
-        .flat_map(|(k, f)| {
-            let r = region(k);
-            (0..3).map(move |i| {
-                let e = [f[i], f[(i + 1) % 3]];
-                ([e[0].min(e[1]), e[0].max(e[1])], r, e)
-            })
-        })
-        .collect();
-    all.sort_unstable();
-    all.chunk_by(|a, b| a.0 == b.0)
-        .filter(|w| w.len() == 2 && w[0].1 != w[1].1)
-        .map(|w| w[0].2)
-        .collect()
-}
-
 /// The vertex lines (`x y 0`) and face lines (`3 a b c`, 0-based) shared by PLY and OFF.
 fn push_vertices_and_faces(s: &mut String, points: &[[f64; 2]], faces: &[[u32; 3]]) {
     for p in points {
@@ -86,8 +65,11 @@ fn push_vertices_and_faces(s: &mut String, points: &[[f64; 2]], faces: &[[u32; 3
 pub fn to_msh(mesh: &PredictedMesh, width: usize, height: usize) -> String {
     let (points, faces) = y_up(mesh, width, height);
     let edges = boundary(points.len(), &faces);
-    let between = interfaces(&faces, |k| mesh.region(k));
-    let mut regions: Vec<u32> = (0..faces.len()).map(|k| mesh.region(k)).collect();
+    let regions_of: Vec<u32> = (0..faces.len()).map(|k| mesh.region(k)).collect();
+    // The faces index the mesh's own vertices, one region each, so they always validate.
+    let between =
+        contour_mesh::interface_edges(points.len(), &faces, &regions_of).unwrap_or_default();
+    let mut regions = regions_of.clone();
     regions.dedup();
     let mut distinct = regions.clone();
     distinct.sort_unstable();

@@ -15,7 +15,7 @@ use crate::error::Error;
 use crate::io::data::{NativeImage, VIEW_SIDE, ViewTransform, pixel_to_ndc};
 use crate::mesh::fit::{FitConfig, fit_mesh};
 use crate::mesh::predict::PredictedMesh;
-use crate::mesh::refined::{RefinedConfig, refine_mesh};
+use crate::mesh::refined::{RefinedConfig, refine_mesh, refine_regions};
 use crate::model::Model;
 use contour_mesh::{DroppedRing, MeshOptions, Threshold, mesh_image};
 use serde::{Deserialize, Serialize};
@@ -130,8 +130,9 @@ pub(crate) fn mesh_geometric(
 
 /// Meshes every distinct value of `image` as a region, with shared boundaries
 /// (contour-mesh's `mesh_labels` with the classical options): region `k` is the `k`-th
-/// smallest value (`region_values[k − 1]`), faces listed by region. The classical method
-/// only: the other two mesh one silhouette.
+/// smallest value (`region_values[k − 1]`), faces listed by region. `classical`, or
+/// `refined` (that mesh with its triangles improved region by region, no centre leaving
+/// its region); `model` meshes one silhouette.
 ///
 /// ```
 /// use meshformer::{MeshSettings, Method, NativeImage, mesh_regions};
@@ -144,7 +145,7 @@ pub(crate) fn mesh_geometric(
 /// # Ok::<(), meshformer::Error>(())
 /// ```
 pub fn mesh_regions(image: &NativeImage, s: &MeshSettings) -> Result<PredictedMesh, Error> {
-    if s.method != Method::Classical {
+    if s.method == Method::Model {
         return Err(Error::RegionsMethod {
             method: s.method.name(),
         });
@@ -158,12 +159,21 @@ pub fn mesh_regions(image: &NativeImage, s: &MeshSettings) -> Result<PredictedMe
         .iter()
         .map(|v| values.partition_point(|u| u.total_cmp(v).is_lt()) as u32)
         .collect();
-    let m = contour_mesh::mesh_labels(&labels, w, h, &s.classical)?;
-    let mut order: Vec<usize> = (0..m.faces.len()).collect();
-    order.sort_by_key(|&k| m.labels[k]);
-    let vertices = m.vertices.iter().map(|&p| pixel_to_ndc(p, w, h)).collect();
-    let mut mesh = PredictedMesh::from_faces(vertices, order.iter().map(|&k| m.faces[k]).collect());
-    mesh.regions = order.iter().map(|&k| m.labels[k] + 1).collect();
+    let (points, faces, face_labels) = if s.method == Method::Refined {
+        let start = s.classical.with_angle_limit(s.refined.start_angle_deg);
+        let m = contour_mesh::mesh_labels(&labels, w, h, &start)?;
+        let (v, f, _) =
+            refine_regions(&m.vertices, &m.faces, &m.labels, &labels, w, h, &s.refined)?;
+        (v, f, m.labels)
+    } else {
+        let m = contour_mesh::mesh_labels(&labels, w, h, &s.classical)?;
+        (m.vertices, m.faces, m.labels)
+    };
+    let mut order: Vec<usize> = (0..faces.len()).collect();
+    order.sort_by_key(|&k| face_labels[k]);
+    let vertices = points.iter().map(|&p| pixel_to_ndc(p, w, h)).collect();
+    let mut mesh = PredictedMesh::from_faces(vertices, order.iter().map(|&k| faces[k]).collect());
+    mesh.regions = order.iter().map(|&k| face_labels[k] + 1).collect();
     mesh.region_values = values;
     Ok(mesh)
 }

@@ -36,7 +36,8 @@
 use crate::error::Error;
 use crate::optim::Adam;
 use contour_mesh::{
-    CentreCoverage, Clearance, Face, boundary_edges, flip_for_quality, shape_signed,
+    CentreCoverage, Clearance, Face, boundary_edges, flip_for_quality, flip_within_regions,
+    interface_edges, shape_signed,
 };
 use mesh_metrics::knupp_shape_grad;
 
@@ -177,10 +178,115 @@ pub fn refine_mesh(
             of: "pixels of the image",
         });
     }
+    let tracked = Tracked {
+        cover: vec![CentreCoverage::new(vertices, faces, mask, width, height)?],
+        labels: None,
+    };
+    let edges = boundary_edges(vertices.len(), faces)?;
+    refine_covered(vertices, faces, tracked, &edges, [width, height], cfg)
+}
+
+/// Most centres the step test of [`refine_regions`] tracks, regions times pixels (a count per
+/// region and centre).
+pub const REGION_CENTRES_MAX: usize = 1 << 26;
+
+/// [`refine_mesh`] for a mesh of regions (contour-mesh's `mesh_labels`): `face_labels` holds
+/// each face's label and `labels` each pixel's (row-major `height × width`). Every region's
+/// coverage is kept (a step is taken only if, summed over the regions, no more centres lie
+/// outside their own region than at the start, and none is covered twice), boundaries
+/// between regions are held off the centres as the outline is, vertices on the frame slide
+/// along it, and edges flip only inside a region. Faces keep their labels.
+pub fn refine_regions(
+    vertices: &[[f64; 2]],
+    faces: &[Face],
+    face_labels: &[u32],
+    labels: &[u32],
+    width: usize,
+    height: usize,
+    cfg: &RefinedConfig,
+) -> Result<(Vec<[f64; 2]>, Vec<Face>, RefinedStats), Error> {
+    for (what, got, expected, of) in [
+        (
+            "pixel labels",
+            labels.len(),
+            width * height,
+            "pixels of the image",
+        ),
+        ("face labels", face_labels.len(), faces.len(), "faces"),
+    ] {
+        if got != expected {
+            return Err(Error::Length {
+                what,
+                got,
+                expected,
+                of,
+            });
+        }
+    }
+    let mut distinct = face_labels.to_vec();
+    distinct.sort_unstable();
+    distinct.dedup();
+    if distinct.len().saturating_mul(width * height) > REGION_CENTRES_MAX {
+        return Err(Error::TooManyRegions {
+            regions: distinct.len(),
+            width,
+            height,
+        });
+    }
+    let mut cover = Vec::with_capacity(distinct.len());
+    for &l in &distinct {
+        let own: Vec<Face> = faces
+            .iter()
+            .zip(face_labels)
+            .filter(|&(_, &m)| m == l)
+            .map(|(f, _)| *f)
+            .collect();
+        let mask: Vec<bool> = labels.iter().map(|&m| m == l).collect();
+        cover.push(CentreCoverage::new(vertices, &own, &mask, width, height)?);
+    }
+    let mut edges = boundary_edges(vertices.len(), faces)?;
+    edges.extend(interface_edges(vertices.len(), faces, face_labels)?);
+    let tracked = Tracked {
+        cover,
+        labels: Some(face_labels),
+    };
+    refine_covered(vertices, faces, tracked, &edges, [width, height], cfg)
+}
+
+/// What the step test and the flips keep: one coverage per region (or one of the mask),
+/// and each face's label when there are regions.
+struct Tracked<'a> {
+    cover: Vec<CentreCoverage>,
+    labels: Option<&'a [u32]>,
+}
+
+/// The optimisation of the module docs over a `[width, height]` image, its step test and
+/// flips as `tracked` says, its clearance over `edges`.
+fn refine_covered(
+    vertices: &[[f64; 2]],
+    faces: &[Face],
+    tracked: Tracked<'_>,
+    edges: &[[u32; 2]],
+    [width, height]: [usize; 2],
+    cfg: &RefinedConfig,
+) -> Result<(Vec<[f64; 2]>, Vec<Face>, RefinedStats), Error> {
+    let Tracked { mut cover, labels } = tracked;
+    // A mesh of regions covers the frame: its vertices on a side of the frame slide along
+    // that side only, and those of the cut corners stay, so the outline stays the frame's.
+    let pinned: Vec<[bool; 2]> = vertices
+        .iter()
+        .map(|p| {
+            let on = |v: f64, side: usize| labels.is_some() && (v == 0.0 || v == side as f64);
+            let near_end = |v: f64, side: usize| v <= 0.5 || v >= side as f64 - 0.5;
+            let (x_on, y_on) = (on(p[0], width), on(p[1], height));
+            let corner = (x_on && near_end(p[1], height)) || (y_on && near_end(p[0], width));
+            [x_on || corner, y_on || corner]
+        })
+        .collect();
     let mut x = vertices.to_vec();
     let mut faces = faces.to_vec();
-    let mut cover = CentreCoverage::new(&x, &faces, mask, width, height)?;
-    let (start_mismatch, start_folds) = (cover.wrong(), cover.folds());
+    let start_mismatch: usize = cover.iter().map(CentreCoverage::wrong).sum();
+    let start_folds: usize = cover.iter().map(CentreCoverage::folds).sum();
     let q0 = quality(&x, &faces, 1.0, None);
     let mut stats = RefinedStats {
         start_mismatch,
@@ -191,20 +297,25 @@ pub fn refine_mesh(
     if faces.is_empty() || cfg.steps == 0 {
         return Ok((x, faces, stats));
     }
-    let edges = boundary_edges(x.len(), &faces)?;
     let n = x.len();
     let mut adam = Adam::new(2 * n);
     let mut best = (q0, x.clone(), faces.clone());
     let (mut g, mut dir) = (vec![0.0; 2 * n], vec![0.0; 2 * n]);
     let mut grad = vec![[0.0; 2]; n];
     let mut near = Clearance::new(&[], cfg.margin)?;
+    // Flips inside regions only, when there are regions; they keep face indices, so the
+    // labels stay with their faces.
+    let flip = |x: &[[f64; 2]], faces: &mut [Face]| match labels {
+        Some(l) => flip_within_regions(x, faces, l),
+        None => flip_for_quality(x, faces),
+    };
     for step in 0..cfg.steps {
         if step % cfg.flip_every.max(1) == 0 {
             if cfg.flip_every > 0 {
-                stats.flips += flip_for_quality(&x, &mut faces)?;
+                stats.flips += flip(&x, &mut faces)?;
             }
             near = Clearance::new(
-                &centres_near(&x, &edges, cfg.margin + 1.5, width, height),
+                &centres_near(&x, edges, cfg.margin + 1.5, width, height),
                 cfg.margin,
             )?;
         }
@@ -215,7 +326,7 @@ pub fn refine_mesh(
         if q < best.0 {
             best = (q, x.clone(), faces.clone());
         }
-        near.penalty(&x, &edges, cfg.clearance_weight, Some(&mut grad))?;
+        near.penalty(&x, edges, cfg.clearance_weight, Some(&mut grad))?;
         for i in 0..n {
             g[2 * i] = grad[i][0];
             g[2 * i + 1] = grad[i][1];
@@ -226,10 +337,14 @@ pub fn refine_mesh(
         for _ in 0..6 {
             let proposal: Vec<[f64; 2]> = (0..n)
                 .map(|i| {
-                    [
-                        (x[i][0] - lr * dir[2 * i]).clamp(0.0, width as f64),
-                        (x[i][1] - lr * dir[2 * i + 1]).clamp(0.0, height as f64),
-                    ]
+                    let step = |k: usize, side: f64| {
+                        if pinned[i][k] {
+                            x[i][k]
+                        } else {
+                            (x[i][k] - lr * dir[2 * i + k]).clamp(0.0, side)
+                        }
+                    };
+                    [step(0, width as f64), step(1, height as f64)]
                 })
                 .collect();
             let inverted = faces.iter().any(|f| {
@@ -240,9 +355,12 @@ pub fn refine_mesh(
                 ) <= 1e-3
             });
             if !inverted {
-                let (wrong, folds) = cover.propose(&x, &proposal);
+                let (wrong, folds) = cover
+                    .iter_mut()
+                    .map(|c| c.propose(&x, &proposal))
+                    .fold((0, 0), |(w, f), (a, b)| (w + a, f + b));
                 if wrong <= start_mismatch && folds <= start_folds {
-                    cover.accept();
+                    cover.iter_mut().for_each(CentreCoverage::accept);
                     x = proposal;
                     stats.steps_taken += 1;
                     break;
@@ -257,7 +375,7 @@ pub fn refine_mesh(
     }
     // Flips after the last motion, kept if they help (they never change the coverage).
     let mut last = best.2.clone();
-    flip_for_quality(&best.1, &mut last)?;
+    flip(&best.1, &mut last)?;
     let q = quality(&best.1, &last, 1.0, None);
     if q < best.0 {
         best = (q, best.1, last);
@@ -411,6 +529,54 @@ mod tests {
         assert_eq!((v0, f0), (v.clone(), f.clone()));
         assert_eq!((none.steps_taken, none.flips), (0, 0));
         assert_eq!(none.quality_end, none.quality_start);
+    }
+
+    #[test]
+    fn refining_regions_keeps_every_centre_in_its_region_and_improves_them() {
+        // Three labels: a disc in a band across paper, the band touching the frame.
+        let (w, h) = (24, 18);
+        let labels: Vec<u32> = (0..w * h)
+            .map(|k| {
+                let (x, y) = ((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
+                if (x - 9.0).hypot(y - 9.0) < 5.0 {
+                    2
+                } else if (6.0..12.0).contains(&y) {
+                    1
+                } else {
+                    0
+                }
+            })
+            .collect();
+        let opts = contour_mesh::MeshOptions::DEFAULT
+            .with_max_vertices(contour_mesh::MeshOptions::NO_BUDGET)
+            .with_angle_limit(0.0);
+        let m = contour_mesh::mesh_labels(&labels, w, h, &opts).unwrap();
+        let cfg = RefinedConfig::DEFAULT.with_steps(60);
+        let (v, f, st) =
+            refine_regions(&m.vertices, &m.faces, &m.labels, &labels, w, h, &cfg).unwrap();
+        assert!(
+            st.steps_taken > 0 && st.quality_end < st.quality_start,
+            "{st:?}"
+        );
+        let refined = contour_mesh::LabelMesh {
+            vertices: v,
+            faces: f,
+            labels: m.labels.clone(),
+            ..m.clone()
+        };
+        // Conforming, every centre in a face of its own label, each region's topology.
+        refined.check(&labels, w, h).unwrap();
+        // A face label that does not match its pixels is refused by the same check.
+        let mut wrong = refined.clone();
+        wrong.labels[0] ^= 1;
+        assert!(wrong.check(&labels, w, h).is_err());
+        assert!(matches!(
+            refine_regions(&m.vertices, &m.faces, &m.labels[1..], &labels, w, h, &cfg),
+            Err(Error::Length {
+                what: "face labels",
+                ..
+            })
+        ));
     }
 
     #[test]
