@@ -26,7 +26,8 @@ METHODS = ("model", "classical", "refined")
 
 def mesh_image(image, method: str = "refined", *, max_vertices: int | None = None,
                min_angle: float | None = None, max_area: float | None = None,
-               refined_steps: int | None = None, model: str | os.PathLike | None = None) -> dict:
+               refined_steps: int | None = None, model: str | os.PathLike | None = None,
+               tolerance: float | None = None, regions: bool = False) -> dict:
     """Meshes an ``(H, W)`` image with values in [0, 1] (ink ≥ 0.5).
 
     Returns a dict of ``vertices`` (NDC, x right, y down, the image covering [-1, 1]²),
@@ -34,6 +35,15 @@ def mesh_image(image, method: str = "refined", *, max_vertices: int | None = Non
     (c + 0.5, r + 0.5)), ``faces`` (F, 3) and the metrics of the command line's JSON:
     ``pixel_accuracy``, ``iou``, ``genus_match``, ``triangles``. ``model`` is a
     built-in model (``"small"``, the default, or ``"fine"``) or a model file's path.
+    ``tolerance`` (pixels, ≥ 0) lets the contours stray that far for fewer vertices.
+    With ``regions``, every distinct value of the image is a region (a label image; the
+    classical and refined methods): the dict holds ``regions`` (each face's, from 1) and
+    ``region_values`` (region k's value at k − 1) instead of the metrics.
+
+    >>> labels = np.zeros((12, 16)); labels[:, 8:] = 0.5; labels[4:8, 2:6] = 1.0
+    >>> m = mesh_image(labels, "classical", regions=True)
+    >>> sorted(set(m["regions"].tolist())), m["region_values"].tolist()
+    ([1, 2, 3], [0.0, 0.5, 1.0])
     """
     im = _check.floats("image", image, 2)
     if method not in METHODS:
@@ -48,5 +58,9 @@ def mesh_image(image, method: str = "refined", *, max_vertices: int | None = Non
         max_area = _check.positive("max_area", max_area)
     if refined_steps is not None and (not isinstance(refined_steps, (int, np.integer)) or refined_steps < 0):
         raise ValueError(f"refined_steps must be None or an int ≥ 0, not {refined_steps!r}")
+    if tolerance is not None:
+        tolerance = _check.positive("tolerance", tolerance, allow_zero=True)
+    if not isinstance(regions, bool):
+        raise ValueError(f"regions must be True or False, not {regions!r}")
     return _core.mesh_image(im, method, max_vertices, min_angle, max_area, refined_steps,
-                            None if model is None else os.fspath(model))
+                            None if model is None else os.fspath(model), tolerance, regions)

@@ -339,9 +339,11 @@ fn knupp_shape_backward<'py>(
 }
 
 /// A mesh of an (H, W) image in [0, 1] with `method` ("model", "classical", "refined"): a
-/// dict of `vertices` (NDC), `vertices_px`, `faces` and the metrics the command line reports.
+/// dict of `vertices` (NDC), `vertices_px`, `faces` and the metrics the command line reports;
+/// with `regions`, every distinct value a region, and `regions`, `region_values` instead of
+/// the metrics.
 #[pyfunction]
-#[pyo3(signature = (image, method, max_vertices=None, min_angle=None, max_area=None, refined_steps=None, model=None))]
+#[pyo3(signature = (image, method, max_vertices=None, min_angle=None, max_area=None, refined_steps=None, model=None, tolerance=None, regions=false))]
 #[allow(clippy::too_many_arguments)]
 fn mesh_image<'py>(
     py: Python<'py>,
@@ -352,6 +354,8 @@ fn mesh_image<'py>(
     max_area: Option<f64>,
     refined_steps: Option<usize>,
     model: Option<&str>,
+    tolerance: Option<f64>,
+    regions: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let im = image.as_array();
     let (height, width) = (im.shape()[0], im.shape()[1]);
@@ -374,6 +378,10 @@ fn mesh_image<'py>(
     if let Some(n) = refined_steps {
         s.refined = s.refined.with_steps(n);
     }
+    if let Some(t) = tolerance {
+        s.classical = s.classical.with_tolerance(t);
+    }
+    s.regions = regions;
     let ck = match (method, model) {
         (Method::Model, name) => Some(load_model(name)?),
         _ => None,
@@ -384,8 +392,19 @@ fn mesh_image<'py>(
             ck.as_ref().map(|c| (&c.model, c.params.as_slice())),
             &s,
         )?;
-        let mut shapes = Vec::new();
-        let ev = meshformer::evaluate_mesh(&mesh, &native.pixels, width, height, &mut shapes)?;
+        // The metrics are a silhouette's: a mesh of regions has none.
+        let ev = if regions {
+            None
+        } else {
+            let mut shapes = Vec::new();
+            Some(meshformer::evaluate_mesh(
+                &mesh,
+                &native.pixels,
+                width,
+                height,
+                &mut shapes,
+            )?)
+        };
         Ok::<_, meshformer::Error>((mesh, ev))
     });
     let (mesh, ev) = out.map_err(value_error)?;
@@ -398,10 +417,19 @@ fn mesh_image<'py>(
     d.set_item("vertices", ndc.into_pyarray(py))?;
     d.set_item("vertices_px", px.into_pyarray(py))?;
     d.set_item("faces", faces_array(&mesh.faces).into_pyarray(py))?;
-    d.set_item("pixel_accuracy", ev.accuracy)?;
-    d.set_item("iou", ev.iou)?;
-    d.set_item("genus_match", ev.genus_match)?;
-    d.set_item("triangles", ev.triangles)?;
+    match ev {
+        Some(ev) => {
+            d.set_item("pixel_accuracy", ev.accuracy)?;
+            d.set_item("iou", ev.iou)?;
+            d.set_item("genus_match", ev.genus_match)?;
+            d.set_item("triangles", ev.triangles)?;
+        }
+        None => {
+            let r: Vec<u32> = (0..mesh.faces.len()).map(|k| mesh.region(k)).collect();
+            d.set_item("regions", r.into_pyarray(py))?;
+            d.set_item("region_values", mesh.region_values.clone().into_pyarray(py))?;
+        }
+    }
     Ok(d)
 }
 

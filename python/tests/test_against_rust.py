@@ -51,6 +51,31 @@ def test_mesh_image_is_the_mesh_the_command_line_writes(method):
     assert np.array_equal(got["vertices_px"], np.array(want["vertices_px"]))
 
 
+@pytest.mark.parametrize("method", ["classical", "refined"])
+def test_regions_and_tolerance_are_the_command_line_s(method):
+    """A label image with regions, and a silhouette with a tolerance, as `mesh` writes them."""
+    labels = np.full((20, 30), 0.2)
+    labels[:, 15:] = 0.6
+    yy, xx = np.mgrid[0:20, 0:30]
+    labels[np.hypot(yy - 9.5, xx - 14.5) < 6] = 1.0
+    from PIL import Image
+    for img, flags, kw in [(labels, ["--regions"], {"regions": True}),
+                           (digit(), ["--tolerance", "0.8"], {"tolerance": 0.8})]:
+        with tempfile.TemporaryDirectory() as d:
+            png = Path(d) / "in.png"
+            Image.fromarray((img * 255).round().astype(np.uint8)).save(png)
+            subprocess.run([cli(), "mesh", str(png), "--method", method, "--format", "json",
+                            "--out", d] + flags, check=True, capture_output=True)
+            want = json.loads((Path(d) / "in.json").read_text())
+        # The PNG holds 8-bit levels: mesh those.
+        got = mesh_image((img * 255).round() / 255, method, **kw)
+        assert np.array_equal(got["faces"], np.array(want["faces"]))
+        assert np.array_equal(got["vertices_px"], np.array(want["vertices_px"]))
+        if "regions" in kw:
+            assert np.array_equal(got["regions"], np.array(want["regions"]))
+            assert sorted(set(got["regions"].tolist())) == [1, 2, 3]
+
+
 def test_triangulate_is_delaunay_by_brute_force():
     rng = np.random.default_rng(0)
     p = rng.uniform(-1, 1, (40, 2))

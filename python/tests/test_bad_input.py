@@ -81,6 +81,12 @@ def test_the_other_functions_name_their_arguments():
         img[2 + 4 * k:4 + 4 * k, 2:26:4] = 1.0
     with pytest.raises(ValueError, match="over the budget of 12"):
         mesh_image(img, "classical", max_vertices=12)
+    with pytest.raises(ValueError, match="tolerance"):
+        mesh_image(img, "classical", tolerance=-1.0)
+    with pytest.raises(ValueError, match="regions must be True or False"):
+        mesh_image(img, "classical", regions="yes")
+    with pytest.raises(ValueError, match="not by model"):
+        mesh_image(img, "model", regions=True)
 
 
 def test_torch_ops_refuse_wrong_devices_and_wrong_grads():
