@@ -136,12 +136,13 @@ pub enum Error {
     },
     /// More regions than the refined mesher's step test can track over the image.
     #[error(
-        "refining {regions} regions of a {width}x{height} image tracks more than {} region centres: use --method classical, or fewer regions",
-        crate::mesh::refined::REGION_CENTRES_MAX
+        "refining {regions} regions of a {width}x{height} image tracks more than {limit} region centres: use --method classical, or fewer regions"
     )]
     TooManyRegions {
         /// Distinct labels.
         regions: usize,
+        /// Most region centres tracked (regions times pixels).
+        limit: usize,
         /// Image width.
         width: usize,
         /// Image height.

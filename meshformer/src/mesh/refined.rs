@@ -229,6 +229,7 @@ pub fn refine_regions(
     if distinct.len().saturating_mul(width * height) > REGION_CENTRES_MAX {
         return Err(Error::TooManyRegions {
             regions: distinct.len(),
+            limit: REGION_CENTRES_MAX,
             width,
             height,
         });
@@ -577,6 +578,22 @@ mod tests {
                 ..
             })
         ));
+        // Regions × pixels past the limit are refused before anything is allocated.
+        let many: Vec<u32> = (0..1025).collect();
+        let e = refine_regions(
+            &[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]],
+            &vec![[0, 1, 2]; many.len()],
+            &many,
+            &vec![0; 256 * 256],
+            256,
+            256,
+            &cfg,
+        )
+        .unwrap_err();
+        assert!(
+            matches!(e, Error::TooManyRegions { regions: 1025, .. }),
+            "{e}"
+        );
     }
 
     #[test]
