@@ -57,7 +57,7 @@ pub fn boundary_edges(n_vertices: usize, faces: &[Face]) -> Result<Vec<[u32; 2]>
 /// use contour_mesh::interface_edges;
 /// // A square of two triangles in two regions: the diagonal is their interface.
 /// let e = interface_edges(4, &[[0, 1, 2], [0, 2, 3]], &[5, 2])?;
-/// assert_eq!(e, vec![[2, 0]]);
+/// assert_eq!(e, vec![[0, 2]]); // as the face of region 2 lists it
 /// # Ok::<(), contour_mesh::ContourError>(())
 /// ```
 pub fn interface_edges(
