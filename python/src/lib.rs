@@ -16,6 +16,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use rayon::prelude::*;
 use soft_raster::{DistanceMode, SoftOptions, SoftRaster};
+use std::sync::Mutex;
 
 /// A Rust error as a Python `ValueError` with the crate's message.
 fn value_error(e: impl std::fmt::Display) -> PyErr {
@@ -72,6 +73,68 @@ fn items(v: ArrayView3<f64>, f: ArrayView3<i64>, l: ArrayView2<f64>) -> Vec<Item
         .collect()
 }
 
+/// The inputs of one batch, bit for bit, with the options they were rasterized with.
+#[derive(PartialEq)]
+struct BatchKey {
+    opts: SoftOptions,
+    vertices: Vec<u64>,
+    faces: Vec<u32>,
+    logits: Vec<u64>,
+}
+
+impl BatchKey {
+    fn of(batch: &[Item], opts: SoftOptions) -> Self {
+        BatchKey {
+            opts,
+            vertices: batch
+                .iter()
+                .flat_map(|it| it.vertices.iter().flatten().map(|v| v.to_bits()))
+                .collect(),
+            faces: batch
+                .iter()
+                .flat_map(|it| it.faces.iter().flatten().copied())
+                .collect(),
+            logits: batch
+                .iter()
+                .flat_map(|it| it.logits.iter().map(|v| v.to_bits()))
+                .collect(),
+        }
+    }
+}
+
+/// The rasterizers of the last forward, kept for the backward of exactly those inputs
+/// (autograd's order: a forward, then the backward of its inputs), so the backward does
+/// not rasterize again. Anything else, a second backward included, rasterizes afresh: the
+/// gradient is the same either way, only the time differs.
+static LAST_FORWARD: Mutex<Option<(BatchKey, Vec<SoftRaster>)>> = Mutex::new(None);
+
+/// Rasterizers a backward has finished with, reused by the next forward of the same options
+/// (their buffers are already the image's size).
+static SPARE: Mutex<Vec<SoftRaster>> = Mutex::new(Vec::new());
+
+/// `n` rasterizers of `opts`: spare ones first, then new ones.
+fn rasterizers(n: usize, opts: SoftOptions) -> Result<Vec<SoftRaster>, soft_raster::RasterError> {
+    let mut spare = SPARE.lock().unwrap_or_else(|e| e.into_inner());
+    spare.retain(|r| *r.options() == opts);
+    let take = spare.len().min(n);
+    let mut out: Vec<SoftRaster> = spare.drain(..take).collect();
+    drop(spare);
+    while out.len() < n {
+        out.push(SoftRaster::new(opts)?);
+    }
+    Ok(out)
+}
+
+/// Returns rasterizers to [`SPARE`], which holds at most one batch's worth.
+fn keep_spare(mut rasters: Vec<SoftRaster>) {
+    let mut spare = SPARE.lock().unwrap_or_else(|e| e.into_inner());
+    rasters.truncate(KEEP_MAX_PIXELS / rasters.first().map_or(1, |r| r.image().len().max(1)));
+    *spare = rasters;
+}
+
+/// Batches of more pixels than this are not kept (their state would hold too much memory).
+const KEEP_MAX_PIXELS: usize = 1 << 22;
+
 /// Soft silhouettes of a batch: vertices (B, V, 2), faces (B or 1, F, 3), logits (B, F) →
 /// images (B, H, W).
 #[pyfunction]
@@ -91,22 +154,34 @@ fn soft_silhouette<'py>(
     let batch = items(vertices.as_array(), faces.as_array(), logits.as_array());
     let opts = raster_options(height, width, sigma, epsilon, max_faces);
     let out = py.detach(|| -> Result<Array3<f64>, soft_raster::RasterError> {
-        let images: Vec<Vec<f64>> = batch
+        let mut rasters = rasterizers(batch.len(), opts)?;
+        batch
             .par_iter()
-            .map(|it| {
-                let mut r = SoftRaster::new(opts)?;
-                Ok(r.forward(&it.vertices, &it.faces, &it.logits)?.to_vec())
-            })
-            .collect::<Result<_, soft_raster::RasterError>>()?;
-        let flat: Vec<f64> = images.into_iter().flatten().collect();
+            .zip(rasters.par_iter_mut())
+            .try_for_each(|(it, r)| r.forward(&it.vertices, &it.faces, &it.logits).map(|_| ()))?;
+        let flat: Vec<f64> = rasters
+            .iter()
+            .flat_map(|r| r.image().iter().copied())
+            .collect();
+        if batch.len() * height * width <= KEEP_MAX_PIXELS {
+            let key = BatchKey::of(&batch, opts);
+            let old = LAST_FORWARD
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .replace((key, rasters));
+            // A forward whose backward never came: its rasterizers serve the next one.
+            if let Some((_, r)) = old {
+                keep_spare(r);
+            }
+        }
         Ok(Array3::from_shape_vec((batch.len(), height, width), flat).expect("B·H·W values"))
     });
     Ok(out.map_err(value_error)?.into_pyarray(py))
 }
 
 /// Backward of [`soft_silhouette`]: ∂L/∂images (B, H, W) → (∂L/∂vertices (B, V, 2),
-/// ∂L/∂logits (B, F)). The forward is run again inside (the rasterizer's per-pixel state is
-/// not kept between calls).
+/// ∂L/∂logits (B, F)). The last forward's per-pixel state is used when it is of the same
+/// inputs ([`LAST_FORWARD`]); otherwise the forward is run again inside.
 #[pyfunction]
 #[pyo3(signature = (vertices, faces, logits, grad, sigma, epsilon, max_faces=None))]
 #[allow(clippy::too_many_arguments)]
@@ -132,17 +207,40 @@ fn soft_silhouette_backward<'py>(
     let opts = raster_options(height, width, sigma, epsilon, max_faces);
     let (nv, nf) = (vertices.as_array().shape()[1], logits.as_array().shape()[1]);
     let out = py.detach(|| {
+        // The last forward's rasterizers when they are of these inputs; taken, so that a
+        // second backward rasterizes afresh.
+        let key = BatchKey::of(&batch, opts);
+        let kept = {
+            let mut last = LAST_FORWARD.lock().unwrap_or_else(|e| e.into_inner());
+            match last.take() {
+                Some((k, r)) if k == key => Some(r),
+                other => {
+                    *last = other;
+                    None
+                }
+            }
+        };
+        let mut rasters: Vec<Option<SoftRaster>> = match kept {
+            Some(r) => r.into_iter().map(Some).collect(),
+            None => (0..batch.len()).map(|_| None).collect(),
+        };
         let parts: Vec<(Vec<[f64; 2]>, Vec<f64>)> = batch
             .par_iter()
             .zip(grads.par_iter())
-            .map(|(it, gi)| {
-                let mut r = SoftRaster::new(opts)?;
-                r.forward(&it.vertices, &it.faces, &it.logits)?;
+            .zip(rasters.par_iter_mut())
+            .map(|((it, gi), kept)| {
+                if kept.is_none() {
+                    let mut r = SoftRaster::new(opts)?;
+                    r.forward(&it.vertices, &it.faces, &it.logits)?;
+                    *kept = Some(r);
+                }
+                let r = kept.as_mut().expect("a rasterizer per item");
                 let (mut dv, mut dl) = (vec![[0.0; 2]; nv], vec![0.0; nf]);
                 r.backward(gi, &mut dv, &mut dl)?;
                 Ok((dv, dl))
             })
             .collect::<Result<_, soft_raster::RasterError>>()?;
+        keep_spare(rasters.into_iter().flatten().collect());
         let b = parts.len();
         let dv = Array3::from_shape_vec(
             (b, nv, 2),

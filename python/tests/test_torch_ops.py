@@ -129,3 +129,27 @@ def test_face_scores_gradcheck_and_opcheck():
     res = torch.library.opcheck(torch.ops.meshformer.face_scores.default, (pts, surf, True, 4, 1e-2),
                                 test_utils=("test_schema", "test_autograd_registration", "test_faketensor"))
     assert all(r == "SUCCESS" for r in res.values()), res
+
+
+def test_the_kept_forward_changes_no_bit_of_the_backward():
+    """The backward reuses the last forward's rasterizers when its inputs are the same; the
+    gradient equals the one computed after a fresh rasterization, bit for bit, and other
+    inputs in between are not confused with them."""
+    from meshformer import raster
+
+    rng = np.random.default_rng(3)
+    v = rng.uniform(-0.9, 0.9, (3, 9, 2))
+    f = np.array([[[0, 1, 2], [2, 3, 4], [4, 5, 6], [6, 7, 8], [1, 3, 5]]] * 3)
+    lg = rng.normal(size=(3, 5))
+    g = rng.normal(size=(3, 20, 24))
+    raster.soft_silhouette(v, f, lg, 20, 24, 1e-2, 1e-4)
+    kept = raster.soft_silhouette_backward(v, f, lg, g, 1e-2, 1e-4)
+    fresh = raster.soft_silhouette_backward(v, f, lg, g, 1e-2, 1e-4)
+    raster.soft_silhouette(v + 0.01, f, lg, 20, 24, 1e-2, 1e-4)
+    other = raster.soft_silhouette_backward(v, f, lg, g, 1e-2, 1e-4)
+    for a, b, c in zip(kept, fresh, other):
+        assert np.array_equal(a, b) and np.array_equal(a, c)
+    # A backward at other options after a forward is rasterized at its own.
+    raster.soft_silhouette(v, f, lg, 20, 24, 1e-2, 1e-4)
+    wide = raster.soft_silhouette_backward(v, f, lg, g, 5e-2, 1e-4)
+    assert not np.array_equal(wide[0], kept[0])
