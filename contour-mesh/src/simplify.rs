@@ -175,18 +175,26 @@ pub(crate) fn touches_any(segs: impl IntoIterator<Item = [Point; 2]>, a: Point, 
 /// shortcut visit only what lies near it.
 pub(crate) struct Buckets {
     size: f64,
+    origin: Point,
     cols: usize,
     rows: usize,
     cells: Vec<Vec<(u32, [Point; 2])>>,
 }
 
 impl Buckets {
+    /// Buckets over the image `[0, width] × [0, height]`.
     pub(crate) fn new(width: usize, height: usize) -> Self {
+        Buckets::over([0.0; 2], [width as f64, height as f64])
+    }
+
+    /// Buckets over the box `[lo, hi]` (entries outside it land in its border cells).
+    pub(crate) fn over(lo: Point, hi: Point) -> Self {
         let size = 4.0;
-        let cols = (width as f64 / size) as usize + 2;
-        let rows = (height as f64 / size) as usize + 2;
+        let cols = ((hi[0] - lo[0]).max(0.0) / size) as usize + 2;
+        let rows = ((hi[1] - lo[1]).max(0.0) / size) as usize + 2;
         Buckets {
             size,
+            origin: lo,
             cols,
             rows,
             cells: vec![Vec::new(); cols * rows],
@@ -194,12 +202,13 @@ impl Buckets {
     }
 
     fn span(&self, a: Point, b: Point) -> (usize, usize, usize, usize) {
-        let cell = |v: f64, n: usize| ((v.max(0.0) / self.size) as usize).min(n - 1);
+        let cell = |v: f64, o: f64, n: usize| (((v - o).max(0.0) / self.size) as usize).min(n - 1);
+        let [ox, oy] = self.origin;
         (
-            cell(a[0].min(b[0]), self.cols),
-            cell(a[0].max(b[0]), self.cols),
-            cell(a[1].min(b[1]), self.rows),
-            cell(a[1].max(b[1]), self.rows),
+            cell(a[0].min(b[0]), ox, self.cols),
+            cell(a[0].max(b[0]), ox, self.cols),
+            cell(a[1].min(b[1]), oy, self.rows),
+            cell(a[1].max(b[1]), oy, self.rows),
         )
     }
 
@@ -229,12 +238,22 @@ impl Buckets {
         b: Point,
         hit: impl Fn([Point; 2]) -> bool,
     ) -> bool {
+        self.any_tagged(a, b, |k, s| k != own && hit(s))
+    }
+
+    /// Whether any entry in the box of `a b` satisfies `hit(tag, segment)`.
+    pub(crate) fn any_tagged(
+        &self,
+        a: Point,
+        b: Point,
+        hit: impl Fn(u32, [Point; 2]) -> bool,
+    ) -> bool {
         let (c0, c1, r0, r1) = self.span(a, b);
         (r0..=r1).any(|r| {
             (c0..=c1).any(|c| {
                 self.cells[r * self.cols + c]
                     .iter()
-                    .any(|&(k, s)| k != own && hit(s))
+                    .any(|&(k, s)| hit(k, s))
             })
         })
     }
@@ -283,6 +302,13 @@ pub(crate) fn simplify_exact(
             })
             .unwrap_or(0);
         let v = |i: usize| ring[(s + i) % n];
+        // The ring's own segments, tagged by their index from the start, for the test of
+        // its rest (the shortcut visits those near it, not the whole ring).
+        let (lo, hi) = bounds(ring.iter().copied());
+        let mut own = Buckets::over(lo, hi);
+        for k in 0..n {
+            own.insert(k as u32, [v(k), v(k + 1)]);
+        }
         let mut kept: Vec<usize> = vec![0];
         let mut a = 0usize;
         while a < n {
@@ -292,7 +318,7 @@ pub(crate) fn simplify_exact(
                 if j == n && kept.len() < 3 {
                     break;
                 }
-                if !shortcut_ok(&clear, &v, n, &kept, a, j) {
+                if !shortcut_ok(&clear, &v, &own, n, &kept, a, j) {
                     break;
                 }
                 best = j;
@@ -341,6 +367,7 @@ struct Clearance<'a> {
 fn shortcut_ok(
     clear: &Clearance<'_>,
     v: &impl Fn(usize) -> Point,
+    own_segments: &Buckets,
     n: usize,
     kept: &[usize],
     a: usize,
@@ -369,14 +396,14 @@ fn shortcut_ok(
     }
     // Own ring after the replacement: the kept chain up to a, then the original from j
     // back round to the start; segments sharing an endpoint with the shortcut are skipped.
-    // Visited in place: copying them for every tried shortcut made long rings quadratic
-    // in allocation as well as in tests.
-    let own = kept
-        .windows(2)
-        .map(|w| [v(w[0]), v(w[1])])
-        .chain((j..n).map(|k| [v(k), v((k + 1) % n)]))
-        .filter(|s| s[0] != pa && s[1] != pa && s[0] != pb && s[1] != pb);
-    if touches_any(own, pa, pb) {
+    // The kept ones in place, the original ones from j on through the ring's buckets.
+    let apart = |s: &[Point; 2]| s[0] != pa && s[1] != pa && s[0] != pb && s[1] != pb;
+    let kept_segments = kept.windows(2).map(|w| [v(w[0]), v(w[1])]).filter(apart);
+    if touches_any(kept_segments, pa, pb)
+        || own_segments.any_tagged(pa, pb, |k, s| {
+            k as usize >= j && apart(&s) && segments_touch(pa, pb, s[0], s[1])
+        })
+    {
         return false;
     }
     // Criterion 3: no other ring, nor the rest of this one, inside the loop chain + shortcut.
