@@ -77,7 +77,13 @@ pub(crate) fn trace_rings(
             pixels[(y - 1) * width + x - 1]
         }
     };
-    let ink = |x: usize, y: usize| value(x, y) >= threshold;
+    // Which padded centres are ink, once: every cell reads four of them.
+    let mut inked = vec![false; wp * hp];
+    for r in 0..height {
+        for c in 0..width {
+            inked[(r + 1) * wp + c + 1] = pixels[r * width + c] >= threshold;
+        }
+    }
     // Edge ids: horizontal edge (x, y)–(x+1, y) is y·(wp−1) + x; vertical edge
     // (x, y)–(x, y+1) is n_h + y·wp + x.
     let n_h = hp * (wp - 1);
@@ -87,9 +93,9 @@ pub(crate) fn trace_rings(
     let mut starts = Vec::new();
     for y in 0..hp - 1 {
         for x in 0..wp - 1 {
-            let corners = [(x, y), (x + 1, y), (x + 1, y + 1), (x, y + 1)];
-            let inks = corners.map(|(cx, cy)| ink(cx, cy));
-            if inks.iter().all(|&b| b) || inks.iter().all(|&b| !b) {
+            let i = y * wp + x;
+            let inks = [inked[i], inked[i + 1], inked[i + wp + 1], inked[i + wp]];
+            if inks == [inks[0]; 4] {
                 continue;
             }
             let edges = [
