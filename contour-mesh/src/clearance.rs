@@ -91,9 +91,8 @@ pub fn interface_edges(
         .collect())
 }
 
-/// Distance from `c` to segment `ab`, the segment parameter of the nearest point, and the
-/// nearest point.
-pub(crate) fn segment_distance(a: Point, b: Point, c: Point) -> (f64, f64, Point) {
+/// The nearest point of segment `ab` to `c`, and its parameter `t` on the segment.
+fn nearest(a: Point, b: Point, c: Point) -> (f64, Point) {
     let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
     let l2 = ex * ex + ey * ey;
     let t = if l2 > 0.0 {
@@ -101,7 +100,13 @@ pub(crate) fn segment_distance(a: Point, b: Point, c: Point) -> (f64, f64, Point
     } else {
         0.0
     };
-    let p = [a[0] + t * ex, a[1] + t * ey];
+    (t, [a[0] + t * ex, a[1] + t * ey])
+}
+
+/// Distance from `c` to segment `ab`, the segment parameter of the nearest point, and the
+/// nearest point.
+pub(crate) fn segment_distance(a: Point, b: Point, c: Point) -> (f64, f64, Point) {
+    let (t, p) = nearest(a, b, c);
     ((c[0] - p[0]).hypot(c[1] - p[1]), t, p)
 }
 
@@ -115,14 +120,8 @@ fn floor(v: f64) -> i64 {
 
 /// The square of [`segment_distance`]'s distance, without its root.
 fn segment_distance_squared(a: Point, b: Point, c: Point) -> f64 {
-    let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
-    let l2 = ex * ex + ey * ey;
-    let t = if l2 > 0.0 {
-        (((c[0] - a[0]) * ex + (c[1] - a[1]) * ey) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    let (dx, dy) = (c[0] - a[0] - t * ex, c[1] - a[1] - t * ey);
+    let (_, p) = nearest(a, b, c);
+    let (dx, dy) = (c[0] - p[0], c[1] - p[1]);
     dx * dx + dy * dy
 }
 

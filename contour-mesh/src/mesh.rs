@@ -290,6 +290,27 @@ fn simplified(
     Ok((rings, grid, dropped))
 }
 
+/// The constrained Delaunay triangulation of `points` with the segments `edges`, refused
+/// when segments intersect or points coincide (`what` names the segments).
+pub(crate) fn constrained(
+    points: Vec<Point2<f64>>,
+    edges: Vec<[usize; 2]>,
+    what: &str,
+) -> Result<ConstrainedDelaunayTriangulation<Point2<f64>>, ContourError> {
+    let n = points.len();
+    let mut conflicts = 0usize;
+    let cdt =
+        ConstrainedDelaunayTriangulation::try_bulk_load_cdt(points, edges, |_| conflicts += 1)
+            .map_err(|e| ContourError::Triangulation(e.to_string()))?;
+    if conflicts > 0 || cdt.num_vertices() != n {
+        return Err(ContourError::Triangulation(format!(
+            "{conflicts} {what} segments intersect or {} of {n} vertices coincide",
+            n - cdt.num_vertices().min(n)
+        )));
+    }
+    Ok(cdt)
+}
+
 /// Meshes the ink of a row-major `height × width` grey image: threshold, contours with holes
 /// (marching squares, 8-connected ink), simplification that keeps every pixel centre on its
 /// side, constrained Delaunay triangulation of the rings with angle-limited refinement
@@ -346,16 +367,7 @@ pub fn mesh_image(
         points.extend(ring.iter().map(|p| Point2::new(p[0], p[1])));
         edges.extend((0..n).map(|i| [base + i, base + (i + 1) % n]));
     }
-    let mut conflicts = 0usize;
-    let mut cdt: ConstrainedDelaunayTriangulation<Point2<f64>> =
-        ConstrainedDelaunayTriangulation::try_bulk_load_cdt(points, edges, |_| conflicts += 1)
-            .map_err(|e| ContourError::Triangulation(e.to_string()))?;
-    if conflicts > 0 || cdt.num_vertices() != boundary {
-        return Err(ContourError::Triangulation(format!(
-            "{conflicts} contour segments intersect or {} of {boundary} vertices coincide",
-            boundary - cdt.num_vertices().min(boundary)
-        )));
-    }
+    let mut cdt = constrained(points, edges, "contour")?;
     let params = opts
         .refinement(boundary, width * height)
         .exclude_outer_faces(true);

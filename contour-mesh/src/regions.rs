@@ -26,9 +26,11 @@
 
 use crate::error::{ContourError, validate_size};
 use crate::options::MeshOptions;
-use crate::simplify::{Buckets, bounds, corners_ok, orient, segments_touch, winding};
+use crate::simplify::{
+    Buckets, OwnSegments, bounds, corners_ok, greedy_shortcuts, orient, segments_touch, winding,
+};
 use crate::{Face, ImageMesh, Point};
-use spade::{ConstrainedDelaunayTriangulation, Point2, PositionInTriangulation, Triangulation};
+use spade::{Point2, PositionInTriangulation, Triangulation};
 
 /// The label of the padding: never a pixel's (pixels carry `u32` labels).
 const OUT: u64 = u64::MAX;
@@ -162,10 +164,15 @@ pub fn label_topology(
     distinct.dedup();
     let (wp, hp) = (width + 2, height + 2);
     let mut out = Vec::with_capacity(distinct.len());
+    // Union–find over the padded grid: the region's points and the rest's, one buffer
+    // reset for each label.
+    let mut parent: Vec<u32> = vec![0; wp * hp];
     for &label in &distinct {
         let l = label as u64;
-        // Union–find over the padded grid: the region's points and the rest's.
-        let mut parent: Vec<u32> = (0..(wp * hp) as u32).collect();
+        parent
+            .iter_mut()
+            .enumerate()
+            .for_each(|(i, p)| *p = i as u32);
         fn find(p: &mut [u32], mut i: u32) -> u32 {
             while p[i as usize] != i {
                 p[i as usize] = p[p[i as usize] as usize];
@@ -430,6 +437,7 @@ fn simplify_chains(grid: &Labels<'_>, chains: &mut [Chain], margin: f64) {
             (p[0] == q[0] && (p[0] == 0.0 || p[0] == w))
                 || (p[1] == q[1] && (p[1] == 0.0 || p[1] == h))
         };
+        let own_segments = OwnSegments::new(&v, last);
         let ok = |kept: &[usize], a: usize, j: usize| -> bool {
             let (pa, pb) = (v(a), v(j));
             if (frame && !along(pa, pb))
@@ -438,10 +446,7 @@ fn simplify_chains(grid: &Labels<'_>, chains: &mut [Chain], margin: f64) {
             {
                 return false;
             }
-            let mut rest: Vec<[Point; 2]> = kept.windows(2).map(|w| [v(w[0]), v(w[1])]).collect();
-            rest.extend((j..last).map(|k| [v(k), v(k + 1)]));
-            rest.retain(|t| t[0] != pa && t[1] != pa && t[0] != pb && t[1] != pb);
-            if crate::simplify::touches_any(rest.iter().copied(), pa, pb) {
+            if own_segments.rest_touches(&v, kept, j, pa, pb) {
                 return false;
             }
             let loop_ = (a..=j).map(v);
@@ -455,27 +460,7 @@ fn simplify_chains(grid: &Labels<'_>, chains: &mut [Chain], margin: f64) {
             }
             !probes.any(own, lo, hi, |t| winding(loop_.clone(), t[0]) != 0)
         };
-        let mut kept = vec![0usize];
-        let mut a = 0;
-        while a < last {
-            let mut best = a + 1;
-            let mut j = a + 2;
-            while j <= last {
-                if closed && j == n && kept.len() < 3 {
-                    break;
-                }
-                if !ok(&kept, a, j) {
-                    break;
-                }
-                best = j;
-                j += 1;
-            }
-            if best == last && closed {
-                break;
-            }
-            kept.push(best);
-            a = best;
-        }
+        let kept = greedy_shortcuts(last, closed, ok);
         let new: Vec<Point> = kept.iter().map(|&i| v(i)).collect();
         if closed && new.len() < 3 {
             continue;
@@ -563,16 +548,7 @@ pub fn mesh_labels(
             max_vertices: opts.max_vertices,
         });
     }
-    let mut conflicts = 0usize;
-    let mut cdt: ConstrainedDelaunayTriangulation<Point2<f64>> =
-        ConstrainedDelaunayTriangulation::try_bulk_load_cdt(points, edges, |_| conflicts += 1)
-            .map_err(|e| ContourError::Triangulation(e.to_string()))?;
-    if conflicts > 0 || cdt.num_vertices() != boundary {
-        return Err(ContourError::Triangulation(format!(
-            "{conflicts} region boundary segments intersect or {} of {boundary} vertices coincide",
-            boundary - cdt.num_vertices().min(boundary)
-        )));
-    }
+    let mut cdt = crate::mesh::constrained(points, edges, "region boundary")?;
     let params = opts
         .refinement(boundary, width * height)
         .exclude_outer_faces(false);

@@ -259,6 +259,73 @@ impl Buckets {
     }
 }
 
+/// The greedy pass over a ring or chain `v(0) … v(last)`: from vertex 0, the farthest
+/// shortcut `ok(kept, a, j)` allows each time; the kept indices, 0 first. A closed ring
+/// (`v(last)` is `v(0)`) keeps at least three vertices and does not list `last`.
+pub(crate) fn greedy_shortcuts(
+    last: usize,
+    closed: bool,
+    ok: impl Fn(&[usize], usize, usize) -> bool,
+) -> Vec<usize> {
+    let mut kept = vec![0usize];
+    let mut a = 0;
+    while a < last {
+        let mut best = a + 1;
+        let mut j = a + 2;
+        while j <= last {
+            if closed && j == last && kept.len() < 3 {
+                break;
+            }
+            if !ok(&kept, a, j) {
+                break;
+            }
+            best = j;
+            j += 1;
+        }
+        if best == last && closed {
+            break;
+        }
+        kept.push(best);
+        a = best;
+    }
+    kept
+}
+
+/// The segments `v(k) → v(k + 1)`, `k < last`, of the ring or chain being shortened,
+/// bucketed by index, so that a shortcut's test against what is left of it visits the
+/// segments near it, not the whole ring.
+pub(crate) struct OwnSegments(Buckets);
+
+impl OwnSegments {
+    pub(crate) fn new(v: &impl Fn(usize) -> Point, last: usize) -> Self {
+        let (lo, hi) = bounds((0..=last).map(v));
+        let mut b = Buckets::over(lo, hi);
+        for k in 0..last {
+            b.insert(k as u32, [v(k), v(k + 1)]);
+        }
+        OwnSegments(b)
+    }
+
+    /// Whether the shortcut `pa → pb` ending at index `j` touches what is left after it:
+    /// the kept segments before it, and the original ones from `j` on; segments sharing an
+    /// endpoint with it are not counted.
+    pub(crate) fn rest_touches(
+        &self,
+        v: &impl Fn(usize) -> Point,
+        kept: &[usize],
+        j: usize,
+        pa: Point,
+        pb: Point,
+    ) -> bool {
+        let apart = |s: &[Point; 2]| s[0] != pa && s[1] != pa && s[0] != pb && s[1] != pb;
+        let kept_segments = kept.windows(2).map(|w| [v(w[0]), v(w[1])]).filter(apart);
+        touches_any(kept_segments, pa, pb)
+            || self.0.any_tagged(pa, pb, |k, s| {
+                k as usize >= j && apart(&s) && segments_touch(pa, pb, s[0], s[1])
+            })
+    }
+}
+
 /// The exact pass over every ring (module docs). Rings keep their orientation.
 pub(crate) fn simplify_exact(
     grid: &InkGrid,
@@ -302,34 +369,10 @@ pub(crate) fn simplify_exact(
             })
             .unwrap_or(0);
         let v = |i: usize| ring[(s + i) % n];
-        // The ring's own segments, tagged by their index from the start, for the test of
-        // its rest (the shortcut visits those near it, not the whole ring).
-        let (lo, hi) = bounds(ring.iter().copied());
-        let mut own = Buckets::over(lo, hi);
-        for k in 0..n {
-            own.insert(k as u32, [v(k), v(k + 1)]);
-        }
-        let mut kept: Vec<usize> = vec![0];
-        let mut a = 0usize;
-        while a < n {
-            let mut best = a + 1;
-            let mut j = a + 2;
-            while j <= n {
-                if j == n && kept.len() < 3 {
-                    break;
-                }
-                if !shortcut_ok(&clear, &v, &own, n, &kept, a, j) {
-                    break;
-                }
-                best = j;
-                j += 1;
-            }
-            if best == n {
-                break;
-            }
-            kept.push(best);
-            a = best;
-        }
+        let own = OwnSegments::new(&v, n);
+        let kept = greedy_shortcuts(n, true, |kept, a, j| {
+            shortcut_ok(&clear, &v, &own, n, kept, a, j)
+        });
         let new: Vec<Point> = kept.iter().map(|&i| v(i)).collect();
         // A loose tolerance may leave a small ring so few vertices that it turns over:
         // keep it as traced then.
@@ -367,7 +410,7 @@ struct Clearance<'a> {
 fn shortcut_ok(
     clear: &Clearance<'_>,
     v: &impl Fn(usize) -> Point,
-    own_segments: &Buckets,
+    own_segments: &OwnSegments,
     n: usize,
     kept: &[usize],
     a: usize,
@@ -395,15 +438,8 @@ fn shortcut_ok(
         return false;
     }
     // Own ring after the replacement: the kept chain up to a, then the original from j
-    // back round to the start; segments sharing an endpoint with the shortcut are skipped.
-    // The kept ones in place, the original ones from j on through the ring's buckets.
-    let apart = |s: &[Point; 2]| s[0] != pa && s[1] != pa && s[0] != pb && s[1] != pb;
-    let kept_segments = kept.windows(2).map(|w| [v(w[0]), v(w[1])]).filter(apart);
-    if touches_any(kept_segments, pa, pb)
-        || own_segments.any_tagged(pa, pb, |k, s| {
-            k as usize >= j && apart(&s) && segments_touch(pa, pb, s[0], s[1])
-        })
-    {
+    // back round to the start.
+    if own_segments.rest_touches(v, kept, j, pa, pb) {
         return false;
     }
     // Criterion 3: no other ring, nor the rest of this one, inside the loop chain + shortcut.

@@ -69,9 +69,10 @@ pub fn to_msh(mesh: &PredictedMesh, width: usize, height: usize) -> String {
     // The faces index the mesh's own vertices, one region each, so they always validate.
     let between =
         contour_mesh::interface_edges(points.len(), &faces, &regions_of).unwrap_or_default();
-    let mut regions = regions_of.clone();
-    regions.dedup();
-    let mut distinct = regions.clone();
+    // Runs of faces of one region (the faces list each region's together), one block each.
+    let tagged: Vec<(usize, u32)> = regions_of.iter().copied().enumerate().collect();
+    let runs: Vec<&[(usize, u32)]> = tagged.chunk_by(|a, b| a.1 == b.1).collect();
+    let mut distinct = regions_of.clone();
     distinct.sort_unstable();
     distinct.dedup();
     if distinct.is_empty() {
@@ -131,21 +132,18 @@ pub fn to_msh(mesh: &PredictedMesh, width: usize, height: usize) -> String {
     }
     s.push_str("$EndNodes\n");
     let total = f + e + i;
-    let blocks = regions.len().max(1) + curves.len();
+    let blocks = runs.len().max(1) + curves.len();
     let _ = writeln!(s, "$Elements\n{blocks} {total} {} {total}", total.min(1));
-    // One block per run of a region (the faces list each region's together).
-    let mut k = 0;
-    while k < f || (k == 0 && f == 0) {
-        let r = mesh.region(k);
-        let end = (k..f).find(|&j| mesh.region(j) != r).unwrap_or(f);
-        let _ = writeln!(s, "2 {r} 2 {}", end - k);
-        for (j, t) in faces.iter().enumerate().take(end).skip(k) {
+    if runs.is_empty() {
+        // An empty mesh still has its surface's (empty) block.
+        let _ = writeln!(s, "2 {} 2 0", distinct[0]);
+    }
+    for run in &runs {
+        let _ = writeln!(s, "2 {} 2 {}", run[0].1, run.len());
+        for &(j, _) in run.iter() {
+            let t = faces[j];
             let _ = writeln!(s, "{} {} {} {}", j + 1, t[0] + 1, t[1] + 1, t[2] + 1);
         }
-        if f == 0 {
-            break;
-        }
-        k = end;
     }
     let mut tag = f;
     for (curve, _, lines) in &curves {
