@@ -40,7 +40,9 @@ pub use agreement::{Agreement, image_agreement, threshold};
 pub use quality::{knupp_shape, knupp_shape_grad, knupp_shape_signed};
 pub use report::MeshReport;
 pub use summary::Summary;
-pub use topology::{ImageTopology, MeshTopology, binary_image_topology, mesh_topology};
+pub use topology::{
+    ImageTopology, MeshTopology, binary_image_topology, mesh_topology, remove_small_features,
+};
 
 /// A point `[x, y]`.
 ///

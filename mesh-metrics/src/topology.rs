@@ -12,7 +12,7 @@
 //! 4-connected (the pairing that makes the digital Jordan theorem hold); holes are the
 //! background components that do not touch the image border.
 
-use crate::{Face, MetricsError};
+use crate::{Face, MetricsError, Point};
 
 /// Topology of a triangle mesh.
 ///
@@ -81,15 +81,7 @@ impl Dsu {
 /// # Ok::<(), mesh_metrics::MetricsError>(())
 /// ```
 pub fn mesh_topology(n_vertices: usize, faces: &[Face]) -> Result<MeshTopology, MetricsError> {
-    for (face, f) in faces.iter().enumerate() {
-        if let Some(&vertex) = f.iter().find(|&&v| v as usize >= n_vertices) {
-            return Err(MetricsError::FaceIndexOutOfRange {
-                face,
-                vertex,
-                vertices: n_vertices,
-            });
-        }
-    }
+    check_indices(n_vertices, faces)?;
     // Edges as sorted (min, max) pairs; runs of equal pairs are the faces of one edge.
     let mut half: Vec<(u32, u32)> = Vec::with_capacity(3 * faces.len());
     let mut used = vec![false; n_vertices];
@@ -212,6 +204,120 @@ pub fn mesh_topology(n_vertices: usize, faces: &[Face]) -> Result<MeshTopology, 
         holes: components as i64 - euler,
         euler_characteristic: euler,
     })
+}
+
+/// Removes the features of a triangulation's visible part smaller than `min_area`: every
+/// visible component (faces sharing a vertex, as [`mesh_topology`] counts them) of total area
+/// below it is made invisible, then every hole of total area below it is made visible.
+///
+/// `faces` is the whole triangulation (every face, including invisible ones) and `visible`
+/// says which faces are shown. A hole is a group of invisible faces joined through edges
+/// (the dual of vertex connectivity, as 4- pairs with 8-connectivity in images) that has no
+/// face on the triangulation's hull, an edge of a single face. Why: with many small faces a
+/// single face off inside a stroke is a hole, one stray face a component, and features
+/// smaller than a pixel are ones an image cannot show.
+///
+/// ```
+/// use mesh_metrics::remove_small_features;
+/// // A unit square split in four around its centre 4, with one face off: a notch, not a
+/// // hole (its face is on the hull), so it stays; and a tiny triangle apart from it goes.
+/// let v = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.5, 0.5], [3.0, 0.0], [3.1, 0.0], [3.0, 0.1]];
+/// let f = [[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4], [5, 6, 7]];
+/// let mut visible = [true, true, false, true, true];
+/// remove_small_features(&v, &f, &mut visible, 0.1)?;
+/// assert_eq!(visible, [true, true, false, true, false]);
+/// # Ok::<(), mesh_metrics::MetricsError>(())
+/// ```
+pub fn remove_small_features(
+    vertices: &[Point],
+    faces: &[Face],
+    visible: &mut [bool],
+    min_area: f64,
+) -> Result<(), MetricsError> {
+    if visible.len() != faces.len() {
+        return Err(MetricsError::LengthMismatch {
+            what: "visible",
+            expected: faces.len(),
+            got: visible.len(),
+        });
+    }
+    check_indices(vertices.len(), faces)?;
+    let area: Vec<f64> = faces
+        .iter()
+        .map(|f| crate::quality::area(f.map(|i| vertices[i as usize])))
+        .collect();
+    let mut half: Vec<(u32, u32, usize)> = Vec::with_capacity(3 * faces.len());
+    for (k, f) in faces.iter().enumerate() {
+        for i in 0..3 {
+            let (a, b) = (f[i], f[(i + 1) % 3]);
+            half.push((a.min(b), a.max(b), k));
+        }
+    }
+    half.sort_unstable();
+    let mut neighbours: Vec<(usize, usize)> = Vec::new();
+    let mut on_hull = vec![false; faces.len()];
+    for run in half.chunk_by(|x, y| (x.0, x.1) == (y.0, y.1)) {
+        match run {
+            [(_, _, k)] => on_hull[*k] = true,
+            [(_, _, j), (_, _, k)] => neighbours.push((*j, *k)),
+            _ => {}
+        }
+    }
+    // Visible components through shared vertices; each face's group is its first vertex's.
+    let mut dsu = Dsu::new(vertices.len());
+    for (f, _) in faces.iter().zip(visible.iter()).filter(|(_, v)| **v) {
+        dsu.union(f[0] as usize, f[1] as usize);
+        dsu.union(f[0] as usize, f[2] as usize);
+    }
+    let group: Vec<usize> = faces.iter().map(|f| dsu.find(f[0] as usize)).collect();
+    drop_groups(&group, &area, visible, |_| false, true, min_area);
+    // Holes through edges among the faces now invisible.
+    let mut dsu = Dsu::new(faces.len());
+    for &(j, k) in &neighbours {
+        if !visible[j] && !visible[k] {
+            dsu.union(j, k);
+        }
+    }
+    let group: Vec<usize> = (0..faces.len()).map(|k| dsu.find(k)).collect();
+    drop_groups(&group, &area, visible, |k| on_hull[k], false, min_area);
+    Ok(())
+}
+
+/// Flips the faces whose `visible` is `state` in every group (faces with one `group` value)
+/// of area below `min_area` that has no face where `keep` holds.
+fn drop_groups(
+    group: &[usize],
+    area: &[f64],
+    visible: &mut [bool],
+    keep: impl Fn(usize) -> bool,
+    state: bool,
+    min_area: f64,
+) {
+    let mut total = vec![0.0; group.iter().max().map_or(0, |g| g + 1)];
+    let mut kept = vec![false; total.len()];
+    for k in (0..group.len()).filter(|&k| visible[k] == state) {
+        total[group[k]] += area[k];
+        kept[group[k]] |= keep(k);
+    }
+    for k in 0..group.len() {
+        if visible[k] == state && !kept[group[k]] && total[group[k]] < min_area {
+            visible[k] = !state;
+        }
+    }
+}
+
+/// Every face's indices below `n_vertices`.
+fn check_indices(n_vertices: usize, faces: &[Face]) -> Result<(), MetricsError> {
+    for (face, f) in faces.iter().enumerate() {
+        if let Some(&vertex) = f.iter().find(|&&v| v as usize >= n_vertices) {
+            return Err(MetricsError::FaceIndexOutOfRange {
+                face,
+                vertex,
+                vertices: n_vertices,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Topology of a binary image.

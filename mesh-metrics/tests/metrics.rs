@@ -351,3 +351,105 @@ fn knupp_shape_gradient_of_nasty_triangles_is_finite() {
     let (_, g) = knupp_shape_grad(equilateral());
     assert!(g.iter().flatten().all(|v| v.abs() < 1e-12));
 }
+
+/// The groups of faces joined as `remove_small_features` joins them, by breadth-first
+/// search: visible faces through shared vertices, invisible ones through shared edges.
+/// Returns each face's group area and whether its group has a face on the hull.
+fn groups_by_search(v: &[Point], f: &[[u32; 3]], visible: &[bool]) -> Vec<(f64, bool)> {
+    let shared = |a: &[u32; 3], b: &[u32; 3]| a.iter().filter(|x| b.contains(x)).count();
+    let on_hull = |k: usize| {
+        (0..3).any(|i| {
+            let e = [f[k][i], f[k][(i + 1) % 3]];
+            (0..f.len())
+                .filter(|&j| e.iter().all(|x| f[j].contains(x)))
+                .count()
+                == 1
+        })
+    };
+    (0..f.len())
+        .map(|start| {
+            let need = if visible[start] { 1 } else { 2 };
+            let (mut seen, mut stack) = (vec![false; f.len()], vec![start]);
+            seen[start] = true;
+            let (mut area_sum, mut hull) = (0.0, false);
+            while let Some(k) = stack.pop() {
+                area_sum += area(f[k].map(|i| v[i as usize]));
+                hull |= on_hull(k);
+                for j in 0..f.len() {
+                    if !seen[j] && visible[j] == visible[start] && shared(&f[k], &f[j]) >= need {
+                        seen[j] = true;
+                        stack.push(j);
+                    }
+                }
+            }
+            (area_sum, hull)
+        })
+        .collect()
+}
+
+#[test]
+fn small_features_of_known_meshes() {
+    // A 6×6 grid of unit cells (two faces each): a visible block of 3×3 cells with one
+    // face off in its middle cell, and one visible face apart.
+    let (n, f) = grid_mesh(7, |_, _| true);
+    let v: Vec<Point> = (0..n).map(|i| [(i % 7) as f64, (i / 7) as f64]).collect();
+    let cell = |k: usize| (k / 2 / 6, k / 2 % 6);
+    let original: Vec<bool> = (0..f.len())
+        .map(|k| {
+            let (r, c) = cell(k);
+            (k == 2 * (5 * 6 + 5))
+                || ((1..4).contains(&r) && (1..4).contains(&c) && k != 2 * (2 * 6 + 2))
+        })
+        .collect();
+    let t = |vis: &[bool]| {
+        let shown: Vec<[u32; 3]> = (0..f.len()).filter(|&k| vis[k]).map(|k| f[k]).collect();
+        let t = mesh_topology(n, &shown).unwrap();
+        (t.components, t.holes)
+    };
+    assert_eq!(t(&original), (2, 1));
+    for (min_area, expected) in [(0.4, (2, 1)), (0.6, (1, 0)), (8.0, (1, 0)), (9.0, (0, 0))] {
+        let mut vis = original.clone();
+        remove_small_features(&v, &f, &mut vis, min_area).unwrap();
+        assert_eq!(t(&vis), expected, "min_area {min_area}");
+    }
+    let mut short = vec![true; 3];
+    assert!(matches!(
+        remove_small_features(&v, &f, &mut short, 1.0),
+        Err(MetricsError::LengthMismatch {
+            what: "visible",
+            ..
+        })
+    ));
+    assert!(remove_small_features(&v[..3], &f, &mut original.clone(), 1.0).is_err());
+}
+
+proptest! {
+    #[test]
+    fn small_features_go_and_nothing_else_does(
+        seen in prop::collection::vec(any::<bool>(), 2 * 25),
+        jitter in prop::collection::vec((-0.3f64..0.3, -0.3f64..0.3), 36),
+        min_area in 0.0f64..4.0,
+    ) {
+        let (n, f) = grid_mesh(6, |_, _| true);
+        let v: Vec<Point> = (0..n)
+            .map(|i| [(i % 6) as f64 + jitter[i].0, (i / 6) as f64 + jitter[i].1])
+            .collect();
+        let mut vis = seen.clone();
+        remove_small_features(&v, &f, &mut vis, min_area).unwrap();
+        let before = groups_by_search(&v, &f, &seen);
+        // A face changes only if its group was small (and, for a hole, off the hull).
+        for k in 0..f.len() {
+            if vis[k] != seen[k] {
+                prop_assert!(before[k].0 < min_area, "face {k}: group area {}", before[k].0);
+                prop_assert!(seen[k] || !before[k].1, "face {k}: filled, but on the hull");
+            }
+        }
+        // What remains has no small component and no small hole, and a second pass keeps it.
+        for (k, (a, hull)) in groups_by_search(&v, &f, &vis).into_iter().enumerate() {
+            prop_assert!(a >= min_area || (!vis[k] && hull), "face {k}: group area {a}");
+        }
+        let mut again = vis.clone();
+        remove_small_features(&v, &f, &mut again, min_area).unwrap();
+        prop_assert_eq!(again, vis);
+    }
+}

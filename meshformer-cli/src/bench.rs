@@ -52,6 +52,10 @@ pub struct BenchArgs {
     /// Attention windows timed beside global attention at each side.
     #[arg(long, value_delimiter = ',', default_values_t = [5usize], value_parser = clap::value_parser!(u32).range(3..=63).map(|v| v as usize))]
     windows: Vec<usize>,
+    /// Encoder sides the template timings run at (28, and 56 for the upsampled view whose
+    /// loss renders at 112; entries of a 56 view end in `_view56`).
+    #[arg(long, value_delimiter = ',', default_values_t = [28usize], value_parser = clap::builder::PossibleValuesParser::new(["28", "56"]).map(|v| v.parse::<usize>().unwrap_or(28)))]
+    views: Vec<usize>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -211,7 +215,8 @@ fn time_steps(
 }
 
 /// A training step of `preset`'s width at each template side, with global attention and
-/// with each window that fits: `{"global": {"9": {...}}, "window_5": {...}}`, each entry
+/// with each window that fits, at each encoder side: `{"global": {"9": {...}}, "window_5":
+/// {...}, "window_5_view56": {...}}`, each entry
 /// with the step time, the time per vertex, its ratio to the smallest side's and the peak
 /// resident memory of that configuration's steps.
 fn time_templates(
@@ -223,8 +228,11 @@ fn time_templates(
     let mut attentions: Vec<Option<usize>> = vec![None];
     attentions.extend(a.windows.iter().map(|&w| Some(w)));
     let mut out = serde_json::Map::new();
-    for window in attentions {
-        let key = window.map_or_else(|| "global".to_string(), |w| format!("window_{w}"));
+    for (view, window) in (a.views.iter()).flat_map(|&v| attentions.iter().map(move |&w| (v, w))) {
+        let mut key = window.map_or_else(|| "global".to_string(), |w| format!("window_{w}"));
+        if view != meshformer::VIEW_SIDE {
+            key.push_str(&format!("_view{view}"));
+        }
         let mut sizes = serde_json::Map::new();
         let mut base: Option<f64> = None;
         for &side in &a.sides {
@@ -234,6 +242,7 @@ fn time_templates(
             let mut cfg = preset.config();
             cfg.grid = side;
             cfg.window = window;
+            cfg.image = view;
             reset_peak_rss();
             let t = time_steps(Trainer::new(bench_config(a, cfg))?, a.reps, comm, images)?;
             let per_vertex = t.step_s / (side * side) as f64;

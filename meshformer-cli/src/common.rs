@@ -180,6 +180,11 @@ pub struct MesherArgs {
     /// Steps of test-time fitting of the `model` method's prediction to the image.
     #[arg(long, default_value_t = 0)]
     fit_steps: usize,
+    /// The `model` method's visible components and holes smaller than this many pixels of
+    /// its 28×28 view are removed and filled (0: every face with a positive score, as
+    /// predicted).
+    #[arg(long, default_value_t = 0.0, value_parser = ranges::non_negative, allow_negative_numbers = true)]
+    min_feature: f64,
     /// Steps of the `refined` mesher's optimisation (default: its tuned count).
     #[arg(long)]
     refined_steps: Option<usize>,
@@ -227,6 +232,7 @@ impl MesherArgs {
             None => (self.fit_steps, self.refined_steps),
         };
         s.fit = s.fit.with_steps(fit);
+        s.min_feature = self.min_feature;
         if let Some(n) = refined {
             s.refined = s.refined.with_steps(n);
         }

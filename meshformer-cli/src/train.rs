@@ -142,6 +142,10 @@ pub struct TrainArgs {
     /// small, 17 for fine).
     #[arg(long, value_parser = clap::value_parser!(u32).range(3..=64).map(|v| v as usize))]
     side: Option<usize>,
+    /// The side the encoder reads the 28 × 28 view at: 28, or 56 (upsampled, four times the
+    /// patches); the loss renders at twice it (the preset's unless given: 28).
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(["28", "56"]).map(|v| v.parse::<usize>().unwrap_or(28)))]
+    view: Option<usize>,
     /// The decoder's attention window: w × w template neighbours per vertex (odd, 3 to the
     /// side), or `global` (the preset's unless given).
     #[arg(long, value_parser = crate::common::window)]
@@ -187,6 +191,7 @@ fn request(a: &TrainArgs, m: &ArgMatches) -> RunRequest {
     definition.template = when(given("template"), a.template);
     definition.surf_bias = when(given("surf_bias"), a.surf_bias);
     definition.side = a.side;
+    definition.view = a.view;
     definition.window = a.window.map(|w| w.0);
     definition.init_from = a.init_from.clone();
     definition.batch = when(given("batch"), a.batch);

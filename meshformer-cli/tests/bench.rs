@@ -1,12 +1,12 @@
 //! `meshformer bench --json` reports a training step per template side, with global
-//! attention and with each window that fits (no timing is asserted, only the figures'
+//! attention and with each window that fits, at both encoder sides (no timing is asserted, only the figures'
 //! presence and consistency).
 
 mod common;
 use common::meshformer;
 
 #[test]
-fn bench_json_has_a_step_per_template_side_and_attention() {
+fn bench_json_has_a_step_per_template_side_attention_and_view() {
     let out = meshformer(&[
         "bench",
         "--presets",
@@ -15,6 +15,8 @@ fn bench_json_has_a_step_per_template_side_and_attention() {
         "3,5",
         "--windows",
         "3,5",
+        "--views",
+        "28,56",
         "--reps",
         "1",
         "--train-batch",
@@ -35,6 +37,9 @@ fn bench_json_has_a_step_per_template_side_and_attention() {
         ("global", &[3, 5][..]),
         ("window_3", &[3, 5]),
         ("window_5", &[5]),
+        ("global_view56", &[3, 5]),
+        ("window_3_view56", &[3, 5]),
+        ("window_5_view56", &[5]),
     ] {
         let entries = sizes[attention].as_object().unwrap();
         assert_eq!(entries.len(), sides.len(), "{attention}: {entries:?}");
@@ -50,4 +55,5 @@ fn bench_json_has_a_step_per_template_side_and_attention() {
         }
         assert_eq!(entries[&sides[0].to_string()]["per_vertex_ratio"], 1.0);
     }
+    assert_eq!(sizes.as_object().unwrap().len(), 6);
 }

@@ -67,7 +67,7 @@ pub use mesh::predict::{PredictedMesh, mesh_from, predict, predict_batch, predic
 pub use mesh::refined::{RefinedConfig, RefinedStats, refine_mesh, refine_regions};
 pub use model::params::{Init, Layout, ParamSpec};
 pub use model::real::Real;
-pub use model::{ForwardCache, MeshOutput, Model, ModelConfig, Preset, Template};
+pub use model::{ENCODER_SIDES, ForwardCache, MeshOutput, Model, ModelConfig, Preset, Template};
 pub use optim::{AdamW, AdamWConfig, Schedule};
 #[cfg(feature = "mpi")]
 pub use train::mpi_world::MpiWorld;

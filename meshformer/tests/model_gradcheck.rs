@@ -46,6 +46,15 @@ fn every_parameter_tensor_matches_finite_differences_at_side_17_with_local_atten
     every_tensor_matches(config);
 }
 
+/// The same check with the encoder reading the view upsampled to 56 × 56 (196 patches) and
+/// the loss rendering at 112 × 112, as such a model trains.
+#[test]
+fn every_parameter_tensor_matches_finite_differences_with_the_56_view() {
+    let mut config = ModelConfig::tiny();
+    config.image = 56;
+    every_tensor_matches(config);
+}
+
 fn every_tensor_matches(mut config: ModelConfig) {
     // Start with faces visible so every path carries gradient.
     config.surf_bias = 1.0;
@@ -61,6 +70,7 @@ fn every_tensor_matches(mut config: ModelConfig) {
         epsilon: 0.0,
         flips: true,
         quality: 0.3,
+        render: 2 * model.config.image,
         ..LossConfig::default()
     };
     let target = target_of(&image, 28, cfg.render).unwrap();

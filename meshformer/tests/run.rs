@@ -261,3 +261,37 @@ fn template_side_window_and_warm_start_are_part_of_the_run() {
         r => panic!("{r:?}"),
     }
 }
+
+/// A run whose encoder reads the 56 view: the view is the run's (its loss renders at
+/// 112), a resume on the 28 view is refused by name, and another encoder side is an error
+/// naming the field.
+#[test]
+fn the_encoder_view_is_part_of_the_run() {
+    let stop = AtomicBool::new(false);
+    let dir = tempfile::tempdir().unwrap();
+    let mut req = tiny(dir.path(), 2);
+    req.definition.view = Some(56);
+    req.length.stop_after = Some(1);
+    train(&req, &mut Silent, &stop).unwrap();
+    let ck = meshformer::checkpoint::load(&dir.path().join("checkpoint.safetensors")).unwrap();
+    assert_eq!(ck.model.config.image, 56);
+    assert_eq!(ck.meta.train.unwrap()["config"]["loss"]["render"], 112);
+    let mut other = tiny(dir.path(), 2).with_mode(StartMode::Resume);
+    other.definition.view = Some(28);
+    match train(&other, &mut Silent, &stop) {
+        Err(e @ Error::ResumeRefused { .. }) => assert!(e.to_string().contains("--view 28"), "{e}"),
+        r => panic!("{r:?}"),
+    }
+    let mut same = tiny(dir.path(), 2).with_mode(StartMode::Resume);
+    same.definition.view = Some(56);
+    let end = train(&same, &mut Silent, &stop).unwrap();
+    assert!(matches!(end, RunEnd::Finished { step: 2, .. }), "{end:?}");
+
+    let odd = tempfile::tempdir().unwrap();
+    let mut req = tiny(odd.path(), 2);
+    req.definition.view = Some(42);
+    match train(&req, &mut Silent, &stop) {
+        Err(e @ Error::Architecture(_)) => assert!(e.to_string().contains("image must be"), "{e}"),
+        r => panic!("{r:?}"),
+    }
+}

@@ -31,7 +31,7 @@ def predict(images, model: str | os.PathLike | None = None) -> list:
 def train(out: str | os.PathLike, *, resume: bool = False, force: bool = False,
           preset: str | None = None, steps: int | None = None, batch: int | None = None,
           train_n: int | None = None, lr: float | None = None, seed: int | None = None,
-          side: int | None = None, window: int | None = None,
+          side: int | None = None, window: int | None = None, view: int | None = None,
           init_from: str | os.PathLike | None = None, eval_every: int | None = None,
           eval_n: int | None = None, checkpoint_every: int | None = None,
           minutes: float | None = None, stop_after: int | None = None,
@@ -42,11 +42,14 @@ def train(out: str | os.PathLike, *, resume: bool = False, force: bool = False,
     definition is refused by name) or ``force`` (start over). Arguments left ``None`` take
     the recipe's value (or the run's, on resume). Ctrl-C stops at the end of the step with a
     checkpoint. Returns ``{"end": "finished" | "stopped" | "interrupted" |
-    "already_complete", "step": int, "checkpoint": str | None}``."""
+    "already_complete", "step": int, "checkpoint": str | None}``. ``view`` is the side the
+    encoder reads the 28 × 28 view at: 28, or 56 (upsampled; the loss renders at 112)."""
+    if view is not None and view not in (28, 56):
+        raise ValueError(f"view must be None, 28 or 56, not {view!r}")
     if resume and force:
         raise ValueError("resume and force exclude each other")
     mode = "resume" if resume else "restart" if force else "new"
     return _core.train(os.fspath(out), mode, preset, steps, batch, train_n, lr, seed, side,
                        window, None if init_from is None else os.fspath(init_from), eval_every,
                        eval_n, checkpoint_every, minutes, stop_after, threads,
-                       None if data is None else os.fspath(data))
+                       None if data is None else os.fspath(data), view)

@@ -441,7 +441,7 @@ fn knupp_shape_backward<'py>(
 /// with `regions`, every distinct value a region, and `regions`, `region_values` instead of
 /// the metrics.
 #[pyfunction]
-#[pyo3(signature = (image, method, max_vertices=None, min_angle=None, max_area=None, refined_steps=None, model=None, tolerance=None, regions=false))]
+#[pyo3(signature = (image, method, max_vertices=None, min_angle=None, max_area=None, refined_steps=None, model=None, tolerance=None, regions=false, min_feature=0.0))]
 #[allow(clippy::too_many_arguments)]
 fn mesh_image<'py>(
     py: Python<'py>,
@@ -454,6 +454,7 @@ fn mesh_image<'py>(
     model: Option<&str>,
     tolerance: Option<f64>,
     regions: bool,
+    min_feature: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let im = image.as_array();
     let (height, width) = (im.shape()[0], im.shape()[1]);
@@ -480,6 +481,7 @@ fn mesh_image<'py>(
         s.classical = s.classical.with_tolerance(t);
     }
     s.regions = regions;
+    s.min_feature = min_feature;
     let ck = match (method, model) {
         (Method::Model, name) => Some(load_model(name)?),
         _ => None,
@@ -584,7 +586,7 @@ impl meshformer::RunHooks for PyHooks<'_> {
 /// refuses a directory that holds one unless `mode` is "restart"; "resume" continues it
 /// exactly and refuses a changed definition by name. Returns how it ended.
 #[pyfunction]
-#[pyo3(signature = (out, mode, preset=None, steps=None, batch=None, train_n=None, lr=None, seed=None, side=None, window=None, init_from=None, eval_every=None, eval_n=None, checkpoint_every=None, minutes=None, stop_after=None, threads=None, data=None))]
+#[pyo3(signature = (out, mode, preset=None, steps=None, batch=None, train_n=None, lr=None, seed=None, side=None, window=None, init_from=None, eval_every=None, eval_n=None, checkpoint_every=None, minutes=None, stop_after=None, threads=None, data=None, view=None))]
 #[allow(clippy::too_many_arguments)]
 fn train<'py>(
     py: Python<'py>,
@@ -606,6 +608,7 @@ fn train<'py>(
     stop_after: Option<u64>,
     threads: Option<usize>,
     data: Option<std::path::PathBuf>,
+    view: Option<usize>,
 ) -> PyResult<Bound<'py, PyDict>> {
     use meshformer::{Cadence, RunDefinition, RunEnd, RunLength, RunRequest, StartMode};
     let mode = match mode {
@@ -626,6 +629,7 @@ fn train<'py>(
     d.seed = seed;
     d.side = side;
     d.window = window.map(Some);
+    d.view = view;
     d.init_from = init_from;
     let mut length = RunLength::default();
     length.steps = steps;

@@ -241,17 +241,21 @@ pub fn parse(path: &Path, bytes: &[u8]) -> Result<Checkpoint, Error> {
 /// Rejects architectures that cannot be built (so a corrupt description is an error, not a
 /// panic or a huge allocation).
 pub fn validate_config(c: &ModelConfig) -> Result<(), String> {
-    let view = crate::io::data::VIEW_SIDE;
+    let sides = crate::model::ENCODER_SIDES;
     let window_ok = c
         .window
         .is_none_or(|w| w % 2 == 1 && (3..=c.grid).contains(&w));
     // (field, holds, what it must be): the first that fails names the error.
     let checks = [
-        ("image", c.image == view, format!("the view side {view}")),
+        (
+            "image",
+            sides.contains(&c.image),
+            format!("one of the encoder's sides {sides:?}"),
+        ),
         (
             "patch",
             c.patch > 0 && c.image.is_multiple_of(c.patch),
-            "a divisor of the view side".into(),
+            "a divisor of the encoder's side".into(),
         ),
         ("hidden", (1..=4096).contains(&c.hidden), "1 to 4096".into()),
         ("heads", (1..=64).contains(&c.heads), "1 to 64".into()),

@@ -364,7 +364,7 @@ pub(crate) fn batch_step_marked<T: Real>(
     } = bufs;
     let cfg = &*cfg;
     model.forward_into(params, images, cache)?;
-    let (n, side) = (model.config.vertices(), model.config.image);
+    let (n, side) = (model.config.vertices(), crate::model::VIEW_SIDE);
     ensure(d_vertices, images.len() * n, 2);
     for (smp, img) in images.iter().enumerate() {
         target_into(img, side, cfg.render, src, target)?;

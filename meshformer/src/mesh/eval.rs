@@ -171,7 +171,7 @@ pub fn evaluate_each(
                         .into_iter()
                         .zip(&views)
                         .map(|(mesh, (view, t))| {
-                            let mesh = fit_prediction(mesh, view, settings.fit)?;
+                            let mesh = fit_prediction(mesh, view, settings)?;
                             Ok(view_to_native(mesh, t, w, h))
                         })
                         .collect::<Result<_, Error>>()?;

@@ -51,10 +51,60 @@ impl PredictedMesh {
         }
     }
 
+    /// This mesh with its visible components and holes of area below `min_area` (in the
+    /// mesh's units: NDC², or [`view_pixel_area`] per pixel of the model's view) removed
+    /// and filled ([`mesh_metrics::remove_small_features`] over `all_faces`). The scores
+    /// stay the prediction's.
+    ///
+    /// ```
+    /// use meshformer::PredictedMesh;
+    /// // A unit square and, apart from it, a triangle of area 0.005.
+    /// let v = vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [3.0, 0.0], [3.1, 0.0], [3.0, 0.1]];
+    /// let m = PredictedMesh::from_faces(v, vec![[0, 1, 2], [0, 2, 3], [4, 5, 6]]);
+    /// assert_eq!(m.without_small_features(0.01)?.faces, vec![[0, 1, 2], [0, 2, 3]]);
+    /// assert_eq!(m.without_small_features(0.001)?.faces.len(), 3);
+    /// # Ok::<(), meshformer::Error>(())
+    /// ```
+    pub fn without_small_features(&self, min_area: f64) -> Result<PredictedMesh, Error> {
+        if min_area <= 0.0 {
+            return Ok(self.clone());
+        }
+        let mut shown: Vec<[u32; 3]> = self.faces.iter().map(sorted).collect();
+        shown.sort_unstable();
+        let mut visible: Vec<bool> = (self.all_faces.iter())
+            .map(|f| shown.binary_search(&sorted(f)).is_ok())
+            .collect();
+        mesh_metrics::remove_small_features(
+            &self.vertices,
+            &self.all_faces,
+            &mut visible,
+            min_area,
+        )?;
+        let faces = (self.all_faces.iter().zip(&visible))
+            .filter(|(_, v)| **v)
+            .map(|(f, _)| *f)
+            .collect();
+        Ok(PredictedMesh {
+            faces,
+            ..self.clone()
+        })
+    }
+
     /// The region of visible face `k` (1 unless the mesh has regions).
     pub fn region(&self, k: usize) -> u32 {
         self.regions.get(k).copied().unwrap_or(1)
     }
+}
+
+/// The area of one pixel of the model's view in NDC² (the view covers `[-1, 1]²`).
+pub fn view_pixel_area() -> f64 {
+    (2.0 / crate::io::data::VIEW_SIDE as f64).powi(2)
+}
+
+fn sorted(f: &[u32; 3]) -> [u32; 3] {
+    let mut s = *f;
+    s.sort_unstable();
+    s
 }
 
 /// Predicts the mesh of one image.

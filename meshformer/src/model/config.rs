@@ -71,12 +71,17 @@ crate::error::named!(Template, "template");
 /// The side of the model's view, MNIST's frame.
 pub const VIEW_SIDE: usize = 28;
 
+/// The sides the encoder can read the view at ([`ModelConfig::image`]).
+pub const ENCODER_SIDES: [usize; 2] = [VIEW_SIDE, 2 * VIEW_SIDE];
+
 /// Architecture and fixed (non-learned) settings of a model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ModelConfig {
     /// Preset name.
     pub name: String,
-    /// Input image side (28).
+    /// Side of the encoder's view: 28, the model's input as it is, or 56, that input
+    /// upsampled bilinearly (four times the patches, each a quarter of the area). The model
+    /// reads a `VIEW_SIDE × VIEW_SIDE` image either way.
     pub image: usize,
     /// Patch side (4).
     pub patch: usize,

@@ -3,18 +3,30 @@
 use super::*;
 
 impl Model {
-    /// Splits `image² ` values (row-major) into (tokens × patch²) rows, written into `out`.
-    fn patches_into<T: Real>(&self, image: &[f32], mut out: ndarray::ArrayViewMut2<T>) {
+    /// Splits the view (`VIEW_SIDE²` values, row-major), upsampled bilinearly to the
+    /// encoder's side `image` when that is larger, into (tokens × patch²) rows of `out`.
+    fn patches_into<T: Real>(&self, view: &[f32], mut out: ndarray::ArrayViewMut2<T>) {
         let (side, ps) = (self.config.image, self.config.patch);
         let per = side / ps;
-        for ((t, k), v) in out.indexed_iter_mut() {
-            let (pr, pc) = (t / per, t % per);
-            let (i, j) = (k / ps, k % ps);
-            *v = T::of(image[(pr * ps + i) * side + pc * ps + j] as f64);
+        let mut fill = |pixel: &dyn Fn(usize) -> f64| {
+            for ((t, k), v) in out.indexed_iter_mut() {
+                let (pr, pc) = (t / per, t % per);
+                let (i, j) = (k / ps, k % ps);
+                *v = T::of(pixel((pr * ps + i) * side + pc * ps + j));
+            }
+        };
+        if side == VIEW_SIDE {
+            fill(&|i| view[i] as f64);
+        } else {
+            let src: Vec<f64> = view.iter().map(|&v| v as f64).collect();
+            // Both sides were validated with the configuration, so this cannot fail.
+            let up = soft_raster::resample_bilinear(&src, VIEW_SIDE, VIEW_SIDE, side, side)
+                .unwrap_or_else(|_| vec![0.0; side * side]);
+            fill(&|i| up[i]);
         }
     }
 
-    /// Forward pass of one image (`image²` values in [0, 1]): a batch of one, with its full
+    /// Forward pass of one image (its view: `VIEW_SIDE²` values in [0, 1]): a batch of one, with its full
     /// surface matrix.
     pub fn forward<T: Real>(
         &self,
@@ -38,12 +50,12 @@ impl Model {
         Ok((outs, cache))
     }
 
-    /// Checks a batch: at least one image, each of `image²` values.
+    /// Checks a batch: at least one image, each a view of `VIEW_SIDE²` values.
     pub fn check_images(&self, images: &[&[f32]]) -> Result<(), Error> {
         if images.is_empty() {
             return Err(Error::Empty("batch of images"));
         }
-        let side = self.config.image;
+        let side = VIEW_SIDE;
         let expected = side * side;
         match images.iter().position(|im| im.len() != expected) {
             Some(index) => Err(Error::ImageSize {

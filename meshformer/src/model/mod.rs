@@ -33,7 +33,7 @@ pub mod layers;
 pub mod params;
 pub mod real;
 
-pub use config::{ModelConfig, Preset, Template, VIEW_SIDE};
+pub use config::{ENCODER_SIDES, ModelConfig, Preset, Template, VIEW_SIDE};
 
 /// The model's structure; parameters live in a separate flat buffer with [`Model::layout`].
 #[derive(Debug, Clone)]

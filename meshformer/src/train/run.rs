@@ -54,6 +54,9 @@ pub struct RunDefinition {
     pub template: Option<Template>,
     /// Template side n (n² vertices); unset, the preset's.
     pub side: Option<usize>,
+    /// The side the encoder reads the view at (28 or 56; the loss renders at twice it);
+    /// unset, the preset's.
+    pub view: Option<usize>,
     /// The decoder's attention window over the template (`Some(None)`: global); unset,
     /// the preset's.
     pub window: Option<Option<usize>>,
@@ -253,6 +256,7 @@ impl RunRequest {
                 c.model.template.name(),
             ),
             field("side", d.side, c.model.grid),
+            field("view", d.view, c.model.image),
             field(
                 "window",
                 d.window.map(window_name),
@@ -278,6 +282,9 @@ impl RunRequest {
         model.template = d.template.unwrap_or(Template::Hex);
         if let Some(n) = d.side {
             model.grid = n;
+        }
+        if let Some(v) = d.view {
+            model.image = v;
         }
         if let Some(w) = d.window {
             model.window = w;

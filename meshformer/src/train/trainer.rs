@@ -79,8 +79,12 @@ impl TrainConfig {
     /// training images, AdamW 1e-3 with a 100-step warm-up and cosine decay, no quality term.
     pub fn recipe(model: ModelConfig) -> Self {
         TrainConfig {
+            // The render matches the encoder: 56 × 56 for the 28 view, 112 for the 56 one.
+            loss: LossConfig {
+                render: 2 * model.image,
+                ..LossConfig::default()
+            },
             model,
-            loss: LossConfig::default(),
             batch: 16,
             steps: 6000,
             lr: 1e-3,
