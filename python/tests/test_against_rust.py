@@ -76,6 +76,22 @@ def test_regions_and_tolerance_are_the_command_line_s(method):
             assert sorted(set(got["regions"].tolist())) == [1, 2, 3]
 
 
+def test_the_model_s_small_features_go_as_the_command_line_s():
+    """`min_feature` is `mesh --min-feature`: the same faces; one larger than the image
+    removes every component."""
+    img = digit()
+    from PIL import Image
+    with tempfile.TemporaryDirectory() as d:
+        png = Path(d) / "ring.png"
+        Image.fromarray((img * 255).astype(np.uint8)).save(png)
+        subprocess.run([cli(), "mesh", str(png), "--model", "fine", "--min-feature", "3",
+                        "--format", "json", "--out", d], check=True, capture_output=True)
+        want = json.loads((Path(d) / "ring.json").read_text())
+    got = mesh_image(img, "model", model="fine", min_feature=3.0)
+    assert np.array_equal(got["faces"], np.array(want["faces"]))
+    assert len(mesh_image(img, "model", model="fine", min_feature=1e6)["faces"]) == 0
+
+
 def test_triangulate_is_delaunay_by_brute_force():
     rng = np.random.default_rng(0)
     p = rng.uniform(-1, 1, (40, 2))

@@ -4,7 +4,7 @@ result. None reaches Rust as a wrong value."""
 import numpy as np
 import pytest
 
-from meshformer import delaunay, mesh_image, metrics, raster
+from meshformer import delaunay, mesh_image, metrics, model, raster
 
 V = np.array([[[-0.5, -0.5], [0.5, -0.5], [0.0, 0.5]]])
 F = np.array([[0, 1, 2]])
@@ -83,6 +83,10 @@ def test_the_other_functions_name_their_arguments():
         mesh_image(img, "classical", max_vertices=12)
     with pytest.raises(ValueError, match="tolerance"):
         mesh_image(img, "classical", tolerance=-1.0)
+    with pytest.raises(ValueError, match="min_feature must be a finite number ≥ 0"):
+        mesh_image(img, "model", min_feature=-1.0)
+    with pytest.raises(ValueError, match="view must be None, 28 or 56"):
+        model.train("unused", view=42)
     with pytest.raises(ValueError, match="regions must be True or False"):
         mesh_image(img, "classical", regions="yes")
     with pytest.raises(ValueError, match="not by model"):
