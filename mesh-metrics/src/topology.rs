@@ -12,7 +12,7 @@
 //! 4-connected (the pairing that makes the digital Jordan theorem hold); holes are the
 //! background components that do not touch the image border.
 
-use crate::{Face, MetricsError, Point};
+use crate::{Face, MetricsError};
 
 /// Topology of a triangle mesh.
 ///
@@ -206,46 +206,47 @@ pub fn mesh_topology(n_vertices: usize, faces: &[Face]) -> Result<MeshTopology, 
     })
 }
 
-/// Removes the features of a triangulation's visible part smaller than `min_area`: every
-/// visible component (faces sharing a vertex, as [`mesh_topology`] counts them) of total area
-/// below it is made invisible, then every hole of total area below it is made visible.
+/// Removes the features of a triangulation's visible part smaller than `min_size`: every
+/// visible component (faces sharing a vertex, as [`mesh_topology`] counts them) whose faces'
+/// `sizes` sum below it is made invisible, then every hole whose faces' sizes sum below it
+/// is made visible. A size is what the caller measures features by: a face's area, or the
+/// pixel centres it covers (with `min_size` 1, the features no pixel shows).
 ///
-/// `faces` is the whole triangulation (every face, including invisible ones) and `visible`
-/// says which faces are shown. A hole is a group of invisible faces joined through edges
-/// (the dual of vertex connectivity, as 4- pairs with 8-connectivity in images) that has no
-/// face on the triangulation's hull, an edge of a single face. Why: with many small faces a
-/// single face off inside a stroke is a hole, one stray face a component, and features
-/// smaller than a pixel are ones an image cannot show.
+/// `faces` is the whole triangulation (every face, including invisible ones) over
+/// `n_vertices` vertices, and `visible` says which faces are shown. A hole is a group of
+/// invisible faces joined through edges (the dual of vertex connectivity, as 4- pairs with
+/// 8-connectivity in images) that has no face on the triangulation's hull, an edge of a
+/// single face. Why: with many small faces a single face off inside a stroke is a hole, one
+/// stray face a component, and features smaller than a pixel are ones an image cannot show.
 ///
 /// ```
 /// use mesh_metrics::remove_small_features;
 /// // A unit square split in four around its centre 4, with one face off: a notch, not a
 /// // hole (its face is on the hull), so it stays; and a tiny triangle apart from it goes.
-/// let v = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.5, 0.5], [3.0, 0.0], [3.1, 0.0], [3.0, 0.1]];
 /// let f = [[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4], [5, 6, 7]];
+/// let sizes = [0.25, 0.25, 0.25, 0.25, 0.005];
 /// let mut visible = [true, true, false, true, true];
-/// remove_small_features(&v, &f, &mut visible, 0.1)?;
+/// remove_small_features(8, &f, &sizes, &mut visible, 0.1)?;
 /// assert_eq!(visible, [true, true, false, true, false]);
 /// # Ok::<(), mesh_metrics::MetricsError>(())
 /// ```
 pub fn remove_small_features(
-    vertices: &[Point],
+    n_vertices: usize,
     faces: &[Face],
+    sizes: &[f64],
     visible: &mut [bool],
-    min_area: f64,
+    min_size: f64,
 ) -> Result<(), MetricsError> {
-    if visible.len() != faces.len() {
-        return Err(MetricsError::LengthMismatch {
-            what: "visible",
-            expected: faces.len(),
-            got: visible.len(),
-        });
+    for (what, got) in [("visible", visible.len()), ("sizes", sizes.len())] {
+        if got != faces.len() {
+            return Err(MetricsError::LengthMismatch {
+                what,
+                expected: faces.len(),
+                got,
+            });
+        }
     }
-    check_indices(vertices.len(), faces)?;
-    let area: Vec<f64> = faces
-        .iter()
-        .map(|f| crate::quality::area(f.map(|i| vertices[i as usize])))
-        .collect();
+    check_indices(n_vertices, faces)?;
     let mut half: Vec<(u32, u32, usize)> = Vec::with_capacity(3 * faces.len());
     for (k, f) in faces.iter().enumerate() {
         for i in 0..3 {
@@ -264,13 +265,13 @@ pub fn remove_small_features(
         }
     }
     // Visible components through shared vertices; each face's group is its first vertex's.
-    let mut dsu = Dsu::new(vertices.len());
+    let mut dsu = Dsu::new(n_vertices);
     for (f, _) in faces.iter().zip(visible.iter()).filter(|(_, v)| **v) {
         dsu.union(f[0] as usize, f[1] as usize);
         dsu.union(f[0] as usize, f[2] as usize);
     }
     let group: Vec<usize> = faces.iter().map(|f| dsu.find(f[0] as usize)).collect();
-    drop_groups(&group, &area, visible, |_| false, true, min_area);
+    drop_groups(&group, sizes, visible, |_| false, true, min_size);
     // Holes through edges among the faces now invisible.
     let mut dsu = Dsu::new(faces.len());
     for &(j, k) in &neighbours {
@@ -279,28 +280,28 @@ pub fn remove_small_features(
         }
     }
     let group: Vec<usize> = (0..faces.len()).map(|k| dsu.find(k)).collect();
-    drop_groups(&group, &area, visible, |k| on_hull[k], false, min_area);
+    drop_groups(&group, sizes, visible, |k| on_hull[k], false, min_size);
     Ok(())
 }
 
 /// Flips the faces whose `visible` is `state` in every group (faces with one `group` value)
-/// of area below `min_area` that has no face where `keep` holds.
+/// whose sizes sum below `min_size` and that has no face where `keep` holds.
 fn drop_groups(
     group: &[usize],
-    area: &[f64],
+    sizes: &[f64],
     visible: &mut [bool],
     keep: impl Fn(usize) -> bool,
     state: bool,
-    min_area: f64,
+    min_size: f64,
 ) {
     let mut total = vec![0.0; group.iter().max().map_or(0, |g| g + 1)];
     let mut kept = vec![false; total.len()];
     for k in (0..group.len()).filter(|&k| visible[k] == state) {
-        total[group[k]] += area[k];
+        total[group[k]] += sizes[k];
         kept[group[k]] |= keep(k);
     }
     for k in 0..group.len() {
-        if visible[k] == state && !kept[group[k]] && total[group[k]] < min_area {
+        if visible[k] == state && !kept[group[k]] && total[group[k]] < min_size {
             visible[k] = !state;
         }
     }

@@ -394,6 +394,7 @@ fn small_features_of_known_meshes() {
     let (n, f) = grid_mesh(7, |_, _| true);
     let v: Vec<Point> = (0..n).map(|i| [(i % 7) as f64, (i / 7) as f64]).collect();
     let cell = |k: usize| (k / 2 / 6, k / 2 % 6);
+    let areas: Vec<f64> = f.iter().map(|t| area(t.map(|i| v[i as usize]))).collect();
     let original: Vec<bool> = (0..f.len())
         .map(|k| {
             let (r, c) = cell(k);
@@ -409,18 +410,25 @@ fn small_features_of_known_meshes() {
     assert_eq!(t(&original), (2, 1));
     for (min_area, expected) in [(0.4, (2, 1)), (0.6, (1, 0)), (8.0, (1, 0)), (9.0, (0, 0))] {
         let mut vis = original.clone();
-        remove_small_features(&v, &f, &mut vis, min_area).unwrap();
+        remove_small_features(n, &f, &areas, &mut vis, min_area).unwrap();
         assert_eq!(t(&vis), expected, "min_area {min_area}");
     }
     let mut short = vec![true; 3];
     assert!(matches!(
-        remove_small_features(&v, &f, &mut short, 1.0),
+        remove_small_features(n, &f, &areas, &mut short, 1.0),
         Err(MetricsError::LengthMismatch {
             what: "visible",
             ..
         })
     ));
-    assert!(remove_small_features(&v[..3], &f, &mut original.clone(), 1.0).is_err());
+    assert!(matches!(
+        remove_small_features(n, &f, &areas[..3], &mut original.clone(), 1.0),
+        Err(MetricsError::LengthMismatch { what: "sizes", .. })
+    ));
+    assert!(matches!(
+        remove_small_features(3, &f, &areas, &mut original.clone(), 1.0),
+        Err(MetricsError::FaceIndexOutOfRange { .. })
+    ));
 }
 
 proptest! {
@@ -434,8 +442,9 @@ proptest! {
         let v: Vec<Point> = (0..n)
             .map(|i| [(i % 6) as f64 + jitter[i].0, (i / 6) as f64 + jitter[i].1])
             .collect();
+        let areas: Vec<f64> = f.iter().map(|t| area(t.map(|i| v[i as usize]))).collect();
         let mut vis = seen.clone();
-        remove_small_features(&v, &f, &mut vis, min_area).unwrap();
+        remove_small_features(n, &f, &areas, &mut vis, min_area).unwrap();
         let before = groups_by_search(&v, &f, &seen);
         // A face changes only if its group was small (and, for a hole, off the hull).
         for k in 0..f.len() {
@@ -449,7 +458,7 @@ proptest! {
             prop_assert!(a >= min_area || (!vis[k] && hull), "face {k}: group area {a}");
         }
         let mut again = vis.clone();
-        remove_small_features(&v, &f, &mut again, min_area).unwrap();
+        remove_small_features(n, &f, &areas, &mut again, min_area).unwrap();
         prop_assert_eq!(again, vis);
     }
 }

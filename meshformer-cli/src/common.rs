@@ -180,11 +180,11 @@ pub struct MesherArgs {
     /// Steps of test-time fitting of the `model` method's prediction to the image.
     #[arg(long, default_value_t = 0)]
     fit_steps: usize,
-    /// The `model` method's visible components and holes smaller than this many pixels of
-    /// its 28×28 view are removed and filled (0: every face with a positive score, as
-    /// predicted).
-    #[arg(long, default_value_t = 0.0, value_parser = ranges::non_negative, allow_negative_numbers = true)]
-    min_feature: f64,
+    /// The `model` method's components and holes that cover fewer than this many pixel
+    /// centres of its 28×28 view are removed and filled (1: those no pixel shows, which
+    /// leaves its raster as it is; 0: every face with a positive score, as predicted).
+    #[arg(long, default_value_t = 0)]
+    min_feature: usize,
     /// Steps of the `refined` mesher's optimisation (default: its tuned count).
     #[arg(long)]
     refined_steps: Option<usize>,

@@ -162,7 +162,10 @@ fn numeric_flags_out_of_range_name_the_flag_and_write_nothing() {
         (&["train", "--sigma", "0"], "'--sigma <SIGMA>'"),
         (&["train", "--preset", "huge"], "'--preset <PRESET>'"),
         (&["train", "--view", "42"], "'--view <VIEW>'"),
-        (&["eval", "--min-feature", "-1"], "'--min-feature <MIN_FEATURE>'"),
+        (
+            &["eval", "--min-feature", "0.5"],
+            "'--min-feature <MIN_FEATURE>'",
+        ),
         (&["eval", "--limit", "0"], "'--limit <LIMIT>'"),
         (
             &["mesh", "docs/drawing.png", "--scale", "0"],

@@ -192,16 +192,6 @@ pub enum Error {
         /// How that shape is laid out ("samples·n × 2").
         layout: &'static str,
     },
-    /// A mesher setting out of its range.
-    #[error("{name} is {value}; it must be {must}")]
-    Setting {
-        /// The setting.
-        name: &'static str,
-        /// Its value.
-        value: f64,
-        /// What it must be.
-        must: &'static str,
-    },
     /// A backward pass called before any forward pass.
     #[error("{0} before a forward pass")]
     NoForward(&'static str),

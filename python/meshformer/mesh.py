@@ -28,7 +28,7 @@ def mesh_image(image, method: str = "refined", *, max_vertices: int | None = Non
                min_angle: float | None = None, max_area: float | None = None,
                refined_steps: int | None = None, model: str | os.PathLike | None = None,
                tolerance: float | None = None, regions: bool = False,
-               min_feature: float = 0.0) -> dict:
+               min_feature: int = 0) -> dict:
     """Meshes an ``(H, W)`` image with values in [0, 1] (ink ≥ 0.5).
 
     Returns a dict of ``vertices`` (NDC, x right, y down, the image covering [-1, 1]²),
@@ -37,8 +37,9 @@ def mesh_image(image, method: str = "refined", *, max_vertices: int | None = Non
     ``pixel_accuracy``, ``iou``, ``genus_match``, ``triangles``. ``model`` is a
     built-in model (``"small"``, the default, or ``"fine"``) or a model file's path.
     ``tolerance`` (pixels, ≥ 0) lets the contours stray that far for fewer vertices.
-    ``min_feature`` (pixels of the 28 × 28 view, ≥ 0; the model method) removes the
-    predicted mesh's components and fills its holes smaller than that.
+    ``min_feature`` (the model method) removes the predicted mesh's components, and fills
+    its holes, that cover fewer than that many pixel centres of its 28 × 28 view (1: those
+    no pixel shows).
     With ``regions``, every distinct value of the image is a region (a label image; the
     classical and refined methods): the dict holds ``regions`` (each face's, from 1) and
     ``region_values`` (region k's value at k − 1) instead of the metrics.
@@ -63,7 +64,8 @@ def mesh_image(image, method: str = "refined", *, max_vertices: int | None = Non
         raise ValueError(f"refined_steps must be None or an int ≥ 0, not {refined_steps!r}")
     if tolerance is not None:
         tolerance = _check.positive("tolerance", tolerance, allow_zero=True)
-    min_feature = _check.positive("min_feature", min_feature, allow_zero=True)
+    if isinstance(min_feature, bool) or not isinstance(min_feature, (int, np.integer)) or min_feature < 0:
+        raise ValueError(f"min_feature must be an int ≥ 0, not {min_feature!r}")
     if not isinstance(regions, bool):
         raise ValueError(f"regions must be True or False, not {regions!r}")
     return _core.mesh_image(im, method, max_vertices, min_angle, max_area, refined_steps,

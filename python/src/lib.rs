@@ -441,7 +441,7 @@ fn knupp_shape_backward<'py>(
 /// with `regions`, every distinct value a region, and `regions`, `region_values` instead of
 /// the metrics.
 #[pyfunction]
-#[pyo3(signature = (image, method, max_vertices=None, min_angle=None, max_area=None, refined_steps=None, model=None, tolerance=None, regions=false, min_feature=0.0))]
+#[pyo3(signature = (image, method, max_vertices=None, min_angle=None, max_area=None, refined_steps=None, model=None, tolerance=None, regions=false, min_feature=0))]
 #[allow(clippy::too_many_arguments)]
 fn mesh_image<'py>(
     py: Python<'py>,
@@ -454,7 +454,7 @@ fn mesh_image<'py>(
     model: Option<&str>,
     tolerance: Option<f64>,
     regions: bool,
-    min_feature: f64,
+    min_feature: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
     let im = image.as_array();
     let (height, width) = (im.shape()[0], im.shape()[1]);

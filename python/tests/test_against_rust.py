@@ -77,8 +77,8 @@ def test_regions_and_tolerance_are_the_command_line_s(method):
 
 
 def test_the_model_s_small_features_go_as_the_command_line_s():
-    """`min_feature` is `mesh --min-feature`: the same faces; one larger than the image
-    removes every component."""
+    """`min_feature` is `mesh --min-feature`: the same faces; one above the image's pixel
+    count removes every component."""
     img = digit()
     from PIL import Image
     with tempfile.TemporaryDirectory() as d:
@@ -87,9 +87,9 @@ def test_the_model_s_small_features_go_as_the_command_line_s():
         subprocess.run([cli(), "mesh", str(png), "--model", "fine", "--min-feature", "3",
                         "--format", "json", "--out", d], check=True, capture_output=True)
         want = json.loads((Path(d) / "ring.json").read_text())
-    got = mesh_image(img, "model", model="fine", min_feature=3.0)
+    got = mesh_image(img, "model", model="fine", min_feature=3)
     assert np.array_equal(got["faces"], np.array(want["faces"]))
-    assert len(mesh_image(img, "model", model="fine", min_feature=1e6)["faces"]) == 0
+    assert len(mesh_image(img, "model", model="fine", min_feature=10**6)["faces"]) == 0
 
 
 def test_triangulate_is_delaunay_by_brute_force():

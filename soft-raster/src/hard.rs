@@ -74,10 +74,50 @@ pub fn hard_coverage(
         });
     }
     let mut count = vec![0u32; width * height];
-    for (k, f) in faces.iter().enumerate() {
-        if visible.is_some_and(|v| !v[k]) {
-            continue;
+    each_covered(vertices, faces, width, height, |k, pixel| {
+        if visible.is_none_or(|v| v[k]) {
+            count[pixel] += 1;
         }
+    })?;
+    Ok(count)
+}
+
+/// For each face, how many pixel centres of a `width × height` image it covers (the same
+/// exact test as [`hard_coverage`], so in a mesh without overlaps the counts add up to the
+/// covered pixels). Zero-area faces cover nothing.
+///
+/// ```
+/// use soft_raster::face_coverage;
+/// // The two halves of the image split along a diagonal: 15 centres each, 6 on the
+/// // diagonal going to the face whose edge the tie rule favours.
+/// let v = [[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]];
+/// let n = face_coverage(&v, &[[0, 1, 2], [0, 2, 3]], 6, 6)?;
+/// assert_eq!(n.iter().sum::<u32>(), 36);
+/// assert_eq!(n.iter().min(), Some(&15));
+/// # Ok::<(), soft_raster::RasterError>(())
+/// ```
+pub fn face_coverage(
+    vertices: &[Point],
+    faces: &[Face],
+    width: usize,
+    height: usize,
+) -> Result<Vec<u32>, RasterError> {
+    let mut count = vec![0u32; faces.len()];
+    each_covered(vertices, faces, width, height, |k, _| count[k] += 1)?;
+    Ok(count)
+}
+
+/// Calls `hit(face, pixel)` for every pixel centre each face covers.
+fn each_covered(
+    vertices: &[Point],
+    faces: &[Face],
+    width: usize,
+    height: usize,
+    mut hit: impl FnMut(usize, usize),
+) -> Result<(), RasterError> {
+    validate_size(width, height)?;
+    validate_mesh(vertices, faces)?;
+    for (k, f) in faces.iter().enumerate() {
         let mut v = [
             vertices[f[0] as usize],
             vertices[f[1] as usize],
@@ -107,12 +147,12 @@ pub fn hard_coverage(
         for r in r0..r1 {
             for c in c0..c1 {
                 if covers(&v, pixel_center(r, c, width, height)) {
-                    count[r * width + c] += 1;
+                    hit(k, r * width + c);
                 }
             }
         }
     }
-    Ok(count)
+    Ok(())
 }
 
 /// Binary mask of the pixels whose centre is inside at least one visible face.

@@ -58,7 +58,7 @@ mod picture;
 mod soft;
 
 pub use error::RasterError;
-pub use hard::{hard_coverage, hard_mask};
+pub use hard::{face_coverage, hard_coverage, hard_mask};
 pub use iou::{IOU_EPS, resample_bilinear, resample_bilinear_into, soft_iou, soft_iou_backward};
 pub use logistic::sigmoid;
 pub use picture::{Rgba, Style, draw_mesh};

@@ -328,3 +328,24 @@ fn centres_on_a_shared_edge_along_a_row_are_covered_once() {
     assert_eq!(count[14 * 28 + 7], 1);
     assert_eq!(count[14 * 28 + 8], 1);
 }
+
+proptest::proptest! {
+    /// Each face's centres, counted by `face_coverage`, add up per face subset to what
+    /// `hard_coverage` counts over the pixels with only those faces visible.
+    #[test]
+    fn face_coverage_adds_up_to_hard_coverage(
+        pts in proptest::collection::vec((-1.2f64..1.2, -1.2f64..1.2), 3..12),
+        keep in proptest::collection::vec(proptest::bool::ANY, 20),
+        side in 1usize..12,
+    ) {
+        let v: Vec<[f64; 2]> = pts.iter().map(|&(x, y)| [x, y]).collect();
+        let n = v.len() as u32;
+        let faces: Vec<[u32; 3]> = (0..n).flat_map(|a| [[a, (a + 1) % n, (a + 2) % n]]).collect();
+        let visible: Vec<bool> = (0..faces.len()).map(|k| keep[k % keep.len()]).collect();
+        let per_face = soft_raster::face_coverage(&v, &faces, side, side + 1).unwrap();
+        let per_pixel = hard_coverage(&v, &faces, Some(&visible), side, side + 1).unwrap();
+        let shown: u32 = per_face.iter().zip(&visible).filter(|(_, s)| **s).map(|(c, _)| c).sum();
+        proptest::prop_assert_eq!(shown, per_pixel.iter().sum::<u32>());
+        proptest::prop_assert!(soft_raster::face_coverage(&v, &faces, 0, 3).is_err());
+    }
+}

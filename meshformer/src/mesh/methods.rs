@@ -14,7 +14,7 @@
 use crate::error::Error;
 use crate::io::data::{NativeImage, VIEW_SIDE, ViewTransform, pixel_to_ndc};
 use crate::mesh::fit::{FitConfig, fit_mesh};
-use crate::mesh::predict::{PredictedMesh, view_pixel_area};
+use crate::mesh::predict::PredictedMesh;
 use crate::mesh::refined::{RefinedConfig, refine_mesh, refine_regions};
 use crate::model::Model;
 use contour_mesh::{DroppedRing, MeshOptions, Threshold, mesh_image};
@@ -68,10 +68,11 @@ pub struct MeshSettings {
     /// Mesh every distinct value of the image as a region ([`mesh_regions`]) instead of
     /// its ink; the threshold settings then do not apply.
     pub regions: bool,
-    /// The `model` method's visible components and holes smaller than this many pixels of
-    /// its 28×28 view are removed and filled ([`PredictedMesh::without_small_features`]);
-    /// 0 keeps the faces with a positive score as they are.
-    pub min_feature: f64,
+    /// The `model` method's visible components and holes that cover fewer than this many
+    /// pixel centres of its 28×28 view are removed and filled
+    /// ([`PredictedMesh::without_small_features`]; 1: those no pixel shows, which leaves
+    /// the view's raster as it is); 0 keeps the faces with a positive score as they are.
+    pub min_feature: usize,
 }
 
 impl MeshSettings {
@@ -85,7 +86,7 @@ impl MeshSettings {
             ink: Threshold::DEFAULT,
             min_component: 0,
             regions: false,
-            min_feature: 0.0,
+            min_feature: 0,
         }
     }
 
@@ -208,7 +209,7 @@ pub fn view_to_native(
 
 /// Test-time fitting ([`fit_mesh`]) of a prediction against the view it was
 /// predicted from, with the training loss's geometry (none when `s.fit` has no steps), then
-/// the removal of its features below `s.min_feature` pixels.
+/// the removal of its features that cover fewer than `s.min_feature` pixel centres.
 pub fn fit_prediction(
     mesh: PredictedMesh,
     view: &[f32],
@@ -219,14 +220,7 @@ pub fn fit_prediction(
     } else {
         fit_mesh(&mesh, view, &crate::loss::LossConfig::default(), s.fit)?
     };
-    if !(s.min_feature >= 0.0 && s.min_feature.is_finite()) {
-        return Err(Error::Setting {
-            name: "min_feature",
-            value: s.min_feature,
-            must: "a finite number of pixels, at least 0",
-        });
-    }
-    mesh.without_small_features(s.min_feature * view_pixel_area())
+    mesh.without_small_features(s.min_feature, VIEW_SIDE, VIEW_SIDE)
 }
 
 /// Meshes one image with any method (`model` needs the model and its parameters).

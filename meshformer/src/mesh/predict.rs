@@ -51,22 +51,29 @@ impl PredictedMesh {
         }
     }
 
-    /// This mesh with its visible components and holes of area below `min_area` (in the
-    /// mesh's units: NDC², or [`view_pixel_area`] per pixel of the model's view) removed
-    /// and filled ([`mesh_metrics::remove_small_features`] over `all_faces`). The scores
-    /// stay the prediction's.
+    /// This mesh with its visible components and holes that cover fewer than `min_centres`
+    /// pixel centres of a `width × height` grid over its NDC square removed and filled
+    /// ([`mesh_metrics::remove_small_features`] over `all_faces`, sized by
+    /// [`soft_raster::face_coverage`]). With `min_centres` 1 these are the features the hard
+    /// raster at that grid cannot show, so the raster, and the pixel accuracy and IoU
+    /// there, stay exactly as they were. The scores stay the prediction's.
     ///
     /// ```
     /// use meshformer::PredictedMesh;
-    /// // A unit square and, apart from it, a triangle of area 0.005.
-    /// let v = vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [3.0, 0.0], [3.1, 0.0], [3.0, 0.1]];
+    /// // A square over most of a 4 × 4 grid, and a sliver between two rows of centres.
+    /// let v = vec![[-1.0, -1.0], [0.5, -1.0], [0.5, 0.5], [-1.0, 0.5], [0.6, 0.1], [0.9, 0.1], [0.9, 0.2]];
     /// let m = PredictedMesh::from_faces(v, vec![[0, 1, 2], [0, 2, 3], [4, 5, 6]]);
-    /// assert_eq!(m.without_small_features(0.01)?.faces, vec![[0, 1, 2], [0, 2, 3]]);
-    /// assert_eq!(m.without_small_features(0.001)?.faces.len(), 3);
+    /// assert_eq!(m.without_small_features(1, 4, 4)?.faces, vec![[0, 1, 2], [0, 2, 3]]);
+    /// assert_eq!(m.without_small_features(0, 4, 4)?.faces.len(), 3);
     /// # Ok::<(), meshformer::Error>(())
     /// ```
-    pub fn without_small_features(&self, min_area: f64) -> Result<PredictedMesh, Error> {
-        if min_area <= 0.0 {
+    pub fn without_small_features(
+        &self,
+        min_centres: usize,
+        width: usize,
+        height: usize,
+    ) -> Result<PredictedMesh, Error> {
+        if min_centres == 0 || self.all_faces.is_empty() {
             return Ok(self.clone());
         }
         let mut shown: Vec<[u32; 3]> = self.faces.iter().map(sorted).collect();
@@ -74,11 +81,18 @@ impl PredictedMesh {
         let mut visible: Vec<bool> = (self.all_faces.iter())
             .map(|f| shown.binary_search(&sorted(f)).is_ok())
             .collect();
+        let sizes: Vec<f64> =
+            soft_raster::face_coverage(&self.vertices, &self.all_faces, width, height)?
+                .into_iter()
+                .map(f64::from)
+                .collect();
+        let n = self.vertices.len();
         mesh_metrics::remove_small_features(
-            &self.vertices,
+            n,
             &self.all_faces,
+            &sizes,
             &mut visible,
-            min_area,
+            min_centres as f64,
         )?;
         let faces = (self.all_faces.iter().zip(&visible))
             .filter(|(_, v)| **v)
@@ -94,11 +108,6 @@ impl PredictedMesh {
     pub fn region(&self, k: usize) -> u32 {
         self.regions.get(k).copied().unwrap_or(1)
     }
-}
-
-/// The area of one pixel of the model's view in NDC² (the view covers `[-1, 1]²`).
-pub fn view_pixel_area() -> f64 {
-    (2.0 / crate::io::data::VIEW_SIDE as f64).powi(2)
 }
 
 fn sorted(f: &[u32; 3]) -> [u32; 3] {
