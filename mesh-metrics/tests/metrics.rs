@@ -266,6 +266,9 @@ fn topology_of_known_meshes() {
         ),
         (1, 0, 1, 1)
     );
+    // A vertex with three faces in two fans (two sharing edge 0–2, one apart) is a bowtie.
+    let fans = [[0, 1, 2], [0, 2, 3], [0, 4, 5]];
+    assert_eq!(mesh_topology(6, &fans).unwrap().non_manifold_vertices, 1);
     // Three faces on one edge.
     let fin = [[0, 1, 2], [0, 1, 3], [0, 1, 4]];
     assert_eq!(mesh_topology(5, &fin).unwrap().non_manifold_edges, 1);
@@ -303,7 +306,43 @@ fn topology_of_known_images() {
     }
     // The diagonal step in "1" is one component under 8-connectivity; a diagonal gap in a
     // ring does not open its hole under 4-connected background.
-    assert!(binary_image_topology(&[true; 3], 2, 2).is_err());
+    assert!(matches!(
+        binary_image_topology(&[true; 3], 2, 2),
+        Err(MetricsError::LengthMismatch {
+            what: "mask",
+            expected: 4,
+            got: 3
+        })
+    ));
+}
+
+proptest! {
+    /// Components and holes do not change when the image is turned a quarter or mirrored,
+    /// nor when a border of background is added: every side of the border counts alike.
+    #[test]
+    fn image_topology_is_the_same_turned_mirrored_and_padded(
+        bits in prop::collection::vec(any::<bool>(), 1..64),
+        width in 1usize..9,
+    ) {
+        let height = bits.len().div_ceil(width);
+        let at = |r: usize, c: usize| bits.get(r * width + c).copied().unwrap_or(false);
+        let image = |w: usize, h: usize, f: &dyn Fn(usize, usize) -> bool| {
+            let m: Vec<bool> = (0..w * h).map(|k| f(k / w, k % w)).collect();
+            let t = binary_image_topology(&m, w, h).unwrap();
+            (t.components, t.holes)
+        };
+        let plain = image(width, height, &|r, c| at(r, c));
+        let turned = image(height, width, &|r, c| at(height - 1 - c, r));
+        let mirrored = image(width, height, &|r, c| at(r, width - 1 - c));
+        let flipped = image(width, height, &|r, c| at(height - 1 - r, c));
+        let padded = image(width + 2, height + 2, &|r, c| {
+            r > 0 && c > 0 && r <= height && c <= width && at(r - 1, c - 1)
+        });
+        prop_assert_eq!(plain, turned);
+        prop_assert_eq!(plain, mirrored);
+        prop_assert_eq!(plain, flipped);
+        prop_assert_eq!(plain, padded);
+    }
 }
 
 #[cfg(feature = "serde")]
@@ -408,7 +447,14 @@ fn small_features_of_known_meshes() {
         (t.components, t.holes)
     };
     assert_eq!(t(&original), (2, 1));
-    for (min_area, expected) in [(0.4, (2, 1)), (0.6, (1, 0)), (8.0, (1, 0)), (9.0, (0, 0))] {
+    // A feature exactly at the limit stays: only smaller ones go.
+    for (min_area, expected) in [
+        (0.4, (2, 1)),
+        (0.5, (2, 1)),
+        (0.6, (1, 0)),
+        (8.0, (1, 0)),
+        (9.0, (0, 0)),
+    ] {
         let mut vis = original.clone();
         remove_small_features(n, &f, &areas, &mut vis, min_area).unwrap();
         assert_eq!(t(&vis), expected, "min_area {min_area}");

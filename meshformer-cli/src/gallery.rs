@@ -188,7 +188,8 @@ pub fn run_attention(a: AttentionArgs) -> Result<()> {
         .decoder()
         .last()
         .ok_or(CliError::Nothing("model has no decoder blocks"))?;
-    // Cross-attention of the vertex's query over the 7×7 patches, mean over heads.
+    // Cross-attention of the vertex's query over the patches (7 × 7 at the 28 view, 14 × 14
+    // at the 56), mean over heads.
     let probs = &last.cross_attn.probs;
     let tokens = probs[0].ncols();
     let per = (tokens as f64).sqrt().round() as usize;
