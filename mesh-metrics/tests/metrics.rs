@@ -307,11 +307,11 @@ fn topology_of_known_images() {
     // The diagonal step in "1" is one component under 8-connectivity; a diagonal gap in a
     // ring does not open its hole under 4-connected background.
     assert!(matches!(
-        binary_image_topology(&[true; 3], 2, 2),
+        binary_image_topology(&[true; 5], 3, 2),
         Err(MetricsError::LengthMismatch {
             what: "mask",
-            expected: 4,
-            got: 3
+            expected: 6,
+            got: 5
         })
     ));
 }
