@@ -234,15 +234,28 @@ fn shared_edge_tiling_covers_every_pixel_once() {
             }
         }
     }
-    let cov = hard_coverage(&v, &f, None, w, h).unwrap();
-    let (lo, hi) = (xs[0], xs[4]);
-    for row in 0..h {
-        for col in 0..w {
-            let p = pixel_center(row, col, w, h);
-            let k = cov[row * w + col];
-            assert!(k <= 1, "pixel ({row},{col}) counted {k} times");
-            if p[0] > lo && p[0] < hi && p[1] > lo && p[1] < hi {
-                assert_eq!(k, 1, "interior pixel ({row},{col}) at {p:?} not covered");
+    // Mirrored too, so that centres on an edge go to the face on either side (the tie rule
+    // is not symmetric) and half the runs hold clockwise faces.
+    for s in [[1.0, 1.0], [-1.0, 1.0], [1.0, -1.0], [-1.0, -1.0]] {
+        let v: Vec<[f64; 2]> = v.iter().map(|p| [s[0] * p[0], s[1] * p[1]]).collect();
+        let cov = hard_coverage(&v, &f, None, w, h).unwrap();
+        let per_face = soft_raster::face_coverage(&v, &f, w, h).unwrap();
+        assert_eq!(per_face.iter().sum::<u32>(), cov.iter().sum::<u32>());
+        let inside = |x: f64, k: usize| {
+            let (a, b) = (s[k] * xs[0], s[k] * xs[4]);
+            x > a.min(b) && x < a.max(b)
+        };
+        for row in 0..h {
+            for col in 0..w {
+                let p = pixel_center(row, col, w, h);
+                let k = cov[row * w + col];
+                assert!(k <= 1, "{s:?}: pixel ({row},{col}) counted {k} times");
+                if inside(p[0], 0) && inside(p[1], 1) {
+                    assert_eq!(
+                        k, 1,
+                        "{s:?}: interior pixel ({row},{col}) at {p:?} not covered"
+                    );
+                }
             }
         }
     }
