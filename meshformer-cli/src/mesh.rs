@@ -21,7 +21,8 @@ pub struct MeshArgs {
     format: Vec<Format>,
     #[command(flatten)]
     mesher: crate::common::MesherArgs,
-    /// Model file for `--method model` (default: the shipped model).
+    /// Model for `--method model`: `small`, `fine` or `fine33` (built in) or a model file's
+    /// path (default: small).
     #[arg(long)]
     model: Option<PathBuf>,
     /// How ink is told from paper: a level (values at or above it are ink, after dark ink
