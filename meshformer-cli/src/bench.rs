@@ -54,7 +54,7 @@ pub struct BenchArgs {
     windows: Vec<usize>,
     /// Encoder sides the template timings run at (28, and 56 for the upsampled view whose
     /// loss renders at 112; entries of a 56 view end in `_view56`).
-    #[arg(long, value_delimiter = ',', default_values_t = [28usize], value_parser = clap::builder::PossibleValuesParser::new(["28", "56"]).map(|v| v.parse::<usize>().unwrap_or(28)))]
+    #[arg(long, value_delimiter = ',', default_values_t = [28usize], value_parser = crate::common::encoder_side)]
     views: Vec<usize>,
 }
 

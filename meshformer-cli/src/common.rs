@@ -73,6 +73,15 @@ pub fn budget(s: &str) -> std::result::Result<usize, String> {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Window(pub Option<usize>);
 
+/// An encoder side (`train --view`, `bench --views`): one of the library's `ENCODER_SIDES`.
+pub fn encoder_side(s: &str) -> std::result::Result<usize, String> {
+    let sides = meshformer::ENCODER_SIDES;
+    s.parse::<usize>()
+        .ok()
+        .filter(|v| sides.contains(v))
+        .ok_or_else(|| format!("{s} is not an encoder side; one of {sides:?}"))
+}
+
 /// An attention window: an odd whole number of at least 3, or `global`. (Whether it fits
 /// the template side is the library's check.)
 pub fn window(s: &str) -> std::result::Result<Window, String> {

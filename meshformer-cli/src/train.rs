@@ -144,7 +144,7 @@ pub struct TrainArgs {
     side: Option<usize>,
     /// The side the encoder reads the 28 × 28 view at: 28, or 56 (upsampled, four times the
     /// patches); the loss renders at twice it (the preset's unless given: 28).
-    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(["28", "56"]).map(|v| v.parse::<usize>().unwrap_or(28)))]
+    #[arg(long, value_parser = crate::common::encoder_side)]
     view: Option<usize>,
     /// The decoder's attention window: w × w template neighbours per vertex (odd, 3 to the
     /// side), or `global` (the preset's unless given).

@@ -74,11 +74,10 @@ pub fn hard_coverage(
         });
     }
     let mut count = vec![0u32; width * height];
-    each_covered(vertices, faces, width, height, |k, pixel| {
-        if visible.is_none_or(|v| v[k]) {
-            count[pixel] += 1;
-        }
-    })?;
+    let shown = |k: usize| visible.is_none_or(|v| v[k]);
+    each_covered(vertices, faces, width, height, shown, |_, pixel| {
+        count[pixel] += 1
+    });
     Ok(count)
 }
 
@@ -102,22 +101,34 @@ pub fn face_coverage(
     width: usize,
     height: usize,
 ) -> Result<Vec<u32>, RasterError> {
+    validate_size(width, height)?;
+    validate_mesh(vertices, faces)?;
     let mut count = vec![0u32; faces.len()];
-    each_covered(vertices, faces, width, height, |k, _| count[k] += 1)?;
+    each_covered(
+        vertices,
+        faces,
+        width,
+        height,
+        |_| true,
+        |k, _| count[k] += 1,
+    );
     Ok(count)
 }
 
-/// Calls `hit(face, pixel)` for every pixel centre each face covers.
+/// Calls `hit(face, pixel)` for every pixel centre each face where `include` holds covers;
+/// the mesh and size are validated by the caller.
 fn each_covered(
     vertices: &[Point],
     faces: &[Face],
     width: usize,
     height: usize,
+    include: impl Fn(usize) -> bool,
     mut hit: impl FnMut(usize, usize),
-) -> Result<(), RasterError> {
-    validate_size(width, height)?;
-    validate_mesh(vertices, faces)?;
+) {
     for (k, f) in faces.iter().enumerate() {
+        if !include(k) {
+            continue;
+        }
         let mut v = [
             vertices[f[0] as usize],
             vertices[f[1] as usize],
@@ -152,7 +163,6 @@ fn each_covered(
             }
         }
     }
-    Ok(())
 }
 
 /// Binary mask of the pixels whose centre is inside at least one visible face.
