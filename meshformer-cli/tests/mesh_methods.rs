@@ -567,39 +567,14 @@ fn label_images_mesh_into_tagged_regions() {
     assert!(String::from_utf8_lossy(&out.stdout).contains("4 regions"));
     // Every pixel centre lies only in faces of its own grey level's region.
     let check_regions = |path: &str| {
-        let j: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
-        let faces: Vec<[u32; 3]> = serde_json::from_value(j["faces"].clone()).unwrap();
-        let v: Vec<[f64; 2]> = serde_json::from_value(j["vertices_px"].clone()).unwrap();
-        let regions: Vec<u32> = serde_json::from_value(j["regions"].clone()).unwrap();
+        let j = read_json(path);
         let values: Vec<f64> = serde_json::from_value(j["region_values"].clone()).unwrap();
-        assert_eq!((regions.len(), values.len()), (faces.len(), 4));
+        assert_eq!(values.len(), 4);
         // Region k is the k-th smallest value: the ink-bright image (dark levels high).
         let grey_of_region = |k: u32| 255.0 * (1.0 - values[k as usize - 1]);
-        for y in 0..32u32 {
-            for x in 0..48u32 {
-                let c = [x as f64 + 0.5, y as f64 + 0.5];
-                let holding: Vec<u32> = faces
-                    .iter()
-                    .zip(&regions)
-                    .filter(|(f, _)| {
-                        let [a, b, d] = f.map(|i| v[i as usize]);
-                        let o = |p: [f64; 2], q: [f64; 2]| {
-                            (q[0] - p[0]) * (c[1] - p[1]) - (q[1] - p[1]) * (c[0] - p[0])
-                        };
-                        o(a, b) >= 0.0 && o(b, d) >= 0.0 && o(d, a) >= 0.0
-                    })
-                    .map(|(_, &r)| r)
-                    .collect();
-                assert!(!holding.is_empty(), "centre {c:?} in no face");
-                for r in holding {
-                    assert!(
-                        (grey_of_region(r) - level(x, y) as f64).abs() < 0.6,
-                        "centre {c:?}"
-                    );
-                }
-            }
-        }
+        centres_in_own_region(&j, 48, 32, &|r, x, y| {
+            (grey_of_region(r) - level(x, y) as f64).abs() < 0.6
+        });
     };
     check_regions(&p("out/labels.json"));
     // `mesh --regions` with the method and other arguments, then the input.
@@ -659,4 +634,94 @@ fn label_images_mesh_into_tagged_regions() {
         &regions("classical", &["--max-vertices", "10", "--out", &p("b")]),
         "regions need",
     );
+}
+
+fn read_json(path: &str) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// Every pixel centre of a `w × h` label mesh (its JSON) lies in some face, and `own(region,
+/// x, y)` holds for the region of every face that holds it.
+fn centres_in_own_region(
+    j: &serde_json::Value,
+    w: u32,
+    h: u32,
+    own: &dyn Fn(u32, u32, u32) -> bool,
+) {
+    let faces: Vec<[u32; 3]> = serde_json::from_value(j["faces"].clone()).unwrap();
+    let v: Vec<[f64; 2]> = serde_json::from_value(j["vertices_px"].clone()).unwrap();
+    let regions: Vec<u32> = serde_json::from_value(j["regions"].clone()).unwrap();
+    assert_eq!(regions.len(), faces.len());
+    for y in 0..h {
+        for x in 0..w {
+            let c = [x as f64 + 0.5, y as f64 + 0.5];
+            let holding: Vec<u32> = faces
+                .iter()
+                .zip(&regions)
+                .filter(|(f, _)| {
+                    let [a, b, d] = f.map(|i| v[i as usize]);
+                    let o = |p: [f64; 2], q: [f64; 2]| {
+                        (q[0] - p[0]) * (c[1] - p[1]) - (q[1] - p[1]) * (c[0] - p[0])
+                    };
+                    o(a, b) >= 0.0 && o(b, d) >= 0.0 && o(d, a) >= 0.0
+                })
+                .map(|(_, &r)| r)
+                .collect();
+            assert!(!holding.is_empty(), "centre {c:?} in no face");
+            for r in holding {
+                assert!(own(r, x, y), "centre {c:?} in a face of region {r}");
+            }
+        }
+    }
+}
+
+/// A colour label image: two colours of exactly the same luma (one grey level, one region
+/// were the picture read as grey) are two regions, each with its colour in the JSON, and
+/// both mesher methods keep every pixel centre in its own colour's faces.
+#[test]
+fn colour_label_images_keep_colours_of_one_grey_level_apart() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = |n: &str| dir.path().join(n).to_string_lossy().into_owned();
+    let (red, green, paper) = ([212, 0, 0, 255], [0, 61, 20, 255], [255, 255, 255, 255]);
+    let colour = |x: u32, y: u32| -> [u8; 4] {
+        match (x, y) {
+            (5..20, 5..25) => red,
+            (20..35, 8..22) => green,
+            _ => paper,
+        }
+    };
+    std::fs::write(p("colours.png"), png(40, 30, colour)).unwrap();
+    for method in ["classical", "refined"] {
+        let out = meshformer(&[
+            "mesh",
+            "--regions",
+            "--method",
+            method,
+            "--max-vertices",
+            "none",
+            "--format",
+            "json",
+            "--out",
+            &p(method),
+            &p("colours.png"),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(String::from_utf8_lossy(&out.stdout).contains("3 regions"));
+        let j = read_json(&p(&format!("{method}/colours.json")));
+        let colours: Vec<[u8; 4]> = serde_json::from_value(j["region_colours"].clone()).unwrap();
+        let values: Vec<f64> = serde_json::from_value(j["region_values"].clone()).unwrap();
+        assert_eq!(colours.len(), 3);
+        for c in [red, green, paper] {
+            assert!(colours.contains(&c), "{colours:?}");
+        }
+        let at = |c: [u8; 4]| colours.iter().position(|&k| k == c).unwrap();
+        assert_eq!(values[at(red)], values[at(green)], "{values:?}");
+        centres_in_own_region(&j, 40, 30, &|r, x, y| {
+            colours[r as usize - 1] == colour(x, y)
+        });
+    }
 }

@@ -62,7 +62,7 @@ pub use export::Format;
 pub use io::data::{Images, NativeImage, Split, VIEW_SIDE, load_mnist, load_native, locate_data};
 pub use mesh::eval::{EvalReport, ImageEval, evaluate, evaluate_mesh, evaluate_method};
 pub use mesh::fit::{FitConfig, fit_mesh};
-pub use mesh::methods::{MeshSettings, Method, mesh_native, mesh_regions};
+pub use mesh::methods::{MeshSettings, Method, mesh_colour_regions, mesh_native, mesh_regions};
 pub use mesh::predict::{PredictedMesh, mesh_from, predict, predict_batch, predict_images};
 pub use mesh::refined::{RefinedConfig, RefinedStats, refine_mesh, refine_regions};
 pub use model::params::{Init, Layout, ParamSpec};

@@ -287,6 +287,47 @@ fn the_encoder_view_is_part_of_the_run() {
     let end = train(&same, &mut Silent, &stop).unwrap();
     assert!(matches!(end, RunEnd::Finished { step: 2, .. }), "{end:?}");
 
+    // A 28-view model warm-starts a 56-view run: every tensor but the positional embedding
+    // is taken as it is, and the embedding keeps each channel's mean on its finer grid.
+    let coarse = tempfile::tempdir().unwrap();
+    train(&tiny(coarse.path(), 2), &mut Silent, &stop).unwrap();
+    let coarse_ck = coarse.path().join("checkpoint.safetensors");
+    let warm = tempfile::tempdir().unwrap();
+    let mut req = tiny(warm.path(), 2);
+    req.definition.view = Some(56);
+    req.definition.init_from = Some(coarse_ck.clone());
+    req.definition.lr = Some(1e-9);
+    req.length.stop_after = Some(1);
+    train(&req, &mut Silent, &stop).unwrap();
+    let (from, to) = (
+        meshformer::checkpoint::load(&coarse_ck).unwrap(),
+        meshformer::checkpoint::load(&warm.path().join("checkpoint.safetensors")).unwrap(),
+    );
+    let (a, b) = (from.model.layout().specs(), to.model.layout().specs());
+    for (sa, sb) in a.iter().zip(b) {
+        let (x, y) = (
+            &from.params[sa.offset..sa.offset + sa.len()],
+            &to.params[sb.offset..sb.offset + sb.len()],
+        );
+        if sa.name != "encoder.pos" {
+            assert_eq!(sa.shape, sb.shape, "{}", sa.name);
+            let off = x
+                .iter()
+                .zip(y)
+                .map(|(p, q)| (p - q).abs())
+                .fold(0f32, f32::max);
+            assert!(off < 1e-4, "{} moved {off}", sa.name);
+            continue;
+        }
+        assert_eq!((sb.shape[0], sb.shape[1]), (4 * sa.shape[0], sa.shape[1]));
+        let d = sa.shape[1];
+        for c in 0..d {
+            let mean = |v: &[f32]| v.iter().skip(c).step_by(d).sum::<f32>() / (v.len() / d) as f32;
+            let (mx, my) = (mean(x), mean(y));
+            assert!((mx - my).abs() < 2e-3, "channel {c}: {mx} vs {my}");
+        }
+    }
+
     let odd = tempfile::tempdir().unwrap();
     let mut req = tiny(odd.path(), 2);
     req.definition.view = Some(42);

@@ -6,7 +6,8 @@
 //!   pixel `(r, c)` centred at `(c + 0.5, r + 0.5)`), so a mesh overlays the original file;
 //!   `width`, `height` and a `frame` note beside them; `regions`, each face's region (1
 //!   for a silhouette), and for a label image's mesh `region_values`, the image value of
-//!   each region (`region_values[k − 1]` for region `k`).
+//!   each region (`region_values[k − 1]` for region `k`), and for a colour label image's
+//!   `region_colours`, each region's RGBA (empty otherwise).
 //! - SVG: the pixel frame (`viewBox="0 0 width height"`), the image under the mesh.
 //! - OBJ: a y-up frame for 3D tools — x right, y up, z = 0, in pixels, origin at the
 //!   image's bottom-left corner — faces counter-clockwise seen from +z (normal `vn 0 0 1`
@@ -130,6 +131,7 @@ pub fn to_json(mesh: &PredictedMesh, width: usize, height: usize) -> String {
         "faces": mesh.faces,
         "regions": (0..mesh.faces.len()).map(|k| mesh.region(k)).collect::<Vec<_>>(),
         "region_values": mesh.region_values,
+        "region_colours": mesh.region_colours,
     })
     .to_string()
 }

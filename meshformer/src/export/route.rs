@@ -5,7 +5,7 @@
 
 use crate::error::Error;
 use crate::export::Format;
-use crate::io::data::{NativeImage, load_idx_images, load_native};
+use crate::io::data::{NativeImage, decode_picture_colours, load_idx_images, read_file};
 use crate::io::files::write_atomic;
 use crate::mesh::methods::{MeshSettings, mesh_masked};
 use crate::mesh::predict::PredictedMesh;
@@ -23,6 +23,10 @@ pub struct MeshJob {
     pub source: PathBuf,
     /// The image at its own resolution.
     pub image: NativeImage,
+    /// A colour picture's colours (RGBA per pixel, row-major), which tell its regions apart
+    /// under `regions` ([`crate::mesh_colour_regions`]); `None` for grey pictures and IDX
+    /// images, whose values do.
+    pub colours: Option<Vec<[u8; 4]>>,
 }
 
 /// Where and how the files are written.
@@ -101,13 +105,16 @@ pub fn read_inputs(paths: &[PathBuf], limit: usize) -> Result<Vec<MeshJob>, Erro
                     name: format!("{stem}_{i}"),
                     source: path.clone(),
                     image,
+                    colours: None,
                 });
             }
         } else {
+            let (image, colours) = decode_picture_colours(path, &read_file(path)?)?;
             jobs.push(MeshJob {
                 name: stem,
                 source: path.clone(),
-                image: load_native(path)?,
+                image,
+                colours,
             });
         }
     }
@@ -137,7 +144,7 @@ pub fn read_inputs(paths: &[PathBuf], limit: usize) -> Result<Vec<MeshJob>, Erro
 ///     height: 8,
 ///     pixels: (0..96).map(|i| if (3..9).contains(&(i % 12)) && (2..6).contains(&(i / 12)) { 1.0 } else { 0.0 }).collect(),
 /// };
-/// let job = MeshJob { name: "bar".into(), source: "bar.png".into(), image: bar };
+/// let job = MeshJob { name: "bar".into(), source: "bar.png".into(), image: bar, colours: None };
 /// let dir = tempfile::tempdir().unwrap();
 /// let opts = WriteOptions::new(dir.path());
 /// let mut faces = 0;
@@ -179,7 +186,11 @@ pub fn write_meshes(
         };
         let (w, h) = (image.width, image.height);
         if settings.regions {
-            let mesh = crate::mesh::methods::mesh_regions(image, settings).map_err(in_file)?;
+            let mesh = match &j.colours {
+                Some(c) => crate::mesh::methods::mesh_colour_regions(image, c, settings),
+                None => crate::mesh::methods::mesh_regions(image, settings),
+            }
+            .map_err(in_file)?;
             let files = write_formats(&mesh, image, &formats, &path(&j.name, &Format::Json), opts)?;
             let written = Written {
                 name: j.name.clone(),

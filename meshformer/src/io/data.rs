@@ -129,7 +129,7 @@ pub fn load_pair(images: &Path, labels: &Path) -> Result<(Images, Vec<u8>), Erro
     Ok((im, lb))
 }
 
-fn read_file(path: &Path) -> Result<Vec<u8>, Error> {
+pub(crate) fn read_file(path: &Path) -> Result<Vec<u8>, Error> {
     std::fs::read(path).map_err(|e| Error::io(path, e))
 }
 
@@ -490,6 +490,16 @@ pub const PICTURE_MAX_PIXELS: u64 = 1 << 24;
 
 /// [`load_native`] on bytes already read.
 pub fn decode_native(path: &Path, bytes: &[u8]) -> Result<NativeImage, Error> {
+    Ok(decode_picture_colours(path, bytes)?.0)
+}
+
+/// [`decode_native`], and the picture's colours (RGBA, row-major) when it has any pixel
+/// whose red, green and blue differ: what tells a colour label image's regions apart where
+/// two colours have the same luma. `None` for a grey picture, whose grey levels do.
+pub fn decode_picture_colours(
+    path: &Path,
+    bytes: &[u8],
+) -> Result<(NativeImage, Option<Vec<[u8; 4]>>), Error> {
     let image_error = |e: image::ImageError| Error::Image {
         path: path.into(),
         detail: e.to_string(),
@@ -517,6 +527,10 @@ pub fn decode_native(path: &Path, bytes: &[u8]) -> Result<NativeImage, Error> {
         });
     }
     let img = reader()?.decode().map_err(image_error)?;
+    let colours = img.color().has_color().then(|| img.to_rgba8());
+    let colours = colours
+        .filter(|c| c.pixels().any(|p| p.0[0] != p.0[1] || p.0[1] != p.0[2]))
+        .map(|c| c.pixels().map(|p| p.0).collect());
     let rgba = img.to_rgba32f();
     let grey: Vec<f32> = rgba
         .pixels()
@@ -527,9 +541,10 @@ pub fn decode_native(path: &Path, bytes: &[u8]) -> Result<NativeImage, Error> {
             (a * luma + (1.0 - a)).clamp(0.0, 1.0)
         })
         .collect();
-    Ok(NativeImage {
+    let image = NativeImage {
         width: w,
         height: h,
         pixels: ink_image(&grey, w, h),
-    })
+    };
+    Ok((image, colours))
 }

@@ -151,12 +151,6 @@ pub(crate) fn mesh_geometric(
 /// # Ok::<(), meshformer::Error>(())
 /// ```
 pub fn mesh_regions(image: &NativeImage, s: &MeshSettings) -> Result<PredictedMesh, Error> {
-    if s.method == Method::Model {
-        return Err(Error::RegionsMethod {
-            method: s.method.name(),
-        });
-    }
-    let (w, h) = (image.width, image.height);
     let mut values = image.pixels.clone();
     values.sort_by(f32::total_cmp);
     values.dedup_by(|a, b| a.total_cmp(b).is_eq());
@@ -165,14 +159,75 @@ pub fn mesh_regions(image: &NativeImage, s: &MeshSettings) -> Result<PredictedMe
         .iter()
         .map(|v| values.partition_point(|u| u.total_cmp(v).is_lt()) as u32)
         .collect();
+    let mut mesh = mesh_label_grid(&labels, image.width, image.height, s)?;
+    mesh.region_values = values;
+    Ok(mesh)
+}
+
+/// [`mesh_regions`] on a colour label image: every distinct colour (`colours`, RGBA per
+/// pixel, row-major, as [`crate::io::data::decode_picture_colours`] reads them) a region,
+/// so that two colours of the same grey level stay apart. Regions are numbered by the
+/// image's value (its ink) and then by colour (RGBA as one big-endian number);
+/// `region_colours[k − 1]` is region `k`'s colour, `region_values[k − 1]` its value.
+///
+/// ```
+/// use meshformer::{MeshSettings, Method, NativeImage, mesh_colour_regions};
+/// // Red and a green of the same luma would be one grey level; as colours they are two.
+/// let (red, green, white) = ([200, 0, 0, 255], [0, 59, 0, 255], [255, 255, 255, 255]);
+/// let colours: Vec<[u8; 4]> = (0..60).map(|i| [white, red, green][(i % 10) / 4]).collect();
+/// let pixels = colours.iter().map(|_| 0.0).collect();
+/// let image = NativeImage { width: 10, height: 6, pixels };
+/// let m = mesh_colour_regions(&image, &colours, &MeshSettings::new(Method::Classical))?;
+/// assert_eq!(m.region_colours.len(), 3);
+/// assert!(m.regions.contains(&3));
+/// # Ok::<(), meshformer::Error>(())
+/// ```
+pub fn mesh_colour_regions(
+    image: &NativeImage,
+    colours: &[[u8; 4]],
+    s: &MeshSettings,
+) -> Result<PredictedMesh, Error> {
+    if colours.len() != image.pixels.len() {
+        return Err(Error::Length {
+            what: "colours",
+            got: colours.len(),
+            expected: image.pixels.len(),
+            of: "pixels of the image",
+        });
+    }
+    let key = |k: usize| (image.pixels[k], u32::from_be_bytes(colours[k]));
+    let order = |a: &(f32, u32), b: &(f32, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+    let mut keys: Vec<(f32, u32)> = (0..colours.len()).map(key).collect();
+    keys.sort_by(order);
+    keys.dedup_by(|a, b| order(a, b).is_eq());
+    let labels: Vec<u32> = (0..colours.len())
+        .map(|k| keys.partition_point(|u| order(u, &key(k)).is_lt()) as u32)
+        .collect();
+    let mut mesh = mesh_label_grid(&labels, image.width, image.height, s)?;
+    mesh.region_values = keys.iter().map(|k| k.0).collect();
+    mesh.region_colours = keys.iter().map(|k| k.1.to_be_bytes()).collect();
+    Ok(mesh)
+}
+
+/// The mesh of a grid of labels `0..k` (regions `1..=k`), faces listed by region.
+fn mesh_label_grid(
+    labels: &[u32],
+    w: usize,
+    h: usize,
+    s: &MeshSettings,
+) -> Result<PredictedMesh, Error> {
+    if s.method == Method::Model {
+        return Err(Error::RegionsMethod {
+            method: s.method.name(),
+        });
+    }
     let (points, faces, face_labels) = if s.method == Method::Refined {
         let start = s.classical.with_angle_limit(s.refined.start_angle_deg);
-        let m = contour_mesh::mesh_labels(&labels, w, h, &start)?;
-        let (v, f, _) =
-            refine_regions(&m.vertices, &m.faces, &m.labels, &labels, w, h, &s.refined)?;
+        let m = contour_mesh::mesh_labels(labels, w, h, &start)?;
+        let (v, f, _) = refine_regions(&m.vertices, &m.faces, &m.labels, labels, w, h, &s.refined)?;
         (v, f, m.labels)
     } else {
-        let m = contour_mesh::mesh_labels(&labels, w, h, &s.classical)?;
+        let m = contour_mesh::mesh_labels(labels, w, h, &s.classical)?;
         (m.vertices, m.faces, m.labels)
     };
     let mut order: Vec<usize> = (0..faces.len()).collect();
@@ -180,7 +235,6 @@ pub fn mesh_regions(image: &NativeImage, s: &MeshSettings) -> Result<PredictedMe
     let vertices = points.iter().map(|&p| pixel_to_ndc(p, w, h)).collect();
     let mut mesh = PredictedMesh::from_faces(vertices, order.iter().map(|&k| faces[k]).collect());
     mesh.regions = order.iter().map(|&k| face_labels[k] + 1).collect();
-    mesh.region_values = values;
     Ok(mesh)
 }
 

@@ -34,6 +34,10 @@ pub struct PredictedMesh {
     /// `regions`.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub region_values: Vec<f32>,
+    /// The colour (RGBA) of each region of a colour label image, with `regions`; empty
+    /// where the regions are grey levels.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub region_colours: Vec<[u8; 4]>,
 }
 
 impl PredictedMesh {
@@ -48,6 +52,7 @@ impl PredictedMesh {
             surface: Vec::new(),
             regions: Vec::new(),
             region_values: Vec::new(),
+            region_colours: Vec::new(),
         }
     }
 
@@ -209,5 +214,6 @@ fn mesh_with_faces(
         surface,
         regions: Vec::new(),
         region_values: Vec::new(),
+        region_colours: Vec::new(),
     })
 }

@@ -129,6 +129,31 @@ impl TrainConfig {
     }
 }
 
+/// The encoder's positional embedding: the one tensor whose shape follows the view.
+const POS_EMBEDDING: &str = "encoder.pos";
+
+/// Token embeddings on a `from × from` patch grid (row-major tokens, `d` channels each)
+/// resampled bilinearly to a `to × to` grid, each channel on its own.
+fn regrid_tokens(
+    src: &[f32],
+    from: usize,
+    to: usize,
+    d: usize,
+) -> Result<Vec<f32>, soft_raster::RasterError> {
+    let mut out = vec![0f32; to * to * d];
+    let mut channel = vec![0f64; from * from];
+    for c in 0..d {
+        for (k, v) in channel.iter_mut().enumerate() {
+            *v = f64::from(src[k * d + c]);
+        }
+        let up = soft_raster::resample_bilinear(&channel, from, from, to, to)?;
+        for (k, v) in up.iter().enumerate() {
+            out[k * d + c] = *v as f32;
+        }
+    }
+    Ok(out)
+}
+
 /// Statistics of one step.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct StepStats {
@@ -198,24 +223,24 @@ impl Trainer {
 
     /// A fresh run whose parameters start as those of `from` (read from `path`), for
     /// example a coarse model continued on a finer template: the architecture may differ
-    /// from `from`'s only in the template, since no parameter depends on it.
+    /// from `from`'s only in the template, since no parameter depends on it, and in the
+    /// encoder's view. A view of another side keeps the patch size, so only the positional
+    /// embedding changes shape; it is resampled bilinearly on the patch grid, each channel
+    /// on its own (the 28 view's 7 × 7 embedding becomes the 56 view's 14 × 14).
     pub fn warm_start(config: TrainConfig, from: &Checkpoint, path: &Path) -> Result<Self, Error> {
         let model = Model::new(config.model.clone());
         let bad = |detail: String| Error::Checkpoint {
             path: path.into(),
             detail,
         };
-        let (ours, theirs) = (model.layout().specs(), from.model.layout().specs());
-        if let Some((a, b)) = ours
-            .iter()
-            .zip(theirs)
-            .find(|(a, b)| a.name != b.name || a.shape != b.shape)
-        {
+        let (a, b) = (&config.model, &from.model.config);
+        if (a.heads, a.vertex_kappa, a.patch) != (b.heads, b.vertex_kappa, b.patch) {
             return Err(bad(format!(
-                "its tensor {} {:?} does not fit this run's {} {:?}",
-                b.name, b.shape, a.name, a.shape
+                "its heads, κ or patch ({}, {}, {}) differ from this run's ({}, {}, {})",
+                b.heads, b.vertex_kappa, b.patch, a.heads, a.vertex_kappa, a.patch
             )));
         }
+        let (ours, theirs) = (model.layout().specs(), from.model.layout().specs());
         if ours.len() != theirs.len() {
             return Err(bad(format!(
                 "it has {} tensors, this run's architecture {}",
@@ -223,29 +248,32 @@ impl Trainer {
                 ours.len()
             )));
         }
-        let (a, b) = (&config.model, &from.model.config);
-        if (a.heads, a.vertex_kappa, a.image, a.patch)
-            != (b.heads, b.vertex_kappa, b.image, b.patch)
-        {
-            return Err(bad(format!(
-                "its heads, κ, view or patch ({}, {}, {}, {}) differ from this run's ({}, {}, {}, {})",
-                b.heads,
-                b.vertex_kappa,
-                b.image,
-                b.patch,
-                a.heads,
-                a.vertex_kappa,
-                a.image,
-                a.patch
-            )));
+        let mut params = Vec::with_capacity(model.layout().len());
+        for (o, t) in ours.iter().zip(theirs) {
+            let src = &from.params[t.offset..t.offset + t.len()];
+            let regridded = o.name == POS_EMBEDDING && a.image != b.image;
+            if o.name != t.name || (o.shape != t.shape && !regridded) {
+                return Err(bad(format!(
+                    "its tensor {} {:?} does not fit this run's {} {:?}",
+                    t.name, t.shape, o.name, o.shape
+                )));
+            }
+            if regridded {
+                let (gb, ga) = (b.image / b.patch, a.image / a.patch);
+                let grid = regrid_tokens(src, gb, ga, o.shape[1])
+                    .map_err(|e| bad(format!("its {POS_EMBEDDING} cannot be resampled: {e}")))?;
+                params.extend(grid);
+            } else {
+                params.extend_from_slice(src);
+            }
         }
         if from.model.fourier_b != model.fourier_b {
             return Err(bad(
                 "its Fourier matrix differs from this run's (fourier_seed, fourier_sigma)".into(),
             ));
         }
-        let opt = AdamW::new(config.adamw, from.params.len());
-        Self::assemble(config, model, from.params.clone(), opt)
+        let opt = AdamW::new(config.adamw, params.len());
+        Self::assemble(config, model, params, opt)
     }
 
     fn assemble(
@@ -785,6 +813,32 @@ mod tests {
         let back = Trainer::resume(&path).unwrap();
         assert_eq!(back.sum.exps, over.sum.exps);
         assert_eq!(back.state_checksum(), over.state_checksum());
+    }
+
+    /// The positional embedding's regridding keeps a constant channel constant, is the
+    /// identity on its own grid, keeps each channel apart, and puts a ramp's values between
+    /// its neighbours' (bilinear, not nearest).
+    #[test]
+    fn regrid_tokens_resamples_each_channel_on_the_patch_grid() {
+        let (from, d) = (3, 2);
+        // Channel 0 constant 0.5, channel 1 the column index.
+        let src: Vec<f32> = (0..from * from)
+            .flat_map(|k| [0.5, (k % from) as f32])
+            .collect();
+        assert_eq!(regrid_tokens(&src, from, from, d).unwrap(), src);
+        let up = regrid_tokens(&src, from, 2 * from, d).unwrap();
+        assert_eq!(up.len(), 4 * from * from * d);
+        for (k, pair) in up.chunks(d).enumerate() {
+            assert_eq!(pair[0], 0.5, "token {k}");
+            let col = k % (2 * from);
+            let expect = ((col as f32 + 0.5) / 2.0 - 0.5).clamp(0.0, (from - 1) as f32);
+            assert!(
+                (pair[1] - expect).abs() < 1e-6,
+                "token {k}: {} vs {expect}",
+                pair[1]
+            );
+        }
+        assert!(regrid_tokens(&src, from, 0, d).is_err());
     }
 
     #[test]
