@@ -174,21 +174,46 @@ impl CentreGrid {
         })
     }
 
-    /// The indices of the centres that may lie in `[xmin, xmax] × [ymin, ymax]`, ascending
-    /// (a superset by one pixel each way; the caller applies the exact test).
-    fn within(&self, xmin: f64, xmax: f64, ymin: f64, ymax: f64, out: &mut Vec<usize>) {
+    /// Visits the indices of the centres that may lie within `margin` of the segment `ab`,
+    /// ascending (a superset; the caller applies the exact test). A centre within `margin`
+    /// has its nearest point on the part of the segment within `margin` of its row
+    /// vertically, and within `margin` of it horizontally; so each row visits the columns
+    /// of that part's extent widened by `margin`: a band along the segment rather than its
+    /// box. `reach` (a little over `margin`) absorbs the rounding of these bounds.
+    fn along(&self, a: Point, b: Point, margin: f64, mut visit: impl FnMut(usize)) {
+        let reach = margin * (1.0 + 1e-9) + 1e-6;
+        // The indices k of the centres k + 0.5 in [lo, hi], clipped to `start..start + n`.
         let span = |lo: f64, hi: f64, start: i64, n: i64| {
-            let a = (floor(lo - 0.5) - 1 - start).max(0);
-            let b = (-floor(0.5 - hi) + 1 - start).min(n - 1);
+            let a = (-floor(0.5 - lo) - start).max(0);
+            let b = (floor(hi - 0.5) - start).min(n - 1);
             (a, b)
         };
-        let (r0, r1) = span(ymin, ymax, self.row0, self.rows);
-        let (c0, c1) = span(xmin, xmax, self.col0, self.cols);
+        let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+        let (r0, r1) = span(
+            a[1].min(b[1]) - reach,
+            a[1].max(b[1]) + reach,
+            self.row0,
+            self.rows,
+        );
         for r in r0..=r1 {
+            let y = (r + self.row0) as f64 + 0.5;
+            let (x0, x1) = if ey != 0.0 {
+                let (t0, t1) = ((y - reach - a[1]) / ey, (y + reach - a[1]) / ey);
+                let (lo, hi) = (t0.min(t1).max(0.0), t0.max(t1).min(1.0));
+                if lo > hi {
+                    continue;
+                }
+                let (p, q) = (a[0] + lo * ex, a[0] + hi * ex);
+                (p.min(q), p.max(q))
+            } else {
+                (a[0].min(b[0]), a[0].max(b[0]))
+            };
+            let (c0, c1) = span(x0 - reach, x1 + reach, self.col0, self.cols);
+            let row = &self.at[(r * self.cols) as usize..][..self.cols as usize];
             for c in c0..=c1 {
-                let k = self.at[(r * self.cols + c) as usize];
+                let k = row[c as usize];
                 if k != u32::MAX {
-                    out.push(k as usize);
+                    visit(k as usize);
                 }
             }
         }
@@ -261,30 +286,24 @@ impl Clearance {
             });
         }
         let (centres, margin) = (&self.centres, self.margin);
-        let mut near = Vec::new();
         let mut total = 0.0;
         for e in edges {
             let (a, b) = (vertices[e[0] as usize], vertices[e[1] as usize]);
             let (xmin, xmax) = (a[0].min(b[0]) - margin, a[0].max(b[0]) + margin);
             let (ymin, ymax) = (a[1].min(b[1]) - margin, a[1].max(b[1]) + margin);
-            near.clear();
-            match &self.grid {
-                Some(g) => g.within(xmin, xmax, ymin, ymax, &mut near),
-                None => near.extend(0..centres.len()),
-            }
-            for &k in &near {
+            let mut term = |k: usize| {
                 let c = centres[k];
                 if c[0] < xmin || c[0] > xmax || c[1] < ymin || c[1] > ymax {
-                    continue;
+                    return;
                 }
-                // Most centres in the box are far from the segment: rule them out on the
+                // Most centres visited are far from the segment: rule them out on the
                 // squared distance, with room for its rounding, before the exact `hypot`.
                 if segment_distance_squared(a, b, c) > margin * margin * (1.0 + 1e-9) {
-                    continue;
+                    return;
                 }
                 let (d, t, p) = segment_distance(a, b, c);
                 if d >= margin {
-                    continue;
+                    return;
                 }
                 let r = (margin - d) / margin;
                 total += r * r;
@@ -298,6 +317,10 @@ impl Clearance {
                         g[e[1] as usize][k] += dp_dd * -t * u[k];
                     }
                 }
+            };
+            match &self.grid {
+                Some(g) => g.along(a, b, margin, &mut term),
+                None => (0..centres.len()).for_each(&mut term),
             }
         }
         Ok(weight * total)
@@ -341,23 +364,54 @@ mod tests {
         fn the_pixel_index_changes_no_bit(
             raw in prop::collection::vec((0.0f64..20.0, 0.0f64..20.0), 3..12),
             cells in prop::collection::btree_set((0i64..20, 0i64..20), 1..120),
-            margin in 0.05f64..1.6,
+            margin in 0.05f64..3.0,
         ) {
             let v: Vec<Point> = raw.iter().map(|&(x, y)| [x, y]).collect();
-            let edges: Vec<[u32; 2]> = (0..v.len() as u32).map(|i| [i, (i + 1) % v.len() as u32]).collect();
-            let centres: Vec<Point> = cells.iter().map(|&(r, c)| [c as f64 + 0.5, r as f64 + 0.5]).collect();
+            same_bits_as_the_plain_visit(&v, &cells, margin)?;
+        }
+
+        /// The same on vertices at half-pixel steps: on centres, on pixel edges, edges
+        /// horizontal, vertical or of length zero, and margins that reach centres exactly.
+        #[test]
+        fn the_pixel_index_changes_no_bit_on_the_grid(
+            raw in prop::collection::vec((0i32..40, 0i32..40), 3..12),
+            cells in prop::collection::btree_set((0i64..20, 0i64..20), 1..120),
+            margin in prop_oneof![Just(0.5), Just(1.0), Just(1.5), Just(2.5), 0.05f64..3.0],
+        ) {
+            let v: Vec<Point> = raw.iter().map(|&(x, y)| [x as f64 / 2.0, y as f64 / 2.0]).collect();
+            same_bits_as_the_plain_visit(&v, &cells, margin)?;
+        }
+    }
+
+    fn same_bits_as_the_plain_visit(
+        v: &[Point],
+        cells: &std::collections::BTreeSet<(i64, i64)>,
+        margin: f64,
+    ) -> Result<(), TestCaseError> {
+        {
+            let edges: Vec<[u32; 2]> = (0..v.len() as u32)
+                .map(|i| [i, (i + 1) % v.len() as u32])
+                .collect();
+            let centres: Vec<Point> = cells
+                .iter()
+                .map(|&(r, c)| [c as f64 + 0.5, r as f64 + 0.5])
+                .collect();
             prop_assert!(CentreGrid::of(&centres).is_some());
             let mut plain = centres.clone();
             plain.push([1e6 + 0.25, 1e6]);
             prop_assert!(CentreGrid::of(&plain).is_none());
             let (mut g1, mut g2) = (vec![[0.0; 2]; v.len()], vec![[0.0; 2]; v.len()]);
-            let p1 = clearance_penalty(&v, &edges, &centres, margin, 1.3, Some(&mut g1)).unwrap();
-            let p2 = clearance_penalty(&v, &edges, &plain, margin, 1.3, Some(&mut g2)).unwrap();
+            let p1 = clearance_penalty(v, &edges, &centres, margin, 1.3, Some(&mut g1)).unwrap();
+            let p2 = clearance_penalty(v, &edges, &plain, margin, 1.3, Some(&mut g2)).unwrap();
             prop_assert_eq!(p1.to_bits(), p2.to_bits());
             for (a, b) in g1.iter().zip(&g2) {
-                prop_assert_eq!([a[0].to_bits(), a[1].to_bits()], [b[0].to_bits(), b[1].to_bits()]);
+                prop_assert_eq!(
+                    [a[0].to_bits(), a[1].to_bits()],
+                    [b[0].to_bits(), b[1].to_bits()]
+                );
             }
         }
+        Ok(())
     }
 
     #[test]

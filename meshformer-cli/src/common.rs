@@ -194,11 +194,12 @@ pub struct MesherArgs {
     /// leaves its raster as it is; 0: every face with a positive score, as predicted).
     #[arg(long, default_value_t = 0)]
     min_feature: usize,
-    /// Steps of the `refined` mesher's optimisation (default: its tuned count).
+    /// Sweeps of the `refined` mesher's optimisation over the vertices (default: its tuned
+    /// count; 0: the classical mesh it starts from).
     #[arg(long)]
-    refined_steps: Option<usize>,
-    /// Replaced by --fit-steps (for `model`) and --refined-steps (for `refined`).
-    #[arg(long, hide = true, conflicts_with_all = ["fit_steps", "refined_steps"])]
+    refined_sweeps: Option<usize>,
+    /// Replaced by --fit-steps (for `model`) and --refined-sweeps (for `refined`).
+    #[arg(long, hide = true, conflicts_with_all = ["fit_steps", "refined_sweeps"])]
     refine: Option<usize>,
     /// Vertex budget of `classical` and `refined`: a number (at least 3) or `none`.
     #[arg(long, default_value = "81", value_parser = budget)]
@@ -231,19 +232,19 @@ impl MesherArgs {
                 let new = if self.method == Method::Model {
                     "--fit-steps"
                 } else {
-                    "--refined-steps"
+                    "--refined-sweeps"
                 };
                 eprintln!(
-                    "note: --refine is replaced by --fit-steps (model) and --refined-steps (refined); read as {new} {n}"
+                    "note: --refine is replaced by --fit-steps (model) and --refined-sweeps (refined); read as {new} {n}"
                 );
                 (n, Some(n))
             }
-            None => (self.fit_steps, self.refined_steps),
+            None => (self.fit_steps, self.refined_sweeps),
         };
         s.fit = s.fit.with_steps(fit);
         s.min_feature = self.min_feature;
         if let Some(n) = refined {
-            s.refined = s.refined.with_steps(n);
+            s.refined = s.refined.with_sweeps(n);
         }
         s.classical = s
             .classical

@@ -81,7 +81,7 @@ proptest! {
         let opts = contour_mesh::MeshOptions::DEFAULT.with_max_vertices(budget).with_angle_limit(30.0).with_drop_smallest(true);
         let start = contour_mesh::mesh_image(&px, w, h, &opts).unwrap();
         let mask = mesh_metrics::threshold(&img.pixels, 0.5);
-        let cfg = RefinedConfig::DEFAULT.with_steps(60);
+        let cfg = RefinedConfig::DEFAULT.with_sweeps(8);
         let (v, f, stats) = refine_mesh(&start.vertices, &start.faces, &mask, w, h, &cfg).unwrap();
         let (w0, f0) = wrong_and_folds(&start.vertices, &start.faces, &mask, w, h);
         let (w1, f1) = wrong_and_folds(&v, &f, &mask, w, h);
@@ -110,7 +110,7 @@ proptest! {
     ) {
         let img = blobs(w, h, seed);
         let mut s = MeshSettings::new(if refined { Method::Refined } else { Method::Classical });
-        s.refined = s.refined.with_steps(30);
+        s.refined = s.refined.with_sweeps(4);
         let mesh = mesh_native(&img, None, &s).unwrap();
         let json: serde_json::Value = serde_json::from_str(&to_json(&mesh, w, h)).unwrap();
         prop_assert_eq!(json["width"].as_u64(), Some(w as u64));

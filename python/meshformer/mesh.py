@@ -26,7 +26,7 @@ METHODS = ("model", "classical", "refined")
 
 def mesh_image(image, method: str = "refined", *, max_vertices: int | None = None,
                min_angle: float | None = None, max_area: float | None = None,
-               refined_steps: int | None = None, model: str | os.PathLike | None = None,
+               refined_sweeps: int | None = None, model: str | os.PathLike | None = None,
                tolerance: float | None = None, regions: bool = False,
                min_feature: int = 0) -> dict:
     """Meshes an ``(H, W)`` image with values in [0, 1] (ink ≥ 0.5).
@@ -60,14 +60,14 @@ def mesh_image(image, method: str = "refined", *, max_vertices: int | None = Non
         min_angle = _check.positive("min_angle", min_angle, allow_zero=True)
     if max_area is not None:
         max_area = _check.positive("max_area", max_area)
-    if refined_steps is not None and (not isinstance(refined_steps, (int, np.integer)) or refined_steps < 0):
-        raise ValueError(f"refined_steps must be None or an int ≥ 0, not {refined_steps!r}")
+    if refined_sweeps is not None and (not isinstance(refined_sweeps, (int, np.integer)) or refined_sweeps < 0):
+        raise ValueError(f"refined_sweeps must be None or an int ≥ 0, not {refined_sweeps!r}")
     if tolerance is not None:
         tolerance = _check.positive("tolerance", tolerance, allow_zero=True)
     if isinstance(min_feature, bool) or not isinstance(min_feature, (int, np.integer)) or min_feature < 0:
         raise ValueError(f"min_feature must be an int ≥ 0, not {min_feature!r}")
     if not isinstance(regions, bool):
         raise ValueError(f"regions must be True or False, not {regions!r}")
-    return _core.mesh_image(im, method, max_vertices, min_angle, max_area, refined_steps,
+    return _core.mesh_image(im, method, max_vertices, min_angle, max_area, refined_sweeps,
                             None if model is None else os.fspath(model), tolerance, regions,
                             min_feature)

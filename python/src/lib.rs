@@ -441,7 +441,7 @@ fn knupp_shape_backward<'py>(
 /// with `regions`, every distinct value a region, and `regions`, `region_values` instead of
 /// the metrics.
 #[pyfunction]
-#[pyo3(signature = (image, method, max_vertices=None, min_angle=None, max_area=None, refined_steps=None, model=None, tolerance=None, regions=false, min_feature=0))]
+#[pyo3(signature = (image, method, max_vertices=None, min_angle=None, max_area=None, refined_sweeps=None, model=None, tolerance=None, regions=false, min_feature=0))]
 #[allow(clippy::too_many_arguments)]
 fn mesh_image<'py>(
     py: Python<'py>,
@@ -450,7 +450,7 @@ fn mesh_image<'py>(
     max_vertices: Option<usize>,
     min_angle: Option<f64>,
     max_area: Option<f64>,
-    refined_steps: Option<usize>,
+    refined_sweeps: Option<usize>,
     model: Option<&str>,
     tolerance: Option<f64>,
     regions: bool,
@@ -474,8 +474,8 @@ fn mesh_image<'py>(
     if let Some(a) = max_area {
         s.classical = s.classical.with_max_area(a);
     }
-    if let Some(n) = refined_steps {
-        s.refined = s.refined.with_steps(n);
+    if let Some(n) = refined_sweeps {
+        s.refined = s.refined.with_sweeps(n);
     }
     if let Some(t) = tolerance {
         s.classical = s.classical.with_tolerance(t);

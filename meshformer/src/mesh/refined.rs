@@ -15,12 +15,22 @@
 //!   from every centre, so boundary vertices may slide along the silhouette but not across
 //!   a centre.
 //!
-//! Gradient: `∂L/∂x = −w_q/|F| · ∂q/∂x / q² + w_c · ∂P/∂x`. Adam steps with a
-//! cosine-decayed rate. A step is taken only if no face inverts, no more centres disagree
-//! with the threshold than at the start and no centre is covered twice (contour-mesh's
-//! `CentreCoverage`, which rechecks only the centres the boundary's edges swept); otherwise it is halved, up to six times, then skipped. Every few
-//! steps, interior edges are flipped where that raises the worse shape of their two faces
-//! (contour-mesh's `flip_for_quality`, which leaves the covered region unchanged).
+//! Gradient: `∂L/∂x = −w_q/|F| · ∂q/∂x / q² + w_c · ∂P/∂x`.
+//!
+//! **Vertex sweeps** (Gauss–Seidel descent). Each sweep flips interior edges where that
+//! raises the worse shape of their two faces (contour-mesh's `flip_for_quality`, which
+//! leaves the covered region unchanged), then visits the vertices in order. A vertex moves
+//! along its own gradient — `L` restricted to its star's faces and its own boundary edges,
+//! the only terms it changes — by a step length of its own: `step` pixels at first, ×1.5
+//! (at most 2 px) after a taken move, halved after a refused one, up to four tries. A move
+//! is taken if it lowers that local loss, inverts no face of its star (shape ≤ 1e-3) and,
+//! for a vertex on a tracked boundary, passes the step test: no more centres disagree with
+//! the threshold than at the start and no centre is covered twice (contour-mesh's
+//! `CentreCoverage`, which rechecks only the centres the moved edges swept). An interior
+//! vertex needs no coverage test: with no face inverted, the count of faces over a centre
+//! is the boundary's winding number, which it does not change. A move costs its star, not
+//! the mesh, so a sweep costs what one global step would, and converges in a few sweeps
+//! where the global descent took 150 steps.
 //!
 //! **Why not the soft silhouette.** Rendering the faces with the soft rasterizer and
 //! comparing with the image was the first loss tried: the soft union of two faces is
@@ -34,7 +44,6 @@
 //! The result is the state with the smallest quality term seen.
 
 use crate::error::Error;
-use crate::optim::Adam;
 use contour_mesh::{
     CentreCoverage, Clearance, Face, boundary_edges, flip_for_quality, flip_within_regions,
     interface_edges, shape_signed,
@@ -45,19 +54,18 @@ use mesh_metrics::knupp_shape_grad;
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[non_exhaustive]
 pub struct RefinedConfig {
-    /// Adam steps.
-    pub steps: usize,
-    /// Peak step length in pixels (Adam's rate), decayed by a cosine to a tenth.
-    pub lr: f64,
+    /// Sweeps over the vertices (module docs).
+    pub sweeps: usize,
+    /// Each vertex's first step length, in pixels.
+    pub step: f64,
     /// Clearance `m` between the boundary and the pixel centres, in pixels.
     pub margin: f64,
     /// Weight `w_c` of the clearance term.
     pub clearance_weight: f64,
     /// Weight `w_q` of the quality term.
     pub quality_weight: f64,
-    /// Steps between edge-flip passes (and between updates of the centres near the
-    /// boundary).
-    pub flip_every: usize,
+    /// Whether each sweep starts with an edge-flip pass.
+    pub flips: bool,
     /// Angle limit of the classical mesh the optimisation starts from (degrees): higher
     /// than the classical method's 20°, since the optimisation repairs what it leaves.
     pub start_angle_deg: f64,
@@ -71,19 +79,19 @@ pub struct RefinedConfig {
 impl RefinedConfig {
     /// The tuned defaults (docs/performance.md has the sweep).
     pub const DEFAULT: RefinedConfig = RefinedConfig {
-        steps: 150,
-        lr: 0.05,
+        sweeps: 8,
+        step: 0.25,
         margin: 0.15,
         clearance_weight: 0.3,
         quality_weight: 1.0,
-        flip_every: 10,
+        flips: true,
         start_angle_deg: 30.0,
         start_boundary_share: 0.65,
     };
 
-    /// With another number of steps.
-    pub fn with_steps(mut self, steps: usize) -> Self {
-        self.steps = steps;
+    /// With another number of sweeps.
+    pub fn with_sweeps(mut self, sweeps: usize) -> Self {
+        self.sweeps = sweeps;
         self
     }
 }
@@ -100,8 +108,8 @@ pub struct RefinedStats {
     /// Centres on the wrong side at the start (and, by the guarantee, at most that many in
     /// the result).
     pub start_mismatch: usize,
-    /// Steps taken (not skipped).
-    pub steps_taken: usize,
+    /// Vertex moves taken.
+    pub moves: usize,
     /// Edge flips in all.
     pub flips: usize,
     /// Quality term `mean (1/q − 1)` at the start and in the result.
@@ -110,24 +118,13 @@ pub struct RefinedStats {
     pub quality_end: f64,
 }
 
-/// Quality term `mean_f (1/q_f − 1)`; `w` times its gradient added into `grad` when given.
-fn quality(x: &[[f64; 2]], faces: &[Face], weight: f64, grad: Option<&mut [[f64; 2]]>) -> f64 {
-    let n = faces.len().max(1) as f64;
-    let mut total = 0.0;
-    let mut grad = grad;
-    for f in faces {
-        let (q, dq) = knupp_shape_grad(f.map(|i| x[i as usize]));
-        let q = q.max(1e-9);
-        total += 1.0 / q - 1.0;
-        if let Some(g) = grad.as_deref_mut() {
-            let s = -weight / (n * q * q);
-            for k in 0..3 {
-                g[f[k] as usize][0] += s * dq[k][0];
-                g[f[k] as usize][1] += s * dq[k][1];
-            }
-        }
-    }
-    total / n
+/// Quality term `mean_f (1/q_f − 1)`.
+fn quality(x: &[[f64; 2]], faces: &[Face]) -> f64 {
+    let total: f64 = faces
+        .iter()
+        .map(|f| 1.0 / mesh_metrics::knupp_shape(f.map(|i| x[i as usize])).max(1e-9) - 1.0)
+        .sum();
+    total / faces.len().max(1) as f64
 }
 
 /// Pixel centres (pixel frame) within `reach` of a boundary edge's bounding box.
@@ -288,101 +285,270 @@ fn refine_covered(
     let mut faces = faces.to_vec();
     let start_mismatch: usize = cover.iter().map(CentreCoverage::wrong).sum();
     let start_folds: usize = cover.iter().map(CentreCoverage::folds).sum();
-    let q0 = quality(&x, &faces, 1.0, None);
+    let q0 = quality(&x, &faces);
     let mut stats = RefinedStats {
         start_mismatch,
         quality_start: q0,
         quality_end: q0,
         ..RefinedStats::default()
     };
-    if faces.is_empty() || cfg.steps == 0 {
+    if faces.is_empty() || cfg.sweeps == 0 {
         return Ok((x, faces, stats));
     }
-    let n = x.len();
-    let mut adam = Adam::new(2 * n);
     let mut best = (q0, x.clone(), faces.clone());
-    let (mut g, mut dir) = (vec![0.0; 2 * n], vec![0.0; 2 * n]);
-    let mut grad = vec![[0.0; 2]; n];
-    let mut near = Clearance::new(&[], cfg.margin)?;
     // Flips inside regions only, when there are regions; they keep face indices, so the
     // labels stay with their faces.
     let flip = |x: &[[f64; 2]], faces: &mut [Face]| match labels {
         Some(l) => flip_within_regions(x, faces, l),
         None => flip_for_quality(x, faces),
     };
-    for step in 0..cfg.steps {
-        if step % cfg.flip_every.max(1) == 0 {
-            if cfg.flip_every > 0 {
-                stats.flips += flip(&x, &mut faces)?;
-            }
-            near = Clearance::new(
-                &centres_near(&x, edges, cfg.margin + 1.5, width, height),
-                cfg.margin,
-            )?;
+    let mut descent = VertexDescent::new(x.len(), edges, cfg.step);
+    for _ in 0..cfg.sweeps {
+        if cfg.flips {
+            stats.flips += flip(&x, &mut faces)?;
         }
-        grad.fill([0.0; 2]);
-        // The state this step starts from (the last step's result, flipped) competes for
-        // the best, its quality a by-product of the gradient.
-        let q = quality(&x, &faces, cfg.quality_weight, Some(&mut grad));
+        // The centres the clearance can reach within a sweep's moves (2 px at most each).
+        let near = Clearance::new(
+            &centres_near(&x, edges, cfg.margin + 1.5, width, height),
+            cfg.margin,
+        )?;
+        descent.set_faces(&faces);
+        stats.moves += descent.sweep(
+            &mut x,
+            &faces,
+            &mut cover,
+            &near,
+            &pinned,
+            [width, height],
+            (start_mismatch, start_folds),
+            cfg,
+        )?;
+        let q = quality(&x, &faces);
         if q < best.0 {
             best = (q, x.clone(), faces.clone());
         }
-        near.penalty(&x, edges, cfg.clearance_weight, Some(&mut grad))?;
-        for i in 0..n {
-            g[2 * i] = grad[i][0];
-            g[2 * i + 1] = grad[i][1];
-        }
-        adam.direction(&g, &mut dir);
-        let progress = step as f64 / cfg.steps as f64;
-        let mut lr = cfg.lr * (0.1 + 0.45 * (1.0 + (std::f64::consts::PI * progress).cos()));
-        for _ in 0..6 {
-            let proposal: Vec<[f64; 2]> = (0..n)
-                .map(|i| {
-                    let step = |k: usize, side: f64| {
-                        if pinned[i][k] {
-                            x[i][k]
-                        } else {
-                            (x[i][k] - lr * dir[2 * i + k]).clamp(0.0, side)
-                        }
-                    };
-                    [step(0, width as f64), step(1, height as f64)]
-                })
-                .collect();
-            let inverted = faces.iter().any(|f| {
-                shape_signed(
-                    proposal[f[0] as usize],
-                    proposal[f[1] as usize],
-                    proposal[f[2] as usize],
-                ) <= 1e-3
-            });
-            if !inverted {
-                let (wrong, folds) = cover
-                    .iter_mut()
-                    .map(|c| c.propose(&x, &proposal))
-                    .fold((0, 0), |(w, f), (a, b)| (w + a, f + b));
-                if wrong <= start_mismatch && folds <= start_folds {
-                    cover.iter_mut().for_each(CentreCoverage::accept);
-                    x = proposal;
-                    stats.steps_taken += 1;
-                    break;
-                }
-            }
-            lr *= 0.5;
-        }
-    }
-    let q = quality(&x, &faces, 1.0, None);
-    if q < best.0 {
-        best = (q, x.clone(), faces.clone());
     }
     // Flips after the last motion, kept if they help (they never change the coverage).
     let mut last = best.2.clone();
     flip(&best.1, &mut last)?;
-    let q = quality(&best.1, &last, 1.0, None);
+    let q = quality(&best.1, &last);
     if q < best.0 {
         best = (q, best.1, last);
     }
     stats.quality_end = best.0;
     Ok((best.1, best.2, stats))
+}
+
+/// Vertex-by-vertex descent on the loss of the module docs (Gauss–Seidel): each vertex
+/// in turn moves along its own gradient, over only its star's faces and its own boundary
+/// edges, by a step length of its own that grows after a taken move and halves after a
+/// refused one. A move is taken when it lowers the vertex's share of the loss, inverts no
+/// face of its star and, for a vertex on a tracked boundary, passes the step test.
+struct VertexDescent {
+    /// Faces of each vertex's star (CSR over `star_at`).
+    star: Vec<u32>,
+    star_at: Vec<usize>,
+    /// Boundary edges of each vertex (CSR over `edges_at`), as `[u32; 2]`.
+    own_edges: Vec<[u32; 2]>,
+    edges_at: Vec<usize>,
+    /// Each vertex's step length in pixels.
+    step: Vec<f64>,
+    trial: Vec<[f64; 2]>,
+    grad: Vec<[f64; 2]>,
+}
+
+impl VertexDescent {
+    fn new(n: usize, edges: &[[u32; 2]], step: f64) -> Self {
+        let mut count = vec![0usize; n + 1];
+        for e in edges {
+            count[e[0] as usize + 1] += 1;
+            count[e[1] as usize + 1] += 1;
+        }
+        for k in 0..n {
+            count[k + 1] += count[k];
+        }
+        let mut fill = count.clone();
+        let mut own_edges = vec![[0u32; 2]; count[n]];
+        for e in edges {
+            for v in e {
+                own_edges[fill[*v as usize]] = *e;
+                fill[*v as usize] += 1;
+            }
+        }
+        VertexDescent {
+            star: Vec::new(),
+            star_at: Vec::new(),
+            own_edges,
+            edges_at: count,
+            step: vec![step; n],
+            trial: Vec::new(),
+            grad: vec![[0.0; 2]; n],
+        }
+    }
+
+    fn set_faces(&mut self, faces: &[Face]) {
+        let n = self.step.len();
+        let mut count = vec![0usize; n + 1];
+        for f in faces {
+            for v in f {
+                count[*v as usize + 1] += 1;
+            }
+        }
+        for k in 0..n {
+            count[k + 1] += count[k];
+        }
+        let mut fill = count.clone();
+        self.star = vec![0; count[n]];
+        for (k, f) in faces.iter().enumerate() {
+            for v in f {
+                self.star[fill[*v as usize]] = k as u32;
+                fill[*v as usize] += 1;
+            }
+        }
+        self.star_at = count;
+    }
+
+    /// One pass over the vertices; returns the moves taken.
+    #[allow(clippy::too_many_arguments)]
+    fn sweep(
+        &mut self,
+        x: &mut [[f64; 2]],
+        faces: &[Face],
+        cover: &mut [CentreCoverage],
+        near: &Clearance,
+        pinned: &[[bool; 2]],
+        [width, height]: [usize; 2],
+        (max_wrong, max_folds): (usize, usize),
+        cfg: &RefinedConfig,
+    ) -> Result<usize, Error> {
+        let scale = cfg.quality_weight / faces.len().max(1) as f64;
+        let mut taken = 0;
+        self.trial.clear();
+        self.trial.extend_from_slice(x);
+        for i in 0..x.len() {
+            if pinned[i] == [true, true] || self.star_at[i] == self.star_at[i + 1] {
+                continue;
+            }
+            let star = &self.star[self.star_at[i]..self.star_at[i + 1]];
+            let own = &self.own_edges[self.edges_at[i]..self.edges_at[i + 1]];
+            let Some((l0, mut g)) = vertex_loss(
+                i,
+                x,
+                faces,
+                star,
+                own,
+                near,
+                cfg,
+                scale,
+                Some(&mut self.grad),
+            )?
+            else {
+                continue;
+            };
+            for k in 0..2 {
+                if pinned[i][k] {
+                    g[k] = 0.0;
+                }
+            }
+            let norm = g[0].hypot(g[1]);
+            if !norm.is_finite() || norm <= 0.0 {
+                continue;
+            }
+            let on_boundary = !own.is_empty();
+            let mut s = self.step[i];
+            let mut moved = false;
+            for _ in 0..4 {
+                let p = [
+                    (x[i][0] - s * g[0] / norm).clamp(0.0, width as f64),
+                    (x[i][1] - s * g[1] / norm).clamp(0.0, height as f64),
+                ];
+                self.trial[i] = p;
+                let better =
+                    match vertex_loss(i, &self.trial, faces, star, own, near, cfg, scale, None)? {
+                        Some((l, _)) => l < l0,
+                        None => false,
+                    };
+                let fits = better
+                    && (!on_boundary || {
+                        let (wrong, folds) = cover
+                            .iter_mut()
+                            .map(|c| c.propose(x, &self.trial))
+                            .fold((0, 0), |(w, f), (a, b)| (w + a, f + b));
+                        wrong <= max_wrong && folds <= max_folds
+                    });
+                if fits {
+                    if on_boundary {
+                        cover.iter_mut().for_each(CentreCoverage::accept);
+                    }
+                    x[i] = p;
+                    moved = true;
+                    break;
+                }
+                if on_boundary {
+                    cover.iter_mut().for_each(CentreCoverage::reject);
+                }
+                self.trial[i] = x[i];
+                s *= 0.5;
+            }
+            if moved {
+                taken += 1;
+                self.step[i] = (s * 1.5).min(2.0);
+            } else {
+                self.step[i] = s;
+            }
+        }
+        Ok(taken)
+    }
+}
+
+/// Vertex `i`'s share of the loss at `x` (its star's faces, `scale / q` each, and the
+/// clearance of its own boundary edges), with its gradient when `grad` is given (scratch
+/// of one entry per vertex); `None` when a face of its star is inverted.
+#[allow(clippy::too_many_arguments)]
+fn vertex_loss(
+    i: usize,
+    x: &[[f64; 2]],
+    faces: &[Face],
+    star: &[u32],
+    own: &[[u32; 2]],
+    near: &Clearance,
+    cfg: &RefinedConfig,
+    scale: f64,
+    grad: Option<&mut [[f64; 2]]>,
+) -> Result<Option<(f64, [f64; 2])>, Error> {
+    let mut total = 0.0;
+    let mut g = [0.0; 2];
+    for &k in star {
+        let f = faces[k as usize];
+        let t = f.map(|v| x[v as usize]);
+        if shape_signed(t[0], t[1], t[2]) <= 1e-3 {
+            return Ok(None);
+        }
+        let (q, dq) = knupp_shape_grad(t);
+        let q = q.max(1e-9);
+        total += scale / q;
+        if grad.is_some() {
+            let corner = f.iter().position(|&v| v as usize == i).unwrap_or(0);
+            let s = -scale / (q * q);
+            g[0] += s * dq[corner][0];
+            g[1] += s * dq[corner][1];
+        }
+    }
+    if !own.is_empty() {
+        match grad {
+            Some(gr) => {
+                for e in own {
+                    gr[e[0] as usize] = [0.0; 2];
+                    gr[e[1] as usize] = [0.0; 2];
+                }
+                total += near.penalty(x, own, cfg.clearance_weight, Some(&mut *gr))?;
+                g[0] += gr[i][0];
+                g[1] += gr[i][1];
+            }
+            None => total += near.penalty(x, own, cfg.clearance_weight, None)?,
+        }
+    }
+    Ok(Some((total, g)))
 }
 
 #[cfg(test)]
@@ -411,41 +577,71 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(64))]
 
-        /// The value is `mean(1/q − 1)` by mesh-metrics' own shape, and the gradient (`w`
-        /// times the value's) matches central differences (f64, h = 1e-6; tolerance
-        /// 1e-6 · (1 + |g|): the truncation error h²·|∂³L| of well-shaped faces and the
-        /// rounding ε/h).
+        /// The quality term is `mean(1/q − 1)` by mesh-metrics' own shape.
         #[test]
-        fn quality_term_and_its_gradient(
+        fn quality_term_is_the_mean_condition_number_less_one(
             rs in proptest::collection::vec(1.0f64..4.0, 3..9),
-            cx in 4.8f64..5.2, cy in 4.8f64..5.2, w in 0.1f64..3.0,
+            cx in 4.8f64..5.2, cy in 4.8f64..5.2,
         ) {
             let (x, faces) = fan(&rs, [cx, cy]);
             let want = faces.iter()
                 .map(|f| 1.0 / mesh_metrics::knupp_shape(f.map(|i| x[i as usize])) - 1.0)
                 .sum::<f64>() / faces.len() as f64;
-            let mut g = vec![[0.0; 2]; x.len()];
-            let got = quality(&x, &faces, w, Some(&mut g));
+            let got = quality(&x, &faces);
             prop_assert!((got - want).abs() <= 1e-12 * (1.0 + want.abs()), "{got} vs {want}");
-            prop_assert_eq!(quality(&x, &faces, w, None), got);
-            let h = 1e-6;
-            for i in 0..x.len() {
+        }
+
+        /// A vertex's share of the loss is `scale · Σ_star 1/q` plus the clearance of its
+        /// own boundary edges, and its gradient matches central differences (f64, h = 1e-6;
+        /// tolerance 1e-6 · (1 + |g|)), for the centre of a fan (star only) and for a rim
+        /// vertex (its two rim edges held off pixel centres at margin 0.6).
+        #[test]
+        fn vertex_loss_and_its_gradient(
+            rs in proptest::collection::vec(1.0f64..4.0, 3..9),
+            cx in 4.8f64..5.2, cy in 4.8f64..5.2, scale in 0.1f64..3.0,
+            shift in 0.0f64..1.0,
+        ) {
+            let (mut x, faces) = fan(&rs, [cx, cy]);
+            for p in &mut x {
+                p[0] += shift;
+            }
+            let n = x.len();
+            let centres: Vec<[f64; 2]> = (0..144).map(|k| [(k % 12) as f64 + 0.5, (k / 12) as f64 + 0.5]).collect();
+            let cfg = RefinedConfig::DEFAULT;
+            let near = Clearance::new(&centres, 0.6).unwrap();
+            for i in [0, 1 + rs.len() / 2] {
+                let star: Vec<u32> = (0..faces.len() as u32)
+                    .filter(|&k| faces[k as usize].contains(&(i as u32)))
+                    .collect();
+                let own: Vec<[u32; 2]> = if i == 0 {
+                    Vec::new()
+                } else {
+                    let prev = if i == 1 { n - 1 } else { i - 1 };
+                    let next = if i == n - 1 { 1 } else { i + 1 };
+                    vec![[prev as u32, i as u32], [i as u32, next as u32]]
+                };
+                let loss = |x: &[[f64; 2]]| {
+                    vertex_loss(i, x, &faces, &star, &own, &near, &cfg, scale, None).unwrap().unwrap().0
+                };
+                let mut scratch = vec![[0.0; 2]; n];
+                let (value, g) = vertex_loss(i, &x, &faces, &star, &own, &near, &cfg, scale, Some(&mut scratch))
+                    .unwrap()
+                    .unwrap();
+                let direct = star.iter()
+                    .map(|&k| scale / mesh_metrics::knupp_shape(faces[k as usize].map(|v| x[v as usize])))
+                    .sum::<f64>()
+                    + contour_mesh::clearance_penalty(&x, &own, &centres, 0.6, cfg.clearance_weight, None).unwrap();
+                prop_assert!((value - direct).abs() <= 1e-12 * (1.0 + direct.abs()), "{value} vs {direct}");
+                prop_assert_eq!(loss(&x), value);
+                let h = 1e-6;
                 for c in 0..2 {
                     let (mut xp, mut xm) = (x.clone(), x.clone());
                     xp[i][c] += h;
                     xm[i][c] -= h;
-                    // The gradient is the weighted term's.
-                    let fd = w * (quality(&xp, &faces, w, None) - quality(&xm, &faces, w, None)) / (2.0 * h);
-                    prop_assert!((g[i][c] - fd).abs() <= 1e-6 * (1.0 + fd.abs()),
-                        "vertex {i}.{c}: {} vs {fd}", g[i][c]);
+                    let fd = (loss(&xp) - loss(&xm)) / (2.0 * h);
+                    prop_assert!((g[c] - fd).abs() <= 1e-6 * (1.0 + fd.abs()),
+                        "vertex {i}.{c}: {} vs {fd}", g[c]);
                 }
-            }
-            // The gradient adds into what is there.
-            let mut twice = g.clone();
-            quality(&x, &faces, w, Some(&mut twice));
-            for (a, b) in twice.iter().zip(&g) {
-                prop_assert!((a[0] - 2.0 * b[0]).abs() <= 1e-12 * (1.0 + b[0].abs()));
-                prop_assert!((a[1] - 2.0 * b[1]).abs() <= 1e-12 * (1.0 + b[1].abs()));
             }
         }
     }
@@ -495,18 +691,20 @@ mod tests {
         let (v, f, mask) = ring_mesh(28);
         let cfg = RefinedConfig::DEFAULT;
         let (v1, f1, st) = refine_mesh(&v, &f, &mask, 28, 28, &cfg).unwrap();
-        assert_eq!(st.quality_start, quality(&v, &f, 1.0, None));
-        assert_eq!(st.quality_end, quality(&v1, &f1, 1.0, None));
+        assert_eq!(st.quality_start, quality(&v, &f));
+        assert_eq!(st.quality_end, quality(&v1, &f1));
         assert!(
             st.quality_end < 0.8 * st.quality_start,
             "quality term {} → {}",
             st.quality_start,
             st.quality_end
         );
+        // Most vertices move in most sweeps.
         assert!(
-            st.steps_taken > cfg.steps / 2,
-            "{} steps taken",
-            st.steps_taken
+            st.moves > cfg.sweeps * v.len() / 2,
+            "{} moves of {} vertices",
+            st.moves,
+            v.len()
         );
         assert!(st.flips > 0);
         assert_eq!((v1.len(), f1.len()), (v.len(), f.len()));
@@ -518,17 +716,17 @@ mod tests {
             28,
             28,
             &RefinedConfig {
-                flip_every: 0,
+                flips: false,
                 ..cfg
             },
         )
         .unwrap();
         assert_eq!(still.flips, 0);
         assert!(still.quality_end < st.quality_start);
-        // No steps: the start, untouched.
-        let (v0, f0, none) = refine_mesh(&v, &f, &mask, 28, 28, &cfg.with_steps(0)).unwrap();
+        // No sweeps: the start, untouched.
+        let (v0, f0, none) = refine_mesh(&v, &f, &mask, 28, 28, &cfg.with_sweeps(0)).unwrap();
         assert_eq!((v0, f0), (v.clone(), f.clone()));
-        assert_eq!((none.steps_taken, none.flips), (0, 0));
+        assert_eq!((none.moves, none.flips), (0, 0));
         assert_eq!(none.quality_end, none.quality_start);
     }
 
@@ -552,13 +750,10 @@ mod tests {
             .with_max_vertices(contour_mesh::MeshOptions::NO_BUDGET)
             .with_angle_limit(0.0);
         let m = contour_mesh::mesh_labels(&labels, w, h, &opts).unwrap();
-        let cfg = RefinedConfig::DEFAULT.with_steps(60);
+        let cfg = RefinedConfig::DEFAULT.with_sweeps(4);
         let (v, f, st) =
             refine_regions(&m.vertices, &m.faces, &m.labels, &labels, w, h, &cfg).unwrap();
-        assert!(
-            st.steps_taken > 0 && st.quality_end < st.quality_start,
-            "{st:?}"
-        );
+        assert!(st.moves > 0 && st.quality_end < st.quality_start, "{st:?}");
         let refined = contour_mesh::LabelMesh {
             vertices: v,
             faces: f,
@@ -597,9 +792,9 @@ mod tests {
     }
 
     #[test]
-    fn with_steps_changes_the_steps_only() {
-        let c = RefinedConfig::DEFAULT.with_steps(7);
-        assert_eq!(c.steps, 7);
-        assert_eq!(RefinedConfig { steps: 150, ..c }, RefinedConfig::DEFAULT);
+    fn with_sweeps_changes_the_sweeps_only() {
+        let c = RefinedConfig::DEFAULT.with_sweeps(7);
+        assert_eq!(c.sweeps, 7);
+        assert_eq!(RefinedConfig { sweeps: 8, ..c }, RefinedConfig::DEFAULT);
     }
 }
