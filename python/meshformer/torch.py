@@ -20,6 +20,7 @@ torch.Size([1, 3, 2])
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -35,7 +36,9 @@ def _np(t: Tensor, name: str):
         raise TypeError(f"{name} must be a torch.Tensor, not {type(t).__name__}")
     if t.device.type != "cpu":
         raise ValueError(f"{name} is on {t.device}: meshformer's ops run on the CPU (move it with .cpu())")
-    return t.detach().contiguous().numpy()
+    # numpy makes a strided tensor (an expanded target) contiguous: a torch copy would run
+    # on torch's OpenMP threads, which then spin on the cores the Rust kernels need next.
+    return np.ascontiguousarray(t.detach().numpy())
 
 
 def _out(a, like: Tensor) -> Tensor:
