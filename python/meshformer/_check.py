@@ -25,9 +25,9 @@ def floats(name: str, x, ndim: int | None, last: int | None = None) -> np.ndarra
     if last is not None and x.shape[-1] != last:
         raise ValueError(f"{name} must have {last} values in its last axis, not shape {x.shape}")
     x = np.ascontiguousarray(x, dtype=np.float64)
-    bad = ~np.isfinite(x)
-    if bad.any():
-        at = tuple(int(i) for i in np.argwhere(bad)[0])
+    # One pass and one temporary decide; only a bad array pays for finding where.
+    if not np.isfinite(x).all():
+        at = tuple(int(i) for i in np.argwhere(~np.isfinite(x))[0])
         raise ValueError(f"{name} holds {x[at]} at index {at}: every value must be finite")
     return x
 

@@ -42,18 +42,34 @@ def mesh_image(image, method: str = "refined", *, max_vertices: int | None = Non
     no pixel shows).
     With ``regions``, every distinct value of the image is a region (a label image; the
     classical and refined methods): the dict holds ``regions`` (each face's, from 1) and
-    ``region_values`` (region k's value at k − 1) instead of the metrics.
+    ``region_values`` (region k's value at k − 1) instead of the metrics. A colour label
+    image is an ``(H, W, 3)`` or ``(H, W, 4)`` uint8 array (RGB or RGBA, as a picture file
+    holds it): every distinct colour is a region, two colours of one grey level too,
+    ordered by their ink and then their RGBA, and ``region_colours`` ``(K, 4)`` gives each
+    region's colour.
+
+    >>> rgb = np.full((10, 12, 3), 255, np.uint8)
+    >>> rgb[2:8, 2:6] = (212, 0, 0); rgb[2:8, 6:10] = (0, 61, 20)  # one grey level
+    >>> m = mesh_image(rgb, "classical", regions=True)
+    >>> m["region_colours"].tolist()
+    [[255, 255, 255, 255], [0, 61, 20, 255], [212, 0, 0, 255]]
 
     >>> labels = np.zeros((12, 16)); labels[:, 8:] = 0.5; labels[4:8, 2:6] = 1.0
     >>> m = mesh_image(labels, "classical", regions=True)
     >>> sorted(set(m["regions"].tolist())), m["region_values"].tolist()
     ([1, 2, 3], [0.0, 0.5, 1.0])
     """
-    im = _check.floats("image", image, 2)
+    colours = None
+    if isinstance(image, np.ndarray) and image.ndim == 3:
+        colours = _colours(image, regions)
+        im = None
+    else:
+        im = _check.floats("image", image, 2)
+    shape = (colours if im is None else im).shape
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, not {method!r}")
-    if min(im.shape) < 1:
-        raise ValueError(f"image must have at least one pixel, not shape {im.shape}")
+    if min(shape[:2]) < 1:
+        raise ValueError(f"image must have at least one pixel, not shape {shape}")
     if max_vertices is not None and (not isinstance(max_vertices, (int, np.integer)) or max_vertices < 3):
         raise ValueError(f"max_vertices must be None or an int ≥ 3, not {max_vertices!r}")
     if min_angle is not None:
@@ -70,4 +86,17 @@ def mesh_image(image, method: str = "refined", *, max_vertices: int | None = Non
         raise ValueError(f"regions must be True or False, not {regions!r}")
     return _core.mesh_image(im, method, max_vertices, min_angle, max_area, refined_sweeps,
                             None if model is None else os.fspath(model), tolerance, regions,
-                            min_feature)
+                            min_feature, colours)
+
+
+def _colours(image: np.ndarray, regions) -> np.ndarray:
+    """A colour label image as contiguous (H, W, 4) uint8 RGBA."""
+    if regions is not True:
+        raise ValueError(f"a colour image (shape {image.shape}) is a label image: pass regions=True")
+    if image.dtype != np.uint8:
+        raise TypeError(f"a colour image must be uint8 (as a picture file holds it), not {image.dtype}")
+    if image.shape[2] not in (3, 4):
+        raise ValueError(f"a colour image must be (H, W, 3) or (H, W, 4), not shape {image.shape}")
+    if image.shape[2] == 3:
+        image = np.concatenate([image, np.full(image.shape[:2] + (1,), 255, np.uint8)], axis=2)
+    return np.ascontiguousarray(image)

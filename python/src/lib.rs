@@ -439,13 +439,14 @@ fn knupp_shape_backward<'py>(
 /// A mesh of an (H, W) image in [0, 1] with `method` ("model", "classical", "refined"): a
 /// dict of `vertices` (NDC), `vertices_px`, `faces` and the metrics the command line reports;
 /// with `regions`, every distinct value a region, and `regions`, `region_values` instead of
-/// the metrics.
+/// the metrics. `colours` (H, W, 4) RGBA in place of the image: a colour label image, every
+/// distinct colour a region, with `region_colours`.
 #[pyfunction]
-#[pyo3(signature = (image, method, max_vertices=None, min_angle=None, max_area=None, refined_sweeps=None, model=None, tolerance=None, regions=false, min_feature=0))]
+#[pyo3(signature = (image, method, max_vertices=None, min_angle=None, max_area=None, refined_sweeps=None, model=None, tolerance=None, regions=false, min_feature=0, colours=None))]
 #[allow(clippy::too_many_arguments)]
 fn mesh_image<'py>(
     py: Python<'py>,
-    image: PyReadonlyArray2<'py, f64>,
+    image: Option<PyReadonlyArray2<'py, f64>>,
     method: &str,
     max_vertices: Option<usize>,
     min_angle: Option<f64>,
@@ -455,14 +456,40 @@ fn mesh_image<'py>(
     tolerance: Option<f64>,
     regions: bool,
     min_feature: usize,
+    colours: Option<PyReadonlyArray3<'py, u8>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let im = image.as_array();
-    let (height, width) = (im.shape()[0], im.shape()[1]);
-    let native = NativeImage {
-        width,
-        height,
-        pixels: im.iter().map(|&v| v as f32).collect(),
+    let (native, rgba) = match (image, colours) {
+        (Some(image), None) => {
+            let im = image.as_array();
+            let (height, width) = (im.shape()[0], im.shape()[1]);
+            let native = NativeImage {
+                width,
+                height,
+                pixels: im.iter().map(|&v| v as f32).collect(),
+            };
+            (native, None)
+        }
+        (None, Some(c)) => {
+            let c = c.as_array();
+            let (height, width) = (c.shape()[0], c.shape()[1]);
+            if c.shape()[2] != 4 {
+                return Err(value_error(format!(
+                    "colours must be (H, W, 4), not {:?}",
+                    c.shape()
+                )));
+            }
+            let rgba: Vec<[u8; 4]> = c
+                .rows()
+                .into_iter()
+                .map(|p| [p[0], p[1], p[2], p[3]])
+                .collect();
+            let native =
+                meshformer::data::colour_picture(width, height, &rgba).map_err(value_error)?;
+            (native, Some(rgba))
+        }
+        _ => return Err(value_error("give the image or its colours, not both")),
     };
+    let (width, height) = (native.width, native.height);
     let method: Method = method.parse().map_err(value_error)?;
     let mut s = MeshSettings::new(method);
     if let Some(n) = max_vertices {
@@ -487,11 +514,14 @@ fn mesh_image<'py>(
         _ => None,
     };
     let out = py.detach(|| {
-        let mesh = meshformer::mesh_native(
-            &native,
-            ck.as_ref().map(|c| (&c.model, c.params.as_slice())),
-            &s,
-        )?;
+        let mesh = match &rgba {
+            Some(c) => meshformer::mesh_colour_regions(&native, c, &s)?,
+            None => meshformer::mesh_native(
+                &native,
+                ck.as_ref().map(|c| (&c.model, c.params.as_slice())),
+                &s,
+            )?,
+        };
         // The metrics are a silhouette's: a mesh of regions has none.
         let ev = if regions {
             None
@@ -528,6 +558,11 @@ fn mesh_image<'py>(
             let r: Vec<u32> = (0..mesh.faces.len()).map(|k| mesh.region(k)).collect();
             d.set_item("regions", r.into_pyarray(py))?;
             d.set_item("region_values", mesh.region_values.clone().into_pyarray(py))?;
+            if rgba.is_some() {
+                let n = mesh.region_colours.len();
+                let c = Array2::from_shape_fn((n, 4), |(k, i)| mesh.region_colours[k][i]);
+                d.set_item("region_colours", c.into_pyarray(py))?;
+            }
         }
     }
     Ok(d)

@@ -76,6 +76,31 @@ def test_regions_and_tolerance_are_the_command_line_s(method):
             assert sorted(set(got["regions"].tolist())) == [1, 2, 3]
 
 
+@pytest.mark.parametrize("method", ["classical", "refined"])
+def test_colour_regions_are_the_command_line_s(method):
+    """A colour label image (two colours of one grey level among them) meshes as `mesh
+    --regions` meshes its PNG: the same vertices, faces, regions and region colours."""
+    from PIL import Image
+    rgb = np.full((18, 26, 3), 255, np.uint8)
+    rgb[3:15, 3:13] = (212, 0, 0)
+    rgb[5:13, 13:22] = (0, 61, 20)
+    with tempfile.TemporaryDirectory() as d:
+        png = Path(d) / "in.png"
+        Image.fromarray(rgb).save(png)
+        subprocess.run([cli(), "mesh", str(png), "--method", method, "--format", "json",
+                        "--regions", "--out", d],
+                       check=True, capture_output=True)
+        want = json.loads((Path(d) / "in.json").read_text())
+    got = mesh_image(rgb, method, regions=True)
+    assert np.array_equal(got["faces"], np.array(want["faces"]))
+    assert np.array_equal(got["vertices_px"], np.array(want["vertices_px"]))
+    assert np.array_equal(got["regions"], np.array(want["regions"]))
+    assert np.array_equal(got["region_colours"], np.array(want["region_colours"]))
+    assert len(got["region_colours"]) == 3
+    values = got["region_values"].tolist()
+    assert values[1] == values[2]  # red and green: one grey level, two regions
+
+
 def test_the_model_s_small_features_go_as_the_command_line_s():
     """`min_feature` is `mesh --min-feature`: the same faces; one above the image's pixel
     count removes every component."""

@@ -92,6 +92,15 @@ def test_the_other_functions_name_their_arguments():
         mesh_image(img, "classical", regions="yes")
     with pytest.raises(ValueError, match="not by model"):
         mesh_image(img, "model", regions=True)
+    rgb = np.zeros((8, 8, 3), np.uint8)
+    with pytest.raises(ValueError, match="pass regions=True"):
+        mesh_image(rgb, "classical")
+    with pytest.raises(TypeError, match="must be uint8"):
+        mesh_image(rgb.astype(np.float64), "classical", regions=True)
+    with pytest.raises(ValueError, match=r"\(H, W, 3\) or \(H, W, 4\)"):
+        mesh_image(np.zeros((8, 8, 2), np.uint8), "classical", regions=True)
+    with pytest.raises(ValueError, match="at least one pixel"):
+        mesh_image(np.zeros((0, 8, 3), np.uint8), "classical", regions=True)
 
 
 def test_torch_ops_refuse_wrong_devices_and_wrong_grads():

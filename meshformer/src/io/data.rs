@@ -531,20 +531,48 @@ pub fn decode_picture_colours(
     let colours = colours
         .filter(|c| c.pixels().any(|p| p.0[0] != p.0[1] || p.0[1] != p.0[2]))
         .map(|c| c.pixels().map(|p| p.0).collect());
-    let rgba = img.to_rgba32f();
-    let grey: Vec<f32> = rgba
-        .pixels()
-        .map(|p| {
-            let [r, g, b, a] = p.0;
+    let image = ink_of_rgba(img.to_rgba32f().pixels().map(|p| p.0), w, h);
+    Ok((image, colours))
+}
+
+/// The ink of an RGBA picture (values in [0, 1], row-major): luma, transparency composited
+/// over white paper, then [`ink_image`].
+fn ink_of_rgba(pixels: impl Iterator<Item = [f32; 4]>, width: usize, height: usize) -> NativeImage {
+    let grey: Vec<f32> = pixels
+        .map(|[r, g, b, a]| {
             // The image crate's luma weights (Rec. 709), as its grey conversion uses.
             let luma = 0.2126 * r + 0.7152 * g + 0.0722 * b;
             (a * luma + (1.0 - a)).clamp(0.0, 1.0)
         })
         .collect();
-    let image = NativeImage {
-        width: w,
-        height: h,
-        pixels: ink_image(&grey, w, h),
-    };
-    Ok((image, colours))
+    NativeImage {
+        width,
+        height,
+        pixels: ink_image(&grey, width, height),
+    }
+}
+
+/// The ink of an 8-bit RGBA picture given as pixels (row-major `height × width`), as
+/// [`decode_picture_colours`] reads a file of those pixels: for a colour label image held
+/// in memory ([`crate::mesh_colour_regions`]).
+///
+/// ```
+/// use meshformer::data::colour_picture;
+/// // Black ink on white paper: the ink is 1 where the picture is black.
+/// let (black, white) = ([0, 0, 0, 255], [255, 255, 255, 255]);
+/// let im = colour_picture(3, 1, &[black, white, white])?;
+/// assert_eq!(im.pixels, vec![1.0, 0.0, 0.0]);
+/// # Ok::<(), meshformer::Error>(())
+/// ```
+pub fn colour_picture(width: usize, height: usize, rgba: &[[u8; 4]]) -> Result<NativeImage, Error> {
+    if rgba.len() != width * height || rgba.is_empty() {
+        return Err(Error::Length {
+            what: "pixels",
+            got: rgba.len(),
+            expected: width * height,
+            of: "picture (at least one)",
+        });
+    }
+    let px = rgba.iter().map(|p| p.map(|c| f32::from(c) / 255.0));
+    Ok(ink_of_rgba(px, width, height))
 }
