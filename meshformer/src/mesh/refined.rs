@@ -79,14 +79,14 @@ pub struct RefinedConfig {
 impl RefinedConfig {
     /// The tuned defaults (docs/performance.md has the sweep).
     pub const DEFAULT: RefinedConfig = RefinedConfig {
-        sweeps: 8,
+        sweeps: 10,
         step: 0.25,
         margin: 0.15,
         clearance_weight: 0.3,
         quality_weight: 1.0,
         flips: true,
         start_angle_deg: 30.0,
-        start_boundary_share: 0.65,
+        start_boundary_share: 0.62,
     };
 
     /// With another number of sweeps.
@@ -795,6 +795,6 @@ mod tests {
     fn with_sweeps_changes_the_sweeps_only() {
         let c = RefinedConfig::DEFAULT.with_sweeps(7);
         assert_eq!(c.sweeps, 7);
-        assert_eq!(RefinedConfig { sweeps: 8, ..c }, RefinedConfig::DEFAULT);
+        assert_eq!(RefinedConfig { sweeps: 10, ..c }, RefinedConfig::DEFAULT);
     }
 }
