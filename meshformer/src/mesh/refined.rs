@@ -81,7 +81,7 @@ impl RefinedConfig {
     pub const DEFAULT: RefinedConfig = RefinedConfig {
         sweeps: 10,
         step: 0.25,
-        margin: 0.15,
+        margin: 0.05,
         clearance_weight: 0.3,
         quality_weight: 1.0,
         flips: true,
