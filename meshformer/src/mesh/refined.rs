@@ -86,7 +86,7 @@ impl RefinedConfig {
         quality_weight: 1.0,
         flips: true,
         start_angle_deg: 30.0,
-        start_boundary_share: 0.62,
+        start_boundary_share: 0.65,
     };
 
     /// With another number of sweeps.
