@@ -9,7 +9,7 @@
 
 use crate::error::{ContourError, validate_faces};
 use crate::{Face, Point};
-use std::collections::HashMap;
+use rustc_hash::FxHashMap;
 
 /// Knupp's shape `4√3·A/Σl²` with the signed area (≤ 0 for inverted or flat faces).
 ///
@@ -84,7 +84,9 @@ fn flip_where(
     may: impl Fn(usize, usize) -> bool,
 ) -> Result<usize, ContourError> {
     validate_faces(vertices.len(), faces)?;
-    let mut owner: HashMap<(u32, u32), usize> = HashMap::with_capacity(3 * faces.len());
+    // Fx hashing: the default SipHash made up half the flips' time in the refined mesher.
+    let mut owner: FxHashMap<(u32, u32), usize> =
+        FxHashMap::with_capacity_and_hasher(3 * faces.len(), Default::default());
     for (k, f) in faces.iter().enumerate() {
         for i in 0..3 {
             owner.insert((f[i], f[(i + 1) % 3]), k);

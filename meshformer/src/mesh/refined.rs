@@ -79,7 +79,7 @@ pub struct RefinedConfig {
 impl RefinedConfig {
     /// The tuned defaults (docs/performance.md has the sweep).
     pub const DEFAULT: RefinedConfig = RefinedConfig {
-        sweeps: 10,
+        sweeps: 6,
         step: 0.25,
         margin: 0.05,
         clearance_weight: 0.3,
@@ -127,15 +127,17 @@ fn quality(x: &[[f64; 2]], faces: &[Face]) -> f64 {
     total / faces.len().max(1) as f64
 }
 
-/// Pixel centres (pixel frame) within `reach` of a boundary edge's bounding box.
+/// Pixel centres (pixel frame) within `reach` of a boundary edge's bounding box, in
+/// row-major order. `seen` is scratch of one flag per pixel, all `false`, and left so: the
+/// cost follows the edges' boxes, not the image.
 fn centres_near(
     x: &[[f64; 2]],
     edges: &[[u32; 2]],
     reach: f64,
-    width: usize,
-    height: usize,
+    [width, height]: [usize; 2],
+    seen: &mut [bool],
 ) -> Vec<[f64; 2]> {
-    let mut near = vec![false; width * height];
+    let mut near: Vec<usize> = Vec::new();
     for e in edges {
         let (a, b) = (x[e[0] as usize], x[e[1] as usize]);
         let range = |lo: f64, hi: f64, n: usize| {
@@ -145,13 +147,20 @@ fn centres_near(
         };
         for r in range(a[1].min(b[1]), a[1].max(b[1]), height) {
             for c in range(a[0].min(b[0]), a[0].max(b[0]), width) {
-                near[r * width + c] = true;
+                let k = r * width + c;
+                if !seen[k] {
+                    seen[k] = true;
+                    near.push(k);
+                }
             }
         }
     }
-    (0..width * height)
-        .filter(|&k| near[k])
-        .map(|k| [(k % width) as f64 + 0.5, (k / width) as f64 + 0.5])
+    near.sort_unstable();
+    near.iter()
+        .map(|&k| {
+            seen[k] = false;
+            [(k % width) as f64 + 0.5, (k / width) as f64 + 0.5]
+        })
         .collect()
 }
 
@@ -303,13 +312,14 @@ fn refine_covered(
         None => flip_for_quality(x, faces),
     };
     let mut descent = VertexDescent::new(x.len(), edges, cfg.step);
+    let mut seen = vec![false; width * height];
     for _ in 0..cfg.sweeps {
         if cfg.flips {
             stats.flips += flip(&x, &mut faces)?;
         }
         // The centres the clearance can reach within a sweep's moves (2 px at most each).
         let near = Clearance::new(
-            &centres_near(&x, edges, cfg.margin + 1.5, width, height),
+            &centres_near(&x, edges, cfg.margin + 1.5, [width, height], &mut seen),
             cfg.margin,
         )?;
         descent.set_faces(&faces);
@@ -656,7 +666,9 @@ mod tests {
         ) {
             let x: Vec<[f64; 2]> = pts.iter().map(|&(a, b)| [a, b]).collect();
             let edges: Vec<[u32; 2]> = (1..x.len() as u32).map(|k| [k - 1, k]).collect();
-            let got = centres_near(&x, &edges, reach, w, h);
+            let mut seen = vec![false; w * h];
+            let got = centres_near(&x, &edges, reach, [w, h], &mut seen);
+            prop_assert!(seen.iter().all(|&s| !s), "the scratch is left clear");
             let inside = |c: [f64; 2]| edges.iter().any(|e| {
                 let (a, b) = (x[e[0] as usize], x[e[1] as usize]);
                 (0..2).all(|k| c[k] >= a[k].min(b[k]) - reach && c[k] <= a[k].max(b[k]) + reach)
@@ -795,6 +807,12 @@ mod tests {
     fn with_sweeps_changes_the_sweeps_only() {
         let c = RefinedConfig::DEFAULT.with_sweeps(7);
         assert_eq!(c.sweeps, 7);
-        assert_eq!(RefinedConfig { sweeps: 10, ..c }, RefinedConfig::DEFAULT);
+        assert_eq!(
+            RefinedConfig {
+                sweeps: RefinedConfig::DEFAULT.sweeps,
+                ..c
+            },
+            RefinedConfig::DEFAULT
+        );
     }
 }
