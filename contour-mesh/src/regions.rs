@@ -480,7 +480,8 @@ fn simplify_chains(grid: &Labels<'_>, chains: &mut [Chain], margin: f64) {
 /// Meshes a label image (row-major `height × width`, any `u32` per pixel): one region per
 /// label, boundaries shared and pixel-exact, triangles refined to `opts.angle_limit_deg`
 /// and `opts.max_area` within `opts.max_vertices` (module docs). The threshold, boundary
-/// share and dropping options do not apply.
+/// share and dropping options do not apply; a `tolerance` above 0 is an error, since the
+/// shared boundaries stay pixel-exact (each face takes its region from a pixel centre).
 ///
 /// ```
 /// use contour_mesh::{MeshOptions, label_topology, mesh_labels};
@@ -501,6 +502,13 @@ pub fn mesh_labels(
 ) -> Result<LabelMesh, ContourError> {
     validate_size(labels.len(), width, height)?;
     opts.validate()?;
+    if opts.tolerance > 0.0 {
+        return Err(ContourError::InvalidOption {
+            name: "tolerance",
+            value: opts.tolerance,
+            expected: "0 for a label image (its region boundaries stay pixel-exact)",
+        });
+    }
     let grid = Labels {
         labels,
         width,

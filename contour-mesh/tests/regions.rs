@@ -91,6 +91,18 @@ fn a_budget_below_the_boundaries_is_an_error_naming_the_need() {
 }
 
 #[test]
+fn a_tolerance_is_refused_naming_it() {
+    let l = [0u32, 1, 1, 0];
+    let e = mesh_labels(&l, 2, 2, &MeshOptions::DEFAULT.with_tolerance(0.5)).unwrap_err();
+    assert!(
+        matches!(e, ContourError::InvalidOption { name: "tolerance", value, .. } if value == 0.5),
+        "{e}"
+    );
+    assert!(e.to_string().contains("label image"), "{e}");
+    mesh_labels(&l, 2, 2, &MeshOptions::DEFAULT.with_tolerance(0.0)).unwrap();
+}
+
+#[test]
 fn bad_sizes_are_refused() {
     assert!(matches!(
         mesh_labels(&[1, 2, 3], 2, 2, &MeshOptions::DEFAULT),
