@@ -1,6 +1,6 @@
 """Times, in one process, the soft-silhouette op's forward + backward (with the soft IoU
-loss) on the Rust raster bench's workload, 32 meshes × 140 faces at 56 × 56 (81 uniform
-points in [-1, 1]², the first 140 of their Delaunay faces, normal gate logits), against eq. 7
+loss) on the Rust raster bench's workload, the same 32 meshes × 140 faces at 56 × 56 (its
+generator reproduced bit for bit) and the same target, against eq. 7
 written in plain vectorised PyTorch (tests/reference.py), and against PyTorch3D's CPU
 rasterizer when it is installed. Prints one JSON object.
 
@@ -9,6 +9,7 @@ rasterizer when it is installed. Prints one JSON object.
 
 import argparse
 import json
+import math
 import platform
 import sys
 import time
@@ -29,17 +30,42 @@ sys.path.insert(0, str(HERE / "tests"))
 from reference import soft_silhouette as plain_silhouette  # noqa: E402
 
 
-def workload(batch=32, faces=140, seed=0):
-    rng = np.random.default_rng(seed)
+class SplitMix:
+    """The Rust benches' generator (benches/src/lib.rs, SplitMix64), bit for bit, so that
+    this script times the very meshes the Rust raster bench does."""
+
+    MASK = (1 << 64) - 1
+
+    def __init__(self, seed=0):
+        self.x = seed
+
+    def next_f64(self):
+        self.x = (self.x + 0x9E3779B97F4A7C15) & self.MASK
+        z = self.x
+        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & self.MASK
+        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & self.MASK
+        return float(z ^ (z >> 31)) / float(1 << 63) / 2.0
+
+    def normal(self):
+        u = max(self.next_f64(), 1e-300)
+        v = self.next_f64()
+        return math.sqrt(-2.0 * math.log(u)) * math.cos(2.0 * math.pi * v)
+
+
+def workload(batch=32, faces=140):
+    """`raster_meshes(32, 140)` of benches/src/lib.rs: per mesh, 81 uniform points in
+    [-0.9, 0.9]² until their Delaunay triangulation has 140 faces, its first 140 faces,
+    then 140 N(0, 1) gate logits."""
+    rng = SplitMix(0)
     vs, fs, ls = [], [], []
     while len(vs) < batch:
-        v = rng.uniform(-1, 1, (81, 2))
+        v = np.array([[rng.next_f64() * 1.8 - 0.9, rng.next_f64() * 1.8 - 0.9] for _ in range(81)])
         f = meshformer.delaunay.triangulate(v)
         if len(f) >= faces:
             vs.append(v)
             fs.append(f[:faces])
-            ls.append(rng.normal(size=faces))
-    return (torch.tensor(np.stack(vs)), torch.tensor(np.stack(fs)), torch.tensor(np.stack(ls)))
+            ls.append([rng.normal() for _ in range(faces)])
+    return (torch.tensor(np.stack(vs)), torch.tensor(np.stack(fs)), torch.tensor(np.array(ls)))
 
 
 def timed(fn, reps):
