@@ -249,14 +249,33 @@ fn template_side_window_and_warm_start_are_part_of_the_run() {
     }
     assert!(!wide.path().join("checkpoint.safetensors").exists());
 
-    // A model of another width does not fit, and says which tensor.
+    // A model of other heads is refused, naming them; one of other depth, its tensors.
     let small = tempfile::tempdir().unwrap();
-    let mut req = tiny(small.path(), 2);
+    let mut req = tiny(small.path(), 1);
     req.definition.preset = Some(Preset::Small);
     req.definition.init_from = Some(coarse_ck);
     match train(&req, &mut Silent, &stop) {
         Err(e @ Error::Checkpoint { .. }) => {
-            assert!(e.to_string().contains("does not fit"), "{e}")
+            assert!(
+                e.to_string().contains("heads, κ or patch (2, 0.95, 4)"),
+                "{e}"
+            )
+        }
+        r => panic!("{r:?}"),
+    }
+    assert!(!small.path().join("checkpoint.safetensors").exists());
+    req.definition.init_from = None;
+    train(&req, &mut Silent, &stop).unwrap();
+    let paper = tempfile::tempdir().unwrap();
+    let mut req = tiny(paper.path(), 1);
+    req.definition.preset = Some(Preset::Paper);
+    req.definition.init_from = Some(small.path().join("checkpoint.safetensors"));
+    match train(&req, &mut Silent, &stop) {
+        Err(e @ Error::Checkpoint { .. }) => {
+            assert!(
+                e.to_string().contains("tensors, this run's architecture"),
+                "{e}"
+            )
         }
         r => panic!("{r:?}"),
     }

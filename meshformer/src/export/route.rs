@@ -24,8 +24,8 @@ pub struct MeshJob {
     /// The image at its own resolution.
     pub image: NativeImage,
     /// A colour picture's colours (RGBA per pixel, row-major), which tell its regions apart
-    /// under `regions` ([`crate::mesh_colour_regions`]); `None` for grey pictures and IDX
-    /// images, whose values do.
+    /// under `regions` (as the library's `mesh_colour_regions` does); `None` for grey
+    /// pictures and IDX images, whose values do.
     pub colours: Option<Vec<[u8; 4]>>,
 }
 

@@ -554,7 +554,7 @@ fn ink_of_rgba(pixels: impl Iterator<Item = [f32; 4]>, width: usize, height: usi
 
 /// The ink of an 8-bit RGBA picture given as pixels (row-major `height × width`), as
 /// [`decode_picture_colours`] reads a file of those pixels: for a colour label image held
-/// in memory ([`crate::mesh_colour_regions`]).
+/// in memory (the library's `mesh_colour_regions`).
 ///
 /// ```
 /// use meshformer::data::colour_picture;
