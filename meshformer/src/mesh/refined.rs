@@ -720,6 +720,12 @@ mod tests {
         );
         assert!(st.flips > 0);
         assert_eq!((v1.len(), f1.len()), (v.len(), f.len()));
+        // A corner centre marked as ink, which no face covers, is one more at the start.
+        let mut off = mask.clone();
+        assert!(!off[0]);
+        off[0] = true;
+        let (_, _, odd) = refine_mesh(&v, &f, &off, 28, 28, &cfg.with_sweeps(1)).unwrap();
+        assert_eq!(odd.start_mismatch, st.start_mismatch + 1);
         // Without flip passes none is counted, and the motion alone still helps.
         let (_, _, still) = refine_mesh(
             &v,
