@@ -369,27 +369,12 @@ struct VertexDescent {
 
 impl VertexDescent {
     fn new(n: usize, edges: &[[u32; 2]], step: f64) -> Self {
-        let mut count = vec![0usize; n + 1];
-        for e in edges {
-            count[e[0] as usize + 1] += 1;
-            count[e[1] as usize + 1] += 1;
-        }
-        for k in 0..n {
-            count[k + 1] += count[k];
-        }
-        let mut fill = count.clone();
-        let mut own_edges = vec![[0u32; 2]; count[n]];
-        for e in edges {
-            for v in e {
-                own_edges[fill[*v as usize]] = *e;
-                fill[*v as usize] += 1;
-            }
-        }
+        let (edges_at, own_edges) = by_vertex(n, || edges.iter().flat_map(|e| e.map(|v| (v, *e))));
         VertexDescent {
             star: Vec::new(),
             star_at: Vec::new(),
             own_edges,
-            edges_at: count,
+            edges_at,
             step: vec![step; n],
             trial: Vec::new(),
             grad: vec![[0.0; 2]; n],
@@ -397,25 +382,13 @@ impl VertexDescent {
     }
 
     fn set_faces(&mut self, faces: &[Face]) {
-        let n = self.step.len();
-        let mut count = vec![0usize; n + 1];
-        for f in faces {
-            for v in f {
-                count[*v as usize + 1] += 1;
-            }
-        }
-        for k in 0..n {
-            count[k + 1] += count[k];
-        }
-        let mut fill = count.clone();
-        self.star = vec![0; count[n]];
-        for (k, f) in faces.iter().enumerate() {
-            for v in f {
-                self.star[fill[*v as usize]] = k as u32;
-                fill[*v as usize] += 1;
-            }
-        }
-        self.star_at = count;
+        let stars = || {
+            faces
+                .iter()
+                .enumerate()
+                .flat_map(|(k, f)| f.map(|v| (v, k as u32)))
+        };
+        (self.star_at, self.star) = by_vertex(self.step.len(), stars);
     }
 
     /// One pass over the vertices; returns the moves taken.
@@ -509,6 +482,28 @@ impl VertexDescent {
         }
         Ok(taken)
     }
+}
+
+/// `(vertex, value)` pairs grouped by vertex (compressed rows): vertex `v`'s values are
+/// `values[at[v]..at[v + 1]]`, in the order `items` gives them. `items` is read twice.
+fn by_vertex<T: Copy + Default, I: Iterator<Item = (u32, T)>>(
+    n: usize,
+    items: impl Fn() -> I,
+) -> (Vec<usize>, Vec<T>) {
+    let mut at = vec![0usize; n + 1];
+    for (v, _) in items() {
+        at[v as usize + 1] += 1;
+    }
+    for k in 0..n {
+        at[k + 1] += at[k];
+    }
+    let mut fill = at.clone();
+    let mut values = vec![T::default(); at[n]];
+    for (v, t) in items() {
+        values[fill[v as usize]] = t;
+        fill[v as usize] += 1;
+    }
+    (at, values)
 }
 
 /// Vertex `i`'s share of the loss at `x` (its star's faces, `scale / q` each, and the
