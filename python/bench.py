@@ -1,5 +1,6 @@
 """Times, in one process, the soft-silhouette op's forward + backward (with the soft IoU
-loss) on the Rust raster bench's workload, the same 32 meshes × 140 faces at 56 × 56 (its
+loss: composed of the two ops, and the fused ``silhouette_iou`` op, and the Rust core's
+fused pair called without torch) on the Rust raster bench's workload, the same 32 meshes × 140 faces at 56 × 56 (its
 generator reproduced bit for bit) and the same target, against eq. 7
 written in plain vectorised PyTorch (tests/reference.py), and against PyTorch3D's CPU
 rasterizer when it is installed. Prints one JSON object.
@@ -69,13 +70,21 @@ def workload(batch=32, faces=140):
 
 
 def timed(fn, reps):
-    fn()
-    out = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
+    return interleaved({"x": fn}, reps)["x"]
+
+
+def interleaved(fns, reps):
+    """Median seconds of each function, timed round-robin so that the host's drift falls
+    on all of them alike."""
+    for fn in fns.values():
         fn()
-        out.append(time.perf_counter() - t0)
-    return float(np.median(out))
+    out = {k: [] for k in fns}
+    for _ in range(reps):
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            out[k].append(time.perf_counter() - t0)
+    return {k: float(np.median(x)) for k, x in out.items()}
 
 
 def main():
@@ -95,6 +104,20 @@ def main():
             (1 - mt.soft_iou(img, target).mean()).backward()
         return run
 
+    def fused(eps):
+        def run():
+            vv, ll = v.clone().requires_grad_(), lg.clone().requires_grad_()
+            (1 - mt.silhouette_iou(vv, f, ll, target, sigma=1e-2, epsilon=eps).mean()).backward()
+        return run
+
+    # The binding's floor: the Rust core's fused pair called on numpy arrays, no torch.
+    vn, fn, ln = v.numpy(), f.numpy(), lg.numpy()
+    tn, wn = np.ascontiguousarray(target[:1].numpy()), np.full(32, -1.0 / 32)
+
+    def core():
+        meshformer._core.silhouette_iou(vn, fn, ln, tn, 1e-2, 1e-4, None)
+        meshformer._core.silhouette_iou_backward(vn, fn, ln, tn, wn, 1e-2, 1e-4, None)
+
     def plain():
         vv, ll = v.clone().requires_grad_(), lg.clone().requires_grad_()
         # Per-item faces: one call per mesh, as a user with per-item topology would.
@@ -109,7 +132,8 @@ def main():
         "threads": a.threads,
         "torch": torch.__version__,
         "workload": "32 meshes x 140 faces, 56x56, sigma 1e-2, Euclidean, soft IoU loss",
-        "ours_eps1e-4_s": timed(ours(1e-4), a.reps),
+        **interleaved({"ours_eps1e-4_s": ours(1e-4), "fused_eps1e-4_s": fused(1e-4),
+                       "core_eps1e-4_s": core}, a.reps),
         "ours_eps0_s": timed(ours(0.0), a.reps),
         "plain_pytorch_s": timed(plain, max(1, a.reps // 2)),
     }

@@ -18,15 +18,17 @@ def floats(name: str, x, ndim: int | None, last: int | None = None) -> np.ndarra
     finite everywhere."""
     if not isinstance(x, np.ndarray):
         raise TypeError(f"{name} must be a numpy array, not {type(x).__name__}")
-    if not np.issubdtype(x.dtype, np.floating):
+    if x.dtype.kind != "f":
         raise TypeError(f"{name} must be floating point (float32 or float64), not {x.dtype}")
     if ndim is not None and x.ndim != ndim:
         raise ValueError(f"{name} must have {ndim} dimensions, not {x.ndim} (shape {x.shape})")
     if last is not None and x.shape[-1] != last:
         raise ValueError(f"{name} must have {last} values in its last axis, not shape {x.shape}")
     x = np.ascontiguousarray(x, dtype=np.float64)
-    # One pass and one temporary decide; only a bad array pays for finding where.
-    if not np.isfinite(x).all():
+    # A sum is finite exactly when every term is and nothing overflows (NaN and ±inf
+    # propagate): one pass without a temporary decides for every good array; only a sum
+    # that overflowed or an array that is bad pays for the elementwise test.
+    if not np.isfinite(np.add.reduce(x, axis=None)) and not np.isfinite(x).all():
         at = tuple(int(i) for i in np.argwhere(~np.isfinite(x))[0])
         raise ValueError(f"{name} holds {x[at]} at index {at}: every value must be finite")
     return x
@@ -36,13 +38,14 @@ def faces(name: str, f, ndim: int, vertices: int) -> np.ndarray:
     """``f`` as a C-contiguous int64 array of vertex triples, each index in range."""
     if not isinstance(f, np.ndarray):
         raise TypeError(f"{name} must be a numpy array, not {type(f).__name__}")
-    if not np.issubdtype(f.dtype, np.integer):
+    if f.dtype.kind not in "iu":
         raise TypeError(f"{name} must hold integers (vertex indices), not {f.dtype}")
     if f.ndim != ndim or f.shape[-1] != 3:
         raise ValueError(f"{name} must be {'(B, F, 3)' if ndim == 3 else '(F, 3)'}, not shape {f.shape}")
     f = np.ascontiguousarray(f, dtype=np.int64)
-    out = (f < 0) | (f >= vertices)
-    if out.any():
+    # Two reductions decide for a good array; only a bad one pays for finding where.
+    if f.size and (f.min() < 0 or f.max() >= vertices):
+        out = (f < 0) | (f >= vertices)
         at = tuple(int(i) for i in np.argwhere(out)[0])
         raise ValueError(f"{name}{list(at)} = {f[at]} is out of range for {vertices} vertices")
     return f

@@ -1,5 +1,5 @@
-"""The soft silhouette rasterizer (paper eq. 7–9), its backward, the soft IoU and the exact
-coverage mask, over numpy arrays.
+"""The soft silhouette rasterizer (paper eq. 7–9), its backward, the soft IoU, the two fused
+(the training loss's silhouette IoU) and the exact coverage mask, over numpy arrays.
 
 Coordinates are NDC: x right, y down, the image covering ``[-1, 1]²``; pixel ``(r, c)`` of an
 ``H × W`` image is centred at ``(-1 + (2c + 1)/W, -1 + (2r + 1)/H)``. Vertices are float64
@@ -97,6 +97,55 @@ def soft_iou_backward(pred, target, grad) -> np.ndarray:
     if g.shape[0] != p.shape[0]:
         raise ValueError(f"grad has {g.shape[0]} values for a batch of {p.shape[0]}")
     return _core.soft_iou_backward(p, t, g).reshape(np.shape(pred))
+
+
+def _targets(target, batch: int) -> np.ndarray:
+    t = target
+    if isinstance(t, np.ndarray) and t.ndim == 2:
+        t = t[None]
+    t = _check.floats("target", t, 3)
+    if t.shape[0] not in (1, batch):
+        raise ValueError(f"target has {t.shape[0]} images for a batch of {batch}: give one per item or one shared")
+    _check.side("target's height", t.shape[1])
+    _check.side("target's width", t.shape[2])
+    return t
+
+
+def silhouette_iou(vertices, faces, logits, target, sigma: float = SIGMA,
+                   epsilon: float = EPSILON, max_faces: int | None = None) -> np.ndarray:
+    """Soft IoU ``(B,)`` of each item's soft silhouette against its target, in one call:
+    ``soft_iou(soft_silhouette(...), target)`` without the images leaving Rust. ``target``
+    is ``(B, H, W)``, or ``(H, W)`` / ``(1, H, W)`` shared by the batch; its size is the
+    image size.
+
+    >>> import numpy as np
+    >>> from meshformer import raster
+    >>> v = np.array([[[-0.5, -0.5], [0.5, -0.5], [0.0, 0.5]]])
+    >>> f, lg, t = np.array([[0, 1, 2]]), np.array([[4.0]]), np.ones((16, 16))
+    >>> one = raster.silhouette_iou(v, f, lg, t)
+    >>> two = raster.soft_iou(raster.soft_silhouette(v, f, lg, 16, 16), t[None])
+    >>> bool(np.allclose(one, two, rtol=0, atol=1e-15))
+    True
+    """
+    v, f, lg = _batch(vertices, faces, logits)
+    t = _targets(target, v.shape[0])
+    sigma = _check.positive("sigma", sigma)
+    epsilon = _check.positive("epsilon", epsilon, allow_zero=True)
+    return _core.silhouette_iou(v, f, lg, t, sigma, epsilon, _limit(max_faces))
+
+
+def silhouette_iou_backward(vertices, faces, logits, target, grad, sigma: float = SIGMA,
+                            epsilon: float = EPSILON, max_faces: int | None = None):
+    """``(∂L/∂vertices (B, V, 2), ∂L/∂logits (B, F))`` of :func:`silhouette_iou` from
+    ``grad = ∂L/∂IoU`` ``(B,)``."""
+    v, f, lg = _batch(vertices, faces, logits)
+    t = _targets(target, v.shape[0])
+    g = _check.floats("grad", grad, 1)
+    if g.shape[0] != v.shape[0]:
+        raise ValueError(f"grad has {g.shape[0]} values for a batch of {v.shape[0]}")
+    sigma = _check.positive("sigma", sigma)
+    epsilon = _check.positive("epsilon", epsilon, allow_zero=True)
+    return _core.silhouette_iou_backward(v, f, lg, t, g, sigma, epsilon, _limit(max_faces))
 
 
 def hard_mask(vertices, faces, height: int, width: int) -> np.ndarray:

@@ -28,13 +28,13 @@ from . import delaunay as _delaunay
 from . import metrics as _metrics
 from . import raster as _raster
 
-__all__ = ["soft_silhouette", "soft_iou", "knupp_shape", "face_scores"]
+__all__ = ["soft_silhouette", "soft_iou", "silhouette_iou", "knupp_shape", "face_scores"]
 
 
 def _np(t: Tensor, name: str):
     if not isinstance(t, Tensor):
         raise TypeError(f"{name} must be a torch.Tensor, not {type(t).__name__}")
-    if t.device.type != "cpu":
+    if not t.is_cpu:
         raise ValueError(f"{name} is on {t.device}: meshformer's ops run on the CPU (move it with .cpu())")
     # numpy makes a strided tensor (an expanded target) contiguous: a torch copy would run
     # on torch's OpenMP threads, which then spin on the cores the Rust kernels need next.
@@ -147,6 +147,84 @@ def soft_iou(pred: Tensor, target: Tensor) -> Tensor:
     if isinstance(target, Tensor) and target.requires_grad:
         raise ValueError("target requires grad, but soft_iou differentiates pred only: pass target.detach()")
     return _iou(pred, target)
+
+
+# --- the silhouette's soft IoU, fused ----------------------------------------------------
+
+@torch.library.custom_op("meshformer::silhouette_iou", mutates_args=())
+def _silhouette_iou(vertices: Tensor, faces: Tensor, logits: Tensor, target: Tensor,
+                    sigma: float, epsilon: float, max_faces: int) -> Tensor:
+    iou = _raster.silhouette_iou(_np(vertices, "vertices"), _np(faces, "faces"),
+                                 _np(logits, "logits"), _np(target, "target"), sigma, epsilon,
+                                 _limit(max_faces))
+    return _out(iou, vertices)
+
+
+@_silhouette_iou.register_fake
+def _(vertices, faces, logits, target, sigma, epsilon, max_faces):
+    return vertices.new_empty((vertices.shape[0],))
+
+
+@torch.library.custom_op("meshformer::silhouette_iou_backward", mutates_args=())
+def _silhouette_iou_backward(grad: Tensor, vertices: Tensor, faces: Tensor, logits: Tensor,
+                             target: Tensor, sigma: float, epsilon: float,
+                             max_faces: int) -> tuple[Tensor, Tensor]:
+    dv, dl = _raster.silhouette_iou_backward(
+        _np(vertices, "vertices"), _np(faces, "faces"), _np(logits, "logits"),
+        _np(target, "target"), _np(grad, "grad"), sigma, epsilon, _limit(max_faces))
+    return _out(dv, vertices), _out(dl, logits)
+
+
+@_silhouette_iou_backward.register_fake
+def _(grad, vertices, faces, logits, target, sigma, epsilon, max_faces):
+    return vertices.new_empty(vertices.shape), logits.new_empty(logits.shape)
+
+
+def _silhouette_iou_setup(ctx, inputs, output):
+    vertices, faces, logits, target, sigma, epsilon, max_faces = inputs
+    ctx.save_for_backward(vertices, faces, logits, target)
+    ctx.opts = (sigma, epsilon, max_faces)
+
+
+def _silhouette_iou_grad(ctx, grad):
+    vertices, faces, logits, target = ctx.saved_tensors
+    dv, dl = _silhouette_iou_backward(grad, vertices, faces, logits, target, *ctx.opts)
+    return dv, None, dl, None, None, None, None
+
+
+_silhouette_iou.register_autograd(_silhouette_iou_grad, setup_context=_silhouette_iou_setup)
+
+
+def silhouette_iou(vertices: Tensor, faces: Tensor, logits: Tensor, target: Tensor,
+                   sigma: float = _raster.SIGMA, epsilon: float = _raster.EPSILON,
+                   max_faces: int | None = None) -> Tensor:
+    """Soft IoU ``[B]`` of each item's soft silhouette against its target, fused:
+    ``soft_iou(soft_silhouette(vertices, faces, logits, H, W, ...), target)`` in one op whose
+    images stay in Rust (the training loss is ``1 - silhouette_iou(...).mean()``). ``target``
+    is ``[B, H, W]``, or ``[H, W]`` / ``[1, H, W]`` shared by the batch (an expanded target
+    is read without a copy); its size is the image size. Differentiable in the vertices and
+    the logits; a ``target`` that requires grad is a ``ValueError``.
+
+    >>> import torch
+    >>> from meshformer import torch as mt
+    >>> v = torch.tensor([[[-0.5, -0.5], [0.5, -0.5], [0.0, 0.5]]], dtype=torch.float64, requires_grad=True)
+    >>> f, lg, t = torch.tensor([[0, 1, 2]]), torch.full((1, 1), 4.0, dtype=torch.float64), torch.ones(16, 16, dtype=torch.float64)
+    >>> fused = mt.silhouette_iou(v, f, lg, t)
+    >>> composed = mt.soft_iou(mt.soft_silhouette(v, f, lg, 16, 16), t[None])
+    >>> bool(torch.allclose(fused, composed, rtol=0, atol=1e-15))
+    True
+    """
+    if isinstance(faces, Tensor) and faces.dim() == 2:
+        faces = faces.unsqueeze(0)
+    if isinstance(target, Tensor):
+        if target.requires_grad:
+            raise ValueError("target requires grad, but silhouette_iou differentiates the vertices and logits only: pass target.detach()")
+        if target.dim() == 2:
+            target = target.unsqueeze(0)
+        elif target.dim() == 3 and target.shape[0] > 1 and target.stride(0) == 0:
+            target = target[:1]
+    return _silhouette_iou(vertices, faces, logits, target, float(sigma), float(epsilon),
+                           -1 if max_faces is None else int(max_faces))
 
 
 # --- Knupp's shape ---------------------------------------------------------------------

@@ -135,6 +135,126 @@ fn keep_spare(mut rasters: Vec<SoftRaster>) {
 /// Batches of more pixels than this are not kept (their state would hold too much memory).
 const KEEP_MAX_PIXELS: usize = 1 << 22;
 
+/// Rasterizes every item and keeps the rasterizers in [`LAST_FORWARD`] for the backward
+/// of the same inputs; `write` puts what the caller needs from item `b`'s finished
+/// rasterizer into its `per_item` values of the result, in the same parallel pass (one
+/// wake-up of the pool per call).
+fn rasterize_and_keep(
+    batch: &[Item],
+    opts: SoftOptions,
+    per_item: usize,
+    write: impl Fn(usize, &SoftRaster, &mut [f64]) -> Result<(), soft_raster::RasterError> + Sync,
+) -> Result<Vec<f64>, soft_raster::RasterError> {
+    let mut rasters = rasterizers(batch.len(), opts)?;
+    // Every rasterizer has a valid size (`rasterizers` fails otherwise), so `per_item` ≥ 1
+    // whenever there is an item.
+    let mut out = vec![0.0; batch.len() * per_item];
+    batch
+        .par_iter()
+        .zip(rasters.par_iter_mut())
+        .zip(out.par_chunks_mut(per_item.max(1)))
+        .enumerate()
+        .try_for_each(|(b, ((it, r), o))| {
+            r.forward(&it.vertices, &it.faces, &it.logits)?;
+            write(b, r, o)
+        })?;
+    if batch.len() * opts.width * opts.height <= KEEP_MAX_PIXELS {
+        let key = BatchKey::of(batch, opts);
+        let old = LAST_FORWARD
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .replace((key, rasters));
+        // A forward whose backward never came: its rasterizers serve the next one.
+        if let Some((_, r)) = old {
+            keep_spare(r);
+        }
+    }
+    Ok(out)
+}
+
+/// Where each item's `∂L/∂I` comes from in a backward.
+enum ImageGrad<'a> {
+    /// Given, one image per item.
+    Given(Vec<&'a [f64]>),
+    /// The soft IoU's: `∂(Σ_b w_b·IoU_b)/∂I_b` against each item's target row (one row
+    /// shared by the batch when there is one).
+    OfIou {
+        targets: Vec<&'a [f64]>,
+        weights: &'a [f64],
+    },
+}
+
+/// `(∂L/∂vertices (B, V, 2), ∂L/∂logits (B, F))` of a batch: the last forward's rasterizers
+/// when they are of these inputs (taken, so that a second backward rasterizes afresh),
+/// otherwise each item is rasterized again.
+fn backward_items(
+    batch: &[Item],
+    opts: SoftOptions,
+    grad: &ImageGrad<'_>,
+    nv: usize,
+    nf: usize,
+) -> Result<(Array3<f64>, Array2<f64>), soft_raster::RasterError> {
+    let key = BatchKey::of(batch, opts);
+    let kept = {
+        let mut last = LAST_FORWARD.lock().unwrap_or_else(|e| e.into_inner());
+        match last.take() {
+            Some((k, r)) if k == key => Some(r),
+            other => {
+                *last = other;
+                None
+            }
+        }
+    };
+    let mut rasters: Vec<Option<SoftRaster>> = match kept {
+        Some(r) => r.into_iter().map(Some).collect(),
+        None => (0..batch.len()).map(|_| None).collect(),
+    };
+    let b = batch.len();
+    let (mut dv, mut dl) = (vec![[0.0; 2]; b * nv], vec![0.0; b * nf]);
+    // With no vertices or no faces there is no gradient: the empty chunks end the zip
+    // before any item, leaving the zeros.
+    batch
+        .par_iter()
+        .zip(rasters.par_iter_mut())
+        .zip(
+            dv.par_chunks_mut(nv.max(1))
+                .zip(dl.par_chunks_mut(nf.max(1))),
+        )
+        .enumerate()
+        .try_for_each(|(i, ((it, kept), (dv, dl)))| {
+            if kept.is_none() {
+                let mut r = SoftRaster::new(opts)?;
+                r.forward(&it.vertices, &it.faces, &it.logits)?;
+                *kept = Some(r);
+            }
+            let r = kept.as_mut().expect("a rasterizer per item");
+            match grad {
+                ImageGrad::Given(g) => r.backward(g[i], dv, dl),
+                ImageGrad::OfIou { targets, weights } => {
+                    let t = targets[if targets.len() == 1 { 0 } else { i }];
+                    let mut d = vec![0.0; t.len()];
+                    soft_raster::soft_iou_backward(r.image(), t, weights[i], &mut d)?;
+                    r.backward(&d, dv, dl)
+                }
+            }
+        })?;
+    keep_spare(rasters.into_iter().flatten().collect());
+    let dv = Array3::from_shape_vec((b, nv, 2), dv.into_iter().flatten().collect())
+        .expect("B·V·2 values");
+    let dl = Array2::from_shape_vec((b, nf), dl).expect("B·F values");
+    Ok((dv, dl))
+}
+
+/// Rows of a C-order (N, H, W) array, one slice per item.
+fn images<'a>(a: &'a ArrayView3<'_, f64>) -> Vec<&'a [f64]> {
+    let n = a.shape()[1] * a.shape()[2];
+    a.as_slice()
+        .expect("C-contiguous")
+        .chunks(n.max(1))
+        .take(a.shape()[0])
+        .collect()
+}
+
 /// Soft silhouettes of a batch: vertices (B, V, 2), faces (B or 1, F, 3), logits (B, F) →
 /// images (B, H, W).
 #[pyfunction]
@@ -154,26 +274,10 @@ fn soft_silhouette<'py>(
     let batch = items(vertices.as_array(), faces.as_array(), logits.as_array());
     let opts = raster_options(height, width, sigma, epsilon, max_faces);
     let out = py.detach(|| -> Result<Array3<f64>, soft_raster::RasterError> {
-        let mut rasters = rasterizers(batch.len(), opts)?;
-        batch
-            .par_iter()
-            .zip(rasters.par_iter_mut())
-            .try_for_each(|(it, r)| r.forward(&it.vertices, &it.faces, &it.logits).map(|_| ()))?;
-        let flat: Vec<f64> = rasters
-            .iter()
-            .flat_map(|r| r.image().iter().copied())
-            .collect();
-        if batch.len() * height * width <= KEEP_MAX_PIXELS {
-            let key = BatchKey::of(&batch, opts);
-            let old = LAST_FORWARD
-                .lock()
-                .unwrap_or_else(|e| e.into_inner())
-                .replace((key, rasters));
-            // A forward whose backward never came: its rasterizers serve the next one.
-            if let Some((_, r)) = old {
-                keep_spare(r);
-            }
-        }
+        let flat = rasterize_and_keep(&batch, opts, height * width, |_, r, out| {
+            out.copy_from_slice(r.image());
+            Ok(())
+        })?;
         Ok(Array3::from_shape_vec((batch.len(), height, width), flat).expect("B·H·W values"))
     });
     Ok(out.map_err(value_error)?.into_pyarray(py))
@@ -195,67 +299,89 @@ fn soft_silhouette_backward<'py>(
     epsilon: f64,
     max_faces: Option<usize>,
 ) -> PyResult<(Bound<'py, PyArray3<f64>>, Bound<'py, PyArray2<f64>>)> {
-    let batch = items(vertices.as_array(), faces.as_array(), logits.as_array());
     let g = grad.as_array();
-    let (height, width) = (g.shape()[1], g.shape()[2]);
+    let opts = raster_options(g.shape()[1], g.shape()[2], sigma, epsilon, max_faces);
     // One image's ∂L/∂I per item, read in place (the Python layer passes C order).
-    let grads: Vec<&[f64]> = g
-        .as_slice()
-        .expect("C-contiguous")
-        .chunks(height * width)
-        .collect();
-    let opts = raster_options(height, width, sigma, epsilon, max_faces);
+    backward_arrays(
+        py,
+        &vertices,
+        &faces,
+        &logits,
+        opts,
+        ImageGrad::Given(images(&g)),
+    )
+}
+
+/// The backward of a batch as numpy arrays `(∂L/∂vertices, ∂L/∂logits)`.
+fn backward_arrays<'py>(
+    py: Python<'py>,
+    vertices: &PyReadonlyArray3<'py, f64>,
+    faces: &PyReadonlyArray3<'py, i64>,
+    logits: &PyReadonlyArray2<'py, f64>,
+    opts: SoftOptions,
+    grads: ImageGrad<'_>,
+) -> PyResult<(Bound<'py, PyArray3<f64>>, Bound<'py, PyArray2<f64>>)> {
+    let batch = items(vertices.as_array(), faces.as_array(), logits.as_array());
     let (nv, nf) = (vertices.as_array().shape()[1], logits.as_array().shape()[1]);
-    let out = py.detach(|| {
-        // The last forward's rasterizers when they are of these inputs; taken, so that a
-        // second backward rasterizes afresh.
-        let key = BatchKey::of(&batch, opts);
-        let kept = {
-            let mut last = LAST_FORWARD.lock().unwrap_or_else(|e| e.into_inner());
-            match last.take() {
-                Some((k, r)) if k == key => Some(r),
-                other => {
-                    *last = other;
-                    None
-                }
-            }
-        };
-        let mut rasters: Vec<Option<SoftRaster>> = match kept {
-            Some(r) => r.into_iter().map(Some).collect(),
-            None => (0..batch.len()).map(|_| None).collect(),
-        };
-        let parts: Vec<(Vec<[f64; 2]>, Vec<f64>)> = batch
-            .par_iter()
-            .zip(grads.par_iter())
-            .zip(rasters.par_iter_mut())
-            .map(|((it, gi), kept)| {
-                if kept.is_none() {
-                    let mut r = SoftRaster::new(opts)?;
-                    r.forward(&it.vertices, &it.faces, &it.logits)?;
-                    *kept = Some(r);
-                }
-                let r = kept.as_mut().expect("a rasterizer per item");
-                let (mut dv, mut dl) = (vec![[0.0; 2]; nv], vec![0.0; nf]);
-                r.backward(gi, &mut dv, &mut dl)?;
-                Ok((dv, dl))
-            })
-            .collect::<Result<_, soft_raster::RasterError>>()?;
-        keep_spare(rasters.into_iter().flatten().collect());
-        let b = parts.len();
-        let dv = Array3::from_shape_vec(
-            (b, nv, 2),
-            parts
-                .iter()
-                .flat_map(|p| p.0.iter().flatten().copied())
-                .collect(),
-        )
-        .expect("B·V·2 values");
-        let dl = Array2::from_shape_vec((b, nf), parts.into_iter().flat_map(|p| p.1).collect())
-            .expect("B·F values");
-        Ok::<_, soft_raster::RasterError>((dv, dl))
-    });
-    let (dv, dl) = out.map_err(value_error)?;
+    let (dv, dl) = py
+        .detach(|| backward_items(&batch, opts, &grads, nv, nf))
+        .map_err(value_error)?;
     Ok((dv.into_pyarray(py), dl.into_pyarray(py)))
+}
+
+/// Soft IoU of each item's silhouette against its target: vertices (B, V, 2), faces (B or
+/// 1, F, 3), logits (B, F), targets (B or 1, H, W) → (B,). The silhouettes stay in Rust.
+#[pyfunction]
+#[pyo3(signature = (vertices, faces, logits, target, sigma, epsilon, max_faces=None))]
+#[allow(clippy::too_many_arguments)]
+fn silhouette_iou<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray3<'py, f64>,
+    faces: PyReadonlyArray3<'py, i64>,
+    logits: PyReadonlyArray2<'py, f64>,
+    target: PyReadonlyArray3<'py, f64>,
+    sigma: f64,
+    epsilon: f64,
+    max_faces: Option<usize>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let batch = items(vertices.as_array(), faces.as_array(), logits.as_array());
+    let t = target.as_array();
+    let opts = raster_options(t.shape()[1], t.shape()[2], sigma, epsilon, max_faces);
+    let targets = images(&t);
+    let out = py.detach(|| -> Result<Vec<f64>, soft_raster::RasterError> {
+        rasterize_and_keep(&batch, opts, 1, |b, r, out| {
+            let t = targets[if targets.len() == 1 { 0 } else { b }];
+            out[0] = soft_raster::soft_iou(r.image(), t)?;
+            Ok(())
+        })
+    });
+    Ok(Array1::from(out.map_err(value_error)?).into_pyarray(py))
+}
+
+/// Backward of [`silhouette_iou`]: ∂L/∂IoU (B,) → (∂L/∂vertices (B, V, 2), ∂L/∂logits
+/// (B, F)), through the last forward's rasterizers as [`soft_silhouette_backward`].
+#[pyfunction]
+#[pyo3(signature = (vertices, faces, logits, target, grad, sigma, epsilon, max_faces=None))]
+#[allow(clippy::too_many_arguments)]
+fn silhouette_iou_backward<'py>(
+    py: Python<'py>,
+    vertices: PyReadonlyArray3<'py, f64>,
+    faces: PyReadonlyArray3<'py, i64>,
+    logits: PyReadonlyArray2<'py, f64>,
+    target: PyReadonlyArray3<'py, f64>,
+    grad: PyReadonlyArray1<'py, f64>,
+    sigma: f64,
+    epsilon: f64,
+    max_faces: Option<usize>,
+) -> PyResult<(Bound<'py, PyArray3<f64>>, Bound<'py, PyArray2<f64>>)> {
+    let t = target.as_array();
+    let opts = raster_options(t.shape()[1], t.shape()[2], sigma, epsilon, max_faces);
+    let w = grad.as_array();
+    let grads = ImageGrad::OfIou {
+        targets: images(&t),
+        weights: w.as_slice().expect("C-contiguous"),
+    };
+    backward_arrays(py, &vertices, &faces, &logits, opts, grads)
 }
 
 /// Soft IoU of each row of `pred` against the same row of `target` (both (B, N)).
@@ -266,11 +392,13 @@ fn soft_iou<'py>(
     target: PyReadonlyArray2<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let (p, t) = (pred.as_array(), target.as_array());
-    let out: Vec<f64> = p
-        .outer_iter()
-        .zip(t.outer_iter())
-        .map(|(a, b)| soft_raster::soft_iou(row(&a), row(&b)))
-        .collect::<Result<_, _>>()
+    let out: Vec<f64> = py
+        .detach(|| {
+            (0..p.shape()[0])
+                .into_par_iter()
+                .map(|b| soft_raster::soft_iou(row(&p.row(b)), row(&t.row(b))))
+                .collect::<Result<_, _>>()
+        })
         .map_err(value_error)?;
     Ok(Array1::from(out).into_pyarray(py))
 }
@@ -284,13 +412,19 @@ fn soft_iou_backward<'py>(
     weight: PyReadonlyArray1<'py, f64>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let (p, t, w) = (pred.as_array(), target.as_array(), weight.as_array());
-    let mut out = Array2::<f64>::zeros(p.raw_dim());
-    for (b, mut d) in out.outer_iter_mut().enumerate() {
-        let d = d.as_slice_mut().expect("a fresh array is C-contiguous");
-        soft_raster::soft_iou_backward(row(&p.row(b)), row(&t.row(b)), w[b], d)
-            .map_err(value_error)?;
-    }
-    Ok(out.into_pyarray(py))
+    let (b, n) = (p.shape()[0], p.shape()[1]);
+    let mut out = vec![0.0; b * n];
+    py.detach(|| {
+        out.par_chunks_mut(n.max(1))
+            .enumerate()
+            .try_for_each(|(i, d)| {
+                soft_raster::soft_iou_backward(row(&p.row(i)), row(&t.row(i)), w[i], d).map(|_| ())
+            })
+    })
+    .map_err(value_error)?;
+    Ok(Array2::from_shape_vec((b, n), out)
+        .expect("B·N values")
+        .into_pyarray(py))
 }
 
 /// The exact coverage mask of a mesh at the pixel centres of an (H, W) image.
@@ -712,6 +846,8 @@ fn load_model(name: Option<&str>) -> PyResult<meshformer::checkpoint::Checkpoint
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(soft_silhouette, m)?)?;
     m.add_function(wrap_pyfunction!(soft_silhouette_backward, m)?)?;
+    m.add_function(wrap_pyfunction!(silhouette_iou, m)?)?;
+    m.add_function(wrap_pyfunction!(silhouette_iou_backward, m)?)?;
     m.add_function(wrap_pyfunction!(soft_iou, m)?)?;
     m.add_function(wrap_pyfunction!(soft_iou_backward, m)?)?;
     m.add_function(wrap_pyfunction!(hard_mask, m)?)?;

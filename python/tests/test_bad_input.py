@@ -105,6 +105,21 @@ def test_the_other_functions_name_their_arguments():
         mesh_image(img, "classical", regions=True, tolerance=0.5)
 
 
+def test_the_fused_silhouette_iou_names_its_target():
+    with pytest.raises(ValueError, match="target has 3 images for a batch of 1"):
+        raster.silhouette_iou(V, F, L, np.zeros((3, 8, 8)))
+    with pytest.raises(ValueError, match="target must have 3 dimensions"):
+        raster.silhouette_iou(V, F, L, np.zeros(8))
+    with pytest.raises(ValueError, match="target's height must be from 1"):
+        raster.silhouette_iou(V, F, L, np.zeros((1, 0, 8)))
+    with pytest.raises(ValueError, match="target holds nan at index"):
+        raster.silhouette_iou(V, F, L, np.full((8, 8), np.nan))
+    with pytest.raises(TypeError, match="target must be floating point"):
+        raster.silhouette_iou(V, F, L, np.zeros((8, 8), np.int64))
+    with pytest.raises(ValueError, match="grad has 2 values for a batch of 1"):
+        raster.silhouette_iou_backward(V, F, L, np.zeros((8, 8)), np.zeros(2))
+
+
 def test_torch_ops_refuse_wrong_devices_and_wrong_grads():
     torch = pytest.importorskip("torch")
     import meshformer.torch as mt
@@ -112,6 +127,8 @@ def test_torch_ops_refuse_wrong_devices_and_wrong_grads():
     v, f, lg = torch.tensor(V), torch.tensor(F), torch.tensor(L)
     with pytest.raises(ValueError, match="target requires grad"):
         mt.soft_iou(torch.rand(1, 4), torch.rand(1, 4, requires_grad=True))
+    with pytest.raises(ValueError, match="target requires grad"):
+        mt.silhouette_iou(v, f, lg, torch.rand(8, 8, dtype=torch.float64, requires_grad=True))
     with pytest.raises(TypeError, match="faces must hold integers"):
         mt.soft_silhouette(v, f.double(), lg, 8, 8)
     # A tensor off the CPU (a CUDA one where there is a GPU; here the meta device, which

@@ -110,6 +110,38 @@ def test_soft_iou_gradcheck_and_opcheck():
     assert torch.allclose(mt.soft_iou(pred, target), manual, atol=1e-12)
 
 
+@pytest.mark.parametrize("name,mesh", CASES, ids=[c[0] for c in CASES])
+@pytest.mark.parametrize("epsilon,max_faces", [(0.0, None), (1e-4, None), (0.0, 1)])
+def test_fused_silhouette_iou_gradcheck_and_opcheck(name, mesh, epsilon, max_faces):
+    v, f, lg = mesh
+    g = torch.Generator().manual_seed(6)
+    target = (torch.rand(v.shape[0], 8, 8, dtype=F64, generator=g) > 0.5).to(F64)
+    fn = lambda v, lg: mt.silhouette_iou(v, f, lg, target, sigma=0.1, epsilon=epsilon, max_faces=max_faces)  # noqa: E731
+    assert torch.autograd.gradcheck(fn, (v, lg), eps=1e-6, atol=1e-5, rtol=1e-4)
+    res = torch.library.opcheck(torch.ops.meshformer.silhouette_iou.default,
+                                (v, f[None], lg, target, 0.1, epsilon, -1 if max_faces is None else max_faces))
+    assert all(r == "SUCCESS" for r in res.values()), res
+
+
+@pytest.mark.parametrize("shared", [False, True])
+def test_fused_silhouette_iou_is_the_two_ops_composed_bit_for_bit(shared):
+    v, f, lg = random_mesh(3, 8, 6, seed=9)
+    g = torch.Generator().manual_seed(2)
+    one = torch.rand(1, 10, 12, dtype=F64, generator=g)
+    # A shared target: one image expanded over the batch (read without a copy) or given once.
+    target = one.expand(3, 10, 12) if shared else torch.rand(3, 10, 12, dtype=F64, generator=g)
+    w = torch.rand(3, dtype=F64, generator=g)
+    fused = mt.silhouette_iou(v, f, lg, target, sigma=0.05, epsilon=1e-4)
+    composed = mt.soft_iou(mt.soft_silhouette(v, f, lg, 10, 12, sigma=0.05, epsilon=1e-4), target)
+    assert torch.equal(fused, composed)
+    gf = torch.autograd.grad((fused * w).sum(), (v, lg))
+    gc = torch.autograd.grad((composed * w).sum(), (v, lg))
+    for a, b in zip(gf, gc):
+        assert torch.equal(a, b)
+    if shared:
+        assert torch.equal(mt.silhouette_iou(v, f, lg, one[0], sigma=0.05, epsilon=1e-4), fused)
+
+
 def test_knupp_shape_gradcheck_and_opcheck():
     v, f, _ = random_mesh(2, 6, 4, seed=7)
     assert torch.autograd.gradcheck(lambda v: mt.knupp_shape(v, f), (v,))
