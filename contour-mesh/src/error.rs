@@ -93,10 +93,10 @@ pub enum ContourError {
         /// How many more it would drop.
         more: usize,
     },
-    /// A label image's pixel-exact region boundaries need more vertices than the budget
-    /// (label images are not simplified past pixel-exact: regions share their boundaries).
+    /// A label image's region boundaries need more vertices than the budget (they are
+    /// simplified only as far as the boundary tolerance allows: regions share them).
     #[error(
-        "the label image's {regions} regions need {needed} boundary vertices to keep every pixel centre in its region, over the budget of {max_vertices}: raise the budget (or give none)"
+        "the label image's {regions} regions need {needed} boundary vertices at this boundary tolerance, over the budget of {max_vertices}: raise the budget (or give none)"
     )]
     LabelBudgetTooSmall {
         /// Distinct labels.

@@ -48,7 +48,7 @@ pub struct MeshOptions {
     /// near the contour ([`ImageMesh::mismatched_centres`](crate::ImageMesh) counts them)
     /// for fewer vertices. No contour is removed or made to touch another, whatever the
     /// tolerance: a ring keeps at least three vertices and its orientation. Label images
-    /// (`mesh_labels`) stay pixel-exact and refuse a tolerance above 0.
+    /// (`mesh_labels`) simplify their shared boundaries the same way, junctions kept.
     pub tolerance: f64,
 }
 

@@ -17,20 +17,31 @@
 //! along the frame with its corners cut at 45° (its chains simplified along the frame's
 //! sides only), a convex outline, so the constrained
 //! Delaunay triangulation of every chain (refined to the angle limit and maximum area) has
-//! no face outside it; faces between the same chains form one region, labelled by a pixel
-//! centre inside it.
+//! no face outside it; faces between the same chains form one piece, labelled by the side
+//! of a chain it lies on.
 //!
-//! **Budget.** Region boundaries are kept pixel-exact: a budget that cannot hold them is
+//! **Tolerance.** With a boundary tolerance `t > 0` a chain's shortcut need only keep the
+//! replaced vertices within `t` of it and run through no centre (instead of keeping every
+//! crossed cell's corners on their label's side): each shared boundary moves at most `t`
+//! (Hausdorff), no chain touches or swallows another, so every region keeps its topology,
+//! and only centres within `t` of a boundary can change region ([`LabelMesh::check_within`]).
+//!
+//! **Budget.** Region boundaries are never simplified past the tolerance: a budget that
+//! cannot hold them is
 //! [`ContourError::LabelBudgetTooSmall`], never a silent loss; what is left of the budget
 //! goes to refinement.
 
+use crate::clearance::segment_distance;
 use crate::error::{ContourError, validate_size};
 use crate::options::MeshOptions;
 use crate::simplify::{
-    Buckets, OwnSegments, bounds, corners_ok, greedy_shortcuts, orient, segments_touch, winding,
+    Buckets, OwnSegments, TIE_CLEARANCE, bounds, corners_ok, greedy_shortcuts, orient,
+    segments_touch, winding,
 };
+use crate::trace::ring_area;
 use crate::{Face, ImageMesh, Point};
-use spade::{Point2, PositionInTriangulation, Triangulation};
+use rustc_hash::FxHashMap;
+use spade::{ConstrainedDelaunayTriangulation, Point2, PositionInTriangulation, Triangulation};
 
 /// The label of the padding: never a pixel's (pixels carry `u32` labels).
 const OUT: u64 = u64::MAX;
@@ -383,7 +394,7 @@ fn trace_chains(grid: &Labels<'_>) -> (Vec<Chain>, Vec<(u32, Point)>) {
 }
 
 /// The exact pass over every chain (module docs): each chain's kept vertices.
-fn simplify_chains(grid: &Labels<'_>, chains: &mut [Chain], margin: f64) {
+fn simplify_chains(grid: &Labels<'_>, chains: &mut [Chain], margin: f64, tolerance: f64) {
     let mut segs = Buckets::new(grid.width, grid.height);
     let mut probes = Buckets::new(grid.width, grid.height);
     let segments = |c: &Chain| -> Vec<[Point; 2]> {
@@ -440,8 +451,16 @@ fn simplify_chains(grid: &Labels<'_>, chains: &mut [Chain], margin: f64) {
         let own_segments = OwnSegments::new(&v, last);
         let ok = |kept: &[usize], a: usize, j: usize| -> bool {
             let (pa, pb) = (v(a), v(j));
+            // With a tolerance, as the binary contours: the replaced vertices within it of
+            // the shortcut, which runs through no centre.
+            let close = if tolerance > 0.0 {
+                (a + 1..j).all(|i| segment_distance(pa, pb, v(i)).0 <= tolerance)
+                    && corners_ok(|_, _| Some(true), pa, pb, TIE_CLEARANCE, false)
+            } else {
+                corners_ok(side, pa, pb, margin, true)
+            };
             if (frame && !along(pa, pb))
-                || !corners_ok(side, pa, pb, margin, true)
+                || !close
                 || segs.any(own, pa, pb, |t| segments_touch(pa, pb, t[0], t[1]))
             {
                 return false;
@@ -462,7 +481,10 @@ fn simplify_chains(grid: &Labels<'_>, chains: &mut [Chain], margin: f64) {
         };
         let kept = greedy_shortcuts(last, closed, ok);
         let new: Vec<Point> = kept.iter().map(|&i| v(i)).collect();
-        if closed && new.len() < 3 {
+        // A loose tolerance may leave a small ring so few vertices that it turns over:
+        // keep it as traced then.
+        if closed && (new.len() < 3 || (ring_area(&new) > 0.0) != (ring_area(&chain.points) > 0.0))
+        {
             continue;
         }
         for t in segments(&chains[ci]) {
@@ -477,11 +499,42 @@ fn simplify_chains(grid: &Labels<'_>, chains: &mut [Chain], margin: f64) {
     }
 }
 
+/// Faces joined across edges that are no boundary: each inner face's piece (by face index
+/// − 1), and how many pieces.
+fn pieces_of(cdt: &ConstrainedDelaunayTriangulation<Point2<f64>>) -> (Vec<u32>, usize) {
+    let mut piece = vec![u32::MAX; cdt.num_inner_faces()];
+    let mut pieces = 0u32;
+    for f in cdt.inner_faces() {
+        let i = f.fix().index() - 1;
+        if piece[i] != u32::MAX {
+            continue;
+        }
+        piece[i] = pieces;
+        let mut stack = vec![f];
+        while let Some(g) = stack.pop() {
+            for e in g.adjacent_edges() {
+                if e.is_constraint_edge() {
+                    continue;
+                }
+                if let Some(h) = e.rev().face().as_inner() {
+                    let j = h.fix().index() - 1;
+                    if piece[j] == u32::MAX {
+                        piece[j] = pieces;
+                        stack.push(h);
+                    }
+                }
+            }
+        }
+        pieces += 1;
+    }
+    (piece, pieces as usize)
+}
+
 /// Meshes a label image (row-major `height × width`, any `u32` per pixel): one region per
-/// label, boundaries shared and pixel-exact, triangles refined to `opts.angle_limit_deg`
-/// and `opts.max_area` within `opts.max_vertices` (module docs). The threshold, boundary
-/// share and dropping options do not apply; a `tolerance` above 0 is an error, since the
-/// shared boundaries stay pixel-exact (each face takes its region from a pixel centre).
+/// label, boundaries shared (pixel-exact, or within `opts.tolerance` pixels of it),
+/// triangles refined to `opts.angle_limit_deg` and `opts.max_area` within
+/// `opts.max_vertices` (module docs). The threshold, boundary share and dropping options
+/// do not apply.
 ///
 /// ```
 /// use contour_mesh::{MeshOptions, label_topology, mesh_labels};
@@ -502,20 +555,13 @@ pub fn mesh_labels(
 ) -> Result<LabelMesh, ContourError> {
     validate_size(labels.len(), width, height)?;
     opts.validate()?;
-    if opts.tolerance > 0.0 {
-        return Err(ContourError::InvalidOption {
-            name: "tolerance",
-            value: opts.tolerance,
-            expected: "0 for a label image (its region boundaries stay pixel-exact)",
-        });
-    }
     let grid = Labels {
         labels,
         width,
         height,
     };
     let (mut chains, junctions) = trace_chains(&grid);
-    simplify_chains(&grid, &mut chains, opts.margin.max(1e-9));
+    simplify_chains(&grid, &mut chains, opts.margin.max(1e-9), opts.tolerance);
     // Vertices: the junctions, then each chain's own.
     let mut points: Vec<Point2<f64>> = junctions
         .iter()
@@ -557,88 +603,72 @@ pub fn mesh_labels(
         });
     }
     let mut cdt = crate::mesh::constrained(points, edges, "region boundary")?;
+    // Each piece's label, from the side of a boundary chain it lies on (so it holds
+    // whatever the tolerance let the chains cut off), found before the refinement splits
+    // the chains' segments; a point inside each piece carries it across.
+    let key = |p: Point2<f64>| [p.x.to_bits(), p.y.to_bits()];
+    let mut sides: FxHashMap<([u64; 2], [u64; 2]), (u64, u64)> = FxHashMap::default();
+    for c in &chains {
+        let n = c.points.len();
+        let m = if c.ends.is_some() { n - 1 } else { n };
+        for k in 0..m {
+            let (p, q) = (c.points[k], c.points[(k + 1) % n]);
+            let (p, q) = (Point2::new(p[0], p[1]), Point2::new(q[0], q[1]));
+            sides.insert((key(p), key(q)), (c.left, c.right));
+        }
+    }
+    let (piece, pieces) = pieces_of(&cdt);
+    let mut seeds: Vec<Option<(Point2<f64>, u32)>> = vec![None; pieces];
+    for f in cdt.inner_faces() {
+        let k = piece[f.fix().index() - 1] as usize;
+        if seeds[k].is_some() {
+            continue;
+        }
+        // A face's directed edges have it on their left.
+        let label = f.adjacent_edges().into_iter().find_map(|e| {
+            if !e.is_constraint_edge() {
+                return None;
+            }
+            let (a, b) = (key(e.from().position()), key(e.to().position()));
+            sides
+                .get(&(a, b))
+                .map(|&(l, _)| l)
+                .or_else(|| sides.get(&(b, a)).map(|&(_, r)| r))
+        });
+        if let Some(l) = label.filter(|&l| l != OUT) {
+            seeds[k] = Some((f.center(), l as u32));
+        }
+    }
     let params = opts
         .refinement(boundary, width * height)
         .exclude_outer_faces(false);
     let result = cdt.refine(params);
-    // Pieces: faces joined across edges that are no boundary.
-    let n_faces = cdt.num_inner_faces();
-    let mut piece = vec![u32::MAX; n_faces];
-    let mut pieces = 0u32;
-    for f in cdt.inner_faces() {
-        let i = f.fix().index() - 1;
-        if piece[i] != u32::MAX {
-            continue;
-        }
-        piece[i] = pieces;
-        let mut stack = vec![f];
-        while let Some(g) = stack.pop() {
-            for e in g.adjacent_edges() {
-                if e.is_constraint_edge() {
-                    continue;
-                }
-                if let Some(h) = e.rev().face().as_inner() {
-                    let j = h.fix().index() - 1;
-                    if piece[j] == u32::MAX {
-                        piece[j] = pieces;
-                        stack.push(h);
-                    }
-                }
+    let (piece, pieces) = pieces_of(&cdt);
+    let mut label_of = vec![None::<u32>; pieces];
+    for seed in &seeds {
+        let Some((p, l)) = *seed else {
+            return Err(ContourError::Invariant(
+                "a piece of the mesh borders no region boundary".into(),
+            ));
+        };
+        let face = match cdt.locate(p) {
+            PositionInTriangulation::OnFace(f) => Some(f),
+            PositionInTriangulation::OnEdge(e) => {
+                cdt.directed_edge(e).face().as_inner().map(|f| f.fix())
             }
-        }
-        pieces += 1;
-    }
-    // Each piece's label: that of the centres inside it. A piece holds a region's
-    // component, so one of its pixels that borders another label (or the frame) is in it.
-    let mut label_of = vec![None::<u32>; pieces as usize];
-    let mut hint = None;
-    for r in 0..height {
-        for c in 0..width {
-            let l = labels[r * width + c];
-            let border = [(0i64, 1i64), (1, 0), (0, -1), (-1, 0)]
-                .iter()
-                .any(|&(dx, dy)| grid.at(c as i64 + 1 + dx, r as i64 + 1 + dy) != l as u64);
-            if !border {
-                continue;
-            }
-            let p = Point2::new(c as f64 + 0.5, r as f64 + 0.5);
-            let at = match hint {
-                Some(h) => cdt.locate_with_hint(p, h),
-                None => cdt.locate(p),
-            };
-            let face = match at {
-                PositionInTriangulation::OnFace(f) => Some(f),
-                PositionInTriangulation::OnEdge(e) => {
-                    let e = cdt.directed_edge(e);
-                    e.face()
-                        .as_inner()
-                        .or(e.rev().face().as_inner())
-                        .map(|f| f.fix())
-                }
-                PositionInTriangulation::OnVertex(v) => cdt
-                    .vertex(v)
-                    .out_edges()
-                    .find_map(|e| e.face().as_inner())
-                    .map(|f| f.fix()),
-                _ => None,
-            };
-            let Some(face) = face else {
-                return Err(ContourError::Invariant(format!(
-                    "pixel ({r}, {c})'s centre is in no face"
-                )));
-            };
-            hint = Some(cdt.face(face).vertices()[0].fix());
-            let k = piece[face.index() - 1] as usize;
-            match label_of[k] {
-                None => label_of[k] = Some(l),
-                Some(m) if m != l => {
-                    return Err(ContourError::Invariant(format!(
-                        "pixel ({r}, {c}) of label {l} lies in a face of label {m}"
-                    )));
-                }
-                _ => {}
-            }
-        }
+            PositionInTriangulation::OnVertex(v) => cdt
+                .vertex(v)
+                .out_edges()
+                .find_map(|e| e.face().as_inner())
+                .map(|f| f.fix()),
+            _ => None,
+        };
+        let Some(face) = face else {
+            return Err(ContourError::Invariant(format!(
+                "a piece's inner point {p:?} is in no face after refinement"
+            )));
+        };
+        label_of[piece[face.index() - 1] as usize] = Some(l);
     }
     let mut index = vec![u32::MAX; cdt.num_vertices()];
     let mut mesh = LabelMesh {
@@ -737,6 +767,32 @@ impl LabelMesh {
     /// region's components and holes those of [`label_topology`]. The one checker of the
     /// tests and the fuzz target.
     pub fn check(&self, labels: &[u32], width: usize, height: usize) -> Result<(), ContourError> {
+        self.check_within(labels, width, height, 0.0)
+    }
+
+    /// [`LabelMesh::check`] of a mesh made with a boundary `tolerance` in pixels: a pixel
+    /// centre may lie in a face of another label when it is within the tolerance of a
+    /// boundary between two regions (where a chain moved past it).
+    ///
+    /// ```
+    /// use contour_mesh::{MeshOptions, mesh_labels};
+    /// // A disc of 2s in 1s: with a 1-pixel tolerance its boundary needs fewer vertices.
+    /// let l: Vec<u32> = (0..24 * 24)
+    ///     .map(|i| { let (r, c) = ((i / 24) as f64 - 11.5, (i % 24) as f64 - 11.5); if r.hypot(c) < 8.0 { 2 } else { 1 } })
+    ///     .collect();
+    /// let exact = mesh_labels(&l, 24, 24, &MeshOptions::DEFAULT)?;
+    /// let loose = mesh_labels(&l, 24, 24, &MeshOptions::DEFAULT.with_tolerance(1.0))?;
+    /// loose.check_within(&l, 24, 24, 1.0)?;
+    /// assert!(loose.vertices.len() < exact.vertices.len());
+    /// # Ok::<(), contour_mesh::ContourError>(())
+    /// ```
+    pub fn check_within(
+        &self,
+        labels: &[u32],
+        width: usize,
+        height: usize,
+        tolerance: f64,
+    ) -> Result<(), ContourError> {
         let broken = |what: String| Err(ContourError::Invariant(what));
         validate_size(labels.len(), width, height)?;
         ImageMesh {
@@ -774,6 +830,27 @@ impl LabelMesh {
             .flat_map(|f| (0..3).map(move |i| (f[i].min(f[(i + 1) % 3]), f[i].max(f[(i + 1) % 3]))))
             .collect();
         edges.sort_unstable();
+        // Edges between faces of two labels, for the tolerance.
+        let mut owners: FxHashMap<(u32, u32), u32> = FxHashMap::default();
+        let mut between = Vec::new();
+        if tolerance > 0.0 {
+            for (f, &l) in self.faces.iter().zip(&self.labels) {
+                for i in 0..3 {
+                    let e = (f[i].min(f[(i + 1) % 3]), f[i].max(f[(i + 1) % 3]));
+                    match owners.insert(e, l) {
+                        Some(m) if m != l => {
+                            between.push([self.vertices[e.0 as usize], self.vertices[e.1 as usize]])
+                        }
+                        _ => {}
+                    }
+                }
+            }
+        }
+        let near_boundary = |p: Point| {
+            between
+                .iter()
+                .any(|s| segment_distance(s[0], s[1], p).0 <= tolerance)
+        };
         for w in edges.chunk_by(|x, y| x == y) {
             if w.len() == 1 {
                 let (a, b) = w[0];
@@ -802,7 +879,7 @@ impl LabelMesh {
                         continue;
                     }
                     let pixel = labels[r as usize * width + c as usize];
-                    if pixel != self.labels[k] {
+                    if pixel != self.labels[k] && !near_boundary(p) {
                         return broken(format!(
                             "pixel ({r}, {c}) of label {pixel} lies in face {k} of label {}",
                             self.labels[k]

@@ -498,7 +498,7 @@ fn centres_inside(t: [Point; 3]) -> usize {
 /// rounding, far below anything visible. It only rules out segments that run exactly
 /// through centres (two crossings on one row of centres), whose side would then depend on
 /// how a consumer rounds.
-const TIE_CLEARANCE: f64 = 1e-6;
+pub(crate) const TIE_CLEARANCE: f64 = 1e-6;
 
 /// The budget pass (module docs): at most `budget` vertices in all rings. Returns the rings
 /// it had to drop as they were before the pass (pixel-exact), in the order dropped, and how

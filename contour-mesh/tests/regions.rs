@@ -17,21 +17,26 @@ fn labels(w: usize, h: usize, k: u32, block: usize, cells: &[u32], noise: &[u32]
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(200))]
+    #![proptest_config(ProptestConfig::with_cases(300))]
 
+    /// Conforming regions of their image's topology; with a boundary tolerance, shared
+    /// boundaries move at most that far (every centre in a face of its own label unless
+    /// within the tolerance of a boundary).
     #[test]
     fn random_label_images_mesh_into_conforming_regions(
-        w in 1usize..14, h in 1usize..14, k in 1u32..5, block in 1usize..5,
+        w in 1usize..20, h in 1usize..20, k in 1u32..5, block in 1usize..6,
         cells in prop::collection::vec(0u32..1000, 64),
         noise in prop::collection::vec(0u32..1000, 1..50),
         angle in prop::sample::select(vec![0.0, 20.0, 28.0]),
+        tolerance in prop::sample::select(vec![0.0, 0.0, 0.5, 1.0, 2.5]),
     ) {
         let l = labels(w, h, k, block, &cells, &noise);
         let opts = MeshOptions::DEFAULT
             .with_max_vertices(MeshOptions::NO_BUDGET)
-            .with_angle_limit(angle);
+            .with_angle_limit(angle)
+            .with_tolerance(tolerance);
         let m = mesh_labels(&l, w, h, &opts).unwrap();
-        m.check(&l, w, h).unwrap();
+        m.check_within(&l, w, h, tolerance).unwrap();
         prop_assert_eq!(m.topology(), label_topology(&l, w, h).unwrap());
         if m.refinement_complete && angle > 0.0 {
             // The angle limit holds except at angles the boundaries make themselves.
@@ -91,15 +96,38 @@ fn a_budget_below_the_boundaries_is_an_error_naming_the_need() {
 }
 
 #[test]
-fn a_tolerance_is_refused_naming_it() {
-    let l = [0u32, 1, 1, 0];
-    let e = mesh_labels(&l, 2, 2, &MeshOptions::DEFAULT.with_tolerance(0.5)).unwrap_err();
+fn a_tolerance_saves_vertices_on_smooth_regions_and_keeps_every_region() {
+    // Three discs of other labels in a field: smooth boundaries, a junction-free ring each.
+    let (w, h) = (64, 48);
+    let l: Vec<u32> = (0..w * h)
+        .map(|i| {
+            let (r, c) = ((i / w) as f64 + 0.5, (i % w) as f64 + 0.5);
+            let disc = |x: f64, y: f64, rad: f64| (c - x).hypot(r - y) < rad;
+            if disc(16.0, 24.0, 12.0) {
+                1
+            } else if disc(44.0, 20.0, 10.0) {
+                2
+            } else if disc(44.0, 38.0, 7.0) {
+                3
+            } else {
+                0
+            }
+        })
+        .collect();
+    let opts = MeshOptions::DEFAULT.with_max_vertices(MeshOptions::NO_BUDGET);
+    let exact = mesh_labels(&l, w, h, &opts).unwrap();
+    exact.check(&l, w, h).unwrap();
+    let loose = mesh_labels(&l, w, h, &opts.with_tolerance(1.5)).unwrap();
+    loose.check_within(&l, w, h, 1.5).unwrap();
+    // Some centre moved across, so the exact check sees it, and the vertices fell.
+    assert!(loose.check(&l, w, h).is_err());
     assert!(
-        matches!(e, ContourError::InvalidOption { name: "tolerance", value, .. } if value == 0.5),
-        "{e}"
+        loose.vertices.len() < exact.vertices.len(),
+        "{} vs {}",
+        loose.vertices.len(),
+        exact.vertices.len()
     );
-    assert!(e.to_string().contains("label image"), "{e}");
-    mesh_labels(&l, 2, 2, &MeshOptions::DEFAULT.with_tolerance(0.0)).unwrap();
+    assert_eq!(loose.topology(), exact.topology());
 }
 
 #[test]

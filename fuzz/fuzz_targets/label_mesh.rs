@@ -1,8 +1,9 @@
 #![no_main]
-//! The label mesher on arbitrary small label images, budgets and angle limits, checked by
-//! `LabelMesh::check` (conforming, every pixel centre in a face of its label, each region's
-//! topology the image's), the one checker its tests use; soft-raster's exact hard raster
-//! confirms that no two faces overlap.
+//! The label mesher on arbitrary small label images, budgets, angle limits and boundary
+//! tolerances, checked by `LabelMesh::check_within` (conforming, every pixel centre in a
+//! face of its label unless within the tolerance of a boundary, each region's topology the
+//! image's), the one checker its tests use; soft-raster's exact hard raster confirms that
+//! no two faces overlap.
 use contour_mesh::{ContourError, MeshOptions, mesh_labels};
 use libfuzzer_sys::fuzz_target;
 
@@ -16,11 +17,18 @@ fuzz_target!(|data: &[u8]| {
         b => b as usize,
     };
     let angle = [0.0, 20.0, 30.0][data[2] as usize % 3];
+    let tolerance = [0.0, 0.0, 0.7, 2.0][(data[2] / 3) as usize % 4];
     // Few labels usually (large regions), any byte sometimes (one-pixel regions).
     let kinds = (data[3] % 8) as u32 + 1;
     let labels: Vec<u32> = data[4..]
         .iter()
-        .map(|&b| if kinds == 8 { b as u32 } else { b as u32 % kinds })
+        .map(|&b| {
+            if kinds == 8 {
+                b as u32
+            } else {
+                b as u32 % kinds
+            }
+        })
         .collect();
     let h = labels.len() / w;
     if h == 0 {
@@ -29,16 +37,20 @@ fuzz_target!(|data: &[u8]| {
     let labels = &labels[..w * h];
     let opts = MeshOptions::DEFAULT
         .with_max_vertices(budget)
-        .with_angle_limit(angle);
+        .with_angle_limit(angle)
+        .with_tolerance(tolerance);
     let m = match mesh_labels(labels, w, h, &opts) {
         Ok(m) => m,
-        Err(ContourError::LabelBudgetTooSmall { needed, .. }) if budget != MeshOptions::NO_BUDGET => {
+        Err(ContourError::LabelBudgetTooSmall { needed, .. })
+            if budget != MeshOptions::NO_BUDGET =>
+        {
             assert!(needed > budget);
             return;
         }
         Err(e) => panic!("valid input meshes: {e}"),
     };
-    m.check(labels, w, h).expect("the label mesher's invariants");
+    m.check_within(labels, w, h, tolerance)
+        .expect("the label mesher's invariants");
     assert!(m.vertices.len() <= budget);
     let ndc: Vec<[f64; 2]> = m
         .vertices

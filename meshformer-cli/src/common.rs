@@ -219,7 +219,7 @@ pub struct MesherArgs {
     /// How far, in pixels, `classical`'s contours may stray from the traced ones (Hausdorff)
     /// for fewer vertices; 0 (the default) keeps every pixel centre on its side. No
     /// component or hole is lost whatever the tolerance. `refined` starts from such a mesh.
-    /// Label images (`--regions`) stay pixel-exact and refuse a tolerance above 0.
+    /// Label images (`--regions`) simplify their shared boundaries the same way.
     #[arg(long, default_value_t = 0.0, value_parser = ranges::non_negative, allow_negative_numbers = true)]
     tolerance: f64,
 }

@@ -36,8 +36,8 @@ def mesh_image(image, method: str = "refined", *, max_vertices: int | None = Non
     (c + 0.5, r + 0.5)), ``faces`` (F, 3) and the metrics of the command line's JSON:
     ``pixel_accuracy``, ``iou``, ``genus_match``, ``triangles``. ``model`` is a built-in
     model (``"small"``, the default, ``"fine"`` or ``"fine33"``) or a model file's path.
-    ``tolerance`` (pixels, ≥ 0) lets the contours stray that far for fewer vertices (not
-    with ``regions``: label images stay pixel-exact, and a tolerance above 0 is refused).
+    ``tolerance`` (pixels, ≥ 0) lets the contours stray that far for fewer vertices (with
+    ``regions``, the boundaries the regions share).
     ``min_feature`` (the model method) removes the predicted mesh's components, and fills
     its holes, that cover fewer than that many pixel centres of its 28 × 28 view (1: those
     no pixel shows).

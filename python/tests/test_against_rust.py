@@ -60,6 +60,7 @@ def test_regions_and_tolerance_are_the_command_line_s(method):
     labels[np.hypot(yy - 9.5, xx - 14.5) < 6] = 1.0
     from PIL import Image
     for img, flags, kw in [(labels, ["--regions"], {"regions": True}),
+                           (labels, ["--regions", "--tolerance", "1.5"], {"regions": True, "tolerance": 1.5}),
                            (digit(), ["--tolerance", "0.8"], {"tolerance": 0.8})]:
         with tempfile.TemporaryDirectory() as d:
             png = Path(d) / "in.png"

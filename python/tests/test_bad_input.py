@@ -101,8 +101,8 @@ def test_the_other_functions_name_their_arguments():
         mesh_image(np.zeros((8, 8, 2), np.uint8), "classical", regions=True)
     with pytest.raises(ValueError, match="at least one pixel"):
         mesh_image(np.zeros((0, 8, 3), np.uint8), "classical", regions=True)
-    with pytest.raises(ValueError, match="tolerance .* 0 for a label image"):
-        mesh_image(img, "classical", regions=True, tolerance=0.5)
+    with pytest.raises(ValueError, match="tolerance"):
+        mesh_image(img, "classical", regions=True, tolerance=float("nan"))
 
 
 def test_the_fused_silhouette_iou_names_its_target():
