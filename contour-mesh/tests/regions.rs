@@ -141,3 +141,19 @@ fn bad_sizes_are_refused() {
         Err(ContourError::InvalidImageSize { .. })
     ));
 }
+
+#[test]
+fn a_tolerance_that_would_swallow_a_region_keeps_it() {
+    // One-pixel regions and a thin strip, far narrower than the tolerance.
+    let (w, h) = (16, 12);
+    let mut l = vec![0u32; w * h];
+    l[3 * w + 3] = 1;
+    l[8 * w + 12] = 2;
+    for c in 2..14 {
+        l[6 * w + c] = 3;
+    }
+    let m = mesh_labels(&l, w, h, &MeshOptions::DEFAULT.with_tolerance(10.0)).unwrap();
+    m.check_within(&l, w, h, 10.0).unwrap();
+    assert_eq!(m.topology(), label_topology(&l, w, h).unwrap());
+    assert_eq!(m.topology().len(), 4);
+}
