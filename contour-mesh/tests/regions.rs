@@ -157,3 +157,77 @@ fn a_tolerance_that_would_swallow_a_region_keeps_it() {
     assert_eq!(m.topology(), label_topology(&l, w, h).unwrap());
     assert_eq!(m.topology().len(), 4);
 }
+
+/// The vertices on boundaries between two regions.
+fn boundary_vertices(m: &contour_mesh::LabelMesh) -> usize {
+    let mut owner = std::collections::HashMap::new();
+    let mut on = std::collections::HashSet::new();
+    for (f, &l) in m.faces.iter().zip(&m.labels) {
+        for i in 0..3 {
+            let e = (f[i].min(f[(i + 1) % 3]), f[i].max(f[(i + 1) % 3]));
+            if let Some(k) = owner.insert(e, l) {
+                if k != l {
+                    on.insert(e.0);
+                    on.insert(e.1);
+                }
+            }
+        }
+    }
+    on.len()
+}
+
+#[test]
+fn exact_boundaries_are_straightened_and_loose_rings_fall_to_a_triangle() {
+    let o = MeshOptions::DEFAULT
+        .with_max_vertices(MeshOptions::NO_BUDGET)
+        .with_angle_limit(0.0);
+    // A straight boundary of slope 1/2: its traced staircase straightens at tolerance 0
+    // without moving a centre.
+    let (w, h) = (24, 12);
+    let slope: Vec<u32> = (0..w * h)
+        .map(|i| u32::from(2 * (i / w) + 1 > (i % w)))
+        .collect();
+    let m = mesh_labels(&slope, w, h, &o).unwrap();
+    m.check(&slope, w, h).unwrap();
+    assert!(boundary_vertices(&m) <= 10, "{}", boundary_vertices(&m));
+    // A blob of 15 pixels: its ring of boundary (no junction), 5 vertices exact, loosens
+    // to a triangle at a tolerance of 2.
+    let (w, h) = (12, 12);
+    let blob: Vec<u32> = (0..w * h)
+        .map(|i| {
+            let (r, c) = (i / w, i % w);
+            u32::from((4..8).contains(&r) && (4..8).contains(&c) && !(r == 4 && c == 4))
+        })
+        .collect();
+    let exact = mesh_labels(&blob, w, h, &o).unwrap();
+    assert_eq!(boundary_vertices(&exact), 5);
+    let m = mesh_labels(&blob, w, h, &o.with_tolerance(2.0)).unwrap();
+    m.check_within(&blob, w, h, 2.0).unwrap();
+    assert_eq!(m.topology(), label_topology(&blob, w, h).unwrap());
+    assert_eq!(boundary_vertices(&m), 3);
+}
+
+#[test]
+fn check_within_finds_a_centre_in_another_region_away_from_every_boundary() {
+    // One region in small faces; a patch of them relabelled: the centres inside the patch
+    // are in faces of another label, near the patch's inner edges but farther than the
+    // tolerance from its boundary.
+    let (w, h) = (20, 20);
+    let l = vec![0u32; w * h];
+    let o = MeshOptions::DEFAULT
+        .with_max_vertices(MeshOptions::NO_BUDGET)
+        .with_max_area(1.0);
+    let mut m = mesh_labels(&l, w, h, &o).unwrap();
+    m.check_within(&l, w, h, 0.5).unwrap();
+    for (f, label) in m.faces.iter().zip(m.labels.iter_mut()) {
+        let c = f.iter().fold([0.0; 2], |s, &i| {
+            let p = m.vertices[i as usize];
+            [s[0] + p[0] / 3.0, s[1] + p[1] / 3.0]
+        });
+        if (c[0] - 10.0).hypot(c[1] - 10.0) < 6.0 {
+            *label = 9;
+        }
+    }
+    let e = m.check_within(&l, w, h, 0.5).unwrap_err().to_string();
+    assert!(e.contains("of label 0 lies in face"), "{e}");
+}
