@@ -165,11 +165,11 @@ fn boundary_vertices(m: &contour_mesh::LabelMesh) -> usize {
     for (f, &l) in m.faces.iter().zip(&m.labels) {
         for i in 0..3 {
             let e = (f[i].min(f[(i + 1) % 3]), f[i].max(f[(i + 1) % 3]));
-            if let Some(k) = owner.insert(e, l) {
-                if k != l {
-                    on.insert(e.0);
-                    on.insert(e.1);
-                }
+            if let Some(k) = owner.insert(e, l)
+                && k != l
+            {
+                on.insert(e.0);
+                on.insert(e.1);
             }
         }
     }
