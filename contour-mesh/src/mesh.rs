@@ -281,7 +281,7 @@ fn simplified(
     simplify_exact(&grid, &mut rings, opts.margin, opts.tolerance);
     let mut dropped = Vec::new();
     if rings.iter().map(Vec::len).sum::<usize>() > budget {
-        let (gone, needed) = reduce_to_budget(&grid, &mut rings, budget);
+        let (gone, needed) = reduce_to_budget(&mut rings, budget);
         dropped = gone.iter().map(|r| DroppedRing::of(r)).collect();
         if !dropped.is_empty() && !opts.drop_smallest {
             return Err(budget_too_small(contours, needed, opts, &dropped));

@@ -35,10 +35,9 @@ use crate::clearance::segment_distance;
 use crate::error::{ContourError, validate_size};
 use crate::options::MeshOptions;
 use crate::simplify::{
-    Buckets, OwnSegments, TIE_CLEARANCE, bounds, corners_ok, greedy_shortcuts, orient,
-    segments_touch, winding,
+    Buckets, OwnSegments, bounds, corners_ok, greedy_shortcuts, keeps_orientation, orient,
+    segments_touch, winding, within_tolerance,
 };
-use crate::trace::ring_area;
 use crate::{Face, ImageMesh, Point};
 use rustc_hash::FxHashMap;
 use spade::{ConstrainedDelaunayTriangulation, Point2, PositionInTriangulation, Triangulation};
@@ -454,8 +453,7 @@ fn simplify_chains(grid: &Labels<'_>, chains: &mut [Chain], margin: f64, toleran
             // With a tolerance, as the binary contours: the replaced vertices within it of
             // the shortcut, which runs through no centre.
             let close = if tolerance > 0.0 {
-                (a + 1..j).all(|i| segment_distance(pa, pb, v(i)).0 <= tolerance)
-                    && corners_ok(|_, _| Some(true), pa, pb, TIE_CLEARANCE, false)
+                within_tolerance(pa, pb, (a + 1..j).map(v), tolerance)
             } else {
                 corners_ok(side, pa, pb, margin, true)
             };
@@ -481,10 +479,8 @@ fn simplify_chains(grid: &Labels<'_>, chains: &mut [Chain], margin: f64, toleran
         };
         let kept = greedy_shortcuts(last, closed, ok);
         let new: Vec<Point> = kept.iter().map(|&i| v(i)).collect();
-        // A loose tolerance may leave a small ring so few vertices that it turns over:
-        // keep it as traced then.
-        if closed && (new.len() < 3 || (ring_area(&new) > 0.0) != (ring_area(&chain.points) > 0.0))
-        {
+        // A ring that would turn over stays as traced.
+        if closed && !keeps_orientation(&new, &chain.points) {
             continue;
         }
         for t in segments(&chains[ci]) {
@@ -497,6 +493,12 @@ fn simplify_chains(grid: &Labels<'_>, chains: &mut [Chain], margin: f64, toleran
         }
         probes.insert(own, [probe(&chains[ci]); 2]);
     }
+}
+
+/// Edge `i` of face `f` (from its corner `i`), smaller vertex first.
+fn edge(f: &Face, i: usize) -> (u32, u32) {
+    let (a, b) = (f[i], f[(i + 1) % 3]);
+    (a.min(b), a.max(b))
 }
 
 /// Faces joined across edges that are no boundary: each inner face's piece (by face index
@@ -725,8 +727,8 @@ impl LabelMesh {
                     .enumerate()
                     .flat_map(|(k, f)| {
                         (0..3).map(move |i| {
-                            let (a, b) = (f[i], f[(i + 1) % 3]);
-                            (a.min(b), a.max(b), k)
+                            let (a, b) = edge(f, i);
+                            (a, b, k)
                         })
                     })
                     .collect();
@@ -827,7 +829,7 @@ impl LabelMesh {
         let mut edges: Vec<(u32, u32)> = self
             .faces
             .iter()
-            .flat_map(|f| (0..3).map(move |i| (f[i].min(f[(i + 1) % 3]), f[i].max(f[(i + 1) % 3]))))
+            .flat_map(|f| (0..3).map(move |i| edge(f, i)))
             .collect();
         edges.sort_unstable();
         // Edges between faces of two labels, for the tolerance.
@@ -836,7 +838,7 @@ impl LabelMesh {
         if tolerance > 0.0 {
             for (f, &l) in self.faces.iter().zip(&self.labels) {
                 for i in 0..3 {
-                    let e = (f[i].min(f[(i + 1) % 3]), f[i].max(f[(i + 1) % 3]));
+                    let e = edge(f, i);
                     match owners.insert(e, l) {
                         Some(m) if m != l => {
                             between.push([self.vertices[e.0 as usize], self.vertices[e.1 as usize]])

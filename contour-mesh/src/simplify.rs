@@ -84,10 +84,31 @@ pub(crate) fn separates(grid: &InkGrid, a: Point, b: Point, margin: f64) -> bool
 }
 
 /// Whether every centre at the corners of the cells `a → b` crosses is at least `margin`
-/// from its line (either side): the budget pass's segments never pass through a centre,
-/// so which side a centre is on never depends on a tie rule.
-pub(crate) fn clear_of_centres(grid: &InkGrid, a: Point, b: Point, margin: f64) -> bool {
-    corners_ok(|x, y| Some(grid.at(x, y)), a, b, margin, false)
+/// from its line (either side, so no grid is read): the budget pass's segments never pass
+/// through a centre, so which side a centre is on never depends on a tie rule.
+pub(crate) fn clear_of_centres(a: Point, b: Point, margin: f64) -> bool {
+    corners_ok(|_, _| None, a, b, margin, false)
+}
+
+/// Whether the shortcut `a b` may replace a chain whose inner vertices are `replaced` at a
+/// boundary `tolerance` (rings and label chains alike): each replaced vertex within the
+/// tolerance of the shortcut makes the Hausdorff distance between them at most the
+/// tolerance (the chain's projection covers the shortcut), and the shortcut runs through
+/// no centre, so no side depends on a tie rule.
+pub(crate) fn within_tolerance(
+    a: Point,
+    b: Point,
+    mut replaced: impl Iterator<Item = Point>,
+    tolerance: f64,
+) -> bool {
+    replaced.all(|p| segment_distance(a, b, p).0 <= tolerance)
+        && clear_of_centres(a, b, TIE_CLEARANCE)
+}
+
+/// Whether a simplified ring keeps at least three vertices and the traced ring's
+/// orientation (a loose tolerance may leave a small ring so few that it turns over).
+pub(crate) fn keeps_orientation(new: &[Point], traced: &[Point]) -> bool {
+    new.len() >= 3 && (ring_area(new) > 0.0) == (ring_area(traced) > 0.0)
 }
 
 /// The corners of the cells the segment `a → b` crosses, each checked. With `sides`, the
@@ -374,9 +395,8 @@ pub(crate) fn simplify_exact(
             shortcut_ok(&clear, &v, &own, n, kept, a, j)
         });
         let new: Vec<Point> = kept.iter().map(|&i| v(i)).collect();
-        // A loose tolerance may leave a small ring so few vertices that it turns over:
-        // keep it as traced then.
-        if new.len() >= 3 && (ring_area(&new) > 0.0) == (ring_area(ring) > 0.0) {
+        // A ring that would turn over stays as traced.
+        if keeps_orientation(&new, ring) {
             let own = ri as u32;
             for s in segments(&rings[ri]) {
                 segs.remove(own, s);
@@ -426,11 +446,7 @@ fn shortcut_ok(
     } = *clear;
     let (pa, pb) = (v(a), v(j % n));
     let close = if tolerance > 0.0 {
-        // The chain within the tolerance of the shortcut makes the Hausdorff distance
-        // between them at most the tolerance (the chain's projection covers the shortcut).
-        // It never runs through a centre either, so no side depends on a tie rule.
-        (a + 1..j).all(|i| segment_distance(pa, pb, v(i % n)).0 <= tolerance)
-            && clear_of_centres(grid, pa, pb, TIE_CLEARANCE)
+        within_tolerance(pa, pb, (a + 1..j).map(|i| v(i % n)), tolerance)
     } else {
         separates(grid, pa, pb, margin)
     };
@@ -498,14 +514,13 @@ fn centres_inside(t: [Point; 3]) -> usize {
 /// rounding, far below anything visible. It only rules out segments that run exactly
 /// through centres (two crossings on one row of centres), whose side would then depend on
 /// how a consumer rounds.
-pub(crate) const TIE_CLEARANCE: f64 = 1e-6;
+const TIE_CLEARANCE: f64 = 1e-6;
 
 /// The budget pass (module docs): at most `budget` vertices in all rings. Returns the rings
 /// it had to drop as they were before the pass (pixel-exact), in the order dropped, and how
 /// many vertices the rings held when the first had to go (what keeping them all would
 /// need; 0 when none was dropped).
 pub(crate) fn reduce_to_budget(
-    grid: &InkGrid,
     rings: &mut Vec<Vec<Point>>,
     budget: usize,
 ) -> (Vec<Vec<Point>>, usize) {
@@ -564,7 +579,7 @@ pub(crate) fn reduce_to_budget(
                 segs.push([s0, s1]);
             }
         }
-        if !clear_of_centres(grid, p, q, TIE_CLEARANCE) || touches_any(segs.iter().copied(), p, q) {
+        if !clear_of_centres(p, q, TIE_CLEARANCE) || touches_any(segs.iter().copied(), p, q) {
             costs[ri][k] = None;
             continue;
         }

@@ -221,7 +221,8 @@ fn backward_items(
                 .zip(dl.par_chunks_mut(nf.max(1))),
         )
         .enumerate()
-        .try_for_each(|(i, ((it, kept), (dv, dl)))| {
+        // One ∂IoU/∂I buffer per rayon job, not per item.
+        .try_for_each_init(Vec::new, |d, (i, ((it, kept), (dv, dl)))| {
             if kept.is_none() {
                 let mut r = SoftRaster::new(opts)?;
                 r.forward(&it.vertices, &it.faces, &it.logits)?;
@@ -231,10 +232,10 @@ fn backward_items(
             match grad {
                 ImageGrad::Given(g) => r.backward(g[i], dv, dl),
                 ImageGrad::OfIou { targets, weights } => {
-                    let t = targets[if targets.len() == 1 { 0 } else { i }];
-                    let mut d = vec![0.0; t.len()];
-                    soft_raster::soft_iou_backward(r.image(), t, weights[i], &mut d)?;
-                    r.backward(&d, dv, dl)
+                    let t = item_row(targets, i);
+                    d.resize(t.len(), 0.0);
+                    soft_raster::soft_iou_backward(r.image(), t, weights[i], d)?;
+                    r.backward(d, dv, dl)
                 }
             }
         })?;
@@ -243,6 +244,11 @@ fn backward_items(
         .expect("B·V·2 values");
     let dl = Array2::from_shape_vec((b, nf), dl).expect("B·F values");
     Ok((dv, dl))
+}
+
+/// Item `i`'s row of `rows`: its own, or the one row a batch shares.
+fn item_row<'a>(rows: &[&'a [f64]], i: usize) -> &'a [f64] {
+    rows[if rows.len() == 1 { 0 } else { i }]
 }
 
 /// Rows of a C-order (N, H, W) array, one slice per item.
@@ -350,8 +356,7 @@ fn silhouette_iou<'py>(
     let targets = images(&t);
     let out = py.detach(|| -> Result<Vec<f64>, soft_raster::RasterError> {
         rasterize_and_keep(&batch, opts, 1, |b, r, out| {
-            let t = targets[if targets.len() == 1 { 0 } else { b }];
-            out[0] = soft_raster::soft_iou(r.image(), t)?;
+            out[0] = soft_raster::soft_iou(r.image(), item_row(&targets, b))?;
             Ok(())
         })
     });
