@@ -150,9 +150,13 @@ pub struct TrainArgs {
     /// side), or `global` (the preset's unless given).
     #[arg(long, value_parser = crate::common::window)]
     window: Option<crate::common::Window>,
+    /// Decoder blocks (the preset's unless given). With --init-from, blocks beyond the
+    /// model file's start as identities (their output projections zero).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=64).map(|v| v as usize))]
+    dec_blocks: Option<usize>,
     /// Start from this model file's parameters instead of a random initialisation (an
-    /// architecture that differs only in the template, e.g. the small model continued on
-    /// the fine preset's 17 × 17 template).
+    /// architecture that differs only in the template, the view or added decoder blocks,
+    /// e.g. the small model continued on the fine preset's 17 × 17 template).
     #[arg(long)]
     init_from: Option<PathBuf>,
 }
@@ -193,6 +197,7 @@ fn request(a: &TrainArgs, m: &ArgMatches) -> RunRequest {
     definition.side = a.side;
     definition.view = a.view;
     definition.window = a.window.map(|w| w.0);
+    definition.dec_blocks = a.dec_blocks;
     definition.init_from = a.init_from.clone();
     definition.batch = when(given("batch"), a.batch);
     definition.lr = when(given("lr"), a.lr);

@@ -60,8 +60,12 @@ pub struct RunDefinition {
     /// The decoder's attention window over the template (`Some(None)`: global); unset,
     /// the preset's.
     pub window: Option<Option<usize>>,
+    /// Decoder blocks; unset, the preset's. Blocks beyond a warm start's own start as
+    /// identities.
+    pub dec_blocks: Option<usize>,
     /// A model file whose parameters start the run instead of a random initialisation
-    /// (its layout must match the run's architecture; the template side may differ).
+    /// (its layout must match the run's architecture; the template side, the view and the
+    /// number of decoder blocks may differ, added blocks starting as identities).
     pub init_from: Option<PathBuf>,
     /// Initial bias of the S-MLP output.
     pub surf_bias: Option<f64>,
@@ -257,6 +261,7 @@ impl RunRequest {
             ),
             field("side", d.side, c.model.grid),
             field("view", d.view, c.model.image),
+            field("dec_blocks", d.dec_blocks, c.model.dec_blocks),
             field(
                 "window",
                 d.window.map(window_name),
@@ -288,6 +293,9 @@ impl RunRequest {
         }
         if let Some(w) = d.window {
             model.window = w;
+        }
+        if let Some(n) = d.dec_blocks {
+            model.dec_blocks = n;
         }
         if let Some(b) = d.surf_bias {
             model.surf_bias = b;

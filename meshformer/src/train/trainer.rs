@@ -240,16 +240,37 @@ impl Trainer {
                 b.heads, b.vertex_kappa, b.patch, a.heads, a.vertex_kappa, a.patch
             )));
         }
-        let (ours, theirs) = (model.layout().specs(), from.model.layout().specs());
-        if ours.len() != theirs.len() {
+        if a.dec_blocks < b.dec_blocks {
             return Err(bad(format!(
-                "it has {} tensors, this run's architecture {}",
-                theirs.len(),
-                ours.len()
+                "its {} decoder blocks are more than this run's {}",
+                b.dec_blocks, a.dec_blocks
             )));
         }
-        let mut params = Vec::with_capacity(model.layout().len());
-        for (o, t) in ours.iter().zip(theirs) {
+        let (ours, theirs) = (model.layout().specs(), from.model.layout().specs());
+        let added = |name: &str| added_decoder_block(name, b.dec_blocks);
+        let kept = ours.iter().filter(|o| !added(&o.name)).count();
+        if kept != theirs.len() {
+            return Err(bad(format!(
+                "it has {} tensors, this run's architecture {kept} besides the decoder blocks it adds",
+                theirs.len(),
+            )));
+        }
+        let fresh = (a.dec_blocks > b.dec_blocks).then(|| model.init::<f32>(config.seed));
+        let mut params = vec![0f32; model.layout().len()];
+        let mut theirs = theirs.iter();
+        for o in ours {
+            let slot = &mut params[o.offset..o.offset + o.len()];
+            if added(&o.name) {
+                // A pre-norm residual block whose three output projections are zero adds
+                // nothing: the warm-started model computes what the file's did, and
+                // gradients reach those projections (and through them the rest) at once.
+                if !IDENTITY_OUTPUTS.iter().any(|s| o.name.ends_with(s)) {
+                    let fresh = fresh.as_ref().expect("blocks are added");
+                    slot.copy_from_slice(&fresh[o.offset..o.offset + o.len()]);
+                }
+                continue;
+            }
+            let t = theirs.next().expect("counted above");
             let src = &from.params[t.offset..t.offset + t.len()];
             let regridded = o.name == POS_EMBEDDING && a.image != b.image;
             if o.name != t.name || (o.shape != t.shape && !regridded) {
@@ -262,9 +283,9 @@ impl Trainer {
                 let (gb, ga) = (b.image / b.patch, a.image / a.patch);
                 let grid = regrid_tokens(src, gb, ga, o.shape[1])
                     .map_err(|e| bad(format!("its {POS_EMBEDDING} cannot be resampled: {e}")))?;
-                params.extend(grid);
+                slot.copy_from_slice(&grid);
             } else {
-                params.extend_from_slice(src);
+                slot.copy_from_slice(src);
             }
         }
         if from.model.fourier_b != model.fourier_b {
@@ -665,6 +686,25 @@ impl RunDir {
     }
 }
 
+/// The tensors that carry a decoder block's three residual branches out (self-attention,
+/// cross-attention, MLP): zero in a block a warm start adds.
+const IDENTITY_OUTPUTS: [&str; 6] = [
+    ".self_attn.o.weight",
+    ".self_attn.o.bias",
+    ".cross_attn.o.weight",
+    ".cross_attn.o.bias",
+    ".mlp.fc2.weight",
+    ".mlp.fc2.bias",
+];
+
+/// Whether tensor `name` belongs to a decoder block numbered `had` or above.
+fn added_decoder_block(name: &str, had: usize) -> bool {
+    (name.strip_prefix("decoder.blocks."))
+        .and_then(|rest| rest.split('.').next())
+        .and_then(|i| i.parse::<usize>().ok())
+        .is_some_and(|i| i >= had)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -714,6 +754,90 @@ mod tests {
         let mut c = TrainConfig::recipe(ModelConfig::tiny());
         c.batch = 4;
         Trainer::new(c).unwrap()
+    }
+
+    /// A warm start onto a deeper decoder computes the file's model exactly (the added
+    /// blocks are identities), trains every added tensor, and a shallower one is refused.
+    #[test]
+    fn added_decoder_blocks_start_as_identities() {
+        let from = trainer();
+        // Parameters away from their initialisation, so that an identity is not a coincidence.
+        let params: Vec<f32> = (from.params.iter().enumerate())
+            .map(|(i, p)| p + 0.05 * ((i * 7919 % 13) as f32 - 6.0) / 6.0)
+            .collect();
+        let ck = checkpoint_of(&from.model, params);
+        let mut c = TrainConfig::recipe(ModelConfig {
+            dec_blocks: 3,
+            ..ModelConfig::tiny()
+        });
+        c.batch = 4;
+        let deep = Trainer::warm_start(c.clone(), &ck, Path::new("tiny")).unwrap();
+        assert_eq!(deep.model.config.dec_blocks, 3);
+        let image = &images().data[..784];
+        let (a, _) = ck.model.forward(&ck.params, image).unwrap();
+        let (b, _) = deep.model.forward(&deep.params, image).unwrap();
+        assert_eq!(a.points(), b.points());
+        assert_eq!(a.surface_f64(), b.surface_f64());
+        // The added blocks' inner tensors are drawn as a new run's; their outputs are zero.
+        let spec = |n: &str| deep.model.layout().get(n).unwrap().clone();
+        let value = |n: &str| {
+            let s = spec(n);
+            deep.params[s.offset..s.offset + s.len()].to_vec()
+        };
+        assert!(
+            value("decoder.blocks.2.mlp.fc2.weight")
+                .iter()
+                .all(|v| *v == 0.0)
+        );
+        assert!(
+            value("decoder.blocks.1.self_attn.q.weight")
+                .iter()
+                .any(|v| *v != 0.0)
+        );
+        assert_eq!(
+            value("decoder.blocks.2.ln1.weight"),
+            vec![1.0; spec("decoder.blocks.2.ln1.weight").len()]
+        );
+        // One step moves every output projection of the added blocks off zero.
+        let mut deep = deep;
+        deep.join(Rc::new(Solo), &images()).unwrap();
+        deep.step(&images()).unwrap();
+        for name in IDENTITY_OUTPUTS {
+            for block in [1, 2] {
+                let n = format!("decoder.blocks.{block}{name}");
+                assert!(value_of(&deep, &n).iter().any(|v| *v != 0.0), "{n}");
+            }
+        }
+        let mut shallow = c;
+        shallow.model.dec_blocks = 0;
+        let deeper = Trainer::warm_start(
+            shallow,
+            &checkpoint_of(&deep.model, deep.params.clone()),
+            Path::new("deep"),
+        );
+        match deeper {
+            Err(e @ Error::Checkpoint { .. }) => {
+                assert!(e.to_string().contains("3 decoder blocks"), "{e}")
+            }
+            other => panic!("{:?}", other.map(|_| ())),
+        }
+    }
+
+    fn value_of(t: &Trainer, name: &str) -> Vec<f32> {
+        let s = t.model.layout().get(name).unwrap();
+        t.params[s.offset..s.offset + s.len()].to_vec()
+    }
+
+    fn checkpoint_of(model: &Model, params: Vec<f32>) -> Checkpoint {
+        Checkpoint {
+            meta: checkpoint::CheckpointMeta {
+                model: model.config.clone(),
+                train: None,
+            },
+            model: model.clone(),
+            params,
+            moments: None,
+        }
     }
 
     #[test]
