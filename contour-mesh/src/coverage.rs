@@ -48,6 +48,12 @@ pub struct CentreCoverage {
     mask: Vec<bool>,
     /// Boundary edges as their faces list them (the mesh on their left).
     edges: Vec<[u32; 2]>,
+    /// The boundary edges at each vertex (indices into `edges`, compressed rows over
+    /// `edges_at`), so that a step visits the moved vertices' edges only.
+    vertex_edges: Vec<u32>,
+    edges_at: Vec<usize>,
+    /// Scratch: the edges a step moves.
+    moved_edges: Vec<u32>,
     /// Faces over each centre (the boundary's winding number), row-major.
     count: Vec<i32>,
     /// The proposed step's change per centre, non-zero only at `touched`.
@@ -95,11 +101,29 @@ impl CentreCoverage {
             wrong += w;
             folds += f;
         }
+        let mut edges_at = vec![0usize; x.len() + 1];
+        for e in &edges {
+            e.iter().for_each(|&v| edges_at[v as usize + 1] += 1);
+        }
+        for v in 0..x.len() {
+            edges_at[v + 1] += edges_at[v];
+        }
+        let mut vertex_edges = vec![0u32; edges_at[x.len()]];
+        let mut fill = edges_at.clone();
+        for (k, e) in edges.iter().enumerate() {
+            for &v in e {
+                vertex_edges[fill[v as usize]] = k as u32;
+                fill[v as usize] += 1;
+            }
+        }
         Ok(CentreCoverage {
             width,
             height,
             mask: mask.to_vec(),
             edges,
+            vertex_edges,
+            edges_at,
+            moved_edges: Vec::new(),
             delta: vec![0; count.len()],
             in_touched: vec![false; count.len()],
             count,
@@ -129,24 +153,47 @@ impl CentreCoverage {
     /// positions the counts are of) to `to`; [`accept`](Self::accept) or
     /// [`reject`](Self::reject) it next. Both slices hold every vertex.
     pub fn propose(&mut self, from: &[Point], to: &[Point]) -> (usize, usize) {
+        let moved: Vec<u32> = (0..from.len().min(to.len()) as u32)
+            .filter(|&i| from[i as usize] != to[i as usize])
+            .collect();
+        self.propose_moved(from, to, &moved)
+    }
+
+    /// [`propose`](Self::propose) when only the vertices in `moved` differ between `from`
+    /// and `to` (which the caller guarantees): the step costs the moved vertices' boundary
+    /// edges, not a pass over the whole boundary.
+    pub fn propose_moved(&mut self, from: &[Point], to: &[Point], moved: &[u32]) -> (usize, usize) {
         self.reject();
         let (w, h) = (self.width as i64, self.height as i64);
-        for e in &self.edges {
+        let mut edges = std::mem::take(&mut self.moved_edges);
+        edges.clear();
+        for &v in moved {
+            let v = v as usize;
+            edges.extend_from_slice(&self.vertex_edges[self.edges_at[v]..self.edges_at[v + 1]]);
+        }
+        // An edge between two moved vertices sweeps one quad, counted once.
+        if moved.len() > 1 {
+            edges.sort_unstable();
+            edges.dedup();
+        }
+        for &k in &edges {
+            let e = self.edges[k as usize];
             let (a, b) = (e[0] as usize, e[1] as usize);
-            if from[a] == to[a] && from[b] == to[b] {
+            let (ta, tb) = (to[a], to[b]);
+            if from[a] == ta && from[b] == tb {
                 continue;
             }
-            let quad = [from[a], from[b], to[b], to[a]];
+            let quad = [from[a], from[b], tb, ta];
             // The quad lies within the farther corner's move of the old edge's line, so
             // centres beyond it are skipped on a rounded (squared) distance with room to
             // spare; the rest get the exact test.
-            let moved2 = |i: usize| {
-                let (dx, dy) = (to[i][0] - from[i][0], to[i][1] - from[i][1]);
+            let moved2 = |i: usize, t: Point| {
+                let (dx, dy) = (t[0] - from[i][0], t[1] - from[i][1]);
                 dx * dx + dy * dy
             };
             let (ex, ey) = (from[b][0] - from[a][0], from[b][1] - from[a][1]);
             let len2 = ex * ex + ey * ey;
-            let reach2 = (moved2(a).max(moved2(b)) * (1.0 + 1e-8) + 1e-18) * len2;
+            let reach2 = (moved2(a, ta).max(moved2(b, tb)) * (1.0 + 1e-8) + 1e-18) * len2;
             let (lo, hi) = bounds(quad.iter().copied());
             // Centres k + 0.5 within [lo, hi].
             let c0 = ((lo[0] - 0.5).ceil() as i64).max(0);
@@ -173,6 +220,7 @@ impl CentreCoverage {
                 }
             }
         }
+        self.moved_edges = edges;
         let (mut wrong, mut folds) = (self.wrong, self.folds);
         for &k in &self.touched {
             let k = k as usize;
@@ -331,6 +379,10 @@ mod tests {
                 let after = brute(&to, &faces, w, h);
                 let wrong = after.iter().zip(&mask).filter(|(n, m)| (**n > 0) != **m).count();
                 let folds = after.iter().filter(|&&n| n > 1).count();
+                let moved: Vec<u32> = (0..x.len() as u32)
+                    .filter(|&i| x[i as usize] != to[i as usize])
+                    .collect();
+                prop_assert_eq!(cover.propose_moved(&x, &to, &moved), (wrong, folds));
                 prop_assert_eq!(cover.propose(&x, &to), (wrong, folds));
                 if take {
                     cover.accept();

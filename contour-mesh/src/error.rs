@@ -133,10 +133,22 @@ pub(crate) fn validate_image(
     height: usize,
 ) -> Result<(), ContourError> {
     validate_size(pixels.len(), width, height)?;
-    if let Some((index, &value)) = pixels.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-        return Err(ContourError::NonFinitePixel { index, value });
+    // Whole blocks first (a branch-free test the compiler vectorises), the position only
+    // in a block that fails.
+    const BLOCK: usize = 256;
+    let finite = |b: &[f64]| b.iter().fold(true, |ok, v| ok & v.is_finite());
+    match pixels.chunks(BLOCK).position(|b| !finite(b)) {
+        None => Ok(()),
+        Some(block) => {
+            let (k, &value) = (pixels[block * BLOCK..].iter().enumerate())
+                .find(|(_, v)| !v.is_finite())
+                .expect("the block holds a value that is not finite");
+            Err(ContourError::NonFinitePixel {
+                index: block * BLOCK + k,
+                value,
+            })
+        }
     }
-    Ok(())
 }
 
 /// Checks an image's size against the limits and its `len` values.

@@ -1,6 +1,6 @@
 //! The pipeline: trace, simplify, constrained Delaunay with angle-limited refinement.
 
-use crate::error::{ContourError, validate_image};
+use crate::error::{ContourError, validate_image, validate_size};
 use crate::options::MeshOptions;
 use crate::simplify::{mismatched_centres, orient, reduce_to_budget, simplify_exact};
 use crate::trace::{InkGrid, trace_rings};
@@ -264,10 +264,13 @@ fn simplified(
     height: usize,
     opts: &MeshOptions,
 ) -> Result<(Vec<Vec<Point>>, InkGrid, Vec<DroppedRing>), ContourError> {
-    validate_image(pixels, width, height)?;
+    validate_size(pixels.len(), width, height)?;
+    let Some(grid) = InkGrid::new(pixels, width, height, opts.threshold) else {
+        // The pass that thresholds also checks; the checker names the first bad pixel.
+        return Err(validate_image(pixels, width, height).expect_err("a pixel is not finite"));
+    };
     opts.validate()?;
-    let grid = InkGrid::new(pixels, width, height, opts.threshold);
-    let mut rings = trace_rings(pixels, width, height, opts.threshold);
+    let mut rings = trace_rings(&grid, pixels, opts.threshold);
     let budget = opts.boundary_budget();
     let contours = rings.len();
     if !opts.drop_smallest && 3 * contours > budget {

@@ -447,7 +447,7 @@ fn simplify_chains(grid: &Labels<'_>, chains: &mut [Chain], margin: f64, toleran
             (p[0] == q[0] && (p[0] == 0.0 || p[0] == w))
                 || (p[1] == q[1] && (p[1] == 0.0 || p[1] == h))
         };
-        let own_segments = OwnSegments::new(&v, last);
+        let mut own_segments = OwnSegments::new(&v, last);
         let ok = |kept: &[usize], a: usize, j: usize| -> bool {
             let (pa, pb) = (v(a), v(j));
             // With a tolerance, as the binary contours: the replaced vertices within it of

@@ -193,14 +193,30 @@ pub(crate) fn touches_any(segs: impl IntoIterator<Item = [Point; 2]>, a: Point, 
 
 /// Segments (and points, as segments of length 0) bucketed on a square grid, tagged by
 /// the ring or chain they belong to, so that the crossing and containment tests of a
-/// shortcut visit only what lies near it.
+/// shortcut visit only what lies near it. Each cell is a list threaded through one arena
+/// (a head index per cell), so that a grid over a large image costs four bytes a cell and
+/// no allocation per cell.
 pub(crate) struct Buckets {
     size: f64,
     origin: Point,
     cols: usize,
     rows: usize,
-    cells: Vec<Vec<(u32, [Point; 2])>>,
+    /// Per cell, its most recent entry ([`NIL`]: none).
+    heads: Vec<u32>,
+    entries: Vec<Entry>,
 }
+
+/// One segment in one cell: the next (older) entry of the cell, its tag ([`REMOVED`] once
+/// removed) and the segment.
+#[derive(Clone, Copy)]
+struct Entry {
+    next: u32,
+    tag: u32,
+    segment: [Point; 2],
+}
+
+const NIL: u32 = u32::MAX;
+const REMOVED: u32 = u32::MAX;
 
 impl Buckets {
     /// Buckets over the image `[0, width] × [0, height]`.
@@ -218,7 +234,8 @@ impl Buckets {
             origin: lo,
             cols,
             rows,
-            cells: vec![Vec::new(); cols * rows],
+            heads: vec![NIL; cols * rows],
+            entries: Vec::new(),
         }
     }
 
@@ -233,11 +250,28 @@ impl Buckets {
         )
     }
 
+    /// The entries of cell `k`, newest first, removed ones included.
+    fn cell(&self, k: usize) -> impl Iterator<Item = &Entry> {
+        let mut at = self.heads[k];
+        std::iter::from_fn(move || {
+            let e = self.entries.get(at as usize)?;
+            at = e.next;
+            Some(e)
+        })
+    }
+
     pub(crate) fn insert(&mut self, chain: u32, s: [Point; 2]) {
         let (c0, c1, r0, r1) = self.span(s[0], s[1]);
         for r in r0..=r1 {
             for c in c0..=c1 {
-                self.cells[r * self.cols + c].push((chain, s));
+                let k = r * self.cols + c;
+                let next = self.heads[k];
+                self.heads[k] = self.entries.len() as u32;
+                self.entries.push(Entry {
+                    next,
+                    tag: chain,
+                    segment: s,
+                });
             }
         }
     }
@@ -246,7 +280,13 @@ impl Buckets {
         let (c0, c1, r0, r1) = self.span(s[0], s[1]);
         for r in r0..=r1 {
             for c in c0..=c1 {
-                self.cells[r * self.cols + c].retain(|&(k, t)| !(k == chain && t == s));
+                let mut at = self.heads[r * self.cols + c];
+                while let Some(e) = self.entries.get_mut(at as usize) {
+                    if e.tag == chain && e.segment == s {
+                        e.tag = REMOVED;
+                    }
+                    at = e.next;
+                }
             }
         }
     }
@@ -272,9 +312,8 @@ impl Buckets {
         let (c0, c1, r0, r1) = self.span(a, b);
         (r0..=r1).any(|r| {
             (c0..=c1).any(|c| {
-                self.cells[r * self.cols + c]
-                    .iter()
-                    .any(|&(k, s)| hit(k, s))
+                self.cell(r * self.cols + c)
+                    .any(|e| e.tag != REMOVED && hit(e.tag, e.segment))
             })
         })
     }
@@ -286,7 +325,7 @@ impl Buckets {
 pub(crate) fn greedy_shortcuts(
     last: usize,
     closed: bool,
-    ok: impl Fn(&[usize], usize, usize) -> bool,
+    mut ok: impl FnMut(&[usize], usize, usize) -> bool,
 ) -> Vec<usize> {
     let mut kept = vec![0usize];
     let mut a = 0;
@@ -312,38 +351,50 @@ pub(crate) fn greedy_shortcuts(
     kept
 }
 
-/// The segments `v(k) → v(k + 1)`, `k < last`, of the ring or chain being shortened,
-/// bucketed by index, so that a shortcut's test against what is left of it visits the
-/// segments near it, not the whole ring.
-pub(crate) struct OwnSegments(Buckets);
+/// The segments `v(k) → v(k + 1)`, `k < last`, of the ring or chain being shortened, and
+/// the shortcuts kept so far, bucketed, so that a shortcut's test against what is left of
+/// it visits the segments near it, not the whole ring.
+pub(crate) struct OwnSegments {
+    original: Buckets,
+    kept: Buckets,
+    /// How many kept vertices `kept` holds the segments between.
+    filed: usize,
+}
 
 impl OwnSegments {
     pub(crate) fn new(v: &impl Fn(usize) -> Point, last: usize) -> Self {
         let (lo, hi) = bounds((0..=last).map(v));
-        let mut b = Buckets::over(lo, hi);
+        let mut original = Buckets::over(lo, hi);
         for k in 0..last {
-            b.insert(k as u32, [v(k), v(k + 1)]);
+            original.insert(k as u32, [v(k), v(k + 1)]);
         }
-        OwnSegments(b)
+        OwnSegments {
+            original,
+            kept: Buckets::over(lo, hi),
+            filed: 0,
+        }
     }
 
     /// Whether the shortcut `pa → pb` ending at index `j` touches what is left after it:
-    /// the kept segments before it, and the original ones from `j` on; segments sharing an
-    /// endpoint with it are not counted.
+    /// the kept segments before it (`kept` only grows between calls), and the original
+    /// ones from `j` on; segments sharing an endpoint with it are not counted.
     pub(crate) fn rest_touches(
-        &self,
+        &mut self,
         v: &impl Fn(usize) -> Point,
         kept: &[usize],
         j: usize,
         pa: Point,
         pb: Point,
     ) -> bool {
+        while self.filed + 1 < kept.len() {
+            let (a, b) = (kept[self.filed], kept[self.filed + 1]);
+            self.kept.insert(0, [v(a), v(b)]);
+            self.filed += 1;
+        }
         let apart = |s: &[Point; 2]| s[0] != pa && s[1] != pa && s[0] != pb && s[1] != pb;
-        let kept_segments = kept.windows(2).map(|w| [v(w[0]), v(w[1])]).filter(apart);
-        touches_any(kept_segments, pa, pb)
-            || self.0.any_tagged(pa, pb, |k, s| {
-                k as usize >= j && apart(&s) && segments_touch(pa, pb, s[0], s[1])
-            })
+        let touches = |s: [Point; 2]| apart(&s) && segments_touch(pa, pb, s[0], s[1]);
+        self.kept.any_tagged(pa, pb, |_, s| touches(s))
+            || (self.original).any_tagged(pa, pb, |k, s| k as usize >= j && touches(s))
     }
 }
 
@@ -389,10 +440,12 @@ pub(crate) fn simplify_exact(
                     .then(ring[i][1].total_cmp(&ring[j][1]))
             })
             .unwrap_or(0);
-        let v = |i: usize| ring[(s + i) % n];
-        let own = OwnSegments::new(&v, n);
+        // The ring from its start, closed (v(n) = v(0)): the tests index it directly.
+        let rotated: Vec<Point> = (0..=n).map(|i| ring[(s + i) % n]).collect();
+        let v = |i: usize| rotated[i];
+        let mut own = OwnSegments::new(&v, n);
         let kept = greedy_shortcuts(n, true, |kept, a, j| {
-            shortcut_ok(&clear, &v, &own, n, kept, a, j)
+            shortcut_ok(&clear, &v, &mut own, n, kept, a, j)
         });
         let new: Vec<Point> = kept.iter().map(|&i| v(i)).collect();
         // A ring that would turn over stays as traced.
@@ -430,7 +483,7 @@ struct Clearance<'a> {
 fn shortcut_ok(
     clear: &Clearance<'_>,
     v: &impl Fn(usize) -> Point,
-    own_segments: &OwnSegments,
+    own_segments: &mut OwnSegments,
     n: usize,
     kept: &[usize],
     a: usize,
@@ -444,9 +497,9 @@ fn shortcut_ok(
         probes,
         own: ring,
     } = *clear;
-    let (pa, pb) = (v(a), v(j % n));
+    let (pa, pb) = (v(a), v(j));
     let close = if tolerance > 0.0 {
-        within_tolerance(pa, pb, (a + 1..j).map(|i| v(i % n)), tolerance)
+        within_tolerance(pa, pb, (a + 1..j).map(v), tolerance)
     } else {
         separates(grid, pa, pb, margin)
     };
@@ -459,7 +512,7 @@ fn shortcut_ok(
         return false;
     }
     // Criterion 3: no other ring, nor the rest of this one, inside the loop chain + shortcut.
-    let chain = (a..=j).map(|i| v(i % n));
+    let chain = (a..=j).map(v);
     let rest = (j + 1 < n)
         .then(|| v(j + 1))
         .into_iter()
@@ -597,33 +650,52 @@ pub(crate) fn reduce_to_budget(
 /// differs from the grid's ink.
 pub(crate) fn mismatched_centres(grid: &InkGrid, rings: &[Vec<Point>]) -> usize {
     let (w, h) = (grid.wp - 2, grid.hp - 2);
-    let mut xs: Vec<f64> = Vec::new();
-    let mut wrong = 0;
-    for r in 0..h {
-        let y = r as f64 + 0.5;
-        xs.clear();
-        for ring in rings {
-            let n = ring.len();
-            for k in 0..n {
-                let (a, b) = (ring[k], ring[(k + 1) % n]);
+    // Each segment's crossings with the rows of centres, filed by row: the work follows the
+    // rings' length, and each row then reads its own crossings only.
+    let mut rows: Vec<Vec<f64>> = vec![Vec::new(); h];
+    for ring in rings {
+        let n = ring.len();
+        for k in 0..n {
+            let (a, b) = (ring[k], ring[(k + 1) % n]);
+            let (lo, hi) = (a[1].min(b[1]), a[1].max(b[1]));
+            let first = ((lo - 0.5).floor().max(0.0) as usize).min(h);
+            let last = ((hi - 0.5).ceil().max(0.0) as usize + 1).min(h);
+            for (r, xs) in rows.iter_mut().enumerate().take(last).skip(first) {
+                let y = r as f64 + 0.5;
                 if (a[1] <= y) != (b[1] <= y) {
                     xs.push(a[0] + (y - a[1]) / (b[1] - a[1]) * (b[0] - a[0]));
                 }
             }
         }
-        xs.sort_by(f64::total_cmp);
-        let mut inside = false;
-        let mut next = 0;
-        for c in 0..w {
-            let x = c as f64 + 0.5;
-            while next < xs.len() && xs[next] < x {
-                inside = !inside;
-                next += 1;
-            }
-            if inside != grid.at(c as i64 + 1, r as i64 + 1) {
-                wrong += 1;
-            }
+    }
+    // The first column whose centre lies right of `x` (the tie rule of the crossing test:
+    // a crossing exactly at a centre does not count for it).
+    let column = |x: f64| -> usize {
+        let mut c = ((x - 0.5).floor() + 1.0).clamp(0.0, w as f64) as usize;
+        while c > 0 && (c - 1) as f64 + 0.5 > x {
+            c -= 1;
         }
+        while c < w && c as f64 + 0.5 <= x {
+            c += 1;
+        }
+        c
+    };
+    let mut wrong = 0;
+    for (r, xs) in rows.iter_mut().enumerate() {
+        xs.sort_by(f64::total_cmp);
+        let ink = grid.image_row(r + 1);
+        // Between two crossings every centre is on one side: count the run's ink at once.
+        let mut run = |from: usize, to: usize, inside: bool| {
+            let ones: usize = ink[from..to].iter().map(|&b| usize::from(b)).sum();
+            wrong += if inside { to - from - ones } else { ones };
+        };
+        let (mut inside, mut from) = (false, 0);
+        for &x in xs.iter() {
+            let to = column(x);
+            run(from, to, inside);
+            (inside, from) = (!inside, to);
+        }
+        run(from, w, inside);
     }
     wrong
 }

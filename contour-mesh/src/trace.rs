@@ -16,6 +16,7 @@
 //! boundaries have positive and hole boundaries negative signed area.
 
 use crate::Point;
+use rustc_hash::FxHashMap;
 
 /// Fraction of a cell edge kept between a crossing and the edge's centres.
 pub(crate) const CLEARANCE: f64 = 0.1;
@@ -28,20 +29,28 @@ pub(crate) struct InkGrid {
     pub wp: usize,
     /// Padded height (image height + 2).
     pub hp: usize,
-    /// Row-major, `hp × wp`.
-    pub ink: Vec<bool>,
+    /// Row-major, `hp × wp`: 1 for ink, 0 for background (bytes, so that the tracer reads
+    /// eight centres at once).
+    pub ink: Vec<u8>,
 }
 
 impl InkGrid {
-    pub(crate) fn new(pixels: &[f64], width: usize, height: usize, threshold: f64) -> Self {
+    /// The grid of a row-major `height × width` image at `threshold`, or `None` when a
+    /// pixel is not finite (one pass checks both).
+    pub(crate) fn new(pixels: &[f64], width: usize, height: usize, threshold: f64) -> Option<Self> {
         let (wp, hp) = (width + 2, height + 2);
-        let mut ink = vec![false; wp * hp];
-        for r in 0..height {
-            for c in 0..width {
-                ink[(r + 1) * wp + c + 1] = pixels[r * width + c] >= threshold;
+        let mut ink = vec![0u8; wp * hp];
+        let mut finite = true;
+        for (row, px) in ink[wp..]
+            .chunks_exact_mut(wp)
+            .zip(pixels.chunks_exact(width))
+        {
+            for (i, &v) in row[1..=width].iter_mut().zip(px) {
+                *i = u8::from(v >= threshold);
+                finite &= v.is_finite();
             }
         }
-        InkGrid { wp, hp, ink }
+        finite.then_some(InkGrid { wp, hp, ink })
     }
 
     /// Ink at integer grid point `(x, y)` (false outside the padded grid).
@@ -51,25 +60,28 @@ impl InkGrid {
             && y >= 0
             && (x as usize) < self.wp
             && (y as usize) < self.hp
-            && self.ink[y as usize * self.wp + x as usize]
+            && self.ink[y as usize * self.wp + x as usize] != 0
     }
 
     /// Number of ink centres.
     pub(crate) fn ink_count(&self) -> usize {
-        self.ink.iter().filter(|&&b| b).count()
+        self.ink.iter().filter(|&&b| b != 0).count()
+    }
+
+    /// The image pixels of padded row `y` (`1 ≤ y ≤ hp − 2`), one byte each.
+    pub(crate) fn image_row(&self, y: usize) -> &[u8] {
+        &self.ink[y * self.wp + 1..(y + 1) * self.wp - 1]
     }
 }
 
-/// The threshold's iso-line of a row-major `height × width` image as closed rings in the
-/// pixel frame (x right, y down, pixel `(r, c)` centred at `(c + 0.5, r + 0.5)`), ink on the
-/// left of each ring. Values `>= threshold` are ink. The image must have been validated.
-pub(crate) fn trace_rings(
-    pixels: &[f64],
-    width: usize,
-    height: usize,
-    threshold: f64,
-) -> Vec<Vec<Point>> {
-    let (wp, hp) = (width + 2, height + 2);
+/// The threshold's iso-line of the image `grid` was made from (`pixels`, row-major, at
+/// `threshold`) as closed rings in the pixel frame (x right, y down, pixel `(r, c)` centred
+/// at `(c + 0.5, r + 0.5)`), ink on the left of each ring. The image must have been
+/// validated.
+pub(crate) fn trace_rings(grid: &InkGrid, pixels: &[f64], threshold: f64) -> Vec<Vec<Point>> {
+    let (wp, hp) = (grid.wp, grid.hp);
+    let width = wp - 2;
+    let ink = &grid.ink;
     let value = |x: usize, y: usize| -> f64 {
         if x == 0 || y == 0 || x == wp - 1 || y == hp - 1 {
             f64::NEG_INFINITY
@@ -77,44 +89,48 @@ pub(crate) fn trace_rings(
             pixels[(y - 1) * width + x - 1]
         }
     };
-    // Which padded centres are ink, once: every cell reads four of them.
-    let mut inked = vec![false; wp * hp];
-    for r in 0..height {
-        for c in 0..width {
-            inked[(r + 1) * wp + c + 1] = pixels[r * width + c] >= threshold;
-        }
-    }
     // Edge ids: horizontal edge (x, y)–(x+1, y) is y·(wp−1) + x; vertical edge
-    // (x, y)–(x, y+1) is n_h + y·wp + x.
+    // (x, y)–(x, y+1) is n_h + y·wp + x. Only edges the contour crosses get a successor,
+    // so the map follows the contours' length, not the image's area.
     let n_h = hp * (wp - 1);
-    let n_edges = n_h + (hp - 1) * wp;
-    const NONE: u32 = u32::MAX;
-    let mut succ = vec![NONE; n_edges];
+    let mut succ: FxHashMap<u32, u32> = FxHashMap::default();
     let mut starts = Vec::new();
+    let word = |i: usize| u64::from_le_bytes(ink[i..i + 8].try_into().expect("eight bytes"));
     for y in 0..hp - 1 {
-        for x in 0..wp - 1 {
-            let i = y * wp + x;
-            let inks = [inked[i], inked[i + 1], inked[i + wp + 1], inked[i + wp]];
-            if inks == [inks[0]; 4] {
-                continue;
-            }
-            let edges = [
-                y * (wp - 1) + x,
-                n_h + y * wp + x + 1,
-                (y + 1) * (wp - 1) + x,
-                n_h + y * wp + x,
-            ];
-            for k in 0..4 {
-                // Edge k runs from corner k to corner k+1 in the positive walk.
-                if inks[k] && !inks[(k + 1) % 4] {
-                    let entry = (1..4)
-                        .map(|d| (k + d) % 4)
-                        .find(|&m| !inks[m] && inks[(m + 1) % 4])
-                        .expect("a cell with an exit has an entry");
-                    succ[edges[k]] = edges[entry] as u32;
-                    starts.push(edges[k]);
+        let (top, bottom) = (y * wp, (y + 1) * wp);
+        let mut x = 0;
+        while x < wp - 1 {
+            // Eight cells at once: all their corners agree when each row equals itself
+            // shifted by one centre and the row below.
+            if x + 9 <= wp {
+                let t = word(top + x);
+                if t == word(top + x + 1) && t == word(bottom + x) && t == word(bottom + x + 1) {
+                    x += 8;
+                    continue;
                 }
             }
+            let i = top + x;
+            let inks = [ink[i], ink[i + 1], ink[i + wp + 1], ink[i + wp]].map(|b| b != 0);
+            if inks != [inks[0]; 4] {
+                let edges = [
+                    y * (wp - 1) + x,
+                    n_h + y * wp + x + 1,
+                    (y + 1) * (wp - 1) + x,
+                    n_h + y * wp + x,
+                ];
+                for k in 0..4 {
+                    // Edge k runs from corner k to corner k+1 in the positive walk.
+                    if inks[k] && !inks[(k + 1) % 4] {
+                        let entry = (1..4)
+                            .map(|d| (k + d) % 4)
+                            .find(|&m| !inks[m] && inks[(m + 1) % 4])
+                            .expect("a cell with an exit has an entry");
+                        succ.insert(edges[k] as u32, edges[entry] as u32);
+                        starts.push(edges[k] as u32);
+                    }
+                }
+            }
+            x += 1;
         }
     }
     let position = |e: usize| -> Point {
@@ -138,18 +154,17 @@ pub(crate) fn trace_rings(
             a.1 as f64 + t * (b.1 as f64 - a.1 as f64) - 0.5,
         ]
     };
-    let mut seen = vec![false; n_edges];
     let mut rings = Vec::new();
     for &s in &starts {
-        if seen[s] {
+        // Each crossed edge has one successor and the successors form cycles: walking one
+        // from any of its edges (and taking the edges off the map) gives its ring.
+        let Some(mut next) = succ.remove(&s) else {
             continue;
-        }
-        let mut ring = Vec::new();
-        let mut e = s;
-        while !seen[e] {
-            seen[e] = true;
-            ring.push(position(e));
-            e = succ[e] as usize;
+        };
+        let mut ring = vec![position(s as usize)];
+        while next != s {
+            ring.push(position(next as usize));
+            next = succ.remove(&next).expect("the successors form cycles");
         }
         rings.push(ring);
     }

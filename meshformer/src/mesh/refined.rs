@@ -455,7 +455,7 @@ impl VertexDescent {
                     && (!on_boundary || {
                         let (wrong, folds) = cover
                             .iter_mut()
-                            .map(|c| c.propose(x, &self.trial))
+                            .map(|c| c.propose_moved(x, &self.trial, &[i as u32]))
                             .fold((0, 0), |(w, f), (a, b)| (w + a, f + b));
                         wrong <= max_wrong && folds <= max_folds
                     });
