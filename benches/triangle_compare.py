@@ -14,7 +14,7 @@ vertices whose own corner is under it (which no triangle can avoid). Quality: th
 the Knupp shape 2·√3·A / Σ edge².
 
     python benches/triangle_compare.py [--images 300] [--upsample 4] [--angle 20]
-        [--max-vertices 81|N|none] [--min-angle DEG] [--picture PNG --side 1024]
+        [--max-vertices 81|N|none] [--min-angle DEG] [--picture PNG --side 1024 --copies 5]
 
 Needs `pip install triangle numpy` (and scikit-image for the row of Triangle meshing the
 picture from its own contours) and a release build (`cargo build --release -p meshformer-cli`).
@@ -270,13 +270,17 @@ def main():
     ap.add_argument("--picture", type=Path, default=None,
                     help="mesh this PNG (resized to --side, dark ink on light paper) instead of MNIST")
     ap.add_argument("--side", type=int, default=1024)
+    ap.add_argument("--copies", type=int, default=5,
+                    help="with --picture, mesh it this many times and report the mean "
+                         "(a single run is dominated by first-touch costs)")
     a = ap.parse_args()
     if a.picture is not None:
         from PIL import Image
 
         grey = Image.open(a.picture).convert("L").resize((a.side, a.side), Image.BILINEAR)
         imgs = (1.0 - np.asarray(grey, dtype=np.float64) / 255.0)[None]
-        a.images = 1
+        imgs = np.repeat(imgs, a.copies, axis=0)
+        a.images = a.copies
     else:
         imgs = np.stack([upsample(i, a.upsample) for i in mnist_test(a.images)])
     with tempfile.TemporaryDirectory() as d:

@@ -114,6 +114,21 @@ pub enum ContourError {
         /// Contours after the budget pass.
         contours: usize,
     },
+    /// Two faces list the same directed edge: the faces are not one consistently oriented
+    /// surface (each edge in at most two faces, once in each direction).
+    #[error(
+        "faces {first} and {second} both list the edge {} -> {}: faces must be consistently oriented, each edge in at most two faces",
+        edge[0],
+        edge[1]
+    )]
+    NonManifoldEdge {
+        /// The first face listing it.
+        first: usize,
+        /// The second.
+        second: usize,
+        /// The edge, as both list it.
+        edge: [u32; 2],
+    },
     /// A face refers to a vertex that does not exist.
     #[error("face {face} refers to vertex {vertex}, but there are {vertices} vertices")]
     FaceIndexOutOfRange {

@@ -32,7 +32,8 @@ pub fn shape_signed(a: Point, b: Point, c: Point) -> f64 {
 
 /// Flips interior edges of `faces` (positively oriented, as [`crate::mesh_image`] gives them)
 /// while a flip raises the smaller shape of its two faces by more than `1e-9`. Returns the
-/// number of flips.
+/// number of flips; faces that list one directed edge twice are not one oriented surface
+/// and are refused ([`ContourError::NonManifoldEdge`]).
 ///
 /// ```
 /// use contour_mesh::flip_for_quality;
@@ -43,6 +44,10 @@ pub fn shape_signed(a: Point, b: Point, c: Point) -> f64 {
 /// let mut edges: Vec<[u32; 2]> = f.iter().flat_map(|t| [[t[0], t[1]], [t[1], t[2]], [t[2], t[0]]]).map(|[a, b]| [a.min(b), a.max(b)]).collect();
 /// edges.sort();
 /// assert!(edges.windows(2).any(|w| w[0] == w[1] && w[0] == [1, 3]));
+/// // Two faces that both list the edge 0 → 1 (one of them turned over): refused.
+/// let e = flip_for_quality(&v, &mut vec![[0, 1, 2], [0, 1, 3]]).unwrap_err();
+/// let named = contour_mesh::ContourError::NonManifoldEdge { first: 0, second: 1, edge: [0, 1] };
+/// assert_eq!(e, named);
 /// # Ok::<(), contour_mesh::ContourError>(())
 /// ```
 pub fn flip_for_quality(vertices: &[Point], faces: &mut [Face]) -> Result<usize, ContourError> {
@@ -84,14 +89,28 @@ fn flip_where(
     may: impl Fn(usize, usize) -> bool,
 ) -> Result<usize, ContourError> {
     validate_faces(vertices.len(), faces)?;
-    // Fx hashing: the default SipHash made up half the flips' time in the refined mesher.
+    // Each directed edge's face (Fx hashing: SipHash was half the flips' time in the
+    // refined mesher), asked only whether a flip's new diagonal exists; the passes read
+    // each face's neighbour across each of its edges from `across`, kept in step.
     let mut owner: FxHashMap<(u32, u32), usize> =
         FxHashMap::with_capacity_and_hasher(3 * faces.len(), Default::default());
     for (k, f) in faces.iter().enumerate() {
         for i in 0..3 {
-            owner.insert((f[i], f[(i + 1) % 3]), k);
+            let (a, b) = (f[i], f[(i + 1) % 3]);
+            if let Some(first) = owner.insert((a, b), k) {
+                return Err(ContourError::NonManifoldEdge {
+                    first,
+                    second: k,
+                    edge: [a, b],
+                });
+            }
         }
     }
+    let twin = |f: Face, i: usize| (f[(i + 1) % 3], f[i]);
+    let mut across: Vec<u32> = (faces.iter())
+        .flat_map(|&f| (0..3).map(move |i| twin(f, i)))
+        .map(|e| owner.get(&e).map_or(NONE, |&k| k as u32))
+        .collect();
     let shape = |f: Face| {
         shape_signed(
             vertices[f[0] as usize],
@@ -106,21 +125,23 @@ fn flip_where(
             for i in 0..3 {
                 let f1 = faces[k];
                 let (u, v, a) = (f1[i], f1[(i + 1) % 3], f1[(i + 2) % 3]);
-                let Some(&k2) = owner.get(&(v, u)) else {
-                    continue;
-                };
-                if !may(k, k2) {
+                let k2 = across[3 * k + i];
+                if k2 == NONE || !may(k, k2 as usize) {
                     continue;
                 }
+                let k2 = k2 as usize;
                 let f2 = faces[k2];
                 let j = (0..3).find(|&j| f2[j] == v).unwrap_or(0);
                 let b = f2[(j + 2) % 3];
-                if a == b || owner.contains_key(&(a, b)) || owner.contains_key(&(b, a)) {
+                if a == b {
                     continue;
                 }
                 let (n1, n2) = ([u, b, a], [b, v, a]);
                 let (q1, q2) = (shape(n1), shape(n2));
                 if q1 <= 0.0 || q2 <= 0.0 || q1.min(q2) <= shape(f1).min(shape(f2)) + 1e-9 {
+                    continue;
+                }
+                if owner.contains_key(&(a, b)) || owner.contains_key(&(b, a)) {
                     continue;
                 }
                 for f in [f1, f2] {
@@ -135,6 +156,22 @@ fn flip_where(
                         owner.insert((f[m], f[(m + 1) % 3]), idx);
                     }
                 }
+                // The quad's four sides keep their outer faces: (u, b) and (a, u) now
+                // border n1 (at k), (b, v) and (v, a) n2 (at k2).
+                let side = |f: usize, e: usize| across[3 * f + e % 3];
+                let (va, au) = (side(k, i + 1), side(k, i + 2));
+                let (ub, bv) = (side(k2, j + 1), side(k2, j + 2));
+                across[3 * k..3 * k + 3].copy_from_slice(&[ub, k2 as u32, au]);
+                across[3 * k2..3 * k2 + 3].copy_from_slice(&[bv, va, k as u32]);
+                for (outer, edge, now) in [(va, (a, v), k2), (ub, (b, u), k)] {
+                    if outer == NONE {
+                        continue;
+                    }
+                    let f = faces[outer as usize];
+                    if let Some(m) = (0..3).find(|&m| (f[m], f[(m + 1) % 3]) == edge) {
+                        across[3 * outer as usize + m] = now as u32;
+                    }
+                }
                 flips += 1;
                 changed = true;
                 break;
@@ -146,3 +183,6 @@ fn flip_where(
     }
     Ok(flips)
 }
+
+/// No face across this edge (the mesh's boundary).
+const NONE: u32 = u32::MAX;

@@ -105,7 +105,8 @@ impl MeshSettings {
 }
 
 /// Meshes `image` with `classical` or `refined` (the methods that need no model); `mask`
-/// is its ink at the classical threshold, computed once by the caller. Also returns the
+/// is its ink at the classical threshold, computed once by the caller (read by `refined`
+/// only). Also returns the
 /// contours the budget dropped (only where the settings allow dropping).
 pub(crate) fn mesh_geometric(
     image: &NativeImage,
@@ -286,7 +287,13 @@ pub fn mesh_native(
     if s.regions {
         return mesh_regions(image, s);
     }
-    Ok(mesh_masked(image, &image.ink_mask(s.classical.threshold), model, s)?.0)
+    // Only `refined` reads the mask (its step test): `classical` thresholds inside
+    // contour-mesh, and the model reads the view.
+    let mask = match s.method {
+        Method::Refined => image.ink_mask(s.classical.threshold),
+        Method::Classical | Method::Model => Vec::new(),
+    };
+    Ok(mesh_masked(image, &mask, model, s)?.0)
 }
 
 /// [`mesh_native`] with the image's ink mask already computed, and the contours the budget
