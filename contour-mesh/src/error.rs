@@ -4,7 +4,7 @@
 ///
 /// ```
 /// use contour_mesh::{ContourError, MAX_SIDE, MeshOptions, mesh_image};
-/// let e = mesh_image(&[], MAX_SIDE + 1, 1, &MeshOptions::DEFAULT).unwrap_err();
+/// let e = mesh_image::<f64>(&[], MAX_SIDE + 1, 1, &MeshOptions::DEFAULT).unwrap_err();
 /// assert!(matches!(e, ContourError::InvalidImageSize { .. }));
 /// ```
 pub const MAX_SIDE: usize = 4096;
@@ -14,7 +14,7 @@ pub const MAX_SIDE: usize = 4096;
 /// use contour_mesh::{MAX_PIXELS, MAX_SIDE, MeshOptions, mesh_image};
 /// assert!(MAX_PIXELS < MAX_SIDE * MAX_SIDE);
 /// // Within both limits per side, over the pixel limit: refused before allocating.
-/// assert!(mesh_image(&[], MAX_SIDE, MAX_SIDE, &MeshOptions::DEFAULT).is_err());
+/// assert!(mesh_image::<f64>(&[], MAX_SIDE, MAX_SIDE, &MeshOptions::DEFAULT).is_err());
 /// ```
 pub const MAX_PIXELS: usize = 1 << 22;
 
@@ -142,8 +142,8 @@ pub enum ContourError {
 }
 
 /// Checks an image's size and values.
-pub(crate) fn validate_image(
-    pixels: &[f64],
+pub(crate) fn validate_image<T: Copy + Into<f64>>(
+    pixels: &[T],
     width: usize,
     height: usize,
 ) -> Result<(), ContourError> {
@@ -151,13 +151,16 @@ pub(crate) fn validate_image(
     // Whole blocks first (a branch-free test the compiler vectorises), the position only
     // in a block that fails.
     const BLOCK: usize = 256;
-    let finite = |b: &[f64]| b.iter().fold(true, |ok, v| ok & v.is_finite());
+    let finite = |b: &[T]| b.iter().fold(true, |ok, &v| ok & v.into().is_finite());
     match pixels.chunks(BLOCK).position(|b| !finite(b)) {
         None => Ok(()),
         Some(block) => {
-            let (k, &value) = (pixels[block * BLOCK..].iter().enumerate())
-                .find(|(_, v)| !v.is_finite())
-                .expect("the block holds a value that is not finite");
+            let (k, value) = (pixels[block * BLOCK..]
+                .iter()
+                .map(|&v| v.into())
+                .enumerate())
+            .find(|(_, v): &(usize, f64)| !v.is_finite())
+            .expect("the block holds a value that is not finite");
             Err(ContourError::NonFinitePixel {
                 index: block * BLOCK + k,
                 value,

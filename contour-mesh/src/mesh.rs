@@ -225,8 +225,8 @@ impl ImageMesh {
 /// assert!(rings[0].iter().all(|p| (p[0] - 1.5).abs() < 1.0 && (p[1] - 1.5).abs() < 1.0));
 /// # Ok::<(), contour_mesh::ContourError>(())
 /// ```
-pub fn contours(
-    pixels: &[f64],
+pub fn contours<T: Copy + Into<f64>>(
+    pixels: &[T],
     width: usize,
     height: usize,
     opts: &MeshOptions,
@@ -258,8 +258,8 @@ fn budget_too_small(
     }
 }
 
-fn simplified(
-    pixels: &[f64],
+fn simplified<T: Copy + Into<f64>>(
+    pixels: &[T],
     width: usize,
     height: usize,
     opts: &MeshOptions,
@@ -318,6 +318,8 @@ pub(crate) fn constrained(
 /// (marching squares, 8-connected ink), simplification that keeps every pixel centre on its
 /// side, constrained Delaunay triangulation of the rings with angle-limited refinement
 /// (spade), outer and hole faces removed. An image without ink gives an empty mesh.
+/// Pixels are of any type that widens to `f64` exactly (`f64`, `f32`, `u8`, `u16`, …; the
+/// threshold is in their units), so an `f32` image is read as it is, not through a copy.
 ///
 /// ```
 /// use contour_mesh::{MeshOptions, mesh_image};
@@ -339,10 +341,13 @@ pub(crate) fn constrained(
 /// edges.sort();
 /// edges.dedup();
 /// assert_eq!(m.vertices.len() as i64 - edges.len() as i64 + m.faces.len() as i64, 0);
+/// // The same picture in f32: the same mesh.
+/// let px32: Vec<f32> = px.iter().map(|&v| v as f32).collect();
+/// assert_eq!(mesh_image(&px32, 7, 7, &MeshOptions::DEFAULT)?.faces, m.faces);
 /// # Ok::<(), contour_mesh::ContourError>(())
 /// ```
-pub fn mesh_image(
-    pixels: &[f64],
+pub fn mesh_image<T: Copy + Into<f64>>(
+    pixels: &[T],
     width: usize,
     height: usize,
     opts: &MeshOptions,

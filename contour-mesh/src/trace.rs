@@ -37,7 +37,12 @@ pub(crate) struct InkGrid {
 impl InkGrid {
     /// The grid of a row-major `height × width` image at `threshold`, or `None` when a
     /// pixel is not finite (one pass checks both).
-    pub(crate) fn new(pixels: &[f64], width: usize, height: usize, threshold: f64) -> Option<Self> {
+    pub(crate) fn new<T: Copy + Into<f64>>(
+        pixels: &[T],
+        width: usize,
+        height: usize,
+        threshold: f64,
+    ) -> Option<Self> {
         let (wp, hp) = (width + 2, height + 2);
         let mut ink = vec![0u8; wp * hp];
         let mut finite = true;
@@ -46,6 +51,7 @@ impl InkGrid {
             .zip(pixels.chunks_exact(width))
         {
             for (i, &v) in row[1..=width].iter_mut().zip(px) {
+                let v: f64 = v.into();
                 *i = u8::from(v >= threshold);
                 finite &= v.is_finite();
             }
@@ -78,7 +84,11 @@ impl InkGrid {
 /// `threshold`) as closed rings in the pixel frame (x right, y down, pixel `(r, c)` centred
 /// at `(c + 0.5, r + 0.5)`), ink on the left of each ring. The image must have been
 /// validated.
-pub(crate) fn trace_rings(grid: &InkGrid, pixels: &[f64], threshold: f64) -> Vec<Vec<Point>> {
+pub(crate) fn trace_rings<T: Copy + Into<f64>>(
+    grid: &InkGrid,
+    pixels: &[T],
+    threshold: f64,
+) -> Vec<Vec<Point>> {
     let (wp, hp) = (grid.wp, grid.hp);
     let width = wp - 2;
     let ink = &grid.ink;
@@ -86,7 +96,7 @@ pub(crate) fn trace_rings(grid: &InkGrid, pixels: &[f64], threshold: f64) -> Vec
         if x == 0 || y == 0 || x == wp - 1 || y == hp - 1 {
             f64::NEG_INFINITY
         } else {
-            pixels[(y - 1) * width + x - 1]
+            pixels[(y - 1) * width + x - 1].into()
         }
     };
     // Edge ids: horizontal edge (x, y)–(x+1, y) is y·(wp−1) + x; vertical edge

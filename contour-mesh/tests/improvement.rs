@@ -205,6 +205,60 @@ proptest! {
         prop_assert_eq!(shape_signed(a, a, a), 0.0);
     }
 
+    /// `flip_for_quality` makes exactly the flips, in the same order, of the plain rule it
+    /// implements: passes over the faces in order, each face's edges in order, the first
+    /// improving flip of a face taken, every edge's neighbour looked up afresh (here in a map
+    /// of directed edges, rebuilt from the faces at each look-up). Stretched jittered grids
+    /// need many flips, and flips after flips.
+    #[test]
+    fn flips_are_those_of_the_plain_rule(
+        n in 3usize..8,
+        jitter in prop::collection::vec((-0.35f64..0.35, -0.35f64..0.35), 64),
+        diag in prop::collection::vec(any::<bool>(), 49),
+        stretch in prop::sample::select(vec![0.25, 0.5, 2.0, 4.0]),
+    ) {
+        let (v, faces) = jittered_grid(n, &jitter, &diag, stretch, 1.0);
+        let sh = |f: [u32; 3]| shape_signed(v[f[0] as usize], v[f[1] as usize], v[f[2] as usize]);
+        prop_assume!(faces.iter().all(|&f| sh(f) > 0.0));
+        let mut fast = faces.clone();
+        let count = flip_for_quality(&v, &mut fast).unwrap();
+        let mut plain = faces;
+        let mut flips = 0;
+        for _ in 0..64 {
+            let mut changed = false;
+            for k in 0..plain.len() {
+                for i in 0..3 {
+                    let f1 = plain[k];
+                    let (u, w, a) = (f1[i], f1[(i + 1) % 3], f1[(i + 2) % 3]);
+                    let has = |p: u32, q: u32| {
+                        plain.iter().position(|f| (0..3).any(|m| (f[m], f[(m + 1) % 3]) == (p, q)))
+                    };
+                    let Some(k2) = has(w, u) else { continue };
+                    let f2 = plain[k2];
+                    let j = (0..3).find(|&j| f2[j] == w).unwrap();
+                    let b = f2[(j + 2) % 3];
+                    let (n1, n2) = ([u, b, a], [b, w, a]);
+                    if a == b || has(a, b).is_some() || has(b, a).is_some() {
+                        continue;
+                    }
+                    if sh(n1) <= 0.0 || sh(n2) <= 0.0 || sh(n1).min(sh(n2)) <= sh(f1).min(sh(f2)) + 1e-9 {
+                        continue;
+                    }
+                    plain[k] = n1;
+                    plain[k2] = n2;
+                    flips += 1;
+                    changed = true;
+                    break;
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+        prop_assert_eq!(count, flips);
+        prop_assert_eq!(fast, plain);
+    }
+
     /// After `flip_for_quality`, no interior edge is left whose flip (to a convex quad's
     /// other diagonal, not already an edge) would raise the worse shape of its two faces:
     /// the flips ran to a local optimum, checked here from scratch. The region, the boundary
@@ -262,4 +316,16 @@ proptest! {
             }
         }
     }
+}
+
+/// A flip whose new diagonal is already an edge (here of a third face lying over the pair)
+/// is not made: it would list that edge twice.
+#[test]
+fn no_flip_lists_an_edge_twice() {
+    let v = [[0.0, 0.0], [4.0, 0.0], [2.0, 0.5], [2.0, -0.5], [5.0, 0.0]];
+    let mut pair = vec![[0, 1, 2], [1, 0, 3]];
+    assert_eq!(flip_for_quality(&v, &mut pair).unwrap(), 1);
+    let mut covered = vec![[0, 1, 2], [1, 0, 3], [2, 3, 4]];
+    assert_eq!(flip_for_quality(&v, &mut covered).unwrap(), 0);
+    assert_eq!(covered, vec![[0, 1, 2], [1, 0, 3], [2, 3, 4]]);
 }

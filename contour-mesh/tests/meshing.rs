@@ -254,7 +254,7 @@ fn an_empty_image_gives_an_empty_mesh() {
 fn bad_input_is_refused_with_a_reason() {
     let o = MeshOptions::DEFAULT;
     assert!(matches!(
-        mesh_image(&[], 0, 0, &o),
+        mesh_image::<f64>(&[], 0, 0, &o),
         Err(ContourError::InvalidImageSize { .. })
     ));
     assert!(matches!(

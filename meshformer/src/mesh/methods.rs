@@ -114,7 +114,7 @@ pub(crate) fn mesh_geometric(
     s: &MeshSettings,
 ) -> Result<(PredictedMesh, Vec<DroppedRing>), Error> {
     let (w, h) = (image.width, image.height);
-    let px: Vec<f64> = image.pixels.iter().map(|&v| v as f64).collect();
+    let px = &image.pixels;
     let (vertices, faces, dropped) = match s.method {
         Method::Refined => {
             let cfg = s.refined;
@@ -122,12 +122,12 @@ pub(crate) fn mesh_geometric(
                 .classical
                 .with_angle_limit(cfg.start_angle_deg)
                 .with_boundary_share(cfg.start_boundary_share);
-            let m = mesh_image(&px, w, h, &start)?;
+            let m = mesh_image(px, w, h, &start)?;
             let (v, f, _) = refine_mesh(&m.vertices, &m.faces, mask, w, h, &cfg)?;
             (v, f, m.dropped)
         }
         _ => {
-            let m = mesh_image(&px, w, h, &s.classical)?;
+            let m = mesh_image(px, w, h, &s.classical)?;
             (m.vertices, m.faces, m.dropped)
         }
     };
