@@ -39,6 +39,10 @@ use crate::{Face, Point};
 /// assert_eq!(cover.propose(&x, &wider), (2, 0));
 /// cover.reject();
 /// assert_eq!(cover.wrong(), 0);
+/// // Naming the moved vertices (1 and 2) spares the look over the others.
+/// assert_eq!(cover.propose_moved(&x, &wider, &[1, 2]), (2, 0));
+/// cover.accept();
+/// assert_eq!(cover.wrong(), 2);
 /// # Ok::<(), contour_mesh::ContourError>(())
 /// ```
 #[derive(Debug, Clone)]
@@ -160,16 +164,21 @@ impl CentreCoverage {
     }
 
     /// [`propose`](Self::propose) when only the vertices in `moved` differ between `from`
-    /// and `to` (which the caller guarantees): the step costs the moved vertices' boundary
-    /// edges, not a pass over the whole boundary.
+    /// and `to` (which the caller guarantees; an index past the mesh's vertices is ignored):
+    /// the step costs the moved vertices' boundary edges, not a pass over the whole boundary.
     pub fn propose_moved(&mut self, from: &[Point], to: &[Point], moved: &[u32]) -> (usize, usize) {
         self.reject();
         let (w, h) = (self.width as i64, self.height as i64);
         let mut edges = std::mem::take(&mut self.moved_edges);
         edges.clear();
         for &v in moved {
-            let v = v as usize;
-            edges.extend_from_slice(&self.vertex_edges[self.edges_at[v]..self.edges_at[v + 1]]);
+            // A vertex the mesh does not have has no boundary edge.
+            if let (Some(&lo), Some(&hi)) = (
+                self.edges_at.get(v as usize),
+                self.edges_at.get(v as usize + 1),
+            ) {
+                edges.extend_from_slice(&self.vertex_edges[lo..hi]);
+            }
         }
         // An edge between two moved vertices sweeps one quad, counted once.
         if moved.len() > 1 {
@@ -397,6 +406,18 @@ mod tests {
                 prop_assert_eq!(cover.folds(), cover.counts().iter().filter(|&&n| n > 1).count());
             }
         }
+    }
+
+    #[test]
+    fn a_moved_index_past_the_vertices_is_ignored() {
+        let (x, faces) = grid(3, 2.0, 1.0);
+        let mask = vec![true; 36];
+        let mut cover = CentreCoverage::new(&x, &faces, &mask, 6, 6).unwrap();
+        let mut to = x.clone();
+        to[2][0] += 0.7;
+        let want = cover.propose_moved(&x, &to, &[2]);
+        assert_eq!(cover.propose_moved(&x, &to, &[2, 9, u32::MAX]), want);
+        assert_ne!(want, (cover.wrong(), cover.folds()));
     }
 
     #[test]
