@@ -255,7 +255,8 @@ impl Trainer {
                 theirs.len(),
             )));
         }
-        let fresh = (a.dec_blocks > b.dec_blocks).then(|| model.init::<f32>(config.seed));
+        // Added blocks draw their inner tensors as a new run would.
+        let fresh = model.init::<f32>(config.seed);
         let mut params = vec![0f32; model.layout().len()];
         let mut theirs = theirs.iter();
         for o in ours {
@@ -265,7 +266,6 @@ impl Trainer {
                 // nothing: the warm-started model computes what the file's did, and
                 // gradients reach those projections (and through them the rest) at once.
                 if !IDENTITY_OUTPUTS.iter().any(|s| o.name.ends_with(s)) {
-                    let fresh = fresh.as_ref().expect("blocks are added");
                     slot.copy_from_slice(&fresh[o.offset..o.offset + o.len()]);
                 }
                 continue;
