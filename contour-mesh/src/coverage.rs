@@ -49,7 +49,8 @@ use crate::{Face, Point};
 pub struct CentreCoverage {
     width: usize,
     height: usize,
-    mask: Vec<bool>,
+    /// The mask, one bit per centre (row-major, 64 to a word).
+    ink: Vec<u64>,
     /// Boundary edges as their faces list them (the mesh on their left).
     edges: Vec<[u32; 2]>,
     /// The boundary edges at each vertex (indices into `edges`, compressed rows over
@@ -60,11 +61,11 @@ pub struct CentreCoverage {
     moved_edges: Vec<u32>,
     /// Faces over each centre (the boundary's winding number), row-major.
     count: Vec<i32>,
-    /// The proposed step's change per centre, non-zero only at `touched`.
-    delta: Vec<i32>,
-    /// The centres some swept quad winds round, each once (its change may sum to zero).
-    touched: Vec<u32>,
-    in_touched: Vec<bool>,
+    /// The proposed step's winding changes as `(centre, change)`: one entry per swept
+    /// quad and centre it winds round while the step is swept, then merged, sorted by
+    /// centre, one entry per centre whose count changes. Sparse, because a step changes a
+    /// few centres near the moved vertices; per-centre arrays would be the image's size.
+    touched: Vec<(u32, i32)>,
     wrong: usize,
     folds: usize,
     /// `wrong` and `folds` after the proposed step.
@@ -100,10 +101,12 @@ impl CentreCoverage {
         validate_faces(x.len(), faces)?;
         let count = scanline_winding(x, &edges, width, height);
         let (mut wrong, mut folds) = (0, 0);
-        for (&n, &m) in count.iter().zip(mask) {
+        let mut ink = vec![0u64; mask.len().div_ceil(64)];
+        for (k, (&n, &m)) in count.iter().zip(mask).enumerate() {
             let (w, f) = tally(n, m);
             wrong += w;
             folds += f;
+            ink[k / 64] |= (m as u64) << (k % 64);
         }
         let mut edges_at = vec![0usize; x.len() + 1];
         for e in &edges {
@@ -123,13 +126,11 @@ impl CentreCoverage {
         Ok(CentreCoverage {
             width,
             height,
-            mask: mask.to_vec(),
+            ink,
             edges,
             vertex_edges,
             edges_at,
             moved_edges: Vec::new(),
-            delta: vec![0; count.len()],
-            in_touched: vec![false; count.len()],
             count,
             touched: Vec::new(),
             wrong,
@@ -219,22 +220,18 @@ impl CentreCoverage {
                     }
                     let wind = winding(quad.iter().copied(), p);
                     if wind != 0 {
-                        let k = (r * w + c) as usize;
-                        if !self.in_touched[k] {
-                            self.in_touched[k] = true;
-                            self.touched.push(k as u32);
-                        }
-                        self.delta[k] += wind;
+                        self.touched.push(((r * w + c) as u32, wind));
                     }
                 }
             }
         }
         self.moved_edges = edges;
+        merge_changes(&mut self.touched);
         let (mut wrong, mut folds) = (self.wrong, self.folds);
-        for &k in &self.touched {
-            let k = k as usize;
-            let (w0, f0) = tally(self.count[k], self.mask[k]);
-            let (w1, f1) = tally(self.count[k] - self.delta[k], self.mask[k]);
+        for &(k, delta) in &self.touched {
+            let (n, ink) = (self.count[k as usize], self.ink(k as usize));
+            let (w0, f0) = tally(n, ink);
+            let (w1, f1) = tally(n - delta, ink);
             wrong = wrong + w1 - w0;
             folds = folds + f1 - f0;
         }
@@ -244,10 +241,8 @@ impl CentreCoverage {
 
     /// Takes the proposed step: the counts become those of its `to` positions.
     pub fn accept(&mut self) {
-        for &k in &self.touched {
-            self.count[k as usize] -= self.delta[k as usize];
-            self.delta[k as usize] = 0;
-            self.in_touched[k as usize] = false;
+        for &(k, delta) in &self.touched {
+            self.count[k as usize] -= delta;
         }
         self.touched.clear();
         (self.wrong, self.folds) = self.pending;
@@ -255,13 +250,31 @@ impl CentreCoverage {
 
     /// Drops the proposed step (a no-op without one).
     pub fn reject(&mut self) {
-        for &k in &self.touched {
-            self.delta[k as usize] = 0;
-            self.in_touched[k as usize] = false;
-        }
         self.touched.clear();
         self.pending = (self.wrong, self.folds);
     }
+
+    fn ink(&self, k: usize) -> bool {
+        self.ink[k / 64] >> (k % 64) & 1 == 1
+    }
+}
+
+/// Sorts `(centre, change)` pairs by centre and sums each centre's into one entry, dropping
+/// those that sum to zero.
+fn merge_changes(changes: &mut Vec<(u32, i32)>) {
+    changes.sort_unstable_by_key(|&(k, _)| k);
+    let mut out = 0;
+    for i in 0..changes.len() {
+        let (k, d) = changes[i];
+        if out > 0 && changes[out - 1].0 == k {
+            changes[out - 1].1 += d;
+        } else {
+            changes[out] = (k, d);
+            out += 1;
+        }
+    }
+    changes.truncate(out);
+    changes.retain(|&(_, d)| d != 0);
 }
 
 /// The winding number of the directed `edges` around every centre, row by row: an edge
@@ -269,9 +282,10 @@ impl CentreCoverage {
 /// found with the same exact test as [`winding`]. The edges are a mesh's boundary, closed
 /// loops, so the signs of the edges crossing a row sum to zero.
 fn scanline_winding(x: &[Point], edges: &[[u32; 2]], width: usize, height: usize) -> Vec<i32> {
-    // Per row, a difference array over columns: an edge counting the centres before
-    // column k puts −s at k (its +s at column 0 is cancelled by the other crossings').
-    let mut diff = vec![0i32; (width + 1) * height];
+    // Per row, a difference array over columns, in the counts' own buffer: an edge
+    // counting the centres before column k puts −s at k (its +s at column 0 is cancelled
+    // by the other crossings'; k = width, past the row, changes no centre).
+    let mut count = vec![0i32; width * height];
     for e in edges {
         let (a, b) = (x[e[0] as usize], x[e[1] as usize]);
         let (lo, hi) = (a[1].min(b[1]), a[1].max(b[1]));
@@ -302,15 +316,16 @@ fn scanline_winding(x: &[Point], edges: &[[u32; 2]], width: usize, height: usize
             while k < width && counts(k) {
                 k += 1;
             }
-            diff[r * (width + 1) + k] -= s;
+            if k < width {
+                count[r * width + k] -= s;
+            }
         }
     }
-    let mut count = vec![0i32; width * height];
-    for r in 0..height {
+    for row in count.chunks_mut(width.max(1)) {
         let mut run = 0;
-        for c in 0..width {
-            run += diff[r * (width + 1) + c];
-            count[r * width + c] = run;
+        for n in row {
+            run += *n;
+            *n = run;
         }
     }
     count
