@@ -31,11 +31,19 @@ pub fn vendored(p: &std::path::Path) -> Result<PathBuf> {
 
 /// `meshformer export`: a training checkpoint → a model file (parameters and architecture,
 /// no optimiser state), with its training description kept in the metadata.
-pub fn export(checkpoint: &std::path::Path, out: &std::path::Path, force: bool) -> Result<()> {
+pub fn export(
+    checkpoint: &std::path::Path,
+    out: &std::path::Path,
+    force: bool,
+    min_feature: Option<usize>,
+) -> Result<()> {
     let sidecar = meshformer::checkpoint::sidecar(out);
     refuse_overwrite(out, force)?;
     refuse_overwrite(&sidecar, force)?;
-    let ck = meshformer::checkpoint::load(checkpoint)?;
+    let mut ck = meshformer::checkpoint::load(checkpoint)?;
+    if let Some(n) = min_feature {
+        ck.model.config.min_feature = n;
+    }
     meshformer::checkpoint::save(out, &ck.model, &ck.params, None, ck.meta.train)?;
     println!(
         "wrote {} and {} ({} parameters)",
@@ -192,8 +200,9 @@ pub struct MesherArgs {
     /// The `model` method's components and holes that cover fewer than this many pixel
     /// centres of its 28×28 view are removed and filled (1: those no pixel shows, which
     /// leaves its raster as it is; 0: every face with a positive score, as predicted).
-    #[arg(long, default_value_t = 0)]
-    min_feature: usize,
+    /// Default: the model file's own (0 for small and fine, 2 for fine33).
+    #[arg(long)]
+    min_feature: Option<usize>,
     /// Sweeps of the `refined` mesher's optimisation over the vertices (default: its tuned
     /// count; 0: the classical mesh it starts from).
     #[arg(long)]

@@ -50,7 +50,12 @@ pub fn run(a: DemoArgs) -> Result<()> {
     })?;
     for i in 0..8.min(subset.count) {
         let img = subset.image(i);
-        let mesh = predict(&model, &params, img)?;
+        // The model's mesh as every other command writes it: its own small features dropped.
+        let mesh = predict(&model, &params, img)?.without_small_features(
+            model.config.min_feature,
+            VIEW_SIDE,
+            VIEW_SIDE,
+        )?;
         write_atomic(
             &a.out.join(format!("digit_{i}.svg")),
             to_svg(&mesh, img, VIEW_SIDE, VIEW_SIDE).as_bytes(),

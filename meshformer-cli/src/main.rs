@@ -48,6 +48,11 @@ enum Command {
         /// Overwrite the model file and its description if they exist.
         #[arg(long)]
         force: bool,
+        /// The model's meshes drop components and holes covering fewer than this many
+        /// pixel centres of the view unless told otherwise (`--min-feature` of the commands
+        /// that mesh); unset, the checkpoint's (0 from training).
+        #[arg(long)]
+        min_feature: Option<usize>,
     },
     /// Time training steps and inference; print one JSON object.
     Bench(bench::BenchArgs),
@@ -72,7 +77,8 @@ fn main() -> ExitCode {
             checkpoint,
             out,
             force,
-        } => common::export(&checkpoint, &out, force),
+            min_feature,
+        } => common::export(&checkpoint, &out, force, min_feature),
         Command::Bench(a) => bench::run(a),
     };
     match r {

@@ -15,6 +15,7 @@ use clap::parser::ValueSource;
 use clap::{ArgMatches, Args};
 use indicatif::{ProgressBar, ProgressStyle};
 use meshformer::collective::Collective;
+use meshformer::loss::LossTarget;
 use meshformer::{Cadence, LogLine, Notice, Progress, Run, RunEnd, RunHooks, RunRequest};
 use meshformer::{Preset, Template};
 use meshformer::{RunDefinition, RunLength, StartMode, TrainConfig};
@@ -129,6 +130,11 @@ pub struct TrainArgs {
     /// shipped model's 0.2 keeps faces small; 0 is the reference recipe).
     #[arg(long, default_value_t = shipped().loss.quality, value_parser = non_negative, allow_negative_numbers = true)]
     quality: f64,
+    /// What the soft render is compared with: the input upsampled (`grey`, the paper's),
+    /// that thresholded at 0.5 (`binary`), or each input pixel's ink (value ≥ 0.5, what
+    /// evaluation counts) over its own square of the render (`pixels`).
+    #[arg(long, value_parser = crate::common::choice(&LossTarget::ALL, LossTarget::name), ignore_case = true, default_value_t = shipped().loss.target)]
+    target: LossTarget,
     /// Clip the gradient's global norm (0: off).
     #[arg(long, default_value_t = shipped().clip, value_parser = non_negative, allow_negative_numbers = true)]
     clip: f64,
@@ -214,6 +220,7 @@ fn request(a: &TrainArgs, m: &ArgMatches) -> RunRequest {
     definition.k = when(given("k"), a.k);
     definition.flips = when(given("flips"), a.flips);
     definition.quality = when(given("quality"), a.quality);
+    definition.target = when(given("target"), a.target);
     definition.clip = when(given("clip"), a.clip);
     let mut length = RunLength::default();
     length.steps = when(given("steps"), a.steps);

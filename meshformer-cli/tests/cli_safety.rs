@@ -226,6 +226,23 @@ fn export_names_its_sidecar_after_the_whole_file_name_and_never_overwrites() {
     assert_eq!(std::fs::read(&unrelated).unwrap(), b"keep me");
     fails_with(&meshformer(&["export", &ck, &t]), "exists; pass --force");
     assert!(meshformer(&["export", &ck, &t, "--force"]).status.success());
+    // --min-feature is written into the model file and its description.
+    let json = |p: &Path| std::fs::read_to_string(p).unwrap();
+    let sidecar = dir.path().join("x.safetensors.bak.json");
+    assert!(
+        !json(&sidecar).contains("min_feature"),
+        "{}",
+        json(&sidecar)
+    );
+    let args = ["export", &ck, &t, "--force", "--min-feature", "2"];
+    assert!(meshformer(&args).status.success());
+    assert!(
+        json(&sidecar).contains("\"min_feature\": 2"),
+        "{}",
+        json(&sidecar)
+    );
+    let m = checkpoint::load(&target).unwrap();
+    assert_eq!(m.model.config.min_feature, 2);
     // An output directory that cannot be created says why in words.
     let blocked = format!(
         "{}/x.safetensors.bak/sub/m.safetensors",

@@ -185,3 +185,41 @@ fn with_a_silent_output_layer_the_vertices_are_the_scaled_template() {
         }
     }
 }
+
+/// A model file's own `min_feature` is what its meshes drop unless the settings say
+/// otherwise: saved and loaded with it, applied by `mesh_native` when the settings leave
+/// it unset, overridden when they set it; a file written without it (every trained
+/// checkpoint, the small model) drops nothing.
+#[test]
+fn a_model_files_min_feature_is_its_meshes_default() {
+    use meshformer::{MeshSettings, Method, NativeImage, mesh_native};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let small = checkpoint::load(&root.join("models/meshformer-small.safetensors")).unwrap();
+    assert_eq!(small.model.config.min_feature, 0);
+    let (images, _) = load_mnist(&root.join("data/mnist"), Split::Test).unwrap();
+    let image = NativeImage {
+        width: 28,
+        height: 28,
+        pixels: images.image(0).to_vec(),
+    };
+    let mut model = small.model.clone();
+    // Larger than the view: every feature is dropped.
+    model.config.min_feature = 28 * 28 + 1;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.safetensors");
+    checkpoint::save(&path, &model, &small.params, None, None).unwrap();
+    let loaded = checkpoint::load(&path).unwrap();
+    assert_eq!(loaded.model.config.min_feature, 28 * 28 + 1);
+    let mut s = MeshSettings::new(Method::Model);
+    let faces = |m: &meshformer::Model, s: &MeshSettings| {
+        mesh_native(&image, Some((m, &small.params)), s)
+            .unwrap()
+            .faces
+            .len()
+    };
+    let as_predicted = faces(&small.model, &s);
+    assert!(as_predicted > 0);
+    assert_eq!(faces(&loaded.model, &s), 0);
+    s.min_feature = Some(0);
+    assert_eq!(faces(&loaded.model, &s), as_predicted);
+}

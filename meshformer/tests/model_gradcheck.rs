@@ -3,7 +3,8 @@
 //! finite differences in f64.
 
 use meshformer::loss::{
-    LossConfig, StepBuffers, Workspace, batch_step, loss_forward, sample_step, target_of,
+    LossConfig, LossTarget, StepBuffers, Workspace, batch_step, loss_forward, sample_step,
+    target_of,
 };
 use meshformer::{Model, ModelConfig};
 
@@ -36,6 +37,13 @@ fn every_parameter_tensor_matches_finite_differences() {
     every_tensor_matches(ModelConfig::tiny());
 }
 
+/// The same check against the ink (`LossTarget::Binary`) with a sharper render, as the
+/// binary-target runs train: the step thresholds its own target, as the check's does.
+#[test]
+fn every_parameter_tensor_matches_finite_differences_against_the_ink_target() {
+    every_tensor_matches_in(ModelConfig::tiny(), LossTarget::Binary, 5e-3);
+}
+
 /// The same check on a 17 × 17 template (289 vertices) with a 5 × 5 attention window in
 /// the decoder and the geometry head.
 #[test]
@@ -55,7 +63,11 @@ fn every_parameter_tensor_matches_finite_differences_with_the_56_view() {
     every_tensor_matches(config);
 }
 
-fn every_tensor_matches(mut config: ModelConfig) {
+fn every_tensor_matches(config: ModelConfig) {
+    every_tensor_matches_in(config, LossTarget::Grey, LossConfig::default().sigma);
+}
+
+fn every_tensor_matches_in(mut config: ModelConfig, target: LossTarget, sigma: f64) {
     // Start with faces visible so every path carries gradient.
     config.surf_bias = 1.0;
     let model = Model::new(config);
@@ -71,9 +83,11 @@ fn every_tensor_matches(mut config: ModelConfig) {
         flips: true,
         quality: 0.3,
         render: 2 * model.config.image,
+        target,
+        sigma,
         ..LossConfig::default()
     };
-    let target = target_of(&image, 28, cfg.render).unwrap();
+    let target = target_of(&image, 28, &cfg).unwrap();
     let mut ws = Workspace::new(&cfg).unwrap();
     let mut grads = vec![0.0; params.len()];
     sample_step(
@@ -164,7 +178,7 @@ fn a_batch_equals_its_samples_one_by_one() {
     let stats = bufs.stats.clone();
     // S evaluated only at the candidates' edges gives the loss of the full matrix.
     for ((img, out), st) in views.iter().zip(&outs).zip(&stats) {
-        let target = target_of(img, 28, cfg.render).unwrap();
+        let target = target_of(img, 28, &cfg).unwrap();
         let full = loss_forward(
             out.vertices.view(),
             out.surface.view(),
@@ -304,7 +318,7 @@ fn sampled_entries_of_every_tensor_with_the_training_configuration() {
             *p *= 1.0 + 0.3 * ((i * 7919 % 13) as f64 / 13.0);
         }
         for image in &images {
-            let target = target_of(image, 28, cfg.render).unwrap();
+            let target = target_of(image, 28, &cfg).unwrap();
             let mut ws = Workspace::new(&cfg).unwrap();
             let mut grads = vec![0.0; params.len()];
             sample_step(

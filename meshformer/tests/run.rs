@@ -1,6 +1,7 @@
 //! The training run of the library: the metrics log's schema, resume refusals, stop flag and
 //! hooks, on the vendored MNIST (found from the crate's directory by its parents).
 
+use meshformer::loss::LossTarget;
 use meshformer::{
     Cadence, Error, LogLine, Preset, Progress, RunDefinition, RunEnd, RunHooks, RunLength,
     RunRequest, Silent, StartMode, train,
@@ -354,4 +355,41 @@ fn the_encoder_view_is_part_of_the_run() {
         Err(e @ Error::Architecture(_)) => assert!(e.to_string().contains("image must be"), "{e}"),
         r => panic!("{r:?}"),
     }
+}
+
+/// The loss target is part of the run: it changes what is learnt, a resume that names
+/// another is refused by name, and one that names none keeps the run's.
+#[test]
+fn the_loss_target_is_part_of_the_run() {
+    let stop = AtomicBool::new(false);
+    let load = |d: &Path| meshformer::checkpoint::load(&d.join("checkpoint.safetensors")).unwrap();
+    let grey = tempfile::tempdir().unwrap();
+    train(&tiny(grey.path(), 2), &mut Silent, &stop).unwrap();
+    let binary = tempfile::tempdir().unwrap();
+    let mut req = tiny(binary.path(), 4);
+    req.definition.target = Some(LossTarget::Binary);
+    req.length.stop_after = Some(2);
+    train(&req, &mut Silent, &stop).unwrap();
+    // MNIST's strokes have grey edges, so the two targets give other gradients.
+    assert_ne!(load(grey.path()).params, load(binary.path()).params);
+    let mut other = tiny(binary.path(), 4).with_mode(StartMode::Resume);
+    other.definition.target = Some(LossTarget::Grey);
+    match train(&other, &mut Silent, &stop) {
+        Err(e @ Error::ResumeRefused { .. }) => {
+            assert!(
+                e.to_string().contains("--target grey (the run has binary"),
+                "{e}"
+            )
+        }
+        r => panic!("{r:?}"),
+    }
+    let resumed = tiny(binary.path(), 4).with_mode(StartMode::Resume);
+    let end = train(&resumed, &mut Silent, &stop).unwrap();
+    assert!(matches!(end, RunEnd::Finished { step: 4, .. }), "{end:?}");
+    // In pieces, the binary run is the one done in one go.
+    let whole = tempfile::tempdir().unwrap();
+    let mut req = tiny(whole.path(), 4);
+    req.definition.target = Some(LossTarget::Binary);
+    train(&req, &mut Silent, &stop).unwrap();
+    assert_eq!(load(binary.path()).params, load(whole.path()).params);
 }

@@ -30,7 +30,7 @@ def mesh_image(image: Optional[F64], method: str, max_vertices: Optional[int] = 
                min_angle: Optional[float] = None, max_area: Optional[float] = None,
                refined_sweeps: Optional[int] = None, model: Optional[str] = None,
                tolerance: Optional[float] = None, regions: bool = False,
-               min_feature: int = 0, colours: Optional[np.ndarray] = None) -> dict: ...
+               min_feature: Optional[int] = None, colours: Optional[np.ndarray] = None) -> dict: ...
 def predict(images: F64, model: Optional[str] = None) -> list: ...
 def train(out: str, mode: str, preset: Optional[str] = None, steps: Optional[int] = None,
           batch: Optional[int] = None, train_n: Optional[int] = None, lr: Optional[float] = None,
@@ -39,4 +39,6 @@ def train(out: str, mode: str, preset: Optional[str] = None, steps: Optional[int
           eval_n: Optional[int] = None, checkpoint_every: Optional[int] = None,
           minutes: Optional[float] = None, stop_after: Optional[int] = None,
           threads: Optional[int] = None, data: Optional[str] = None,
-          view: Optional[int] = None) -> dict: ...
+          view: Optional[int] = None, warmup: Optional[int] = None,
+          quality: Optional[float] = None, sigma: Optional[float] = None,
+          target: Optional[str] = None) -> dict: ...

@@ -35,7 +35,9 @@ def train(out: str | os.PathLike, *, resume: bool = False, force: bool = False,
           init_from: str | os.PathLike | None = None, eval_every: int | None = None,
           eval_n: int | None = None, checkpoint_every: int | None = None,
           minutes: float | None = None, stop_after: int | None = None,
-          threads: int | None = None, data: str | os.PathLike | None = None) -> dict:
+          threads: int | None = None, data: str | os.PathLike | None = None,
+          warmup: int | None = None, quality: float | None = None, sigma: float | None = None,
+          target: str | None = None) -> dict:
     """Trains (or resumes) a run in directory ``out`` exactly as ``meshformer train`` does:
     ``checkpoint.safetensors``, ``metrics.jsonl`` and ``curve.png`` are written there; a
     directory that holds a run is refused unless ``resume`` (continue it exactly; a changed
@@ -43,7 +45,9 @@ def train(out: str | os.PathLike, *, resume: bool = False, force: bool = False,
     the recipe's value (or the run's, on resume). Ctrl-C stops at the end of the step with a
     checkpoint. Returns ``{"end": "finished" | "stopped" | "interrupted" |
     "already_complete", "step": int, "checkpoint": str | None}``. ``view`` is the side the
-    encoder reads the 28 × 28 view at: 28, or 56 (upsampled; the loss renders at 112)."""
+    encoder reads the 28 × 28 view at: 28, or 56 (upsampled; the loss renders at 112).
+    ``warmup``, ``quality`` (λ), ``sigma`` (γ_d) and ``target`` (``"grey"``, ``"binary"`` or
+    ``"pixels"``) are the flags of the same names."""
     if view is not None and view not in (28, 56):
         raise ValueError(f"view must be None, 28 or 56, not {view!r}")
     if resume and force:
@@ -52,4 +56,5 @@ def train(out: str | os.PathLike, *, resume: bool = False, force: bool = False,
     return _core.train(os.fspath(out), mode, preset, steps, batch, train_n, lr, seed, side,
                        window, None if init_from is None else os.fspath(init_from), eval_every,
                        eval_n, checkpoint_every, minutes, stop_after, threads,
-                       None if data is None else os.fspath(data), view)
+                       None if data is None else os.fspath(data), view, warmup, quality, sigma,
+                       target)

@@ -581,7 +581,7 @@ fn knupp_shape_backward<'py>(
 /// the metrics. `colours` (H, W, 4) RGBA in place of the image: a colour label image, every
 /// distinct colour a region, with `region_colours`.
 #[pyfunction]
-#[pyo3(signature = (image, method, max_vertices=None, min_angle=None, max_area=None, refined_sweeps=None, model=None, tolerance=None, regions=false, min_feature=0, colours=None))]
+#[pyo3(signature = (image, method, max_vertices=None, min_angle=None, max_area=None, refined_sweeps=None, model=None, tolerance=None, regions=false, min_feature=None, colours=None))]
 #[allow(clippy::too_many_arguments)]
 fn mesh_image<'py>(
     py: Python<'py>,
@@ -594,7 +594,7 @@ fn mesh_image<'py>(
     model: Option<&str>,
     tolerance: Option<f64>,
     regions: bool,
-    min_feature: usize,
+    min_feature: Option<usize>,
     colours: Option<PyReadonlyArray3<'py, u8>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (native, rgba) = match (image, colours) {
@@ -760,7 +760,7 @@ impl meshformer::RunHooks for PyHooks<'_> {
 /// refuses a directory that holds one unless `mode` is "restart"; "resume" continues it
 /// exactly and refuses a changed definition by name. Returns how it ended.
 #[pyfunction]
-#[pyo3(signature = (out, mode, preset=None, steps=None, batch=None, train_n=None, lr=None, seed=None, side=None, window=None, init_from=None, eval_every=None, eval_n=None, checkpoint_every=None, minutes=None, stop_after=None, threads=None, data=None, view=None))]
+#[pyo3(signature = (out, mode, preset=None, steps=None, batch=None, train_n=None, lr=None, seed=None, side=None, window=None, init_from=None, eval_every=None, eval_n=None, checkpoint_every=None, minutes=None, stop_after=None, threads=None, data=None, view=None, warmup=None, quality=None, sigma=None, target=None))]
 #[allow(clippy::too_many_arguments)]
 fn train<'py>(
     py: Python<'py>,
@@ -783,6 +783,10 @@ fn train<'py>(
     threads: Option<usize>,
     data: Option<std::path::PathBuf>,
     view: Option<usize>,
+    warmup: Option<u64>,
+    quality: Option<f64>,
+    sigma: Option<f64>,
+    target: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
     use meshformer::{Cadence, RunDefinition, RunEnd, RunLength, RunRequest, StartMode};
     let mode = match mode {
@@ -805,6 +809,10 @@ fn train<'py>(
     d.window = window.map(Some);
     d.view = view;
     d.init_from = init_from;
+    d.warmup = warmup;
+    d.quality = quality;
+    d.sigma = sigma;
+    d.target = target.map(str::parse).transpose().map_err(value_error)?;
     let mut length = RunLength::default();
     length.steps = steps;
     length.minutes = minutes;

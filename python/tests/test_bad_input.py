@@ -84,7 +84,7 @@ def test_the_other_functions_name_their_arguments():
     with pytest.raises(ValueError, match="tolerance"):
         mesh_image(img, "classical", tolerance=-1.0)
     for bad in (-1, 0.5, True):
-        with pytest.raises(ValueError, match="min_feature must be an int ≥ 0"):
+        with pytest.raises(ValueError, match="min_feature must be None or an int ≥ 0"):
             mesh_image(img, "model", min_feature=bad)
     with pytest.raises(ValueError, match="view must be None, 28 or 56"):
         model.train("unused", view=42)

@@ -36,3 +36,17 @@ def test_train_resume_and_refusals(tmp_path):
     assert np.array_equal(pa, pb)
     with pytest.raises(ValueError, match="resume and force"):
         model.train(piece, resume=True, force=True)
+
+
+def test_the_loss_settings_are_the_runs(tmp_path):
+    run = tmp_path / "run"
+    r = model.train(run, steps=2, warmup=1, quality=0.02, sigma=5e-3, target="pixels", **TINY)
+    assert r["end"] == "finished"
+    with pytest.raises(ValueError, match="--target grey"):
+        model.train(run, steps=4, resume=True, target="grey", **TINY)
+    with pytest.raises(ValueError, match="--sigma 0.01"):
+        model.train(run, steps=4, resume=True, sigma=0.01, **TINY)
+    # Not named, the run's own settings carry on.
+    assert model.train(run, steps=4, resume=True, **TINY)["end"] == "finished"
+    with pytest.raises(ValueError, match="loss target.*blue"):
+        model.train(tmp_path / "other", steps=2, target="blue", **TINY)

@@ -34,7 +34,48 @@ pub struct LossConfig {
     /// Weight λ of the mesh-quality term `λ·mean_{Delaunay faces}(1 − f_shape)` (0: off).
     #[serde(default)]
     pub quality: f64,
+    /// What the render is compared with: the input's grey values or its ink.
+    #[serde(default)]
+    pub target: LossTarget,
 }
+
+/// What the soft render is compared with, at the render size.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LossTarget {
+    /// The input upsampled bilinearly (the paper's).
+    #[default]
+    Grey,
+    /// That upsampled input thresholded at [`INK_LEVEL`]: 1 where it is at least the
+    /// level, else 0. Against grey values, soft IoU rewards covering a pixel of value `t`
+    /// when `t / (1 − t)` exceeds the IoU reached, so a sharp render spreads over pixels
+    /// well below the level; against the level set itself its optimum is that set.
+    Binary,
+    /// Each input pixel's ink (value at least [`INK_LEVEL`]) over its own square of the
+    /// render: what evaluation counts at the input's pixel centres, with the boundary
+    /// half-way between an ink centre and a paper one.
+    Pixels,
+}
+
+impl LossTarget {
+    /// Every target.
+    pub const ALL: [LossTarget; 3] = [LossTarget::Grey, LossTarget::Binary, LossTarget::Pixels];
+
+    /// Its name (as in checkpoints and on the command line).
+    pub fn name(self) -> &'static str {
+        match self {
+            LossTarget::Grey => "grey",
+            LossTarget::Binary => "binary",
+            LossTarget::Pixels => "pixels",
+        }
+    }
+}
+
+crate::error::named!(LossTarget, "loss target");
+
+/// The ink level of evaluation (an input value at least this is ink) and of
+/// [`LossTarget::Binary`].
+pub const INK_LEVEL: f64 = 0.5;
 
 impl Default for LossConfig {
     /// The reference recipe: 56×56, γ_d = 1e-2, τ = 1e-2, K = 8, Delaunay faces only.
@@ -47,6 +88,7 @@ impl Default for LossConfig {
             k: 8,
             flips: false,
             quality: 0.0,
+            target: LossTarget::Grey,
         }
     }
 }
@@ -129,10 +171,28 @@ pub struct SampleStats {
     pub shape: f64,
 }
 
-/// The target of an image: the input upsampled (bilinear, half-pixel centres) to the render size.
-pub fn target_of(image: &[f32], side: usize, render: usize) -> Result<Vec<f64>, Error> {
+/// The target of an image under `cfg` at the render size: the input upsampled (bilinear,
+/// half-pixel centres), thresholded for [`LossTarget::Binary`]; for
+/// [`LossTarget::Pixels`], each input pixel's ink over its own square.
+///
+/// ```
+/// use meshformer::loss::{LossConfig, LossTarget, target_of};
+/// let image: Vec<f32> = (0..28 * 28).map(|i| (i % 28) as f32 / 27.0).collect();
+/// let mut cfg = LossConfig::default();
+/// let grey = target_of(&image, 28, &cfg)?;
+/// cfg.target = LossTarget::Binary;
+/// let ink = target_of(&image, 28, &cfg)?;
+/// assert_eq!(grey.len(), 56 * 56);
+/// assert!(grey.iter().zip(&ink).all(|(&g, &b)| b == if g >= 0.5 { 1.0 } else { 0.0 }));
+/// // Each input pixel's ink over its 2 × 2 render pixels: columns 14 and up are ink.
+/// cfg.target = LossTarget::Pixels;
+/// let pixels = target_of(&image, 28, &cfg)?;
+/// assert!(pixels.iter().enumerate().all(|(k, &v)| v == if k % 56 >= 28 { 1.0 } else { 0.0 }));
+/// # Ok::<(), meshformer::Error>(())
+/// ```
+pub fn target_of(image: &[f32], side: usize, cfg: &LossConfig) -> Result<Vec<f64>, Error> {
     let (mut src, mut out) = (Vec::new(), Vec::new());
-    target_into(image, side, render, &mut src, &mut out)?;
+    target_into(image, side, cfg, &mut src, &mut out)?;
     Ok(out)
 }
 
@@ -140,15 +200,28 @@ pub fn target_of(image: &[f32], side: usize, render: usize) -> Result<Vec<f64>, 
 fn target_into(
     image: &[f32],
     side: usize,
-    render: usize,
+    cfg: &LossConfig,
     src: &mut Vec<f64>,
     out: &mut Vec<f64>,
 ) -> Result<(), Error> {
     src.clear();
     src.extend(image.iter().map(|&v| v as f64));
-    Ok(resample_bilinear_into(
-        src, side, side, render, render, out,
-    )?)
+    let render = cfg.render;
+    let ink = |v: f64| if v >= INK_LEVEL { 1.0 } else { 0.0 };
+    if cfg.target == LossTarget::Pixels {
+        // Render pixel (r, c) lies in input pixel (r·side/render, c·side/render).
+        out.clear();
+        out.extend((0..render * render).map(|k| {
+            let (r, c) = (k / render * side / render, k % render * side / render);
+            ink(src[r * side + c])
+        }));
+        return Ok(());
+    }
+    resample_bilinear_into(src, side, side, render, render, out)?;
+    if cfg.target == LossTarget::Binary {
+        out.iter_mut().for_each(|v| *v = ink(*v));
+    }
+    Ok(())
 }
 
 /// Loss forward of one sample given the model output (vertices n × 2, S n × n): returns its
@@ -367,7 +440,7 @@ pub(crate) fn batch_step_marked<T: Real>(
     let (n, side) = (model.config.vertices(), crate::model::VIEW_SIDE);
     ensure(d_vertices, images.len() * n, 2);
     for (smp, img) in images.iter().enumerate() {
-        target_into(img, side, cfg.render, src, target)?;
+        target_into(img, side, cfg, src, target)?;
         loss_geometry(cache.vertices(smp), cfg, ws)?;
         candidate_edges(&ws.scores.triangles, smp as u32, pairs);
         let values = model.surface(params, cache, pairs);
@@ -432,6 +505,7 @@ mod tests {
             k: 5,
             flips: true,
             quality: 0.0,
+            target: LossTarget::Binary,
         };
         let r = cfg.raster();
         assert_eq!(

@@ -4,6 +4,7 @@
 
 use crate::error::Error;
 use crate::io::data::{Images, NativeImage};
+use crate::loss::INK_LEVEL;
 use crate::mesh::methods::{MeshSettings, Method, fit_prediction, mesh_native, view_to_native};
 use crate::mesh::predict::{CHUNK, PredictedMesh, predict_batch};
 use crate::model::{ForwardCache, Model};
@@ -46,7 +47,7 @@ pub fn evaluate_mesh(
     height: usize,
     shapes: &mut Vec<f64>,
 ) -> Result<ImageEval, Error> {
-    let gt: Vec<bool> = threshold(image, 0.5);
+    let gt: Vec<bool> = threshold(image, INK_LEVEL);
     let pred = hard_mask(&mesh.vertices, &mesh.faces, None, width, height)?;
     let a = image_agreement(&pred, &gt)?;
     let up = resample_bilinear(
@@ -56,7 +57,7 @@ pub fn evaluate_mesh(
         2 * width,
         2 * height,
     )?;
-    let gt2: Vec<bool> = threshold(&up, 0.5);
+    let gt2: Vec<bool> = threshold(&up, INK_LEVEL);
     let pred2 = hard_mask(&mesh.vertices, &mesh.faces, None, 2 * width, 2 * height)?;
     let a2 = image_agreement(&pred2, &gt2)?;
     for f in &mesh.faces {
@@ -171,7 +172,7 @@ pub fn evaluate_each(
                         .into_iter()
                         .zip(&views)
                         .map(|(mesh, (view, t))| {
-                            let mesh = fit_prediction(mesh, view, settings)?;
+                            let mesh = fit_prediction(mesh, view, &model.config, settings)?;
                             Ok(view_to_native(mesh, t, w, h))
                         })
                         .collect::<Result<_, Error>>()?;

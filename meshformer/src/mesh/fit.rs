@@ -56,7 +56,7 @@ pub fn fit_mesh(
         return Ok(mesh.clone());
     }
     let n = mesh.vertices.len();
-    let target = target_of(image, crate::io::data::VIEW_SIDE, loss.render)?;
+    let target = target_of(image, crate::io::data::VIEW_SIDE, loss)?;
     let mut ws = Workspace::new(loss)?;
     let limit = 1.0 - 1e-6;
     let mut o: Vec<f64> = mesh

@@ -16,7 +16,7 @@ use crate::io::data::{NativeImage, VIEW_SIDE, ViewTransform, pixel_to_ndc};
 use crate::mesh::fit::{FitConfig, fit_mesh};
 use crate::mesh::predict::PredictedMesh;
 use crate::mesh::refined::{RefinedConfig, refine_mesh, refine_regions};
-use crate::model::Model;
+use crate::model::{Model, ModelConfig};
 use contour_mesh::{DroppedRing, MeshOptions, Threshold, mesh_image};
 use serde::{Deserialize, Serialize};
 
@@ -72,7 +72,8 @@ pub struct MeshSettings {
     /// pixel centres of its 28×28 view are removed and filled
     /// ([`PredictedMesh::without_small_features`]; 1: those no pixel shows, which leaves
     /// the view's raster as it is); 0 keeps the faces with a positive score as they are.
-    pub min_feature: usize,
+    /// Unset, the model's own ([`ModelConfig::min_feature`](crate::ModelConfig::min_feature)).
+    pub min_feature: Option<usize>,
 }
 
 impl MeshSettings {
@@ -86,7 +87,7 @@ impl MeshSettings {
             ink: Threshold::DEFAULT,
             min_component: 0,
             regions: false,
-            min_feature: 0,
+            min_feature: None,
         }
     }
 
@@ -262,12 +263,14 @@ pub fn view_to_native(
     PredictedMesh { vertices, ..mesh }
 }
 
-/// Test-time fitting ([`fit_mesh`]) of a prediction against the view it was
+/// Test-time fitting ([`fit_mesh`]) of a prediction of `model` against the view it was
 /// predicted from, with the training loss's geometry (none when `s.fit` has no steps), then
-/// the removal of its features that cover fewer than `s.min_feature` pixel centres.
+/// the removal of its features that cover fewer than `s.min_feature` pixel centres (unset,
+/// the model's own).
 pub fn fit_prediction(
     mesh: PredictedMesh,
     view: &[f32],
+    model: &ModelConfig,
     s: &MeshSettings,
 ) -> Result<PredictedMesh, Error> {
     let mesh = if s.fit.steps == 0 {
@@ -275,7 +278,8 @@ pub fn fit_prediction(
     } else {
         fit_mesh(&mesh, view, &crate::loss::LossConfig::default(), s.fit)?
     };
-    mesh.without_small_features(s.min_feature, VIEW_SIDE, VIEW_SIDE)
+    let min_feature = s.min_feature.unwrap_or(model.min_feature);
+    mesh.without_small_features(min_feature, VIEW_SIDE, VIEW_SIDE)
 }
 
 /// Meshes one image with any method (`model` needs the model and its parameters).
@@ -312,7 +316,7 @@ pub(crate) fn mesh_masked(
             };
             let (view, t) = image.view();
             let mesh = crate::mesh::predict::predict(model, params, &view)?;
-            let mesh = fit_prediction(mesh, &view, s)?;
+            let mesh = fit_prediction(mesh, &view, &model.config, s)?;
             Ok((
                 view_to_native(mesh, &t, image.width, image.height),
                 Vec::new(),

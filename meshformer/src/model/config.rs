@@ -120,6 +120,17 @@ pub struct ModelConfig {
     pub surf_bias: f64,
     /// κ in `atanh(κ·t)`.
     pub vertex_kappa: f64,
+    /// The predicted components and holes covering fewer than this many pixel centres of
+    /// the view that the model's meshes drop unless told otherwise
+    /// ([`PredictedMesh::without_small_features`](crate::PredictedMesh::without_small_features);
+    /// `--min-feature` overrides it): part of what a shipped model's mesh is, written by
+    /// `meshformer export --min-feature`. 0, every preset's: the faces as predicted.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub min_feature: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 impl ModelConfig {
@@ -145,6 +156,7 @@ impl ModelConfig {
             surf_w_scale: 0.1,
             surf_bias: -1.0,
             vertex_kappa: 0.95,
+            min_feature: 0,
         }
     }
 

@@ -21,6 +21,7 @@ use crate::error::Error;
 use crate::io::checkpoint;
 use crate::io::data::{Images, Split, load_mnist, load_pair, locate_data};
 use crate::io::files::append_jsonl;
+use crate::loss::LossTarget;
 use crate::mesh::eval::EvalReport;
 use crate::model::{Preset, Template};
 use crate::train::collective::{Collective, Solo};
@@ -99,6 +100,8 @@ pub struct RunDefinition {
     pub flips: Option<bool>,
     /// Weight of the mesh-quality term.
     pub quality: Option<f64>,
+    /// What the render is compared with.
+    pub target: Option<LossTarget>,
     /// Clip of the gradient's global norm (0: off).
     pub clip: Option<f64>,
 }
@@ -252,6 +255,7 @@ impl RunRequest {
             field("k", d.k, c.loss.k),
             field("flips", d.flips, c.loss.flips),
             field("quality", d.quality, c.loss.quality),
+            field("target", d.target.map(|t| t.name()), c.loss.target.name()),
             field("clip", d.clip, c.clip),
             field("surf_bias", d.surf_bias, c.model.surf_bias),
             field(
@@ -344,6 +348,7 @@ impl RunRequest {
         cfg.loss.k = d.k.unwrap_or(shipped.loss.k);
         cfg.loss.flips = d.flips.unwrap_or(shipped.loss.flips);
         cfg.loss.quality = d.quality.unwrap_or(shipped.loss.quality);
+        cfg.loss.target = d.target.unwrap_or(shipped.loss.target);
         cfg.data = Some(self.data_source());
         cfg.init_from = d.init_from.as_ref().map(|p| p.display().to_string());
         cfg
