@@ -19,9 +19,11 @@ from . import _check, _core
 
 def predict(images, model: str | os.PathLike | None = None) -> list:
     """The model's meshes of ``(B, 28, 28)`` images in [0, 1]: a list of dicts of
-    ``vertices`` (NDC), ``faces`` (the visible faces), ``all_faces`` (every Delaunay face)
-    and ``s_surf`` (each Delaunay face's surface score). ``model`` is a built-in
-    model (``"small"``, the default, ``"fine"`` or ``"fine33"``) or a model file's path."""
+    ``vertices`` (NDC), ``faces`` (the visible faces, as the network predicts them: the
+    model file's ``min_feature`` filter is applied by ``mesh_image``, not here),
+    ``all_faces`` (every Delaunay face) and ``s_surf`` (each Delaunay face's surface
+    score). ``model`` is a built-in model (``"small"``, the default, ``"fine"`` or
+    ``"fine33"``) or a model file's path."""
     im = _check.floats("images", images, 3)
     if im.shape[1:] != (28, 28) or im.shape[0] < 1:
         raise ValueError(f"images must be (B, 28, 28) with B ≥ 1, not {im.shape}")

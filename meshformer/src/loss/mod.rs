@@ -207,19 +207,19 @@ fn target_into(
     src.clear();
     src.extend(image.iter().map(|&v| v as f64));
     let render = cfg.render;
-    let ink = |v: f64| if v >= INK_LEVEL { 1.0 } else { 0.0 };
-    if cfg.target == LossTarget::Pixels {
-        // Render pixel (r, c) lies in input pixel (r·side/render, c·side/render).
-        out.clear();
-        out.extend((0..render * render).map(|k| {
-            let (r, c) = (k / render * side / render, k % render * side / render);
-            ink(src[r * side + c])
-        }));
-        return Ok(());
-    }
+    // The resampling also checks the sizes for every target.
     resample_bilinear_into(src, side, side, render, render, out)?;
-    if cfg.target == LossTarget::Binary {
-        out.iter_mut().for_each(|v| *v = ink(*v));
+    let ink = |v: f64| if v >= INK_LEVEL { 1.0 } else { 0.0 };
+    match cfg.target {
+        LossTarget::Grey => {}
+        LossTarget::Binary => out.iter_mut().for_each(|v| *v = ink(*v)),
+        LossTarget::Pixels => {
+            // Render pixel (r, c) lies in input pixel (r·side/render, c·side/render).
+            for (k, v) in out.iter_mut().enumerate() {
+                let (r, c) = (k / render * side / render, k % render * side / render);
+                *v = ink(src[r * side + c]);
+            }
+        }
     }
     Ok(())
 }
@@ -494,6 +494,18 @@ pub(crate) fn candidate_edges(triangles: &[[u32; 3]], sample: u32, out: &mut Vec
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_target_refuses_an_image_of_the_wrong_size() {
+        for target in LossTarget::ALL {
+            let cfg = LossConfig {
+                target,
+                ..LossConfig::default()
+            };
+            let r = target_of(&[0.5; 27 * 28], 28, &cfg);
+            assert!(matches!(r, Err(Error::Raster(_))), "{target}: {r:?}");
+        }
+    }
 
     #[test]
     fn options_carry_every_field_of_the_config() {
