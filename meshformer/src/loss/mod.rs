@@ -496,6 +496,41 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_pixels_target_is_each_pixels_ink_over_its_own_square() {
+        let image: Vec<f32> = (0..28 * 28)
+            .map(|i| ((i / 28 * 3 + i % 28 * 5) % 11) as f32 / 10.0)
+            .collect();
+        for scale in [2, 4] {
+            let cfg = LossConfig {
+                target: LossTarget::Pixels,
+                render: 28 * scale,
+                ..LossConfig::default()
+            };
+            let t = target_of(&image, 28, &cfg).unwrap();
+            let side = 28 * scale;
+            assert_eq!(t.len(), side * side);
+            for (k, &v) in t.iter().enumerate() {
+                let (r, c) = (k / side / scale, k % side / scale);
+                let ink = image[r * 28 + c] >= 0.5;
+                assert_eq!(v, if ink { 1.0 } else { 0.0 }, "scale {scale}, pixel {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_binary_target_is_the_upsampled_input_at_the_ink_level() {
+        let image: Vec<f32> = (0..28 * 28).map(|i| ((i * 7) % 13) as f32 / 12.0).collect();
+        let mut cfg = LossConfig::default();
+        let grey = target_of(&image, 28, &cfg).unwrap();
+        cfg.target = LossTarget::Binary;
+        let binary = target_of(&image, 28, &cfg).unwrap();
+        assert!(grey.iter().any(|&g| g > 0.0 && g < 1.0));
+        for (g, b) in grey.iter().zip(&binary) {
+            assert_eq!(*b, if *g >= INK_LEVEL { 1.0 } else { 0.0 });
+        }
+    }
+
+    #[test]
     fn every_target_refuses_an_image_of_the_wrong_size() {
         for target in LossTarget::ALL {
             let cfg = LossConfig {
