@@ -12,7 +12,21 @@
 //!    move centres across).
 //!
 //! Between two such separators no centre can lie without a contour between them, and 2–3
-//! exclude contours there, so the pass changes the side of no centre. With a boundary
+//! exclude contours there, so the pass changes the side of no centre.
+//!
+//! On traced rings 1 implies 2–3, so the exact pass tests 1 alone. A traced vertex lies
+//! inside a cell edge whose centres differ (a mixed edge), and traced segment `k` runs
+//! through cell `C_k` from vertex `k`'s edge to vertex `k + 1`'s, ink on its left. A
+//! shortcut meeting 1 crosses only mixed, non-saddle cells, each through its two mixed edges
+//! (crossing an edge whose centres agree would split them), so it follows the ring's cells
+//! one by one. It cannot follow them backwards: in `C_{a−1}` it would split the corners as
+//! segment `a − 1` does, in the opposite direction, with the ink on its right. So it crosses
+//! exactly `C_a … C_{j−1}`, the cells of the chain it replaces, meeting their boundaries
+//! only on the chain's own mixed edges. Every segment of every ring (traced, or a shortcut
+//! so taken) lies in the closed cells of its chain, a non-saddle cell holds one segment, and
+//! a mixed edge one contour point, so the shortcut meets no other segment (2); the loop of
+//! chain and shortcut is a sum of loops, one in each closed cell `C_a … C_{j−1}`, none of
+//! which holds another vertex (3). With a tolerance none of this holds, and 2–3 are tested. With a boundary
 //! tolerance `t > 0`, criterion 1 becomes: every replaced vertex within `t` of the shortcut
 //! (so the two are within `t` in Hausdorff distance); 2–3 still hold, so no contour is lost
 //! or made to touch another. Each ring is walked
@@ -398,33 +412,37 @@ impl OwnSegments {
     }
 }
 
-/// The exact pass over every ring (module docs). Rings keep their orientation.
+/// The exact pass over every ring, as traced from `grid` (module docs). Rings keep their
+/// orientation.
 pub(crate) fn simplify_exact(
     grid: &InkGrid,
     rings: &mut [Vec<Point>],
     margin: f64,
     tolerance: f64,
 ) {
-    let (w, h) = (grid.wp - 2, grid.hp - 2);
-    let mut segs = Buckets::new(w, h);
-    let mut probes = Buckets::new(w, h);
-    let segments = |r: &[Point]| -> Vec<[Point; 2]> {
-        (0..r.len()).map(|k| [r[k], r[(k + 1) % r.len()]]).collect()
-    };
-    for (i, r) in rings.iter().enumerate() {
-        for s in segments(r) {
-            segs.insert(i as u32, s);
-        }
-        probes.insert(i as u32, [r[0]; 2]);
-    }
+    simplify_rings(grid, rings, margin, tolerance, true);
+}
+
+/// [`simplify_exact`] on the traced rings of `grid`; without `implied`, every shortcut is
+/// checked against criteria 2–3 as well (which the exact pass need not do).
+fn simplify_rings(
+    grid: &InkGrid,
+    rings: &mut [Vec<Point>],
+    margin: f64,
+    tolerance: f64,
+    implied: bool,
+) {
+    let size = (grid.wp - 2, grid.hp - 2);
+    // Built when a shortcut first needs criteria 2–3 (with a tolerance), then kept in step
+    // with the rings.
+    let mut shared: Option<Shared> = None;
     for ri in 0..rings.len() {
         let clear = Clearance {
             grid,
             margin,
             tolerance,
-            others: &segs,
-            probes: &probes,
             own: ri as u32,
+            implied,
         };
         let ring = &rings[ri];
         let n = ring.len();
@@ -443,59 +461,96 @@ pub(crate) fn simplify_exact(
         // The ring from its start, closed (v(n) = v(0)): the tests index it directly.
         let rotated: Vec<Point> = (0..=n).map(|i| ring[(s + i) % n]).collect();
         let v = |i: usize| rotated[i];
-        let mut own = OwnSegments::new(&v, n);
+        let mut own: Option<OwnSegments> = None;
         let kept = greedy_shortcuts(n, true, |kept, a, j| {
-            shortcut_ok(&clear, &v, &mut own, n, kept, a, j)
+            shortcut_ok(&clear, &v, n, kept, a, j, || {
+                let shared = shared.get_or_insert_with(|| Shared::of(rings, size));
+                (&*shared, own.get_or_insert_with(|| OwnSegments::new(&v, n)))
+            })
         });
         let new: Vec<Point> = kept.iter().map(|&i| v(i)).collect();
         // A ring that would turn over stays as traced.
         if keeps_orientation(&new, ring) {
-            let own = ri as u32;
-            for s in segments(&rings[ri]) {
-                segs.remove(own, s);
+            if let Some(shared) = &mut shared {
+                shared.replace(ri as u32, &rings[ri], &new);
             }
-            probes.remove(own, [rings[ri][0]; 2]);
             rings[ri] = new;
-            for s in segments(&rings[ri]) {
-                segs.insert(own, s);
-            }
-            probes.insert(own, [rings[ri][0]; 2]);
         }
     }
 }
 
-/// Criteria 1–3 for replacing original vertices `a+1 … j−1` of the ring `v` (indices
-/// relative to the start; `kept` are the vertices kept before `a`, all `≤ a`).
-/// What a shortcut of one ring must keep clear of: the pixel centres (at `margin`), the
-/// other rings' segments, and one vertex of each other ring (`probes`, for containment),
-/// bucketed.
+/// Every ring's segments and one vertex of each (for containment), bucketed and tagged by
+/// ring: what criteria 2–3 test a shortcut against.
+struct Shared {
+    segments: Buckets,
+    probes: Buckets,
+}
+
+impl Shared {
+    fn of(rings: &[Vec<Point>], (width, height): (usize, usize)) -> Self {
+        let mut shared = Shared {
+            segments: Buckets::new(width, height),
+            probes: Buckets::new(width, height),
+        };
+        for (i, r) in rings.iter().enumerate() {
+            shared.file(i as u32, r, true);
+        }
+        shared
+    }
+
+    fn file(&mut self, ring: u32, r: &[Point], insert: bool) {
+        for k in 0..r.len() {
+            let s = [r[k], r[(k + 1) % r.len()]];
+            if insert {
+                self.segments.insert(ring, s);
+            } else {
+                self.segments.remove(ring, s);
+            }
+        }
+        if insert {
+            self.probes.insert(ring, [r[0]; 2]);
+        } else {
+            self.probes.remove(ring, [r[0]; 2]);
+        }
+    }
+
+    fn replace(&mut self, ring: u32, old: &[Point], new: &[Point]) {
+        self.file(ring, old, false);
+        self.file(ring, new, true);
+    }
+}
+
+/// The ring being shortened and what its shortcuts must keep clear of: the pixel centres
+/// (at `margin`) and, through [`Shared`], the other rings.
 struct Clearance<'a> {
     grid: &'a InkGrid,
     margin: f64,
     /// With a tolerance > 0, criterion 1 becomes: the chain lies within it of the shortcut.
     tolerance: f64,
-    /// Every ring's segments and one vertex of each, by ring; `own` is the ring shortened.
-    others: &'a Buckets,
-    probes: &'a Buckets,
     own: u32,
+    /// Whether the exact pass takes a shortcut on criterion 1 alone, which implies 2–3 on
+    /// traced rings (module docs); off only to test that claim.
+    implied: bool,
 }
 
-fn shortcut_ok(
+/// Criteria 1–3 for replacing original vertices `a+1 … j−1` of the ring `v` (indices
+/// relative to the start; `kept` are the vertices kept before `a`, all `≤ a`); `full`
+/// gives what criteria 2–3 read, when they must be checked.
+fn shortcut_ok<'s>(
     clear: &Clearance<'_>,
     v: &impl Fn(usize) -> Point,
-    own_segments: &mut OwnSegments,
     n: usize,
     kept: &[usize],
     a: usize,
     j: usize,
+    full: impl FnOnce() -> (&'s Shared, &'s mut OwnSegments),
 ) -> bool {
     let Clearance {
         grid,
         margin,
         tolerance,
-        others,
-        probes,
         own: ring,
+        implied,
     } = *clear;
     let (pa, pb) = (v(a), v(j));
     let close = if tolerance > 0.0 {
@@ -503,7 +558,14 @@ fn shortcut_ok(
     } else {
         separates(grid, pa, pb, margin)
     };
-    if !close || others.any(ring, pa, pb, |s| segments_touch(pa, pb, s[0], s[1])) {
+    if !close {
+        return false;
+    }
+    if tolerance == 0.0 && implied {
+        return true;
+    }
+    let (shared, own_segments) = full();
+    if (shared.segments).any(ring, pa, pb, |s| segments_touch(pa, pb, s[0], s[1])) {
         return false;
     }
     // Own ring after the replacement: the kept chain up to a, then the original from j
@@ -521,7 +583,7 @@ fn shortcut_ok(
         return false;
     }
     let (lo, hi) = bounds(chain.clone());
-    !probes.any(ring, lo, hi, |t| winding(chain.clone(), t[0]) != 0)
+    !(shared.probes).any(ring, lo, hi, |t| winding(chain.clone(), t[0]) != 0)
 }
 
 /// The smallest box holding `points`: its lowest and highest corners.
@@ -698,4 +760,144 @@ pub(crate) fn mismatched_centres(grid: &InkGrid, rings: &[Vec<Point>]) -> usize 
         run(from, w, inside);
     }
     wrong
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::trace::trace_rings;
+    use proptest::prelude::*;
+
+    /// A disc or ring of ink: centre, radius, whether a ring.
+    type Blob = (f64, f64, f64, bool);
+
+    /// Grey discs and rings, or noise (saddles everywhere) when `noise` is given, `w × h`.
+    fn picture(w: usize, h: usize, blobs: &[Blob], noise: Option<&[f64]>) -> Vec<f64> {
+        if let Some(noise) = noise {
+            return noise[..w * h].to_vec();
+        }
+        (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+                blobs.iter().fold(0.0, |ink: f64, &(cx, cy, r, ring)| {
+                    let d = (x - cx).hypot(y - cy);
+                    ink.max(if ring {
+                        (1.0 - (d - r).abs()).max(0.0)
+                    } else {
+                        (r - d + 0.5).clamp(0.0, 1.0)
+                    })
+                })
+            })
+            .collect()
+    }
+
+    fn blobs() -> impl Strategy<Value = Vec<Blob>> {
+        proptest::collection::vec((0.0..24.0, 0.0..24.0, 0.5..6.0, any::<bool>()), 1..5)
+    }
+
+    fn noise() -> impl Strategy<Value = Option<Vec<f64>>> {
+        proptest::option::of(proptest::collection::vec(0.0..1.0, 24 * 24))
+    }
+
+    fn traced(px: &[f64], w: usize, h: usize) -> (InkGrid, Vec<Vec<Point>>) {
+        let grid = InkGrid::new(px, w, h, 0.5).expect("finite");
+        let rings = trace_rings(&grid, px, 0.5);
+        (grid, rings)
+    }
+
+    /// `shortcut_ok` for ring `ri` of the traced `rings`, read from index `start`, with
+    /// every traced vertex up to `a` kept.
+    fn full_check(
+        grid: &InkGrid,
+        rings: &[Vec<Point>],
+        ri: usize,
+        start: usize,
+        implied: bool,
+    ) -> impl Fn(usize, usize) -> bool {
+        let ring = &rings[ri];
+        let n = ring.len();
+        let rotated: Vec<Point> = (0..=n).map(|i| ring[(start + i) % n]).collect();
+        let shared = Shared::of(rings, (grid.wp - 2, grid.hp - 2));
+        let clear = Clearance {
+            grid,
+            margin: 0.05,
+            tolerance: 0.0,
+            own: ri as u32,
+            implied,
+        };
+        move |a, j| {
+            let v = |i: usize| rotated[i];
+            let kept: Vec<usize> = (0..=a).collect();
+            let mut own = OwnSegments::new(&v, n);
+            shortcut_ok(&clear, &v, n, &kept, a, j, || (&shared, &mut own))
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(96))]
+
+        /// The module docs' claim: on traced rings a shortcut that meets criterion 1 meets
+        /// 2–3, for every pair of vertices of every ring.
+        #[test]
+        fn a_separating_shortcut_meets_every_criterion(
+            w in 3usize..14, h in 3usize..14, blobs in blobs(), noise in noise(),
+        ) {
+            let px = picture(w, h, &blobs, noise.as_deref());
+            let (grid, rings) = traced(&px, w, h);
+            for (ri, ring) in rings.iter().enumerate() {
+                let n = ring.len();
+                let full = full_check(&grid, &rings, ri, 0, false);
+                let v = |i: usize| ring[i % n];
+                for a in 0..n {
+                    for j in a + 2..=n {
+                        if separates(&grid, v(a), v(j), 0.05) {
+                            prop_assert!(full(a, j), "ring {ri}, shortcut {a} → {j} of {n}");
+                        }
+                    }
+                }
+            }
+        }
+
+        /// The exact pass with the implied criteria skipped gives the rings it gives when
+        /// every shortcut is checked in full.
+        #[test]
+        fn skipping_the_implied_criteria_changes_no_ring(
+            w in 3usize..24, h in 3usize..24, blobs in blobs(), noise in noise(),
+        ) {
+            let px = picture(w, h, &blobs, noise.as_deref());
+            let (grid, rings) = traced(&px, w, h);
+            let (mut fast, mut checked) = (rings.clone(), rings);
+            simplify_rings(&grid, &mut fast, 0.05, 0.0, true);
+            simplify_rings(&grid, &mut checked, 0.05, 0.0, false);
+            prop_assert_eq!(fast, checked);
+        }
+    }
+
+    /// Along a straight side a shortcut separates ink from background forward; backwards
+    /// (round the start) it runs the same cells with the ink on its right: criterion 1
+    /// alone refuses it, which is why the exact pass needs no more.
+    #[test]
+    fn a_shortcut_backwards_along_a_side_does_not_separate() {
+        let (w, h) = (16, 8);
+        let px: Vec<f64> = (0..w * h)
+            .map(|i| {
+                let (r, c) = (i / w, i % w);
+                let bar = (2..=5).contains(&r) && (2..=13).contains(&c);
+                f64::from(u8::from(bar && !((3..=4).contains(&r) && c == 7)))
+            })
+            .collect();
+        let (grid, rings) = traced(&px, w, h);
+        assert_eq!(rings.len(), 2);
+        let ring = rings.iter().find(|r| ring_area(r) > 0.0).unwrap();
+        let n = ring.len();
+        // Start in the middle of the top side, so that vertices 1 and n − 1 lie either side.
+        let start = (0..n)
+            .find(|&i| ring[i][1] == 2.0 && (ring[i][0] - 8.0).abs() < 0.6)
+            .unwrap();
+        let v = |i: usize| ring[(start + i) % n];
+        assert_eq!(v(n - 1)[1], 2.0);
+        assert!(!separates(&grid, v(1), v(n - 1), 0.05));
+        assert!(separates(&grid, v(n - 1), v(1), 0.05));
+        assert!(separates(&grid, v(1), v(4), 0.05));
+    }
 }
