@@ -23,7 +23,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 from torch import Tensor
+from torch.utils._python_dispatch import _get_current_dispatch_mode
 
+from . import _core
 from . import delaunay as _delaunay
 from . import metrics as _metrics
 from . import raster as _raster
@@ -49,15 +51,70 @@ def _limit(max_faces: int):
     return None if max_faces < 0 else max_faces
 
 
+_function_mode_on = getattr(torch._C, "_is_torch_function_mode_enabled", lambda: False)
+
+
+def _direct(*tensors) -> bool:
+    """Whether a call may skip ``torch.library``'s dispatch (about 0.2 ms an op and its
+    backward) and run the same forward and backward through a ``torch.autograd.Function``:
+    in eager mode, on plain CPU tensors and parameters, with no dispatch or function mode
+    (FakeTensorMode, ``opcheck``'s). Anywhere else the registered op runs. Both give the same values and gradients, bit for bit (test)."""
+    return (all((type(t) is Tensor or type(t) is torch.nn.Parameter) and t.is_cpu
+                for t in tensors)
+            and not torch.compiler.is_compiling()
+            and _get_current_dispatch_mode() is None
+            and not _function_mode_on())
+
+
+def _f64(t: Tensor) -> np.ndarray:
+    return np.ascontiguousarray(t.detach().numpy(), dtype=np.float64)
+
+
+def _i64(t: Tensor) -> np.ndarray:
+    return np.ascontiguousarray(t.detach().numpy(), dtype=np.int64)
+
+
+# The direct path's backward passes are handed the tensors their forward checked (autograd
+# refuses to run one on a tensor changed since) and a gradient of the output's shape, whose
+# values the Rust core checks: they go to it without the checks again.
+
+def _eager_autograd(forward, backward, saved, grads):
+    """A ``torch.autograd.Function`` running ``forward(*inputs)`` and, from the inputs at
+    positions ``saved`` and the output's gradient, ``backward(grad, *saved_inputs,
+    *options)``, whose results are the gradients of the inputs at positions ``grads``;
+    every input after the last saved tensor is an option passed to both."""
+    class Direct(torch.autograd.Function):
+        @staticmethod
+        def forward(ctx, *inputs):
+            ctx.save_for_backward(*(inputs[i] for i in saved))
+            ctx.opts = inputs[max(saved) + 1:]
+            ctx.count = len(inputs)
+            return forward(*inputs)
+
+        @staticmethod
+        def backward(ctx, grad):
+            out = backward(grad, *ctx.saved_tensors, *ctx.opts)
+            out = out if isinstance(out, tuple) else (out,)
+            result = [None] * ctx.count
+            for i, g in zip(grads, out):
+                result[i] = g
+            return tuple(result)
+
+    return Direct.apply
+
+
 # --- soft silhouette -------------------------------------------------------------------
 
-@torch.library.custom_op("meshformer::soft_silhouette", mutates_args=())
-def _silhouette(vertices: Tensor, faces: Tensor, logits: Tensor, height: int, width: int,
-                sigma: float, epsilon: float, max_faces: int) -> Tensor:
+def _silhouette_impl(vertices: Tensor, faces: Tensor, logits: Tensor, height: int, width: int,
+                     sigma: float, epsilon: float, max_faces: int) -> Tensor:
     img = _raster.soft_silhouette(_np(vertices, "vertices"), _np(faces, "faces"),
                                   _np(logits, "logits"), height, width, sigma, epsilon,
                                   _limit(max_faces))
     return _out(img, vertices)
+
+
+_silhouette = torch.library.custom_op("meshformer::soft_silhouette", _silhouette_impl,
+                                      mutates_args=())
 
 
 @_silhouette.register_fake
@@ -65,13 +122,17 @@ def _(vertices, faces, logits, height, width, sigma, epsilon, max_faces):
     return vertices.new_empty((vertices.shape[0], height, width))
 
 
-@torch.library.custom_op("meshformer::soft_silhouette_backward", mutates_args=())
-def _silhouette_backward(grad: Tensor, vertices: Tensor, faces: Tensor, logits: Tensor,
-                         sigma: float, epsilon: float, max_faces: int) -> tuple[Tensor, Tensor]:
+def _silhouette_backward_impl(grad: Tensor, vertices: Tensor, faces: Tensor, logits: Tensor,
+                              sigma: float, epsilon: float,
+                              max_faces: int) -> tuple[Tensor, Tensor]:
     dv, dl = _raster.soft_silhouette_backward(
         _np(vertices, "vertices"), _np(faces, "faces"), _np(logits, "logits"),
         _np(grad, "grad"), sigma, epsilon, _limit(max_faces))
     return _out(dv, vertices), _out(dl, logits)
+
+
+_silhouette_backward = torch.library.custom_op("meshformer::soft_silhouette_backward",
+                                               _silhouette_backward_impl, mutates_args=())
 
 
 @_silhouette_backward.register_fake
@@ -94,6 +155,17 @@ def _silhouette_grad(ctx, grad):
 _silhouette.register_autograd(_silhouette_grad, setup_context=_silhouette_setup)
 
 
+def _silhouette_direct_backward(grad, vertices, faces, logits, height, width, sigma, epsilon,
+                                max_faces):
+    dv, dl = _core.soft_silhouette_backward(_f64(vertices), _i64(faces), _f64(logits),
+                                            _f64(grad), sigma, epsilon, _limit(max_faces))
+    return _out(dv, vertices), _out(dl, logits)
+
+
+_silhouette_direct = _eager_autograd(_silhouette_impl, _silhouette_direct_backward,
+                                     saved=(0, 1, 2), grads=(0, 2))
+
+
 def soft_silhouette(vertices: Tensor, faces: Tensor, logits: Tensor, height: int, width: int,
                     sigma: float = _raster.SIGMA, epsilon: float = _raster.EPSILON,
                     max_faces: int | None = None) -> Tensor:
@@ -102,15 +174,18 @@ def soft_silhouette(vertices: Tensor, faces: Tensor, logits: Tensor, height: int
     in the vertices and the logits. See :func:`meshformer.raster.soft_silhouette`."""
     if isinstance(faces, Tensor) and faces.dim() == 2:
         faces = faces.unsqueeze(0)
-    return _silhouette(vertices, faces, logits, height, width, float(sigma), float(epsilon),
-                       -1 if max_faces is None else int(max_faces))
+    op = _silhouette_direct if _direct(vertices, faces, logits) else _silhouette
+    return op(vertices, faces, logits, height, width, float(sigma), float(epsilon),
+              -1 if max_faces is None else int(max_faces))
 
 
 # --- soft IoU --------------------------------------------------------------------------
 
-@torch.library.custom_op("meshformer::soft_iou", mutates_args=())
-def _iou(pred: Tensor, target: Tensor) -> Tensor:
+def _iou_impl(pred: Tensor, target: Tensor) -> Tensor:
     return _out(_raster.soft_iou(_np(pred, "pred"), _np(target, "target")), pred)
+
+
+_iou = torch.library.custom_op("meshformer::soft_iou", _iou_impl, mutates_args=())
 
 
 @_iou.register_fake
@@ -118,10 +193,13 @@ def _(pred, target):
     return pred.new_empty((pred.shape[0],))
 
 
-@torch.library.custom_op("meshformer::soft_iou_backward", mutates_args=())
-def _iou_backward(grad: Tensor, pred: Tensor, target: Tensor) -> Tensor:
+def _iou_backward_impl(grad: Tensor, pred: Tensor, target: Tensor) -> Tensor:
     d = _raster.soft_iou_backward(_np(pred, "pred"), _np(target, "target"), _np(grad, "grad"))
     return _out(d, pred)
+
+
+_iou_backward = torch.library.custom_op("meshformer::soft_iou_backward", _iou_backward_impl,
+                                        mutates_args=())
 
 
 @_iou_backward.register_fake
@@ -139,6 +217,13 @@ def _iou_grad(ctx, grad):
 
 
 _iou.register_autograd(_iou_grad, setup_context=_save_inputs)
+def _iou_direct_backward(grad, pred, target):
+    p, t = _f64(pred), _f64(target)
+    d = _core.soft_iou_backward(p.reshape(p.shape[0], -1), t.reshape(t.shape[0], -1), _f64(grad))
+    return _out(d.reshape(p.shape), pred)
+
+
+_iou_direct = _eager_autograd(_iou_impl, _iou_direct_backward, saved=(0, 1), grads=(0,))
 
 
 def soft_iou(pred: Tensor, target: Tensor) -> Tensor:
@@ -146,18 +231,21 @@ def soft_iou(pred: Tensor, target: Tensor) -> Tensor:
     differentiable in ``pred`` only (a ``target`` that requires grad is a ``ValueError``)."""
     if isinstance(target, Tensor) and target.requires_grad:
         raise ValueError("target requires grad, but soft_iou differentiates pred only: pass target.detach()")
-    return _iou(pred, target)
+    return (_iou_direct if _direct(pred, target) else _iou)(pred, target)
 
 
 # --- the silhouette's soft IoU, fused ----------------------------------------------------
 
-@torch.library.custom_op("meshformer::silhouette_iou", mutates_args=())
-def _silhouette_iou(vertices: Tensor, faces: Tensor, logits: Tensor, target: Tensor,
-                    sigma: float, epsilon: float, max_faces: int) -> Tensor:
+def _silhouette_iou_impl(vertices: Tensor, faces: Tensor, logits: Tensor, target: Tensor,
+                         sigma: float, epsilon: float, max_faces: int) -> Tensor:
     iou = _raster.silhouette_iou(_np(vertices, "vertices"), _np(faces, "faces"),
                                  _np(logits, "logits"), _np(target, "target"), sigma, epsilon,
                                  _limit(max_faces))
     return _out(iou, vertices)
+
+
+_silhouette_iou = torch.library.custom_op("meshformer::silhouette_iou", _silhouette_iou_impl,
+                                          mutates_args=())
 
 
 @_silhouette_iou.register_fake
@@ -165,14 +253,17 @@ def _(vertices, faces, logits, target, sigma, epsilon, max_faces):
     return vertices.new_empty((vertices.shape[0],))
 
 
-@torch.library.custom_op("meshformer::silhouette_iou_backward", mutates_args=())
-def _silhouette_iou_backward(grad: Tensor, vertices: Tensor, faces: Tensor, logits: Tensor,
-                             target: Tensor, sigma: float, epsilon: float,
-                             max_faces: int) -> tuple[Tensor, Tensor]:
+def _silhouette_iou_backward_impl(grad: Tensor, vertices: Tensor, faces: Tensor,
+                                  logits: Tensor, target: Tensor, sigma: float, epsilon: float,
+                                  max_faces: int) -> tuple[Tensor, Tensor]:
     dv, dl = _raster.silhouette_iou_backward(
         _np(vertices, "vertices"), _np(faces, "faces"), _np(logits, "logits"),
         _np(target, "target"), _np(grad, "grad"), sigma, epsilon, _limit(max_faces))
     return _out(dv, vertices), _out(dl, logits)
+
+
+_silhouette_iou_backward = torch.library.custom_op(
+    "meshformer::silhouette_iou_backward", _silhouette_iou_backward_impl, mutates_args=())
 
 
 @_silhouette_iou_backward.register_fake
@@ -193,6 +284,16 @@ def _silhouette_iou_grad(ctx, grad):
 
 
 _silhouette_iou.register_autograd(_silhouette_iou_grad, setup_context=_silhouette_iou_setup)
+def _silhouette_iou_direct_backward(grad, vertices, faces, logits, target, sigma, epsilon,
+                                    max_faces):
+    dv, dl = _core.silhouette_iou_backward(_f64(vertices), _i64(faces), _f64(logits),
+                                           _f64(target), _f64(grad), sigma, epsilon,
+                                           _limit(max_faces))
+    return _out(dv, vertices), _out(dl, logits)
+
+
+_silhouette_iou_direct = _eager_autograd(_silhouette_iou_impl, _silhouette_iou_direct_backward,
+                                         saved=(0, 1, 2, 3), grads=(0, 2))
 
 
 def silhouette_iou(vertices: Tensor, faces: Tensor, logits: Tensor, target: Tensor,
@@ -223,8 +324,9 @@ def silhouette_iou(vertices: Tensor, faces: Tensor, logits: Tensor, target: Tens
             target = target.unsqueeze(0)
         elif target.dim() == 3 and target.shape[0] > 1 and target.stride(0) == 0:
             target = target[:1]
-    return _silhouette_iou(vertices, faces, logits, target, float(sigma), float(epsilon),
-                           -1 if max_faces is None else int(max_faces))
+    op = _silhouette_iou_direct if _direct(vertices, faces, logits, target) else _silhouette_iou
+    return op(vertices, faces, logits, target, float(sigma), float(epsilon),
+              -1 if max_faces is None else int(max_faces))
 
 
 # --- Knupp's shape ---------------------------------------------------------------------

@@ -185,3 +185,55 @@ def test_the_kept_forward_changes_no_bit_of_the_backward():
     raster.soft_silhouette(v, f, lg, 20, 24, 1e-2, 1e-4)
     wide = raster.soft_silhouette_backward(v, f, lg, g, 5e-2, 1e-4)
     assert not np.array_equal(wide[0], kept[0])
+
+
+def _paths(run):
+    """``run(direct)`` on the eager path and through the registered op (``_direct`` forced
+    off): the values and every input's gradient of both."""
+    out = []
+    for direct in (True, False):
+        saved = mt._direct
+        if not direct:
+            mt._direct = lambda *t: False
+        try:
+            out.append(run())
+        finally:
+            mt._direct = saved
+    return out
+
+
+@pytest.mark.parametrize("name,mesh", CASES, ids=[c[0] for c in CASES])
+def test_the_eager_path_is_the_registered_op_bit_for_bit(name, mesh):
+    v, f, lg = mesh
+    target = torch.rand(v.shape[0], 12, 10, dtype=F64, generator=torch.Generator().manual_seed(1))
+    ops = {
+        "soft_silhouette": lambda: mt.soft_silhouette(v, f, lg, 12, 10),
+        "silhouette_iou": lambda: mt.silhouette_iou(v, f, lg, target),
+        "soft_iou": lambda: mt.soft_iou(mt.soft_silhouette(v, f, lg, 12, 10), target),
+    }
+    for op, call in ops.items():
+        def run():
+            y = call()
+            w = torch.linspace(0.5, 1.5, y.numel(), dtype=F64).reshape(y.shape)
+            return (y.detach(), *torch.autograd.grad((y * w).sum(), (v, lg)))
+        direct, registered = _paths(run)
+        for a, b in zip(direct, registered):
+            assert torch.equal(a, b), op
+
+
+def test_the_registered_op_runs_wherever_the_eager_path_cannot():
+    v, f, lg = random_mesh()
+    assert mt._direct(v, f, lg)
+    assert not mt._direct(v.to("meta"), f, lg)
+    with torch._subclasses.fake_tensor.FakeTensorMode() as mode:
+        fake = mode.from_tensor(v)
+        assert not mt._direct(fake, f, lg)
+    # A meta tensor gets the op's fake result, its shape.
+    assert mt.soft_silhouette(v.to("meta"), f, lg.to("meta"), 8, 8).shape == (2, 8, 8)
+
+
+def test_a_non_finite_gradient_is_refused_by_name_on_the_eager_path():
+    v, f, lg = random_mesh()
+    img = mt.soft_silhouette(v, f, lg, 8, 8)
+    with pytest.raises(ValueError, match="image gradient at pixel 0 is not finite"):
+        img.backward(torch.full_like(img, float("nan")))
