@@ -1,6 +1,6 @@
 """Times, in one process, the soft-silhouette op's forward + backward (with the soft IoU
-loss: composed of the two ops, and the fused ``silhouette_iou`` op, and the Rust core's
-fused pair called without torch) on the Rust raster bench's workload, the same 32 meshes × 140 faces at 56 × 56 (its
+loss: composed of the two ops, the fused ``silhouette_iou`` op on its eager path and through
+``torch.library``'s dispatch, and the Rust core's fused pair called without torch) on the Rust raster bench's workload, the same 32 meshes × 140 faces at 56 × 56 (its
 generator reproduced bit for bit) and the same target, against eq. 7
 written in plain vectorised PyTorch (tests/reference.py), and against PyTorch3D's CPU
 rasterizer when it is installed. Prints one JSON object.
@@ -110,6 +110,14 @@ def main():
             (1 - mt.silhouette_iou(vv, f, ll, target, sigma=1e-2, epsilon=eps).mean()).backward()
         return run
 
+    def registered(eps):
+        # The same fused op through torch.library's dispatch, the path under torch.compile.
+        def run():
+            vv, ll = v.clone().requires_grad_(), lg.clone().requires_grad_()
+            iou = mt._silhouette_iou(vv, f[None] if f.dim() == 2 else f, ll, target[:1], 1e-2, eps, -1)
+            (1 - iou.mean()).backward()
+        return run
+
     # The binding's floor: the Rust core's fused pair called on numpy arrays, no torch.
     vn, fn, ln = v.numpy(), f.numpy(), lg.numpy()
     tn, wn = np.ascontiguousarray(target[:1].numpy()), np.full(32, -1.0 / 32)
@@ -133,6 +141,7 @@ def main():
         "torch": torch.__version__,
         "workload": "32 meshes x 140 faces, 56x56, sigma 1e-2, Euclidean, soft IoU loss",
         **interleaved({"ours_eps1e-4_s": ours(1e-4), "fused_eps1e-4_s": fused(1e-4),
+                       "fused_registered_eps1e-4_s": registered(1e-4),
                        "core_eps1e-4_s": core}, a.reps),
         "ours_eps0_s": timed(ours(0.0), a.reps),
         "plain_pytorch_s": timed(plain, max(1, a.reps // 2)),

@@ -29,8 +29,8 @@ pub struct ImageMesh {
     pub faces: Vec<Face>,
     /// Contour rings after simplification (outer boundaries positive, holes negative area).
     pub rings: Vec<Vec<Point>>,
-    /// Pixel centres whose side of the contours differs from the threshold's. 0 unless the
-    /// vertex budget forced the budget pass to move centres, or dropped a ring.
+    /// Pixel centres whose side of the contours differs from the threshold's. 0 unless a
+    /// boundary tolerance or the budget pass moved centres, or the budget dropped a ring.
     pub mismatched_centres: usize,
     /// Whether refinement met the angle limit everywhere before the vertex budget ran out.
     pub refinement_complete: bool,
@@ -258,12 +258,15 @@ fn budget_too_small(
     }
 }
 
+/// The rings of the picture as the options simplify them, its ink grid, the rings the
+/// budget dropped, and whether every centre is on its side by construction (no tolerance
+/// and no budget pass).
 fn simplified<T: Copy + Into<f64>>(
     pixels: &[T],
     width: usize,
     height: usize,
     opts: &MeshOptions,
-) -> Result<(Vec<Vec<Point>>, InkGrid, Vec<DroppedRing>), ContourError> {
+) -> Result<(Vec<Vec<Point>>, InkGrid, Vec<DroppedRing>, bool), ContourError> {
     validate_size(pixels.len(), width, height)?;
     let Some(grid) = InkGrid::new(pixels, width, height, opts.threshold) else {
         // The pass that thresholds also checks; the checker names the first bad pixel.
@@ -283,14 +286,16 @@ fn simplified<T: Copy + Into<f64>>(
     }
     simplify_exact(&grid, &mut rings, opts.margin, opts.tolerance);
     let mut dropped = Vec::new();
+    let mut exact = opts.tolerance == 0.0;
     if rings.iter().map(Vec::len).sum::<usize>() > budget {
+        exact = false;
         let (gone, needed) = reduce_to_budget(&mut rings, budget);
         dropped = gone.iter().map(|r| DroppedRing::of(r)).collect();
         if !dropped.is_empty() && !opts.drop_smallest {
             return Err(budget_too_small(contours, needed, opts, &dropped));
         }
     }
-    Ok((rings, grid, dropped))
+    Ok((rings, grid, dropped, exact))
 }
 
 /// The constrained Delaunay triangulation of `points` with the segments `edges`, refused
@@ -352,8 +357,10 @@ pub fn mesh_image<T: Copy + Into<f64>>(
     height: usize,
     opts: &MeshOptions,
 ) -> Result<ImageMesh, ContourError> {
-    let (rings, grid, dropped) = simplified(pixels, width, height, opts)?;
-    let mismatched = if rings.is_empty() && grid.ink_count() == 0 {
+    let (rings, grid, dropped, exact) = simplified(pixels, width, height, opts)?;
+    // The exact pass moves no centre across (simplify's module docs; the tests count them
+    // independently): only a tolerance or the budget pass leaves centres to count.
+    let mismatched = if exact || (rings.is_empty() && grid.ink_count() == 0) {
         0
     } else {
         mismatched_centres(&grid, &rings)

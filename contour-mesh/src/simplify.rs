@@ -138,7 +138,7 @@ pub(crate) fn corners_ok(
 ) -> bool {
     let (ax, ay, bx, by) = (a[0] + 0.5, a[1] + 0.5, b[0] + 0.5, b[1] + 0.5);
     let (dx, dy) = (bx - ax, by - ay);
-    let len = dx.hypot(dy);
+    let len = (dx * dx + dy * dy).sqrt();
     if len == 0.0 {
         return false;
     }
