@@ -9,7 +9,11 @@ scores against L = 0.5, so a model whose best level is lower draws the ink too w
 `soft_vs_hard[σ]` renders the same faces, fully opaque, through the soft rasterizer at
 distance temperature σ and gives the mean soft value over the hard mask's pixels, the
 mean over the others, and the IoU of `soft > 0.5` against the hard mask: how far the
-render the loss sees is from the raster evaluation counts.
+render the loss sees is from the raster evaluation counts. `targets_at_112` needs no model:
+the IoU at 112 × 112 (what `eval --upsample 4` counts: the input upsampled 4×, at 0.5) of
+each loss target drawn exactly, the ceiling of a model that fits it: `pixels`, each ink
+pixel's own square, and `binary`, the upsampled input at 0.5 sampled at the 56 × 56
+render's centres.
 
     python benches/target_level.py [--model fine33] [--images 300]
 
@@ -59,6 +63,12 @@ def main():
         return inter / union
 
     by_level = {str(l): pooled_iou(hard, [u >= l for u in ups]) for l in LEVELS}
+    at_112 = [upsample(img, 4) >= 0.5 for img in images]
+    block = lambda m, k: np.kron(m, np.ones((k, k), dtype=bool))  # noqa: E731
+    targets_at_112 = {
+        "pixels": pooled_iou([block(img >= 0.5, 4) for img in images], at_112),
+        "binary": pooled_iou([block(u >= 0.5, 2) for u in ups], at_112),
+    }
     soft_vs_hard = {}
     for s in SIGMAS:
         inside = np.mean([r[h].mean() for r, h in zip(soft[s], hard) if h.any()])
@@ -75,6 +85,7 @@ def main():
         "iou_by_level": by_level,
         "best_level": max(by_level, key=by_level.get),
         "soft_vs_hard": soft_vs_hard,
+        "targets_at_112": targets_at_112,
     }, indent=1))
 
 
