@@ -12,8 +12,9 @@ mean over the others, and the IoU of `soft > 0.5` against the hard mask: how far
 render the loss sees is from the raster evaluation counts. `targets_at_112` needs no model:
 the IoU at 112 × 112 (what `eval --upsample 4` counts: the input upsampled 4×, at 0.5) of
 each loss target drawn exactly, the ceiling of a model that fits it: `pixels`, each ink
-pixel's own square, and `binary`, the upsampled input at 0.5 sampled at the 56 × 56
-render's centres.
+pixel's own square, `binary`, the upsampled input at 0.5 sampled at the 56 × 56
+render's centres, and `level_set_with_centres`, a 112 × 112 target: the level set with the
+middle 2 × 2 of each pixel's 4 × 4 set to that pixel's ink.
 
     python benches/target_level.py [--model fine33] [--images 300]
 
@@ -65,9 +66,12 @@ def main():
     by_level = {str(l): pooled_iou(hard, [u >= l for u in ups]) for l in LEVELS}
     at_112 = [upsample(img, 4) >= 0.5 for img in images]
     block = lambda m, k: np.kron(m, np.ones((k, k), dtype=bool))  # noqa: E731
+    middle = np.tile(np.pad(np.ones((2, 2), dtype=bool), 1), (images.shape[1], images.shape[2]))
     targets_at_112 = {
         "pixels": pooled_iou([block(img >= 0.5, 4) for img in images], at_112),
         "binary": pooled_iou([block(u >= 0.5, 2) for u in ups], at_112),
+        "level_set_with_centres": pooled_iou(
+            [np.where(middle, block(img >= 0.5, 4), t) for img, t in zip(images, at_112)], at_112),
     }
     soft_vs_hard = {}
     for s in SIGMAS:
