@@ -25,7 +25,7 @@ import torch
 from torch import Tensor
 from torch.utils._python_dispatch import _get_current_dispatch_mode
 
-from . import _core
+from . import _check, _core
 from . import delaunay as _delaunay
 from . import metrics as _metrics
 from . import raster as _raster
@@ -58,7 +58,8 @@ def _direct(*tensors) -> bool:
     """Whether a call may skip ``torch.library``'s dispatch (about 0.2 ms an op and its
     backward) and run the same forward and backward through a ``torch.autograd.Function``:
     in eager mode, on plain CPU tensors and parameters, with no dispatch or function mode
-    (FakeTensorMode, ``opcheck``'s). Anywhere else the registered op runs. Both give the same values and gradients, bit for bit (test)."""
+    (FakeTensorMode, ``opcheck``'s). Anywhere else the registered op runs. Both give the
+    same values and gradients, bit for bit (test)."""
     return (all((type(t) is Tensor or type(t) is torch.nn.Parameter) and t.is_cpu
                 for t in tensors)
             and not torch.compiler.is_compiling()
@@ -75,8 +76,8 @@ def _i64(t: Tensor) -> np.ndarray:
 
 
 # The direct path's backward passes are handed the tensors their forward checked (autograd
-# refuses to run one on a tensor changed since) and a gradient of the output's shape, whose
-# values the Rust core checks: they go to it without the checks again.
+# refuses to run one on a tensor changed since) and a gradient of the output's shape: only
+# the gradient's values are checked (an image gradient's by the Rust core).
 
 def _eager_autograd(forward, backward, saved, grads):
     """A ``torch.autograd.Function`` running ``forward(*inputs)`` and, from the inputs at
@@ -219,7 +220,8 @@ def _iou_grad(ctx, grad):
 _iou.register_autograd(_iou_grad, setup_context=_save_inputs)
 def _iou_direct_backward(grad, pred, target):
     p, t = _f64(pred), _f64(target)
-    d = _core.soft_iou_backward(p.reshape(p.shape[0], -1), t.reshape(t.shape[0], -1), _f64(grad))
+    g = _check.floats("grad", _f64(grad), 1)
+    d = _core.soft_iou_backward(p.reshape(p.shape[0], -1), t.reshape(t.shape[0], -1), g)
     return _out(d.reshape(p.shape), pred)
 
 
@@ -287,8 +289,8 @@ _silhouette_iou.register_autograd(_silhouette_iou_grad, setup_context=_silhouett
 def _silhouette_iou_direct_backward(grad, vertices, faces, logits, target, sigma, epsilon,
                                     max_faces):
     dv, dl = _core.silhouette_iou_backward(_f64(vertices), _i64(faces), _f64(logits),
-                                           _f64(target), _f64(grad), sigma, epsilon,
-                                           _limit(max_faces))
+                                           _f64(target), _check.floats("grad", _f64(grad), 1),
+                                           sigma, epsilon, _limit(max_faces))
     return _out(dv, vertices), _out(dl, logits)
 
 

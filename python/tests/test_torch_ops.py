@@ -232,8 +232,15 @@ def test_the_registered_op_runs_wherever_the_eager_path_cannot():
     assert mt.soft_silhouette(v.to("meta"), f, lg.to("meta"), 8, 8).shape == (2, 8, 8)
 
 
-def test_a_non_finite_gradient_is_refused_by_name_on_the_eager_path():
+def test_a_non_finite_gradient_is_refused_on_the_eager_path():
     v, f, lg = random_mesh()
     img = mt.soft_silhouette(v, f, lg, 8, 8)
     with pytest.raises(ValueError, match="image gradient at pixel 0 is not finite"):
         img.backward(torch.full_like(img, float("nan")))
+    iou = mt.silhouette_iou(v, f, lg, torch.ones(8, 8, dtype=F64))
+    with pytest.raises(ValueError, match="grad holds nan at index"):
+        iou.backward(torch.full_like(iou, float("nan")))
+    pred = torch.rand(2, 9, dtype=F64, requires_grad=True)
+    iou = mt.soft_iou(pred, torch.rand(2, 9, dtype=F64))
+    with pytest.raises(ValueError, match="grad holds inf at index"):
+        iou.backward(torch.full_like(iou, float("inf")))
