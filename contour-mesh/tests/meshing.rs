@@ -395,6 +395,17 @@ fn a_budget_that_cannot_hold_every_contour_fails_and_names_what_it_would_drop() 
     // No budget at all: every contour pixel-exact.
     let free = mesh_image(&px, w, h, &opts.with_max_vertices(MeshOptions::NO_BUDGET)).unwrap();
     assert_eq!((free.rings.len(), free.mismatched_centres), (36, 0));
+    // The smallest budget, asked to drop: one contour kept as a triangle, the other 35
+    // named, and every centre they held counted as moved (against the raster, by check).
+    let tiny = opts.with_max_vertices(3).with_drop_smallest(true);
+    let one = mesh_image(&px, w, h, &tiny).unwrap();
+    check(&px, w, h, &one, &tiny, false);
+    assert_eq!((one.rings.len(), one.dropped.len()), (1, 35));
+    assert!(
+        one.mismatched_centres >= 35 * 4,
+        "{}",
+        one.mismatched_centres
+    );
 }
 
 /// A ring photographed on paper whose lighting falls from 0.95 to 0.45 across the frame,
