@@ -114,7 +114,7 @@ def main():
         # The same fused op through torch.library's dispatch, the path under torch.compile.
         def run():
             vv, ll = v.clone().requires_grad_(), lg.clone().requires_grad_()
-            iou = mt._silhouette_iou(vv, f[None] if f.dim() == 2 else f, ll, target[:1], 1e-2, eps, -1)
+            iou = mt._silhouette_iou(vv, f, ll, target[:1], 1e-2, eps, -1)
             (1 - iou.mean()).backward()
         return run
 

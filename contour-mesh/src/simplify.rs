@@ -189,7 +189,7 @@ fn other_segments(rings: &[Vec<Point>], skip: usize) -> Vec<[Point; 2]> {
         .iter()
         .enumerate()
         .filter(|&(i, _)| i != skip)
-        .flat_map(|(_, r)| (0..r.len()).map(move |k| [r[k], r[(k + 1) % r.len()]]))
+        .flat_map(|(_, r)| ring_segments(r))
         .collect()
 }
 
@@ -493,31 +493,26 @@ impl Shared {
             probes: Buckets::new(width, height),
         };
         for (i, r) in rings.iter().enumerate() {
-            shared.file(i as u32, r, true);
+            shared.insert(i as u32, r);
         }
         shared
     }
 
-    fn file(&mut self, ring: u32, r: &[Point], insert: bool) {
-        for k in 0..r.len() {
-            let s = [r[k], r[(k + 1) % r.len()]];
-            if insert {
-                self.segments.insert(ring, s);
-            } else {
-                self.segments.remove(ring, s);
-            }
-        }
-        if insert {
-            self.probes.insert(ring, [r[0]; 2]);
-        } else {
-            self.probes.remove(ring, [r[0]; 2]);
-        }
+    fn insert(&mut self, ring: u32, r: &[Point]) {
+        ring_segments(r).for_each(|s| self.segments.insert(ring, s));
+        self.probes.insert(ring, [r[0]; 2]);
     }
 
     fn replace(&mut self, ring: u32, old: &[Point], new: &[Point]) {
-        self.file(ring, old, false);
-        self.file(ring, new, true);
+        ring_segments(old).for_each(|s| self.segments.remove(ring, s));
+        self.probes.remove(ring, [old[0]; 2]);
+        self.insert(ring, new);
     }
+}
+
+/// The closed ring's segments, `r[k] → r[k + 1]` and back to the start.
+fn ring_segments(r: &[Point]) -> impl Iterator<Item = [Point; 2]> + '_ {
+    (0..r.len()).map(|k| [r[k], r[(k + 1) % r.len()]])
 }
 
 /// The ring being shortened and what its shortcuts must keep clear of: the pixel centres
