@@ -131,8 +131,10 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = shipped().loss.quality, value_parser = non_negative, allow_negative_numbers = true)]
     quality: f64,
     /// What the soft render is compared with: the input upsampled (`grey`, the paper's),
-    /// that thresholded at 0.5 (`binary`), or each input pixel's ink (value ≥ 0.5, what
-    /// evaluation counts) over its own square of the render (`pixels`).
+    /// that thresholded at 0.5 (`binary`), each input pixel's ink (value ≥ 0.5, what
+    /// evaluation counts) over its own square of the render (`pixels`), or `binary` with
+    /// the render pixels within a quarter pixel of each input centre set to its ink
+    /// (`centred`: the smooth boundary with every centre on its side; with `--render 112`).
     #[arg(long, value_parser = crate::common::choice(&LossTarget::ALL, LossTarget::name), ignore_case = true, default_value_t = shipped().loss.target)]
     target: LossTarget,
     /// Clip the gradient's global norm (0: off).
@@ -149,9 +151,13 @@ pub struct TrainArgs {
     #[arg(long, value_parser = clap::value_parser!(u32).range(3..=64).map(|v| v as usize))]
     side: Option<usize>,
     /// The side the encoder reads the 28 × 28 view at: 28, or 56 (upsampled, four times the
-    /// patches); the loss renders at twice it (the preset's unless given: 28).
+    /// patches) (the preset's unless given: 28).
     #[arg(long, value_parser = crate::common::encoder_side)]
     view: Option<usize>,
+    /// The side the loss renders at (twice the view unless given; `--target centred` needs
+    /// four times the 28 × 28 view, 112, to show each pixel's middle).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(8..=512).map(|v| v as usize))]
+    render: Option<usize>,
     /// The decoder's attention window: w × w template neighbours per vertex (odd, 3 to the
     /// side), or `global` (the preset's unless given).
     #[arg(long, value_parser = crate::common::window)]
@@ -202,6 +208,7 @@ fn request(a: &TrainArgs, m: &ArgMatches) -> RunRequest {
     definition.surf_bias = when(given("surf_bias"), a.surf_bias);
     definition.side = a.side;
     definition.view = a.view;
+    definition.render = a.render;
     definition.window = a.window.map(|w| w.0);
     definition.dec_blocks = a.dec_blocks;
     definition.init_from = a.init_from.clone();

@@ -41,7 +41,14 @@ fn every_parameter_tensor_matches_finite_differences() {
 /// binary-target runs train: the step thresholds its own target, as the check's does.
 #[test]
 fn every_parameter_tensor_matches_finite_differences_against_the_ink_target() {
-    every_tensor_matches_in(ModelConfig::tiny(), LossTarget::Binary, 5e-3);
+    every_tensor_matches_in(ModelConfig::tiny(), LossTarget::Binary, 5e-3, 56);
+}
+
+/// The same check against the centred target rendered at 112 × 112 from the 28 view (four
+/// times the view, where each pixel's middle is its own ink), as the centred runs train.
+#[test]
+fn every_parameter_tensor_matches_finite_differences_against_the_centred_target_at_112() {
+    every_tensor_matches_in(ModelConfig::tiny(), LossTarget::Centred, 1e-2, 112);
 }
 
 /// The same check on a 17 × 17 template (289 vertices) with a 5 × 5 attention window in
@@ -64,10 +71,16 @@ fn every_parameter_tensor_matches_finite_differences_with_the_56_view() {
 }
 
 fn every_tensor_matches(config: ModelConfig) {
-    every_tensor_matches_in(config, LossTarget::Grey, LossConfig::default().sigma);
+    let render = 2 * config.image;
+    every_tensor_matches_in(
+        config,
+        LossTarget::Grey,
+        LossConfig::default().sigma,
+        render,
+    );
 }
 
-fn every_tensor_matches_in(mut config: ModelConfig, target: LossTarget, sigma: f64) {
+fn every_tensor_matches_in(mut config: ModelConfig, target: LossTarget, sigma: f64, render: usize) {
     // Start with faces visible so every path carries gradient.
     config.surf_bias = 1.0;
     let model = Model::new(config);
@@ -82,7 +95,7 @@ fn every_tensor_matches_in(mut config: ModelConfig, target: LossTarget, sigma: f
         epsilon: 0.0,
         flips: true,
         quality: 0.3,
-        render: 2 * model.config.image,
+        render,
         target,
         sigma,
         ..LossConfig::default()

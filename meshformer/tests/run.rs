@@ -393,3 +393,40 @@ fn the_loss_target_is_part_of_the_run() {
     train(&req, &mut Silent, &stop).unwrap();
     assert_eq!(load(binary.path()).params, load(whole.path()).params);
 }
+
+/// The render size is part of the run: the checkpoint records it, a resume that names
+/// another is refused by name, and a size the rasterizer cannot take is an error naming it.
+#[test]
+fn the_render_size_is_part_of_the_run() {
+    let stop = AtomicBool::new(false);
+    let dir = tempfile::tempdir().unwrap();
+    let mut req = tiny(dir.path(), 2);
+    req.definition.target = Some(LossTarget::Centred);
+    req.definition.render = Some(112);
+    train(&req, &mut Silent, &stop).unwrap();
+    let ck = meshformer::checkpoint::load(&dir.path().join("checkpoint.safetensors")).unwrap();
+    let loss = &ck
+        .meta
+        .train
+        .expect("a run's checkpoint records its definition")["config"]["loss"];
+    assert_eq!(
+        (&loss["render"], &loss["target"]),
+        (&112.into(), &"centred".into())
+    );
+    let mut other = tiny(dir.path(), 4).with_mode(StartMode::Resume);
+    other.definition.render = Some(56);
+    match train(&other, &mut Silent, &stop) {
+        Err(e @ Error::ResumeRefused { .. }) => {
+            assert!(
+                e.to_string().contains("--render 56 (the run has 112)"),
+                "{e}"
+            )
+        }
+        r => panic!("{r:?}"),
+    }
+    let zero = tempfile::tempdir().unwrap();
+    let mut req = tiny(zero.path(), 2);
+    req.definition.render = Some(0);
+    let e = train(&req, &mut Silent, &stop).unwrap_err();
+    assert!(matches!(e, Error::Raster(_)), "{e:?}");
+}

@@ -39,7 +39,7 @@ def train(out: str | os.PathLike, *, resume: bool = False, force: bool = False,
           minutes: float | None = None, stop_after: int | None = None,
           threads: int | None = None, data: str | os.PathLike | None = None,
           warmup: int | None = None, quality: float | None = None, sigma: float | None = None,
-          target: str | None = None) -> dict:
+          target: str | None = None, render: int | None = None) -> dict:
     """Trains (or resumes) a run in directory ``out`` exactly as ``meshformer train`` does:
     ``checkpoint.safetensors``, ``metrics.jsonl`` and ``curve.png`` are written there; a
     directory that holds a run is refused unless ``resume`` (continue it exactly; a changed
@@ -47,11 +47,15 @@ def train(out: str | os.PathLike, *, resume: bool = False, force: bool = False,
     the recipe's value (or the run's, on resume). Ctrl-C stops at the end of the step with a
     checkpoint. Returns ``{"end": "finished" | "stopped" | "interrupted" |
     "already_complete", "step": int, "checkpoint": str | None}``. ``view`` is the side the
-    encoder reads the 28 × 28 view at: 28, or 56 (upsampled; the loss renders at 112).
-    ``warmup``, ``quality`` (λ), ``sigma`` (γ_d) and ``target`` (``"grey"``, ``"binary"`` or
-    ``"pixels"``) are the flags of the same names."""
+    encoder reads the 28 × 28 view at: 28, or 56 (upsampled); ``render`` the side the loss
+    renders at (twice the view unless given). ``warmup``, ``quality`` (λ), ``sigma`` (γ_d)
+    and ``target`` (``"grey"``, ``"binary"``, ``"pixels"`` or ``"centred"``) are the flags
+    of the same names."""
     if view is not None and view not in (28, 56):
         raise ValueError(f"view must be None, 28 or 56, not {view!r}")
+    if render is not None and (isinstance(render, bool) or not isinstance(render, int)
+                               or not 8 <= render <= 512):
+        raise ValueError(f"render must be None or an int from 8 to 512, not {render!r}")
     if resume and force:
         raise ValueError("resume and force exclude each other")
     mode = "resume" if resume else "restart" if force else "new"
@@ -59,4 +63,4 @@ def train(out: str | os.PathLike, *, resume: bool = False, force: bool = False,
                        window, None if init_from is None else os.fspath(init_from), eval_every,
                        eval_n, checkpoint_every, minutes, stop_after, threads,
                        None if data is None else os.fspath(data), view, warmup, quality, sigma,
-                       target)
+                       target, render)

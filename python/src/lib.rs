@@ -760,7 +760,7 @@ impl meshformer::RunHooks for PyHooks<'_> {
 /// refuses a directory that holds one unless `mode` is "restart"; "resume" continues it
 /// exactly and refuses a changed definition by name. Returns how it ended.
 #[pyfunction]
-#[pyo3(signature = (out, mode, preset=None, steps=None, batch=None, train_n=None, lr=None, seed=None, side=None, window=None, init_from=None, eval_every=None, eval_n=None, checkpoint_every=None, minutes=None, stop_after=None, threads=None, data=None, view=None, warmup=None, quality=None, sigma=None, target=None))]
+#[pyo3(signature = (out, mode, preset=None, steps=None, batch=None, train_n=None, lr=None, seed=None, side=None, window=None, init_from=None, eval_every=None, eval_n=None, checkpoint_every=None, minutes=None, stop_after=None, threads=None, data=None, view=None, warmup=None, quality=None, sigma=None, target=None, render=None))]
 #[allow(clippy::too_many_arguments)]
 fn train<'py>(
     py: Python<'py>,
@@ -787,6 +787,7 @@ fn train<'py>(
     quality: Option<f64>,
     sigma: Option<f64>,
     target: Option<&str>,
+    render: Option<usize>,
 ) -> PyResult<Bound<'py, PyDict>> {
     use meshformer::{Cadence, RunDefinition, RunEnd, RunLength, RunRequest, StartMode};
     let mode = match mode {
@@ -808,6 +809,7 @@ fn train<'py>(
     d.side = side;
     d.window = window.map(Some);
     d.view = view;
+    d.render = render;
     d.init_from = init_from;
     d.warmup = warmup;
     d.quality = quality;

@@ -88,6 +88,9 @@ def test_the_other_functions_name_their_arguments():
             mesh_image(img, "model", min_feature=bad)
     with pytest.raises(ValueError, match="view must be None, 28 or 56"):
         model.train("unused", view=42)
+    for bad in (4, 513, 112.0, True):
+        with pytest.raises(ValueError, match="render must be None or an int from 8 to 512"):
+            model.train("unused", render=bad)
     with pytest.raises(ValueError, match="regions must be True or False"):
         mesh_image(img, "classical", regions="yes")
     with pytest.raises(ValueError, match="not by model"):

@@ -50,3 +50,11 @@ def test_the_loss_settings_are_the_runs(tmp_path):
     assert model.train(run, steps=4, resume=True, **TINY)["end"] == "finished"
     with pytest.raises(ValueError, match="loss target.*blue"):
         model.train(tmp_path / "other", steps=2, target="blue", **TINY)
+
+
+def test_the_render_size_is_the_runs(tmp_path):
+    run = tmp_path / "run"
+    assert model.train(run, steps=2, target="centred", render=112, **TINY)["end"] == "finished"
+    with pytest.raises(ValueError, match=r"--render 56 \(the run has 112\)"):
+        model.train(run, steps=4, resume=True, render=56, **TINY)
+    assert model.train(run, steps=4, resume=True, **TINY)["end"] == "finished"

@@ -55,11 +55,23 @@ pub enum LossTarget {
     /// render: what evaluation counts at the input's pixel centres, with the boundary
     /// half-way between an ink centre and a paper one.
     Pixels,
+    /// [`LossTarget::Binary`]'s level set, with every render pixel whose centre lies within
+    /// a quarter of an input pixel of an input pixel's centre (in both axes) set to that
+    /// pixel's ink: the smooth boundary that evaluation at a finer size counts, with each
+    /// input centre still on its own side. At a render of four times the input (112 for
+    /// 28) that is the middle 2 × 2 of each pixel's 4 × 4; at twice it, no render centre is
+    /// that close and the target is `binary`'s.
+    Centred,
 }
 
 impl LossTarget {
     /// Every target.
-    pub const ALL: [LossTarget; 3] = [LossTarget::Grey, LossTarget::Binary, LossTarget::Pixels];
+    pub const ALL: [LossTarget; 4] = [
+        LossTarget::Grey,
+        LossTarget::Binary,
+        LossTarget::Pixels,
+        LossTarget::Centred,
+    ];
 
     /// Its name (as in checkpoints and on the command line).
     pub fn name(self) -> &'static str {
@@ -67,6 +79,7 @@ impl LossTarget {
             LossTarget::Grey => "grey",
             LossTarget::Binary => "binary",
             LossTarget::Pixels => "pixels",
+            LossTarget::Centred => "centred",
         }
     }
 }
@@ -173,7 +186,9 @@ pub struct SampleStats {
 
 /// The target of an image under `cfg` at the render size: the input upsampled (bilinear,
 /// half-pixel centres), thresholded for [`LossTarget::Binary`]; for
-/// [`LossTarget::Pixels`], each input pixel's ink over its own square.
+/// [`LossTarget::Pixels`], each input pixel's ink over its own square; for
+/// [`LossTarget::Centred`], the thresholded one with each input centre's neighbourhood set
+/// to its pixel's ink.
 ///
 /// ```
 /// use meshformer::loss::{LossConfig, LossTarget, target_of};
@@ -188,6 +203,17 @@ pub struct SampleStats {
 /// cfg.target = LossTarget::Pixels;
 /// let pixels = target_of(&image, 28, &cfg)?;
 /// assert!(pixels.iter().enumerate().all(|(k, &v)| v == if k % 56 >= 28 { 1.0 } else { 0.0 }));
+/// // One faint stroke pixel (0.6) among paper: the level set at 112 misses it, the
+/// // centred target keeps the middle 2 × 2 of its 4 × 4.
+/// let mut dot = vec![0.0f32; 28 * 28];
+/// dot[10 * 28 + 10] = 0.6;
+/// cfg.render = 112;
+/// cfg.target = LossTarget::Binary;
+/// assert!(target_of(&dot, 28, &cfg)?.iter().all(|&v| v == 0.0));
+/// cfg.target = LossTarget::Centred;
+/// let centred = target_of(&dot, 28, &cfg)?;
+/// let inked: Vec<usize> = (0..112 * 112).filter(|&k| centred[k] == 1.0).collect();
+/// assert_eq!(inked, [41 * 112 + 41, 41 * 112 + 42, 42 * 112 + 41, 42 * 112 + 42]);
 /// # Ok::<(), meshformer::Error>(())
 /// ```
 pub fn target_of(image: &[f32], side: usize, cfg: &LossConfig) -> Result<Vec<f64>, Error> {
@@ -218,6 +244,22 @@ fn target_into(
             for (k, v) in out.iter_mut().enumerate() {
                 let (r, c) = (k / render * side / render, k % render * side / render);
                 *v = ink(src[r * side + c]);
+            }
+        }
+        LossTarget::Centred => {
+            // Render index `i`'s centre in input pixels, and the input pixel it lies in if
+            // within a quarter pixel of that pixel's centre.
+            let near = |i: usize| {
+                let x = (i as f64 + 0.5) * side as f64 / render as f64;
+                let p = x.floor();
+                ((x - p - 0.5).abs() < 0.25).then_some(p as usize)
+            };
+            let near: Vec<Option<usize>> = (0..render).map(near).collect();
+            for (k, v) in out.iter_mut().enumerate() {
+                match (near[k / render], near[k % render]) {
+                    (Some(r), Some(c)) => *v = ink(src[r * side + c]),
+                    _ => *v = ink(*v),
+                }
             }
         }
     }
@@ -528,6 +570,39 @@ mod tests {
         for (g, b) in grey.iter().zip(&binary) {
             assert_eq!(*b, if *g >= INK_LEVEL { 1.0 } else { 0.0 });
         }
+    }
+
+    #[test]
+    fn the_centred_target_is_the_level_set_with_each_centres_middle_inked() {
+        let image: Vec<f32> = (0..28 * 28)
+            .map(|i| ((i / 28 * 3 + i % 28 * 5) % 11) as f32 / 10.0)
+            .collect();
+        let at = |render: usize, target: LossTarget| {
+            let cfg = LossConfig {
+                target,
+                render,
+                ..LossConfig::default()
+            };
+            target_of(&image, 28, &cfg).unwrap()
+        };
+        // At 112 the middle 2 × 2 of each pixel's 4 × 4 is that pixel's ink, the rest the
+        // level set; the two differ somewhere on this picture.
+        let (level, centred) = (at(112, LossTarget::Binary), at(112, LossTarget::Centred));
+        let mut changed = 0;
+        for (k, (&c, &l)) in centred.iter().zip(&level).enumerate() {
+            let (r, q) = (k / 112, k % 112);
+            let middle = (1..=2).contains(&(r % 4)) && (1..=2).contains(&(q % 4));
+            let ink = if image[r / 4 * 28 + q / 4] >= 0.5 {
+                1.0
+            } else {
+                0.0
+            };
+            assert_eq!(c, if middle { ink } else { l }, "render pixel ({r}, {q})");
+            changed += usize::from(c != l);
+        }
+        assert!(changed > 0);
+        // At 56 every render centre is a quarter pixel from its input centre: `binary`.
+        assert_eq!(at(56, LossTarget::Centred), at(56, LossTarget::Binary));
     }
 
     #[test]

@@ -55,9 +55,10 @@ pub struct RunDefinition {
     pub template: Option<Template>,
     /// Template side n (n² vertices); unset, the preset's.
     pub side: Option<usize>,
-    /// The side the encoder reads the view at (28 or 56; the loss renders at twice it);
-    /// unset, the preset's.
+    /// The side the encoder reads the view at (28 or 56); unset, the preset's.
     pub view: Option<usize>,
+    /// The side the loss renders at (8 to 512); unset, twice the view.
+    pub render: Option<usize>,
     /// The decoder's attention window over the template (`Some(None)`: global); unset,
     /// the preset's.
     pub window: Option<Option<usize>>,
@@ -265,6 +266,7 @@ impl RunRequest {
             ),
             field("side", d.side, c.model.grid),
             field("view", d.view, c.model.image),
+            field("render", d.render, c.loss.render),
             field("dec_blocks", d.dec_blocks, c.model.dec_blocks),
             field(
                 "window",
@@ -349,6 +351,7 @@ impl RunRequest {
         cfg.loss.flips = d.flips.unwrap_or(shipped.loss.flips);
         cfg.loss.quality = d.quality.unwrap_or(shipped.loss.quality);
         cfg.loss.target = d.target.unwrap_or(shipped.loss.target);
+        cfg.loss.render = d.render.unwrap_or(shipped.loss.render);
         cfg.data = Some(self.data_source());
         cfg.init_from = d.init_from.as_ref().map(|p| p.display().to_string());
         cfg
