@@ -111,11 +111,18 @@ pub(crate) fn segment_distance(a: Point, b: Point, c: Point) -> (f64, f64, Point
 }
 
 /// `v.floor() as i64`, inlined: the portable x86-64 target calls libm for `floor`, and the
-/// penalty takes two per edge.
+/// penalty takes two per edge, the exact pass four per shortcut.
 #[inline]
-fn floor(v: f64) -> i64 {
+pub(crate) fn floor(v: f64) -> i64 {
     let t = v as i64;
     t.saturating_sub(((t as f64) > v) as i64)
+}
+
+/// `v.ceil() as i64`, inlined as [`floor`] is.
+#[inline]
+pub(crate) fn ceil(v: f64) -> i64 {
+    let t = v as i64;
+    t.saturating_add(((t as f64) < v) as i64)
 }
 
 /// The square of [`segment_distance`]'s distance, without its root.
@@ -415,7 +422,7 @@ mod tests {
     }
 
     #[test]
-    fn the_inlined_floor_is_floor() {
+    fn the_inlined_floor_and_ceil_are_floor_and_ceil() {
         for v in [
             -2.5,
             -2.0,
@@ -430,6 +437,7 @@ mod tests {
             f64::NAN,
         ] {
             assert_eq!(floor(v), v.floor() as i64, "{v}");
+            assert_eq!(ceil(v), v.ceil() as i64, "{v}");
         }
     }
 

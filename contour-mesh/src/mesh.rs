@@ -6,7 +6,6 @@ use crate::simplify::{mismatched_centres, orient, reduce_to_budget, simplify_exa
 use crate::trace::{InkGrid, trace_rings};
 use crate::{Face, Point};
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation};
-use std::collections::HashSet;
 
 /// A mesh of an image's ink, in the pixel frame (x right, y down, pixel `(r, c)` centred at
 /// `(c + 0.5, r + 0.5)`, the image covering `[0, width] × [0, height]`).
@@ -387,12 +386,15 @@ pub fn mesh_image<T: Copy + Into<f64>>(
         .refinement(boundary, width * height)
         .exclude_outer_faces(true);
     let result = cdt.refine(params);
-    let excluded: HashSet<_> = result.excluded_faces.into_iter().collect();
+    let mut excluded = vec![false; cdt.num_all_faces()];
+    for face in result.excluded_faces {
+        excluded[face.index()] = true;
+    }
     let mut index = vec![u32::MAX; cdt.num_vertices()];
     let mut vertices = Vec::new();
     let mut faces = Vec::new();
     for face in cdt.inner_faces() {
-        if excluded.contains(&face.fix()) {
+        if excluded[face.fix().index()] {
             continue;
         }
         let mut f = [0u32; 3];

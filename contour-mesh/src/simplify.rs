@@ -38,7 +38,7 @@
 //! segments touch and never running through a centre. A ring down to 3 vertices is dropped whole only if nothing else can go.
 
 use crate::Point;
-use crate::clearance::segment_distance;
+use crate::clearance::{ceil, floor, segment_distance};
 use crate::trace::{InkGrid, ring_area};
 
 /// Orientation of `c` relative to `a → b`: positive when `c` is to the left, exact sign.
@@ -155,8 +155,8 @@ pub(crate) fn corners_ok(
         }
     };
     let (xmin, xmax) = (ax.min(bx), ax.max(bx));
-    let c0 = xmin.floor() as i64;
-    let c1 = (xmax.ceil() as i64 - 1).max(c0);
+    let c0 = floor(xmin);
+    let c1 = (ceil(xmax) - 1).max(c0);
     for c in c0..=c1 {
         let (lo, hi) = (xmin.max(c as f64), xmax.min(c as f64 + 1.0));
         if dx != 0.0 && hi <= lo {
@@ -169,8 +169,8 @@ pub(crate) fn corners_ok(
             let (y0, y1) = (y_at(lo), y_at(hi));
             (y0.min(y1), y0.max(y1))
         };
-        let r0 = ylo.floor() as i64;
-        let r1 = (yhi.ceil() as i64 - 1).max(r0);
+        let r0 = floor(ylo);
+        let r1 = (ceil(yhi) - 1).max(r0);
         for r in r0..=r1 {
             if dy != 0.0 && yhi.min(r as f64 + 1.0) <= ylo.max(r as f64) {
                 continue;

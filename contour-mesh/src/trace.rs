@@ -21,6 +21,9 @@ use rustc_hash::FxHashMap;
 /// Fraction of a cell edge kept between a crossing and the edge's centres.
 pub(crate) const CLEARANCE: f64 = 0.1;
 
+/// Pixels thresholded per step of [`InkGrid::new`].
+const LANES: usize = 16;
+
 /// Which padded centres are ink. Padded centre `(R, C)` is image pixel `(R − 1, C − 1)`;
 /// in the grid frame (`g = pixel frame + 0.5`) it sits at the integer point `(C, R)`.
 #[derive(Debug, Clone)]
@@ -45,18 +48,31 @@ impl InkGrid {
     ) -> Option<Self> {
         let (wp, hp) = (width + 2, height + 2);
         let mut ink = vec![0u8; wp * hp];
-        let mut finite = true;
+        // Any NaN or infinity seen: one flag byte per lane, so that the loop vectorises.
+        let mut bad = [0u8; LANES];
+        let one = |o: &mut u8, v: T, bad: &mut u8| {
+            let v: f64 = v.into();
+            *o = u8::from(v >= threshold);
+            *bad |= u8::from(!v.is_finite());
+        };
         for (row, px) in ink[wp..]
             .chunks_exact_mut(wp)
             .zip(pixels.chunks_exact(width))
         {
-            for (i, &v) in row[1..=width].iter_mut().zip(px) {
-                let v: f64 = v.into();
-                *i = u8::from(v >= threshold);
-                finite &= v.is_finite();
+            let (mut out, mut inp) = (
+                row[1..=width].chunks_exact_mut(LANES),
+                px.chunks_exact(LANES),
+            );
+            for (o, i) in (&mut out).zip(&mut inp) {
+                for k in 0..LANES {
+                    one(&mut o[k], i[k], &mut bad[k]);
+                }
+            }
+            for (o, &v) in out.into_remainder().iter_mut().zip(inp.remainder()) {
+                one(o, v, &mut bad[0]);
             }
         }
-        finite.then_some(InkGrid { wp, hp, ink })
+        (bad == [0; LANES]).then_some(InkGrid { wp, hp, ink })
     }
 
     /// Ink at integer grid point `(x, y)` (false outside the padded grid).
@@ -105,42 +121,54 @@ pub(crate) fn trace_rings<T: Copy + Into<f64>>(
     let n_h = hp * (wp - 1);
     let mut succ: FxHashMap<u32, u32> = FxHashMap::default();
     let mut starts = Vec::new();
-    let word = |i: usize| u64::from_le_bytes(ink[i..i + 8].try_into().expect("eight bytes"));
+    let word = |s: &[u8]| u64::from_le_bytes(s.try_into().expect("eight bytes"));
     for y in 0..hp - 1 {
-        let (top, bottom) = (y * wp, (y + 1) * wp);
-        let mut x = 0;
-        while x < wp - 1 {
-            // Eight cells at once: all their corners agree when each row equals itself
-            // shifted by one centre and the row below.
-            if x + 9 <= wp {
-                let t = word(top + x);
-                if t == word(top + x + 1) && t == word(bottom + x) && t == word(bottom + x + 1) {
-                    x += 8;
-                    continue;
+        let (top, bottom) = (&ink[y * wp..(y + 1) * wp], &ink[(y + 1) * wp..(y + 2) * wp]);
+        let mut cell = |x: usize| {
+            let inks = [top[x], top[x + 1], bottom[x + 1], bottom[x]].map(|b| b != 0);
+            if inks == [inks[0]; 4] {
+                return;
+            }
+            let edges = [
+                y * (wp - 1) + x,
+                n_h + y * wp + x + 1,
+                (y + 1) * (wp - 1) + x,
+                n_h + y * wp + x,
+            ];
+            for k in 0..4 {
+                // Edge k runs from corner k to corner k+1 in the positive walk.
+                if inks[k] && !inks[(k + 1) % 4] {
+                    let entry = (1..4)
+                        .map(|d| (k + d) % 4)
+                        .find(|&m| !inks[m] && inks[(m + 1) % 4])
+                        .expect("a cell with an exit has an entry");
+                    succ.insert(edges[k] as u32, edges[entry] as u32);
+                    starts.push(edges[k] as u32);
                 }
             }
-            let i = top + x;
-            let inks = [ink[i], ink[i + 1], ink[i + wp + 1], ink[i + wp]].map(|b| b != 0);
-            if inks != [inks[0]; 4] {
-                let edges = [
-                    y * (wp - 1) + x,
-                    n_h + y * wp + x + 1,
-                    (y + 1) * (wp - 1) + x,
-                    n_h + y * wp + x,
-                ];
-                for k in 0..4 {
-                    // Edge k runs from corner k to corner k+1 in the positive walk.
-                    if inks[k] && !inks[(k + 1) % 4] {
-                        let entry = (1..4)
-                            .map(|d| (k + d) % 4)
-                            .find(|&m| !inks[m] && inks[(m + 1) % 4])
-                            .expect("a cell with an exit has an entry");
-                        succ.insert(edges[k] as u32, edges[entry] as u32);
-                        starts.push(edges[k] as u32);
-                    }
-                }
+        };
+        // Eight cells at once: byte j of `d` is non-zero where the corners of cell 8k + j
+        // disagree (the row against itself shifted by one centre and against the row
+        // below), and only those cells are visited, in order.
+        let blocks = (wp - 1) / 8;
+        for (k, (((t0, t1), b0), b1)) in top
+            .chunks_exact(8)
+            .zip(top[1..].chunks_exact(8))
+            .zip(bottom.chunks_exact(8))
+            .zip(bottom[1..].chunks_exact(8))
+            .take(blocks)
+            .enumerate()
+        {
+            let t = word(t0);
+            let mut d = (t ^ word(t1)) | (t ^ word(b0)) | (t ^ word(b1));
+            while d != 0 {
+                let j = d.trailing_zeros() as usize / 8;
+                cell(8 * k + j);
+                d &= !(0xff << (8 * j));
             }
-            x += 1;
+        }
+        for x in 8 * blocks..wp - 1 {
+            cell(x);
         }
     }
     let position = |e: usize| -> Point {
