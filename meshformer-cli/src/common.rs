@@ -36,6 +36,7 @@ pub fn export(
     out: &std::path::Path,
     force: bool,
     min_feature: Option<usize>,
+    smooth_boundary: Option<usize>,
 ) -> Result<()> {
     let sidecar = meshformer::checkpoint::sidecar(out);
     refuse_overwrite(out, force)?;
@@ -43,6 +44,9 @@ pub fn export(
     let mut ck = meshformer::checkpoint::load(checkpoint)?;
     if let Some(n) = min_feature {
         ck.model.config.min_feature = n;
+    }
+    if let Some(n) = smooth_boundary {
+        ck.model.config.smooth_boundary = n;
     }
     meshformer::checkpoint::save(out, &ck.model, &ck.params, None, ck.meta.train)?;
     println!(
@@ -203,6 +207,12 @@ pub struct MesherArgs {
     /// Default: the model file's own (0 for small and fine, 2 for fine33).
     #[arg(long)]
     min_feature: Option<usize>,
+    /// Steps of boundary smoothing of the `model` method's meshes, after the small
+    /// features: each vertex on two boundary edges moves half-way to the midpoint of its
+    /// boundary neighbours, where no face turns over (0: the vertices as predicted).
+    /// Default: the model file's own (0 for small and fine, 1 for fine33).
+    #[arg(long)]
+    smooth_boundary: Option<usize>,
     /// Sweeps of the `refined` mesher's optimisation over the vertices (default: its tuned
     /// count; 0: the classical mesh it starts from).
     #[arg(long)]
@@ -253,6 +263,7 @@ impl MesherArgs {
         };
         s.fit = s.fit.with_steps(fit);
         s.min_feature = self.min_feature;
+        s.smooth_boundary = self.smooth_boundary;
         if let Some(n) = refined {
             s.refined = s.refined.with_sweeps(n);
         }

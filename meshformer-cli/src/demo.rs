@@ -50,12 +50,11 @@ pub fn run(a: DemoArgs) -> Result<()> {
     })?;
     for i in 0..8.min(subset.count) {
         let img = subset.image(i);
-        // The model's mesh as every other command writes it: its own small features dropped.
-        let mesh = predict(&model, &params, img)?.without_small_features(
-            model.config.min_feature,
-            VIEW_SIDE,
-            VIEW_SIDE,
-        )?;
+        // The model's mesh as every other command writes it: its own small features dropped
+        // and its own boundary smoothing.
+        let mesh = predict(&model, &params, img)?
+            .without_small_features(model.config.min_feature, VIEW_SIDE, VIEW_SIDE)?
+            .with_smoothed_boundary(model.config.smooth_boundary);
         write_atomic(
             &a.out.join(format!("digit_{i}.svg")),
             to_svg(&mesh, img, VIEW_SIDE, VIEW_SIDE).as_bytes(),

@@ -53,6 +53,11 @@ enum Command {
         /// that mesh); unset, the checkpoint's (0 from training).
         #[arg(long)]
         min_feature: Option<usize>,
+        /// The model's meshes take this many steps of boundary smoothing unless told
+        /// otherwise (`--smooth-boundary` of the commands that mesh); unset, the
+        /// checkpoint's (0 from training).
+        #[arg(long)]
+        smooth_boundary: Option<usize>,
     },
     /// Time training steps and inference; print one JSON object.
     Bench(bench::BenchArgs),
@@ -78,7 +83,8 @@ fn main() -> ExitCode {
             out,
             force,
             min_feature,
-        } => common::export(&checkpoint, &out, force, min_feature),
+            smooth_boundary,
+        } => common::export(&checkpoint, &out, force, min_feature, smooth_boundary),
         Command::Bench(a) => bench::run(a),
     };
     match r {

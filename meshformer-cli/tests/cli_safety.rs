@@ -166,6 +166,10 @@ fn numeric_flags_out_of_range_name_the_flag_and_write_nothing() {
             &["eval", "--min-feature", "0.5"],
             "'--min-feature <MIN_FEATURE>'",
         ),
+        (
+            &["mesh", "x.png", "--smooth-boundary", "1.5"],
+            "'--smooth-boundary <SMOOTH_BOUNDARY>'",
+        ),
         (&["eval", "--limit", "0"], "'--limit <LIMIT>'"),
         (
             &["mesh", "docs/drawing.png", "--scale", "0"],
@@ -243,6 +247,28 @@ fn export_names_its_sidecar_after_the_whole_file_name_and_never_overwrites() {
     );
     let m = checkpoint::load(&target).unwrap();
     assert_eq!(m.model.config.min_feature, 2);
+    // So is --smooth-boundary, beside it.
+    let args = [
+        "export",
+        &ck,
+        &t,
+        "--force",
+        "--min-feature",
+        "2",
+        "--smooth-boundary",
+        "1",
+    ];
+    assert!(meshformer(&args).status.success());
+    assert!(
+        json(&sidecar).contains("\"smooth_boundary\": 1"),
+        "{}",
+        json(&sidecar)
+    );
+    let m = checkpoint::load(&target).unwrap();
+    assert_eq!(
+        (m.model.config.min_feature, m.model.config.smooth_boundary),
+        (2, 1)
+    );
     // An output directory that cannot be created says why in words.
     let blocked = format!(
         "{}/x.safetensors.bak/sub/m.safetensors",

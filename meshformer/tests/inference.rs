@@ -186,22 +186,28 @@ fn with_a_silent_output_layer_the_vertices_are_the_scaled_template() {
     }
 }
 
+/// The shipped small model and the first test digit as a native image.
+fn small_model_and_first_digit() -> (checkpoint::Checkpoint, meshformer::NativeImage) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let small = checkpoint::load(&root.join("models/meshformer-small.safetensors")).unwrap();
+    let (images, _) = load_mnist(&root.join("data/mnist"), Split::Test).unwrap();
+    let image = meshformer::NativeImage {
+        width: 28,
+        height: 28,
+        pixels: images.image(0).to_vec(),
+    };
+    (small, image)
+}
+
 /// A model file's own `min_feature` is what its meshes drop unless the settings say
 /// otherwise: saved and loaded with it, applied by `mesh_native` when the settings leave
 /// it unset, overridden when they set it; a file written without it (every trained
 /// checkpoint, the small model) drops nothing.
 #[test]
 fn a_model_files_min_feature_is_its_meshes_default() {
-    use meshformer::{MeshSettings, Method, NativeImage, mesh_native};
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let small = checkpoint::load(&root.join("models/meshformer-small.safetensors")).unwrap();
+    use meshformer::{MeshSettings, Method, mesh_native};
+    let (small, image) = small_model_and_first_digit();
     assert_eq!(small.model.config.min_feature, 0);
-    let (images, _) = load_mnist(&root.join("data/mnist"), Split::Test).unwrap();
-    let image = NativeImage {
-        width: 28,
-        height: 28,
-        pixels: images.image(0).to_vec(),
-    };
     let mut model = small.model.clone();
     // Larger than the view: every feature is dropped.
     model.config.min_feature = 28 * 28 + 1;
@@ -222,4 +228,30 @@ fn a_model_files_min_feature_is_its_meshes_default() {
     assert_eq!(faces(&loaded.model, &s), 0);
     s.min_feature = Some(0);
     assert_eq!(faces(&loaded.model, &s), as_predicted);
+}
+
+/// A model file's own `smooth_boundary` is its meshes' default, as `min_feature` is: saved
+/// and loaded with it, applied when the settings leave it unset (the vertices move, the
+/// faces stay), overridden when they set it.
+#[test]
+fn a_model_files_boundary_smoothing_is_its_meshes_default() {
+    use meshformer::{MeshSettings, Method, mesh_native};
+    let (small, image) = small_model_and_first_digit();
+    assert_eq!(small.model.config.smooth_boundary, 0);
+    let mut model = small.model.clone();
+    model.config.smooth_boundary = 2;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.safetensors");
+    checkpoint::save(&path, &model, &small.params, None, None).unwrap();
+    let loaded = checkpoint::load(&path).unwrap();
+    assert_eq!(loaded.model.config.smooth_boundary, 2);
+    let mut s = MeshSettings::new(Method::Model);
+    let mesh = |m: &meshformer::Model, s: &MeshSettings| {
+        mesh_native(&image, Some((m, &small.params)), s).unwrap()
+    };
+    let (as_predicted, smoothed) = (mesh(&small.model, &s), mesh(&loaded.model, &s));
+    assert_eq!(smoothed.faces, as_predicted.faces);
+    assert_ne!(smoothed.vertices, as_predicted.vertices);
+    s.smooth_boundary = Some(0);
+    assert_eq!(mesh(&loaded.model, &s), as_predicted);
 }

@@ -30,7 +30,8 @@ def mesh_image(image: Optional[F64], method: str, max_vertices: Optional[int] = 
                min_angle: Optional[float] = None, max_area: Optional[float] = None,
                refined_sweeps: Optional[int] = None, model: Optional[str] = None,
                tolerance: Optional[float] = None, regions: bool = False,
-               min_feature: Optional[int] = None, colours: Optional[np.ndarray] = None) -> dict: ...
+               min_feature: Optional[int] = None, colours: Optional[np.ndarray] = None,
+               smooth_boundary: Optional[int] = None) -> dict: ...
 def predict(images: F64, model: Optional[str] = None) -> list: ...
 def train(out: str, mode: str, preset: Optional[str] = None, steps: Optional[int] = None,
           batch: Optional[int] = None, train_n: Optional[int] = None, lr: Optional[float] = None,

@@ -28,7 +28,7 @@ def mesh_image(image, method: str = "refined", *, max_vertices: int | None = Non
                min_angle: float | None = None, max_area: float | None = None,
                refined_sweeps: int | None = None, model: str | os.PathLike | None = None,
                tolerance: float | None = None, regions: bool = False,
-               min_feature: int | None = None) -> dict:
+               min_feature: int | None = None, smooth_boundary: int | None = None) -> dict:
     """Meshes an ``(H, W)`` image with values in [0, 1] (ink ≥ 0.5).
 
     Returns a dict of ``vertices`` (NDC, x right, y down, the image covering [-1, 1]²),
@@ -41,7 +41,10 @@ def mesh_image(image, method: str = "refined", *, max_vertices: int | None = Non
     ``min_feature`` (the model method) removes the predicted mesh's components, and fills
     its holes, that cover fewer than that many pixel centres of its 28 × 28 view (1: those
     no pixel shows; 0: every face as predicted; ``None``: the model's own, 2 for
-    ``"fine33"``, 0 for the others).
+    ``"fine33"``, 0 for the others). ``smooth_boundary`` (the model method) is the number of
+    steps of boundary smoothing after that: each vertex on two boundary edges moves half-way
+    to the midpoint of its two boundary neighbours where no face turns over (0: the vertices
+    as predicted; ``None``: the model's own, 1 for ``"fine33"``, 0 for the others).
     With ``regions``, every distinct value of the image is a region (a label image; the
     classical and refined methods): the dict holds ``regions`` (each face's, from 1) and
     ``region_values`` (region k's value at k − 1) instead of the metrics. A colour label
@@ -86,11 +89,15 @@ def mesh_image(image, method: str = "refined", *, max_vertices: int | None = Non
                                     or not isinstance(min_feature, (int, np.integer))
                                     or min_feature < 0):
         raise ValueError(f"min_feature must be None or an int ≥ 0, not {min_feature!r}")
+    if smooth_boundary is not None and (isinstance(smooth_boundary, bool)
+                                        or not isinstance(smooth_boundary, (int, np.integer))
+                                        or smooth_boundary < 0):
+        raise ValueError(f"smooth_boundary must be None or an int ≥ 0, not {smooth_boundary!r}")
     if not isinstance(regions, bool):
         raise ValueError(f"regions must be True or False, not {regions!r}")
     return _core.mesh_image(im, method, max_vertices, min_angle, max_area, refined_sweeps,
                             None if model is None else os.fspath(model), tolerance, regions,
-                            min_feature, colours)
+                            min_feature, colours, smooth_boundary)
 
 
 def _colours(image: np.ndarray, regions) -> np.ndarray:

@@ -581,7 +581,7 @@ fn knupp_shape_backward<'py>(
 /// the metrics. `colours` (H, W, 4) RGBA in place of the image: a colour label image, every
 /// distinct colour a region, with `region_colours`.
 #[pyfunction]
-#[pyo3(signature = (image, method, max_vertices=None, min_angle=None, max_area=None, refined_sweeps=None, model=None, tolerance=None, regions=false, min_feature=None, colours=None))]
+#[pyo3(signature = (image, method, max_vertices=None, min_angle=None, max_area=None, refined_sweeps=None, model=None, tolerance=None, regions=false, min_feature=None, colours=None, smooth_boundary=None))]
 #[allow(clippy::too_many_arguments)]
 fn mesh_image<'py>(
     py: Python<'py>,
@@ -596,6 +596,7 @@ fn mesh_image<'py>(
     regions: bool,
     min_feature: Option<usize>,
     colours: Option<PyReadonlyArray3<'py, u8>>,
+    smooth_boundary: Option<usize>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (native, rgba) = match (image, colours) {
         (Some(image), None) => {
@@ -648,6 +649,7 @@ fn mesh_image<'py>(
     }
     s.regions = regions;
     s.min_feature = min_feature;
+    s.smooth_boundary = smooth_boundary;
     let ck = match (method, model) {
         (Method::Model, name) => Some(load_model(name)?),
         _ => None,

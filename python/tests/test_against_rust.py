@@ -102,20 +102,38 @@ def test_colour_regions_are_the_command_line_s(method):
     assert values[1] == values[2]  # red and green: one grey level, two regions
 
 
-def test_the_model_s_small_features_go_as_the_command_line_s():
-    """`min_feature` is `mesh --min-feature`: the same faces; one above the image's pixel
-    count removes every component."""
-    img = digit()
+def cli_model_mesh(img, *flags):
+    """The JSON mesh `meshformer mesh --model fine FLAGS` writes for `img` (as a PNG)."""
     from PIL import Image
     with tempfile.TemporaryDirectory() as d:
         png = Path(d) / "ring.png"
         Image.fromarray((img * 255).astype(np.uint8)).save(png)
-        subprocess.run([cli(), "mesh", str(png), "--model", "fine", "--min-feature", "3",
+        subprocess.run([cli(), "mesh", str(png), "--model", "fine", *flags,
                         "--format", "json", "--out", d], check=True, capture_output=True)
-        want = json.loads((Path(d) / "ring.json").read_text())
+        return json.loads((Path(d) / "ring.json").read_text())
+
+
+def test_the_model_s_small_features_go_as_the_command_line_s():
+    """`min_feature` is `mesh --min-feature`: the same faces; one above the image's pixel
+    count removes every component."""
+    img = digit()
+    want = cli_model_mesh(img, "--min-feature", "3")
     got = mesh_image(img, "model", model="fine", min_feature=3)
     assert np.array_equal(got["faces"], np.array(want["faces"]))
     assert len(mesh_image(img, "model", model="fine", min_feature=10**6)["faces"]) == 0
+
+
+def test_the_model_s_boundary_smoothing_goes_as_the_command_line_s():
+    """`smooth_boundary` is `mesh --smooth-boundary`: the same vertices and faces; the
+    faces are those as predicted, the vertices moved."""
+    img = digit()
+    want = cli_model_mesh(img, "--smooth-boundary", "2")
+    got = mesh_image(img, "model", model="fine", smooth_boundary=2)
+    plain = mesh_image(img, "model", model="fine", smooth_boundary=0)
+    assert np.array_equal(got["faces"], np.array(want["faces"]))
+    assert np.array_equal(got["vertices"], np.array(want["vertices"]))
+    assert np.array_equal(got["faces"], plain["faces"])
+    assert not np.allclose(got["vertices"], plain["vertices"])
 
 
 def test_triangulate_is_delaunay_by_brute_force():

@@ -86,6 +86,9 @@ def test_the_other_functions_name_their_arguments():
     for bad in (-1, 0.5, True):
         with pytest.raises(ValueError, match="min_feature must be None or an int ≥ 0"):
             mesh_image(img, "model", min_feature=bad)
+    for bad in (-1, 0.5, True):
+        with pytest.raises(ValueError, match="smooth_boundary must be None or an int ≥ 0"):
+            mesh_image(img, "model", smooth_boundary=bad)
     with pytest.raises(ValueError, match="view must be None, 28 or 56"):
         model.train("unused", view=42)
     for bad in (4, 513, 112.0, True):

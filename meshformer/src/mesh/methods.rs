@@ -74,6 +74,11 @@ pub struct MeshSettings {
     /// the view's raster as it is); 0 keeps the faces with a positive score as they are.
     /// Unset, the model's own ([`ModelConfig::min_feature`](crate::ModelConfig::min_feature)).
     pub min_feature: Option<usize>,
+    /// Steps of boundary smoothing of the `model` method's meshes, after the small
+    /// features ([`PredictedMesh::with_smoothed_boundary`]; 0: the vertices as predicted).
+    /// Unset, the model's own
+    /// ([`ModelConfig::smooth_boundary`](crate::ModelConfig::smooth_boundary)).
+    pub smooth_boundary: Option<usize>,
 }
 
 impl MeshSettings {
@@ -88,6 +93,7 @@ impl MeshSettings {
             min_component: 0,
             regions: false,
             min_feature: None,
+            smooth_boundary: None,
         }
     }
 
@@ -265,8 +271,8 @@ pub fn view_to_native(
 
 /// Test-time fitting ([`fit_mesh`]) of a prediction of `model` against the view it was
 /// predicted from, with the training loss's geometry (none when `s.fit` has no steps), then
-/// the removal of its features that cover fewer than `s.min_feature` pixel centres (unset,
-/// the model's own).
+/// the removal of its features that cover fewer than `s.min_feature` pixel centres and
+/// `s.smooth_boundary` steps of boundary smoothing (each unset, the model's own).
 pub fn fit_prediction(
     mesh: PredictedMesh,
     view: &[f32],
@@ -279,7 +285,10 @@ pub fn fit_prediction(
         fit_mesh(&mesh, view, &crate::loss::LossConfig::default(), s.fit)?
     };
     let min_feature = s.min_feature.unwrap_or(model.min_feature);
-    mesh.without_small_features(min_feature, VIEW_SIDE, VIEW_SIDE)
+    let smooth = s.smooth_boundary.unwrap_or(model.smooth_boundary);
+    Ok(mesh
+        .without_small_features(min_feature, VIEW_SIDE, VIEW_SIDE)?
+        .with_smoothed_boundary(smooth))
 }
 
 /// Meshes one image with any method (`model` needs the model and its parameters).

@@ -9,3 +9,4 @@ pub(crate) mod fit;
 pub(crate) mod methods;
 pub(crate) mod predict;
 pub(crate) mod refined;
+pub(crate) mod smooth;

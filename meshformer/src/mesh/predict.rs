@@ -109,6 +109,34 @@ impl PredictedMesh {
         })
     }
 
+    /// This mesh with its boundary smoothed in `steps` steps: each vertex on exactly two
+    /// boundary edges of the visible faces moves half-way to the midpoint of its two
+    /// boundary neighbours, `p ← p/2 + (a + b)/4`, unless that would turn over or flatten a
+    /// face of `all_faces` (with the other moves of that face). Faces, scores and topology stay
+    /// the prediction's; 0 steps give the mesh as it is.
+    ///
+    /// ```
+    /// use meshformer::PredictedMesh;
+    /// // A 2 × 2 square of four triangles round its centre: each corner moves half-way to
+    /// // the midpoint of its two boundary neighbours, here the centre, which stays.
+    /// let v = vec![[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0], [0.0, 0.0]];
+    /// let m = PredictedMesh::from_faces(v, vec![[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]]);
+    /// let s = m.with_smoothed_boundary(1);
+    /// assert_eq!(s.vertices, vec![[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5], [0.0, 0.0]]);
+    /// assert_eq!((s.faces.clone(), m.with_smoothed_boundary(0)), (m.faces.clone(), m));
+    /// ```
+    pub fn with_smoothed_boundary(&self, steps: usize) -> PredictedMesh {
+        PredictedMesh {
+            vertices: crate::mesh::smooth::smooth_boundary(
+                &self.vertices,
+                &self.faces,
+                &self.all_faces,
+                steps,
+            ),
+            ..self.clone()
+        }
+    }
+
     /// The region of visible face `k` (1 unless the mesh has regions).
     pub fn region(&self, k: usize) -> u32 {
         self.regions.get(k).copied().unwrap_or(1)

@@ -127,6 +127,13 @@ pub struct ModelConfig {
     /// `meshformer export --min-feature`. 0, every preset's: the faces as predicted.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub min_feature: usize,
+    /// Steps of boundary smoothing the model's meshes take after dropping their small
+    /// features unless told otherwise
+    /// ([`PredictedMesh::with_smoothed_boundary`](crate::PredictedMesh::with_smoothed_boundary);
+    /// `--smooth-boundary` overrides it): part of what a shipped model's mesh is, written by
+    /// `meshformer export --smooth-boundary`. 0, every preset's: the vertices as predicted.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub smooth_boundary: usize,
 }
 
 fn is_zero(n: &usize) -> bool {
@@ -157,6 +164,7 @@ impl ModelConfig {
             surf_bias: -1.0,
             vertex_kappa: 0.95,
             min_feature: 0,
+            smooth_boundary: 0,
         }
     }
 

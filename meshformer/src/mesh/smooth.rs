@@ -1,0 +1,176 @@
+//! Boundary smoothing of a predicted mesh: a fixed step of the boundary's Laplacian, part of
+//! what a model's mesh is (like dropping its small features), not a fit to the image.
+//!
+//! A vertex on exactly two boundary edges of the visible faces, at `p` with boundary
+//! neighbours `a` and `b`, moves half-way to their midpoint in each step (Jacobi: every
+//! move of a step reads the positions before it):
+//!
+//! ```text
+//! p ← p/2 + (a + b)/4
+//! ```
+//!
+//! A mesh fitted to each pixel's square of ink draws its boundary as a staircase; a step
+//! rounds the stair's corners (a corner between two neighbours one pixel away moves a
+//! quarter of the way along its diagonal, and the centre of its pixel stays inside), towards
+//! the smooth ink that a finer evaluation grid compares with. Vertices where boundaries
+//! meet (more than two boundary edges) and the interior stay. A move that
+//! would turn over or flatten any face of the triangulation, visible or not, is taken back
+//! (with every other move of that face, until no face turns), so the faces stay a
+//! triangulation of the same orientation.
+
+/// The sign of `f`'s area: 1, −1, or 0 for a flat face.
+fn side(v: &[[f64; 2]], f: &[u32; 3]) -> i8 {
+    let [a, b, c] = f.map(|i| v[i as usize]);
+    let twice = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+    (twice > 0.0) as i8 - (twice < 0.0) as i8
+}
+
+/// The vertices after `steps` steps of boundary smoothing of the visible `faces`, guarded
+/// by every face of `all_faces` (the triangulation the visible faces are taken from).
+pub(crate) fn smooth_boundary(
+    vertices: &[[f64; 2]],
+    faces: &[[u32; 3]],
+    all_faces: &[[u32; 3]],
+    steps: usize,
+) -> Vec<[f64; 2]> {
+    let mut v = vertices.to_vec();
+    if steps == 0 || faces.is_empty() {
+        return v;
+    }
+    // Boundary edges: those of exactly one visible face (runs of length one once sorted).
+    let mut edges: Vec<(u32, u32)> = faces
+        .iter()
+        .flat_map(|f| (0..3).map(move |k| (f[k].min(f[(k + 1) % 3]), f[k].max(f[(k + 1) % 3]))))
+        .collect();
+    edges.sort_unstable();
+    let n = v.len();
+    let mut around: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for run in edges.chunk_by(|x, y| x == y) {
+        if let [(a, b)] = run {
+            around[*a as usize].push(*b);
+            around[*b as usize].push(*a);
+        }
+    }
+    let moving: Vec<(usize, [u32; 2])> = (around.iter().enumerate())
+        .filter_map(|(i, nb)| match nb[..] {
+            [a, b] => Some((i, [a, b])),
+            _ => None,
+        })
+        .collect();
+    let mut faces_of: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for (k, f) in all_faces.iter().enumerate() {
+        for &i in f {
+            faces_of[i as usize].push(k as u32);
+        }
+    }
+    let sides: Vec<i8> = all_faces.iter().map(|f| side(vertices, f)).collect();
+    for _ in 0..steps {
+        let old = v.clone();
+        for &(i, [a, b]) in &moving {
+            let (p, pa, pb) = (old[i], old[a as usize], old[b as usize]);
+            v[i] = [
+                0.5 * p[0] + 0.25 * (pa[0] + pb[0]),
+                0.5 * p[1] + 0.25 * (pa[1] + pb[1]),
+            ];
+        }
+        // Take back the moves of every face that turned, until none does: each round
+        // restores at least one vertex, and the positions before the step turn none.
+        let mut check: Vec<u32> = moving
+            .iter()
+            .flat_map(|&(i, _)| faces_of[i].iter().copied())
+            .collect();
+        while !check.is_empty() {
+            check.sort_unstable();
+            check.dedup();
+            let turned: Vec<u32> = check
+                .into_iter()
+                .filter(|&k| side(&v, &all_faces[k as usize]) != sides[k as usize])
+                .collect();
+            check = Vec::new();
+            for k in turned {
+                for &i in &all_faces[k as usize] {
+                    if v[i as usize] != old[i as usize] {
+                        v[i as usize] = old[i as usize];
+                        check.extend(&faces_of[i as usize]);
+                    }
+                }
+            }
+        }
+    }
+    v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The vertices of `faces` on exactly two boundary edges, with those two neighbours,
+    /// counted the slow way (every edge against every face).
+    fn boundary_pairs(n: usize, faces: &[[u32; 3]]) -> Vec<Option<[u32; 2]>> {
+        let has = |f: &[u32; 3], a: u32, b: u32| f.contains(&a) && f.contains(&b);
+        let mut around = vec![Vec::new(); n];
+        for f in faces {
+            for k in 0..3 {
+                let (a, b) = (f[k], f[(k + 1) % 3]);
+                if faces.iter().filter(|g| has(g, a, b)).count() == 1 {
+                    around[a as usize].push(b);
+                    around[b as usize].push(a);
+                }
+            }
+        }
+        around
+            .into_iter()
+            .map(|nb| match nb[..] {
+                [a, b] => Some([a, b]),
+                _ => None,
+            })
+            .collect()
+    }
+
+    proptest! {
+        /// On Delaunay triangulations of random points (a grid's, jittered, so that
+        /// neighbours are close as a template's are) with random visible faces, one step
+        /// keeps every face of the triangulation on its side, moves each vertex with two
+        /// boundary neighbours to `p/2 + (a + b)/4` or leaves it where it was, and moves no
+        /// other vertex; `steps` steps are that many single ones.
+        #[test]
+        fn a_step_moves_only_boundary_vertices_and_turns_no_face(
+            jitter in prop::collection::vec((-0.45f64..0.45, -0.45f64..0.45), 36),
+            shown in prop::collection::vec(any::<bool>(), 60),
+            steps in 1usize..4,
+        ) {
+            let v: Vec<[f64; 2]> = (0..36)
+                .map(|i| [(i % 6) as f64 + jitter[i].0, (i / 6) as f64 + jitter[i].1])
+                .collect();
+            let all = soft_delaunay::triangulate(&v).unwrap().faces().to_vec();
+            let faces: Vec<[u32; 3]> = all
+                .iter()
+                .zip(shown.iter().cycle())
+                .filter(|(_, s)| **s)
+                .map(|(f, _)| *f)
+                .collect();
+            let once = smooth_boundary(&v, &faces, &all, 1);
+            let pairs = boundary_pairs(v.len(), &faces);
+            for (i, (p, q)) in v.iter().zip(&once).enumerate() {
+                match pairs[i] {
+                    Some([a, b]) if p != q => {
+                        let (pa, pb) = (v[a as usize], v[b as usize]);
+                        let want = [0.5 * p[0] + 0.25 * (pa[0] + pb[0]), 0.5 * p[1] + 0.25 * (pa[1] + pb[1])];
+                        prop_assert_eq!(*q, want);
+                    }
+                    Some(_) => {}
+                    None => prop_assert_eq!(p, q, "vertex {} is not on two boundary edges", i),
+                }
+            }
+            for f in &all {
+                prop_assert_eq!(side(&once, f), side(&v, f));
+            }
+            let mut again = v.clone();
+            for _ in 0..steps {
+                again = smooth_boundary(&again, &faces, &all, 1);
+            }
+            prop_assert_eq!(smooth_boundary(&v, &faces, &all, steps), again);
+        }
+    }
+}
