@@ -128,6 +128,45 @@ mod tests {
             .collect()
     }
 
+    /// Twice the signed area of `f`, computed here rather than by the code under test.
+    fn twice_area(v: &[[f64; 2]], f: &[u32; 3]) -> f64 {
+        let [a, b, c] = f.map(|i| v[i as usize]);
+        (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+    }
+
+    /// Two visible faces with every vertex on the boundary, and a face outside them that
+    /// vertex 2's move (to `(1, 1)`) would turn over: vertex 2 stays, the others move to
+    /// `p/2 + (a + b)/4` of the positions before the step.
+    #[test]
+    fn a_move_that_turns_a_face_is_taken_back() {
+        let v = [
+            [0.0, 0.0],
+            [2.0, 0.0],
+            [1.0, 2.0],
+            [1.0, 1.2],
+            [0.5, 1.5],
+            [1.5, 1.5],
+        ];
+        let visible = [[0, 3, 2], [3, 1, 2]];
+        let all = [[0, 3, 2], [3, 1, 2], [2, 4, 5]];
+        let got = smooth_boundary(&v, &visible, &all, 1);
+        assert_eq!(
+            got,
+            vec![
+                [0.5, 0.8],
+                [1.5, 0.8],
+                [1.0, 2.0],
+                [1.0, 0.6],
+                [0.5, 1.5],
+                [1.5, 1.5]
+            ]
+        );
+        // Without the face outside, vertex 2 moves too.
+        let free = smooth_boundary(&v, &visible, &visible, 1);
+        assert_eq!(free[2], [1.0, 1.0]);
+        assert_eq!(free[..2], got[..2]);
+    }
+
     proptest! {
         /// On Delaunay triangulations of random points (a grid's, jittered, so that
         /// neighbours are close as a template's are) with random visible faces, one step
@@ -164,7 +203,8 @@ mod tests {
                 }
             }
             for f in &all {
-                prop_assert_eq!(side(&once, f), side(&v, f));
+                let (before, after) = (twice_area(&v, f), twice_area(&once, f));
+                prop_assert!(before * after > 0.0 || before == 0.0, "{:?} turned: {} to {}", f, before, after);
             }
             let mut again = v.clone();
             for _ in 0..steps {
