@@ -19,8 +19,9 @@ from . import _check, _core
 
 def predict(images, model: str | os.PathLike | None = None) -> list:
     """The model's meshes of ``(B, 28, 28)`` images in [0, 1]: a list of dicts of
-    ``vertices`` (NDC), ``faces`` (the visible faces, as the network predicts them: the
-    model file's ``min_feature`` filter is applied by ``mesh_image``, not here),
+    ``vertices`` (NDC, as the network predicts them) and ``faces`` (the visible faces: the
+    model file's ``min_feature`` filter and ``smooth_boundary`` steps are applied by
+    ``mesh_image``, not here),
     ``all_faces`` (every Delaunay face) and ``s_surf`` (each Delaunay face's surface
     score). ``model`` is a built-in model (``"small"``, the default, ``"fine"`` or
     ``"fine33"``) or a model file's path."""

@@ -161,6 +161,20 @@ mod tests {
                 [1.5, 1.5]
             ]
         );
+        // A move that would flatten a face outside (vertex 2 onto the line through 4 and
+        // 5), of either orientation, is taken back too.
+        let on_line = [
+            [0.0, 0.0],
+            [2.0, 0.0],
+            [1.0, 2.0],
+            [1.0, 1.2],
+            [0.5, 1.0],
+            [1.5, 1.0],
+        ];
+        for outside in [[2, 4, 5], [2, 5, 4]] {
+            let all = [[0, 3, 2], [3, 1, 2], outside];
+            assert_eq!(smooth_boundary(&on_line, &visible, &all, 1)[2], [1.0, 2.0]);
+        }
         // Without the face outside, vertex 2 moves too.
         let free = smooth_boundary(&v, &visible, &visible, 1);
         assert_eq!(free[2], [1.0, 1.0]);
