@@ -54,7 +54,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         // and its own boundary smoothing.
         let mesh = predict(&model, &params, img)?
             .without_small_features(model.config.min_feature, VIEW_SIDE, VIEW_SIDE)?
-            .with_smoothed_boundary(model.config.smooth_boundary);
+            .with_smoothed_boundary(model.config.smooth_boundary)?;
         write_atomic(
             &a.out.join(format!("digit_{i}.svg")),
             to_svg(&mesh, img, VIEW_SIDE, VIEW_SIDE).as_bytes(),

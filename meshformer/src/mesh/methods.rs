@@ -286,9 +286,8 @@ pub fn fit_prediction(
     };
     let min_feature = s.min_feature.unwrap_or(model.min_feature);
     let smooth = s.smooth_boundary.unwrap_or(model.smooth_boundary);
-    Ok(mesh
-        .without_small_features(min_feature, VIEW_SIDE, VIEW_SIDE)?
-        .with_smoothed_boundary(smooth))
+    mesh.without_small_features(min_feature, VIEW_SIDE, VIEW_SIDE)?
+        .with_smoothed_boundary(smooth)
 }
 
 /// Meshes one image with any method (`model` needs the model and its parameters).

@@ -113,7 +113,8 @@ impl PredictedMesh {
     /// boundary edges of the visible faces moves half-way to the midpoint of its two
     /// boundary neighbours, `p ← p/2 + (a + b)/4`, unless that would turn over or flatten a
     /// face of `all_faces` (with the other moves of that face). Faces, scores and topology stay
-    /// the prediction's; 0 steps give the mesh as it is.
+    /// the prediction's; 0 steps give the mesh as it is. A face index out of range is an
+    /// error.
     ///
     /// ```
     /// use meshformer::PredictedMesh;
@@ -121,20 +122,21 @@ impl PredictedMesh {
     /// // the midpoint of its two boundary neighbours, here the centre, which stays.
     /// let v = vec![[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0], [0.0, 0.0]];
     /// let m = PredictedMesh::from_faces(v, vec![[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]]);
-    /// let s = m.with_smoothed_boundary(1);
+    /// let s = m.with_smoothed_boundary(1)?;
     /// assert_eq!(s.vertices, vec![[-0.5, -0.5], [0.5, -0.5], [0.5, 0.5], [-0.5, 0.5], [0.0, 0.0]]);
-    /// assert_eq!((s.faces.clone(), m.with_smoothed_boundary(0)), (m.faces.clone(), m));
+    /// assert_eq!((s.faces.clone(), m.with_smoothed_boundary(0)?), (m.faces.clone(), m));
+    /// # Ok::<(), meshformer::Error>(())
     /// ```
-    pub fn with_smoothed_boundary(&self, steps: usize) -> PredictedMesh {
-        PredictedMesh {
+    pub fn with_smoothed_boundary(&self, steps: usize) -> Result<PredictedMesh, Error> {
+        Ok(PredictedMesh {
             vertices: crate::mesh::smooth::smooth_boundary(
                 &self.vertices,
                 &self.faces,
                 &self.all_faces,
                 steps,
-            ),
+            )?,
             ..self.clone()
-        }
+        })
     }
 
     /// The region of visible face `k` (1 unless the mesh has regions).

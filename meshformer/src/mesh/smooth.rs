@@ -18,38 +18,44 @@
 //! (with every other move of that face, until no face turns), so the faces stay a
 //! triangulation of the same orientation.
 
+use crate::error::Error;
+use contour_mesh::{ContourError, boundary_edges};
+use mesh_metrics::quality::signed_area;
+
 /// The sign of `f`'s area: 1, −1, or 0 for a flat face.
 fn side(v: &[[f64; 2]], f: &[u32; 3]) -> i8 {
-    let [a, b, c] = f.map(|i| v[i as usize]);
-    let twice = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
-    (twice > 0.0) as i8 - (twice < 0.0) as i8
+    let area = signed_area(f.map(|i| v[i as usize]));
+    (area > 0.0) as i8 - (area < 0.0) as i8
 }
 
 /// The vertices after `steps` steps of boundary smoothing of the visible `faces`, guarded
-/// by every face of `all_faces` (the triangulation the visible faces are taken from).
+/// by every face of `all_faces` (the triangulation the visible faces are taken from); a
+/// face index out of range is an error.
 pub(crate) fn smooth_boundary(
     vertices: &[[f64; 2]],
     faces: &[[u32; 3]],
     all_faces: &[[u32; 3]],
     steps: usize,
-) -> Vec<[f64; 2]> {
+) -> Result<Vec<[f64; 2]>, Error> {
+    let n = vertices.len();
+    if let Some((face, &vertex)) = (all_faces.iter().enumerate())
+        .find_map(|(k, f)| f.iter().find(|&&i| i as usize >= n).map(|i| (k, i)))
+    {
+        return Err(ContourError::FaceIndexOutOfRange {
+            face,
+            vertex,
+            vertices: n,
+        }
+        .into());
+    }
     let mut v = vertices.to_vec();
     if steps == 0 || faces.is_empty() {
-        return v;
+        return Ok(v);
     }
-    // Boundary edges: those of exactly one visible face (runs of length one once sorted).
-    let mut edges: Vec<(u32, u32)> = faces
-        .iter()
-        .flat_map(|f| (0..3).map(move |k| (f[k].min(f[(k + 1) % 3]), f[k].max(f[(k + 1) % 3]))))
-        .collect();
-    edges.sort_unstable();
-    let n = v.len();
     let mut around: Vec<Vec<u32>> = vec![Vec::new(); n];
-    for run in edges.chunk_by(|x, y| x == y) {
-        if let [(a, b)] = run {
-            around[*a as usize].push(*b);
-            around[*b as usize].push(*a);
-        }
+    for [a, b] in boundary_edges(n, faces)? {
+        around[a as usize].push(b);
+        around[b as usize].push(a);
     }
     let moving: Vec<(usize, [u32; 2])> = (around.iter().enumerate())
         .filter_map(|(i, nb)| match nb[..] {
@@ -97,7 +103,7 @@ pub(crate) fn smooth_boundary(
             }
         }
     }
-    v
+    Ok(v)
 }
 
 #[cfg(test)]
@@ -149,7 +155,7 @@ mod tests {
         ];
         let visible = [[0, 3, 2], [3, 1, 2]];
         let all = [[0, 3, 2], [3, 1, 2], [2, 4, 5]];
-        let got = smooth_boundary(&v, &visible, &all, 1);
+        let got = smooth_boundary(&v, &visible, &all, 1).unwrap();
         assert_eq!(
             got,
             vec![
@@ -173,10 +179,13 @@ mod tests {
         ];
         for outside in [[2, 4, 5], [2, 5, 4]] {
             let all = [[0, 3, 2], [3, 1, 2], outside];
-            assert_eq!(smooth_boundary(&on_line, &visible, &all, 1)[2], [1.0, 2.0]);
+            assert_eq!(
+                smooth_boundary(&on_line, &visible, &all, 1).unwrap()[2],
+                [1.0, 2.0]
+            );
         }
         // Without the face outside, vertex 2 moves too.
-        let free = smooth_boundary(&v, &visible, &visible, 1);
+        let free = smooth_boundary(&v, &visible, &visible, 1).unwrap();
         assert_eq!(free[2], [1.0, 1.0]);
         assert_eq!(free[..2], got[..2]);
     }
@@ -203,7 +212,7 @@ mod tests {
                 .filter(|(_, s)| **s)
                 .map(|(f, _)| *f)
                 .collect();
-            let once = smooth_boundary(&v, &faces, &all, 1);
+            let once = smooth_boundary(&v, &faces, &all, 1).unwrap();
             let pairs = boundary_pairs(v.len(), &faces);
             for (i, (p, q)) in v.iter().zip(&once).enumerate() {
                 match pairs[i] {
@@ -222,9 +231,9 @@ mod tests {
             }
             let mut again = v.clone();
             for _ in 0..steps {
-                again = smooth_boundary(&again, &faces, &all, 1);
+                again = smooth_boundary(&again, &faces, &all, 1).unwrap();
             }
-            prop_assert_eq!(smooth_boundary(&v, &faces, &all, steps), again);
+            prop_assert_eq!(smooth_boundary(&v, &faces, &all, steps).unwrap(), again);
         }
     }
 }
