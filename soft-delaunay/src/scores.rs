@@ -195,6 +195,36 @@ impl FaceScores {
         Ok(())
     }
 
+    /// [`FaceScores::compute_surface`] with S given on the candidates' edges only, so that
+    /// nothing of size `n²` is formed: `edges[3t + e]` is `S` on edge `e` of candidate `t`
+    /// (`(t₀, t₁)`, `(t₁, t₂)`, `(t₂, t₀)`), and `s_surf[t]` their sum — for a symmetric S
+    /// what `compute_surface` gives, bit for bit.
+    ///
+    /// ```
+    /// use soft_delaunay::{FaceScores, ScoreOptions};
+    /// let p = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+    /// let mut fs = FaceScores::default();
+    /// fs.compute_geometry(&p, ScoreOptions::DEFAULT)?;
+    /// assert!(fs.compute_surface_edges(&[0.5; 2]).is_err()); // three per candidate
+    /// fs.compute_surface_edges(&[0.25, 0.5, 1.0])?;
+    /// assert_eq!(fs.s_surf, vec![1.75]);
+    /// # Ok::<(), soft_delaunay::DelaunayError>(())
+    /// ```
+    pub fn compute_surface_edges(&mut self, edges: &[f64]) -> Result<(), DelaunayError> {
+        let Some(opts) = self.opts else {
+            return Err(DelaunayError::NoForward {
+                method: "FaceScores::compute_surface_edges",
+                needs: "FaceScores::compute_geometry",
+            });
+        };
+        check_len("surface edges", 3 * self.triangles.len(), edges.len())?;
+        self.s_surf.clear();
+        self.s_surf
+            .extend(edges.chunks_exact(3).map(|e| e[0] + e[1] + e[2]));
+        self.s = face_scores(&self.s_triag, &self.s_surf, opts.tau)?;
+        Ok(())
+    }
+
     /// Backward of the last [`FaceScores::compute`] (same `points`): given `∂L/∂s`, writes
     /// `∂L/∂points` and `∂L/∂surface` (both overwritten; the latter symmetric).
     ///
@@ -217,6 +247,37 @@ impl FaceScores {
         d_points: &mut [Point],
         d_surface: &mut [f64],
     ) -> Result<(), DelaunayError> {
+        let n = points.len();
+        if self.opts.is_some() {
+            check_len("d_surface", n * n, d_surface.len())?;
+        }
+        self.backward_edges(points, d_s, d_points)?;
+        d_surface.fill(0.0);
+        surface_scores_backward(n, &self.triangles, &self.d_surf, d_surface)
+    }
+
+    /// Backward with S on the edges ([`FaceScores::compute_surface_edges`]): given `∂L/∂s`,
+    /// writes `∂L/∂points` (overwritten) and returns `∂L/∂s_surf` per candidate, which is
+    /// also the gradient of each of its three edge values (`s_surf` is their sum).
+    ///
+    /// ```
+    /// use soft_delaunay::{FaceScores, ScoreOptions};
+    /// let p = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+    /// let mut fs = FaceScores::default();
+    /// fs.compute_geometry(&p, ScoreOptions::DEFAULT)?;
+    /// fs.compute_surface_edges(&[-1.0; 3])?;
+    /// let mut dp = vec![[0.0; 2]; 3];
+    /// // s = s_surf here, so each edge value gets the whole gradient and the points none.
+    /// assert_eq!(fs.backward_edges(&p, &[2.0], &mut dp)?, &[2.0]);
+    /// assert!(dp.iter().flatten().all(|&g| g == 0.0));
+    /// # Ok::<(), soft_delaunay::DelaunayError>(())
+    /// ```
+    pub fn backward_edges(
+        &mut self,
+        points: &[Point],
+        d_s: &[f64],
+        d_points: &mut [Point],
+    ) -> Result<&[f64], DelaunayError> {
         let Some(opts) = self.opts else {
             return Err(DelaunayError::NoForward {
                 method: "FaceScores::backward",
@@ -226,8 +287,6 @@ impl FaceScores {
         let m = self.triangles.len();
         check_len("scores (backward before compute_surface)", m, self.s.len())?;
         check_len("d_s", m, d_s.len())?;
-        let n = points.len();
-        check_len("d_surface", n * n, d_surface.len())?;
         self.d_triag.resize(m, 0.0);
         self.d_surf.resize(m, 0.0);
         face_scores_backward(
@@ -238,10 +297,9 @@ impl FaceScores {
             &mut self.d_triag,
             &mut self.d_surf,
         )?;
-        d_surface.fill(0.0);
-        surface_scores_backward(n, &self.triangles, &self.d_surf, d_surface)?;
         self.inclusion
-            .backward(points, &self.triangles, &self.d_triag, d_points)
+            .backward(points, &self.triangles, &self.d_triag, d_points)?;
+        Ok(&self.d_surf)
     }
 }
 

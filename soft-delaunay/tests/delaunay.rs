@@ -9,6 +9,26 @@ fn points_strategy(n: std::ops::Range<usize>) -> impl Strategy<Value = Vec<Point
         .prop_map(|v| v.into_iter().map(|(x, y)| [x, y]).collect())
 }
 
+/// Each point's `min(k, n − 1)` nearest others by sorting all distances, ties to the lower
+/// index.
+fn full_sort_neighbours(pts: &[Point], k: usize) -> Vec<u32> {
+    let n = pts.len();
+    let kk = k.min(n.saturating_sub(1));
+    let mut out = Vec::new();
+    for i in 0..n {
+        let mut all: Vec<(f64, u32)> = (0..n)
+            .filter(|&j| j != i)
+            .map(|j| {
+                let d = (pts[j][0] - pts[i][0]).powi(2) + (pts[j][1] - pts[i][1]).powi(2);
+                (d, j as u32)
+            })
+            .collect();
+        all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        out.extend(all[..kk].iter().map(|x| x.1));
+    }
+    out
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
 
@@ -100,22 +120,27 @@ proptest! {
             0 => pts,
             s => pts.iter().map(|p| p.map(|v| (v * 2.0 * s as f64).round())).collect(),
         };
-        let n = pts.len();
-        let kk = k.min(n - 1);
-        let got = nearest_neighbours(&pts, k);
-        prop_assert_eq!(got.len(), n * kk);
-        for i in 0..n {
-            let mut all: Vec<(f64, u32)> = (0..n)
-                .filter(|&j| j != i)
-                .map(|j| {
-                    let d = (pts[j][0] - pts[i][0]).powi(2) + (pts[j][1] - pts[i][1]).powi(2);
-                    (d, j as u32)
-                })
-                .collect();
-            all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-            let want: Vec<u32> = all[..kk].iter().map(|x| x.1).collect();
-            prop_assert_eq!(&got[i * kk..(i + 1) * kk], want.as_slice(), "point {}", i);
-        }
+        prop_assert_eq!(nearest_neighbours(&pts, k), full_sort_neighbours(&pts, k));
+    }
+
+    #[test]
+    fn nearest_neighbours_of_large_sets_match_a_full_sort(
+        pts in points_strategy(500..1300),
+        shape in 0u32..6,
+        k in 1usize..14,
+    ) {
+        // Large enough for the grid search: uniform, snapped (ties and duplicates, points on
+        // cell boundaries), clustered in a corner, on a line, on a vertical line, and
+        // most points on one spot.
+        let pts: Vec<Point> = pts.iter().enumerate().map(|(i, p)| match shape {
+            0 => *p,
+            1 => p.map(|v| (v * 8.0).round() / 8.0),
+            2 => p.map(|v| v.powi(5)),
+            3 => [p[0], 0.25],
+            4 => [-0.5, p[1]],
+            _ => if i % 10 == 0 { *p } else { [0.1, 0.2] },
+        }).collect();
+        prop_assert_eq!(nearest_neighbours(&pts, k), full_sort_neighbours(&pts, k));
     }
 
     #[test]
@@ -336,11 +361,67 @@ fn geometry_then_surface_equals_compute_and_reads_only_candidate_edges() {
     assert!(whole.s.iter().any(|&v| v > 0.0) && whole.s.iter().any(|&v| v < 0.0));
     // Surface before geometry, and backward before the surface half, are errors.
     assert!(FaceScores::default().compute_surface(&s, n).is_err());
+    assert!(FaceScores::default().compute_surface_edges(&[]).is_err());
     let mut half = FaceScores::default();
     half.compute_geometry(&p, ScoreOptions::default()).unwrap();
     let d = vec![1.0; half.triangles.len()];
     let (mut dp, mut ds) = (vec![[0.0; 2]; n], vec![0.0; n * n]);
     assert!(half.backward(&p, &d, &mut dp, &mut ds).is_err());
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// S on the candidates' edges gives what the symmetric matrix gives, bit for bit: the
+    /// scores, `∂L/∂points`, and per matrix entry pair the sum of its edges' gradients.
+    #[test]
+    fn surface_on_edges_is_the_symmetric_matrix(
+        pts in points_strategy(3..40),
+        seed in 0u64..1000,
+        flips in proptest::bool::ANY,
+    ) {
+        let n = pts.len();
+        let val = |i: usize, j: usize| {
+            let h = (i.min(j) * 7919 + i.max(j) * 104_729) as u64 ^ seed.wrapping_mul(0x9E37_79B9);
+            ((h % 2001) as f64 - 1000.0) / 400.0
+        };
+        let s: Vec<f64> = (0..n * n).map(|k| val(k / n, k % n)).collect();
+        let opts = ScoreOptions::DEFAULT.with_candidates(if flips {
+            CandidateSet::DelaunayAndFlips
+        } else {
+            CandidateSet::Delaunay
+        });
+        let mut dense = FaceScores::default();
+        dense.compute(&pts, &s, opts).unwrap();
+        let mut edges = FaceScores::default();
+        edges.compute_geometry(&pts, opts).unwrap();
+        let ev: Vec<f64> = edges.triangles.iter()
+            .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
+            .map(|(a, b)| val(a as usize, b as usize))
+            .collect();
+        edges.compute_surface_edges(&ev).unwrap();
+        prop_assert_eq!(&dense.s_surf, &edges.s_surf);
+        prop_assert_eq!(&dense.s, &edges.s);
+        let d: Vec<f64> = (0..dense.s.len()).map(|t| ((t * 37 % 11) as f64 - 5.0) / 3.0).collect();
+        let (mut dp_dense, mut ds) = (vec![[0.0; 2]; n], vec![0.0; n * n]);
+        dense.backward(&pts, &d, &mut dp_dense, &mut ds).unwrap();
+        let mut dp_edges = vec![[0.0; 2]; n];
+        let d_surf = edges.backward_edges(&pts, &d, &mut dp_edges).unwrap().to_vec();
+        prop_assert_eq!(dp_dense, dp_edges);
+        let mut by_pair = vec![0.0; n * n];
+        for (slot, (a, b)) in edges.triangles.iter()
+            .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
+            .enumerate()
+        {
+            let (a, b) = (a.min(b) as usize, a.max(b) as usize);
+            by_pair[a * n + b] += d_surf[slot / 3];
+        }
+        for i in 0..n {
+            for j in i + 1..n {
+                prop_assert_eq!(by_pair[i * n + j], ds[i * n + j] + ds[j * n + i], "pair {} {}", i, j);
+            }
+        }
+    }
 }
 
 proptest! {

@@ -278,6 +278,7 @@ pub fn loss_forward<T: Real>(
     loss_geometry(vertices, cfg, ws)?;
     ws.surface.clear();
     ws.surface.extend(surface.iter().map(|v| v.f64()));
+    ws.scores.compute_surface(&ws.surface, ws.points.len())?;
     loss_render(target, ws)
 }
 
@@ -299,10 +300,8 @@ fn loss_geometry<T: Real>(
     Ok(())
 }
 
-/// The rest of [`loss_forward`], with S in `ws.surface`: surface and face scores, render,
-/// soft IoU.
+/// The rest of [`loss_forward`], after the surface and face scores: render, soft IoU.
 fn loss_render(target: &[f64], ws: &mut Workspace) -> Result<SampleStats, Error> {
-    ws.scores.compute_surface(&ws.surface, ws.points.len())?;
     let faces = ws.scores.triangulation.faces().len();
     ws.raster
         .forward(&ws.points, &ws.scores.triangles, &ws.scores.s)?;
@@ -336,7 +335,7 @@ pub fn loss_backward<T: Real>(
 ) -> Result<(Array2<T>, Array2<T>), Error> {
     let n = ws.points.len();
     let (mut dv, mut ds) = (Array2::zeros((n, 2)), Array2::zeros((n, n)));
-    loss_backward_ws(target, scale, cfg, ws)?;
+    loss_backward_ws(target, scale, cfg, ws, true)?;
     write_dv(ws, dv.view_mut());
     for (v, &d) in ds.iter_mut().zip(&ws.d_surface) {
         *v = T::of(d);
@@ -352,12 +351,14 @@ fn write_dv<T: Real>(ws: &Workspace, mut dv: ArrayViewMut2<T>) {
 }
 
 /// The loss backward into the workspace: raster and score gradients (`d_vr`, `d_vs`) and
-/// `∂L/∂S` (`d_surface`).
+/// in `d_surface` `∂L/∂S`, the `n × n` matrix if `dense`, else `∂L/∂s_surf` per candidate
+/// (the gradient of each of its edges' S, after [`FaceScores::compute_surface_edges`]).
 fn loss_backward_ws(
     target: &[f64],
     scale: f64,
     cfg: &LossConfig,
     ws: &mut Workspace,
+    dense: bool,
 ) -> Result<(), Error> {
     let n = ws.points.len();
     let npix = target.len();
@@ -368,9 +369,17 @@ fn loss_backward_ws(
     ws.raster
         .backward(&ws.d_image, &mut ws.d_vr, &mut ws.d_logits)?;
     ws.d_vs.resize(n, [0.0; 2]);
-    ws.d_surface.resize(n * n, 0.0);
-    ws.scores
-        .backward(&ws.points, &ws.d_logits, &mut ws.d_vs, &mut ws.d_surface)?;
+    if dense {
+        ws.d_surface.resize(n * n, 0.0);
+        ws.scores
+            .backward(&ws.points, &ws.d_logits, &mut ws.d_vs, &mut ws.d_surface)?;
+    } else {
+        let d_surf = ws
+            .scores
+            .backward_edges(&ws.points, &ws.d_logits, &mut ws.d_vs)?;
+        ws.d_surface.clear();
+        ws.d_surface.extend_from_slice(d_surf);
+    }
     if cfg.quality > 0.0 {
         // L_q = λ·mean(1 − f) ⇒ ∂L_q/∂p = −λ/m · ∂f/∂p, times the batch factor −scale.
         let faces = ws.scores.triangulation.faces();
@@ -414,8 +423,13 @@ pub struct StepBuffers<T> {
     /// Activations and gradients of the model.
     pub model: ForwardCache<T>,
     d_vertices: Array2<T>,
+    /// The candidates' distinct edges, where S is evaluated, and for each candidate edge
+    /// (three per candidate) its index among them.
     pairs: Vec<SurfacePair>,
+    slots: Vec<u32>,
+    edge_sort: Vec<(u32, u32, u32)>,
     d_pairs: Vec<T>,
+    d_pair_sums: Vec<f64>,
     /// The image in f64 and its upsampled target.
     src: Vec<f64>,
     target: Vec<f64>,
@@ -431,7 +445,10 @@ impl<T: Real> StepBuffers<T> {
             model: ForwardCache::default(),
             d_vertices: Array2::zeros((0, 2)),
             pairs: Vec::new(),
+            slots: Vec::new(),
+            edge_sort: Vec::new(),
             d_pairs: Vec::new(),
+            d_pair_sums: Vec::new(),
             src: Vec::new(),
             target: Vec::new(),
         })
@@ -473,7 +490,10 @@ pub(crate) fn batch_step_marked<T: Real>(
         model: cache,
         d_vertices,
         pairs,
+        slots,
+        edge_sort,
         d_pairs,
+        d_pair_sums,
         src,
         target,
     } = bufs;
@@ -484,17 +504,25 @@ pub(crate) fn batch_step_marked<T: Real>(
     for (smp, img) in images.iter().enumerate() {
         target_into(img, side, cfg, src, target)?;
         loss_geometry(cache.vertices(smp), cfg, ws)?;
-        candidate_edges(&ws.scores.triangles, smp as u32, pairs);
+        candidate_edges(&ws.scores.triangles, smp as u32, pairs, slots, edge_sort);
+        // S on the candidates' edges only: nothing of size n² per sample. For a symmetric
+        // S this is the dense matrix's arithmetic bit for bit (soft-delaunay's tests), and
+        // each pair's gradient below the sum that its two matrix entries would hold.
         let values = model.surface(params, cache, pairs);
-        scatter_pairs(pairs, values, n, &mut ws.surface);
+        ws.surface.clear();
+        ws.surface
+            .extend(slots.iter().map(|&p| values[p as usize].f64()));
+        ws.scores.compute_surface_edges(&ws.surface)?;
         stats.push(loss_render(target, ws)?);
-        loss_backward_ws(target, scale, cfg, ws)?;
+        loss_backward_ws(target, scale, cfg, ws, false)?;
         write_dv(ws, d_vertices.slice_mut(s![smp * n..(smp + 1) * n, ..]));
+        d_pair_sums.clear();
+        d_pair_sums.resize(pairs.len(), 0.0);
+        for (slot, &p) in slots.iter().enumerate() {
+            d_pair_sums[p as usize] += ws.d_surface[slot / 3];
+        }
         d_pairs.clear();
-        d_pairs.extend(pairs.iter().map(|pr| {
-            let (i, j) = (pr.i as usize, pr.j as usize);
-            T::of(ws.d_surface[i * n + j] + ws.d_surface[j * n + i])
-        }));
+        d_pairs.extend(d_pair_sums.iter().map(|&d| T::of(d)));
         model.surface_backward(params, grads, cache, d_pairs)?;
     }
     model.backward_marked(params, grads, cache, d_vertices.view(), done)
@@ -517,20 +545,35 @@ pub(crate) fn scatter_pairs<T: Real>(
     }
 }
 
-/// The distinct edges `i < j` of `triangles`, as pairs of sample `sample`, sorted.
-pub(crate) fn candidate_edges(triangles: &[[u32; 3]], sample: u32, out: &mut Vec<SurfacePair>) {
-    out.clear();
-    for t in triangles {
-        for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
-            out.push(SurfacePair {
-                sample,
-                i: a.min(b),
-                j: a.max(b),
-            });
+/// The distinct edges `i < j` of `triangles`, as pairs of sample `sample`, sorted; and
+/// `slots[3t + e]`, the index in `out` of edge `e` of triangle `t` (`(t₀, t₁)`, `(t₁, t₂)`,
+/// `(t₂, t₀)`). `scratch` is working space.
+pub(crate) fn candidate_edges(
+    triangles: &[[u32; 3]],
+    sample: u32,
+    out: &mut Vec<SurfacePair>,
+    slots: &mut Vec<u32>,
+    scratch: &mut Vec<(u32, u32, u32)>,
+) {
+    scratch.clear();
+    for (t, f) in triangles.iter().enumerate() {
+        for (e, (a, b)) in [(f[0], f[1]), (f[1], f[2]), (f[2], f[0])]
+            .into_iter()
+            .enumerate()
+        {
+            scratch.push((a.min(b), a.max(b), (3 * t + e) as u32));
         }
     }
-    out.sort_unstable();
-    out.dedup();
+    scratch.sort_unstable();
+    out.clear();
+    slots.clear();
+    slots.resize(scratch.len(), 0);
+    for &(i, j, slot) in scratch.iter() {
+        if out.last().is_none_or(|p| (p.i, p.j) != (i, j)) {
+            out.push(SurfacePair { sample, i, j });
+        }
+        slots[slot as usize] = (out.len() - 1) as u32;
+    }
 }
 
 #[cfg(test)]

@@ -191,7 +191,7 @@ pub fn predict_batch(
         model.surface_full(params, cache);
     }
     let n = model.config.vertices();
-    let mut pairs = Vec::new();
+    let (mut pairs, mut slots, mut scratch) = (Vec::new(), Vec::new(), Vec::new());
     (0..images.len())
         .map(|s| {
             let points: Vec<[f64; 2]> = cache
@@ -204,7 +204,7 @@ pub fn predict_batch(
                 return mesh_from(points, cache.surface(s).iter().map(|&v| v as f64).collect());
             }
             let tri = triangulate(&points)?;
-            candidate_edges(tri.faces(), s as u32, &mut pairs);
+            candidate_edges(tri.faces(), s as u32, &mut pairs, &mut slots, &mut scratch);
             let mut surface = Vec::new();
             scatter_pairs(
                 &pairs,
