@@ -528,23 +528,6 @@ pub(crate) fn batch_step_marked<T: Real>(
     model.backward_marked(params, grads, cache, d_vertices.view(), done)
 }
 
-/// A row-major `n × n` S holding `values` at `pairs` (both orders) and zero elsewhere: all
-/// the surface scores of those pairs' triangles read.
-pub(crate) fn scatter_pairs<T: Real>(
-    pairs: &[SurfacePair],
-    values: &[T],
-    n: usize,
-    out: &mut Vec<f64>,
-) {
-    out.clear();
-    out.resize(n * n, 0.0);
-    for (pr, &v) in pairs.iter().zip(values) {
-        let (i, j) = (pr.i as usize, pr.j as usize);
-        out[i * n + j] = v.f64();
-        out[j * n + i] = v.f64();
-    }
-}
-
 /// The distinct edges `i < j` of `triangles`, as pairs of sample `sample`, sorted; and
 /// `slots[3t + e]`, the index in `out` of edge `e` of triangle `t` (`(t₀, t₁)`, `(t₁, t₂)`,
 /// `(t₂, t₀)`). `scratch` is working space.

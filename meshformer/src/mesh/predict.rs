@@ -4,7 +4,7 @@
 
 use crate::error::Error;
 use crate::io::data::Images;
-use crate::loss::{candidate_edges, scatter_pairs};
+use crate::loss::candidate_edges;
 use crate::model::{ForwardCache, Model};
 use serde::{Deserialize, Serialize};
 use soft_delaunay::{surface_scores, triangulate};
@@ -24,7 +24,9 @@ pub struct PredictedMesh {
     pub all_faces: Vec<[u32; 3]>,
     /// s_surf of every Delaunay face.
     pub s_surf: Vec<f64>,
-    /// The surface matrix, row-major n × n.
+    /// The surface matrix, row-major n × n, where the whole matrix was evaluated
+    /// ([`predict`], [`mesh_from`], [`predict_batch`] with `full_surface`); empty where S was
+    /// evaluated on the Delaunay edges only, which is all `s_surf` reads.
     pub surface: Vec<f64>,
     /// The region of each visible face, from 1; empty when every face is region 1 (the
     /// meshers of one silhouette).
@@ -190,7 +192,6 @@ pub fn predict_batch(
     if full_surface {
         model.surface_full(params, cache);
     }
-    let n = model.config.vertices();
     let (mut pairs, mut slots, mut scratch) = (Vec::new(), Vec::new(), Vec::new());
     (0..images.len())
         .map(|s| {
@@ -205,14 +206,17 @@ pub fn predict_batch(
             }
             let tri = triangulate(&points)?;
             candidate_edges(tri.faces(), s as u32, &mut pairs, &mut slots, &mut scratch);
-            let mut surface = Vec::new();
-            scatter_pairs(
-                &pairs,
-                model.surface(params, cache, &pairs),
-                n,
-                &mut surface,
-            );
-            mesh_with_faces(points, surface, tri.faces().to_vec())
+            let values = model.surface(params, cache, &pairs);
+            // s_surf from the three edges' S: for the symmetric matrix, the sum
+            // `surface_scores` forms, bit for bit, without an n × n matrix per image.
+            let s_surf = slots
+                .chunks_exact(3)
+                .map(|e| {
+                    let v = |k: usize| values[e[k] as usize] as f64;
+                    v(0) + v(1) + v(2)
+                })
+                .collect();
+            mesh_with_scores(points, Vec::new(), tri.faces().to_vec(), s_surf)
         })
         .collect()
 }
@@ -230,6 +234,17 @@ fn mesh_with_faces(
     all_faces: Vec<[u32; 3]>,
 ) -> Result<PredictedMesh, Error> {
     let s_surf = surface_scores(&surface, vertices.len(), &all_faces)?;
+    mesh_with_scores(vertices, surface, all_faces, s_surf)
+}
+
+/// The final mesh given the Delaunay faces and their surface scores: the faces with
+/// `s_surf > 0`.
+fn mesh_with_scores(
+    vertices: Vec<[f64; 2]>,
+    surface: Vec<f64>,
+    all_faces: Vec<[u32; 3]>,
+    s_surf: Vec<f64>,
+) -> Result<PredictedMesh, Error> {
     let faces = all_faces
         .iter()
         .zip(&s_surf)
