@@ -36,6 +36,8 @@ pub(crate) struct KnnScratch {
     /// The `kk` best (distance, index) pairs so far, sorted.
     best: Vec<(f64, u32)>,
     cells: Cells,
+    /// Candidates offered by the last grid search: what its cost follows.
+    offered: usize,
 }
 
 impl KnnScratch {
@@ -72,7 +74,12 @@ impl KnnScratch {
     /// distance is below the distance to every cell not yet searched. `self.cells` must have
     /// been built for `points`.
     fn fill_grid(&mut self, points: &[Point], kk: usize, out: &mut Vec<u32>) {
-        let KnnScratch { best, cells, .. } = self;
+        let KnnScratch {
+            best,
+            cells,
+            offered,
+        } = self;
+        *offered = 0;
         let (gx, gy) = (cells.nx as isize, cells.ny as isize);
         for (i, pi) in points.iter().enumerate() {
             best.clear();
@@ -87,6 +94,7 @@ impl KnnScratch {
                         for &j in &cells.items[cells.start[c] as usize..cells.start[c + 1] as usize]
                         {
                             if j as usize != i {
+                                *offered += 1;
                                 offer(best, (squared_distance(&points[j as usize], pi), j));
                             }
                         }
@@ -298,6 +306,34 @@ mod tests {
             prop_assert!(scratch.cells.build(&pts));
             scratch.fill_grid(&pts, kk, &mut grid);
             prop_assert_eq!(grid, scan);
+        }
+    }
+
+    #[test]
+    fn the_grid_search_offers_about_k_points_each() {
+        // A jittered grid like the model's template, and uniform points: each point is
+        // offered what its own and the next rings hold, about 2.5·K, whatever the set's size.
+        let mut s = 7u64;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for side in [17usize, 33, 65] {
+            let jittered: Vec<Point> = (0..side * side)
+                .map(|i| {
+                    let (r, c) = ((i / side) as f64, (i % side) as f64);
+                    [c + 0.4 * (rnd() - 0.5), r + 0.4 * (rnd() - 0.5)]
+                })
+                .collect();
+            let uniform: Vec<Point> = (0..side * side).map(|_| [rnd(), rnd()]).collect();
+            for (pts, most) in [(jittered, 24.0), (uniform, 28.0)] {
+                let mut scratch = KnnScratch::default();
+                scratch.fill(&pts, 10, &mut Vec::new());
+                let per = scratch.offered as f64 / pts.len() as f64;
+                assert!((10.0..most).contains(&per), "{side}: {per} offers a point");
+            }
         }
     }
 

@@ -15,7 +15,11 @@
 //! - [`FaceScores`]: the whole chain for one point set; [`score_batch`] for many in parallel.
 //!   Its two halves can run apart ([`FaceScores::compute_geometry`], then
 //!   [`FaceScores::compute_surface`]), so a caller whose S is expensive evaluates it only on
-//!   the candidates' edges, the only entries the surface scores read.
+//!   the candidates' edges, the only entries the surface scores read; given as three values
+//!   per candidate ([`FaceScores::compute_surface_edges`], [`FaceScores::backward_edges`]),
+//!   nothing of size `n²` is formed.
+//! - [`nearest_neighbours`]: the K nearest neighbours the inclusion score reads, by a grid
+//!   search whose cost grows with `n·K`.
 //!
 //! It does not render, learn, or know about images. Coordinates are `f64`; "CCW" means a
 //! positive `(b − a) × (c − a)` in the coordinates as given (with a y-down image convention
