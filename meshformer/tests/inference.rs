@@ -28,6 +28,24 @@ fn delaunay_edges_only_equals_the_full_surface_matrix() {
         assert!(a.faces.len() < a.all_faces.len());
     }
     assert!(visible > 0, "the check needs visible faces");
+    // A fit starts from the whole matrix: the lazy prediction has none, and says so.
+    let fit = meshformer::FitConfig::DEFAULT.with_steps(2);
+    let cfg = meshformer::loss::LossConfig::default();
+    let err = meshformer::fit_mesh(&lazy[0], imgs[0], &cfg, fit).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            meshformer::Error::Length {
+                got: 0,
+                expected: 6561,
+                ..
+            }
+        ),
+        "{err}"
+    );
+    assert!(err.to_string().contains("whole matrix"), "{err}");
+    let fitted = meshformer::fit_mesh(&full[0], imgs[0], &cfg, fit).unwrap();
+    assert_eq!(fitted.vertices.len(), 81);
 }
 
 #[test]

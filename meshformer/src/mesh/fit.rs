@@ -56,6 +56,14 @@ pub fn fit_mesh(
         return Ok(mesh.clone());
     }
     let n = mesh.vertices.len();
+    if mesh.surface.len() != n * n {
+        return Err(Error::Length {
+            what: "surface matrix entries",
+            got: mesh.surface.len(),
+            expected: n * n,
+            of: "the fit's start (predict the mesh with its whole matrix: predict, or predict_batch with full_surface)",
+        });
+    }
     let target = target_of(image, crate::io::data::VIEW_SIDE, loss)?;
     let mut ws = Workspace::new(loss)?;
     let limit = 1.0 - 1e-6;
