@@ -273,3 +273,23 @@ fn a_model_files_boundary_smoothing_is_its_meshes_default() {
     s.smooth_boundary = Some(0);
     assert_eq!(mesh(&loaded.model, &s), as_predicted);
 }
+
+#[test]
+fn visible_faces_are_those_whose_surface_score_is_positive() {
+    // A unit square split in two: S = 0 on every pair makes s_surf exactly 0 (not visible),
+    // S = ±1 on the diagonal's triangles' edges shows the one whose edges are all positive.
+    let v = vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+    let none = meshformer::mesh_from(v.clone(), vec![0.0; 16]).unwrap();
+    assert_eq!(none.all_faces.len(), 2);
+    assert!(none.faces.is_empty() && none.s_surf.iter().all(|&s| s == 0.0));
+    let all = meshformer::mesh_from(v.clone(), vec![1.0; 16]).unwrap();
+    assert_eq!(all.faces, all.all_faces);
+    let mut s = vec![-1.0; 16];
+    let keep = all.all_faces[0];
+    for (a, b) in [(keep[0], keep[1]), (keep[1], keep[2]), (keep[2], keep[0])] {
+        s[a as usize * 4 + b as usize] = 1.0;
+        s[b as usize * 4 + a as usize] = 1.0;
+    }
+    let one = meshformer::mesh_from(v, s).unwrap();
+    assert_eq!(one.faces, vec![keep]);
+}
