@@ -157,7 +157,9 @@ struct Cells {
     slack: f64,
     start: Vec<u32>,
     items: Vec<u32>,
+    /// Working space of the counting sort: each point's cell, each cell's next free slot.
     cell_of: Vec<u32>,
+    next: Vec<u32>,
 }
 
 impl Cells {
@@ -199,18 +201,8 @@ impl Cells {
         } else {
             1.0
         };
-        *self = Cells {
-            nx,
-            ny,
-            x0,
-            y0,
-            w,
-            h,
-            slack: 1e-9 * (width + height + x0.abs() + y0.abs()),
-            start: std::mem::take(&mut self.start),
-            items: std::mem::take(&mut self.items),
-            cell_of: std::mem::take(&mut self.cell_of),
-        };
+        (self.nx, self.ny, self.x0, self.y0, self.w, self.h) = (nx, ny, x0, y0, w, h);
+        self.slack = 1e-9 * (width + height + x0.abs() + y0.abs());
         // A counting sort by cell keeps each cell's points in index order.
         self.start.clear();
         self.start.resize(nx * ny + 1, 0);
@@ -226,10 +218,11 @@ impl Cells {
         }
         self.items.clear();
         self.items.resize(n, 0);
-        let mut next = self.start.clone();
+        self.next.clear();
+        self.next.extend_from_slice(&self.start);
         for (j, &c) in self.cell_of.iter().enumerate() {
-            self.items[next[c as usize] as usize] = j as u32;
-            next[c as usize] += 1;
+            self.items[self.next[c as usize] as usize] = j as u32;
+            self.next[c as usize] += 1;
         }
         true
     }
