@@ -137,6 +137,11 @@ pub struct TrainArgs {
     /// (`centred`: the smooth boundary with every centre on its side; with `--render 112`).
     #[arg(long, value_parser = crate::common::choice(&LossTarget::ALL, LossTarget::name), ignore_case = true, default_value_t = shipped().loss.target)]
     target: LossTarget,
+    /// Extra weight of the paper inside the digits' holes (not 4-connected to the frame):
+    /// each such render pixel counts 1 + W times in the soft IoU, so closing a hole costs
+    /// more than spilling onto other paper (0: the plain soft IoU).
+    #[arg(long, default_value_t = shipped().loss.hole_weight, value_parser = non_negative, allow_negative_numbers = true)]
+    hole_weight: f64,
     /// Clip the gradient's global norm (0: off).
     #[arg(long, default_value_t = shipped().clip, value_parser = non_negative, allow_negative_numbers = true)]
     clip: f64,
@@ -227,6 +232,7 @@ fn request(a: &TrainArgs, m: &ArgMatches) -> RunRequest {
     definition.k = when(given("k"), a.k);
     definition.flips = when(given("flips"), a.flips);
     definition.quality = when(given("quality"), a.quality);
+    definition.hole_weight = when(given("hole_weight"), a.hole_weight);
     definition.target = when(given("target"), a.target);
     definition.clip = when(given("clip"), a.clip);
     let mut length = RunLength::default();

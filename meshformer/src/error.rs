@@ -121,6 +121,16 @@ pub enum Error {
     /// An architecture that cannot be built, naming the field.
     #[error("{0}")]
     Architecture(String),
+    /// A setting outside its range.
+    #[error("{what} is {got}, expected {expected}")]
+    InvalidValue {
+        /// The setting ("hole_weight").
+        what: &'static str,
+        /// Its value.
+        got: f64,
+        /// What it must be.
+        expected: &'static str,
+    },
     /// Something that must hold at least one item holds none (a batch, a training set) or
     /// a count that must be at least 1 is 0.
     #[error("empty {0}: at least one is needed")]

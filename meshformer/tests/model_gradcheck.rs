@@ -4,7 +4,7 @@
 
 use meshformer::loss::{
     LossConfig, LossTarget, StepBuffers, Workspace, batch_step, loss_forward, sample_step,
-    target_of,
+    target_of, weight_of,
 };
 use meshformer::{Model, ModelConfig};
 
@@ -28,7 +28,16 @@ fn loss(
     ws: &mut Workspace,
 ) -> f64 {
     let (out, _) = model.forward(p, image).unwrap();
-    let s = loss_forward(out.vertices.view(), out.surface.view(), target, cfg, ws).unwrap();
+    let weight = weight_of(image, 28, cfg).unwrap();
+    let s = loss_forward(
+        out.vertices.view(),
+        out.surface.view(),
+        target,
+        &weight,
+        cfg,
+        ws,
+    )
+    .unwrap();
     1.0 - s.iou + cfg.quality * (1.0 - s.shape)
 }
 
@@ -41,14 +50,28 @@ fn every_parameter_tensor_matches_finite_differences() {
 /// binary-target runs train: the step thresholds its own target, as the check's does.
 #[test]
 fn every_parameter_tensor_matches_finite_differences_against_the_ink_target() {
-    every_tensor_matches_in(ModelConfig::tiny(), LossTarget::Binary, 5e-3, 56);
+    every_tensor_matches_in(ModelConfig::tiny(), LossTarget::Binary, 5e-3, 56, 0.0);
+}
+
+/// The same check against the pixels target with the ring's hole weighted (the soft IoU
+/// counting each hole pixel four times), at the sharper render, as such runs train.
+#[test]
+fn every_parameter_tensor_matches_finite_differences_with_the_hole_weighted_pixels_target() {
+    let image = digit_like_image();
+    let cfg = LossConfig {
+        hole_weight: 3.0,
+        ..LossConfig::default()
+    };
+    let w = weight_of(&image, 28, &cfg).unwrap();
+    assert!(w.contains(&4.0) && w.contains(&1.0), "the ring has a hole");
+    every_tensor_matches_in(ModelConfig::tiny(), LossTarget::Pixels, 5e-3, 56, 3.0);
 }
 
 /// The same check against the centred target rendered at 112 × 112 from the 28 view (four
 /// times the view, where each pixel's middle is its own ink), as the centred runs train.
 #[test]
 fn every_parameter_tensor_matches_finite_differences_against_the_centred_target_at_112() {
-    every_tensor_matches_in(ModelConfig::tiny(), LossTarget::Centred, 1e-2, 112);
+    every_tensor_matches_in(ModelConfig::tiny(), LossTarget::Centred, 1e-2, 112, 0.0);
 }
 
 /// The same check on a 17 × 17 template (289 vertices) with a 5 × 5 attention window in
@@ -77,10 +100,17 @@ fn every_tensor_matches(config: ModelConfig) {
         LossTarget::Grey,
         LossConfig::default().sigma,
         render,
+        0.0,
     );
 }
 
-fn every_tensor_matches_in(mut config: ModelConfig, target: LossTarget, sigma: f64, render: usize) {
+fn every_tensor_matches_in(
+    mut config: ModelConfig,
+    target: LossTarget,
+    sigma: f64,
+    render: usize,
+    hole_weight: f64,
+) {
     // Start with faces visible so every path carries gradient.
     config.surf_bias = 1.0;
     let model = Model::new(config);
@@ -98,6 +128,7 @@ fn every_tensor_matches_in(mut config: ModelConfig, target: LossTarget, sigma: f
         render,
         target,
         sigma,
+        hole_weight,
         ..LossConfig::default()
     };
     let target = target_of(&image, 28, &cfg).unwrap();
@@ -196,6 +227,7 @@ fn a_batch_equals_its_samples_one_by_one() {
             out.vertices.view(),
             out.surface.view(),
             &target,
+            &[],
             &cfg,
             &mut ws,
         )

@@ -42,4 +42,5 @@ def train(out: str, mode: str, preset: Optional[str] = None, steps: Optional[int
           threads: Optional[int] = None, data: Optional[str] = None,
           view: Optional[int] = None, warmup: Optional[int] = None,
           quality: Optional[float] = None, sigma: Optional[float] = None,
-          target: Optional[str] = None, render: Optional[int] = None) -> dict: ...
+          target: Optional[str] = None, render: Optional[int] = None,
+          hole_weight: Optional[float] = None) -> dict: ...

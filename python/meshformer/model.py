@@ -40,7 +40,8 @@ def train(out: str | os.PathLike, *, resume: bool = False, force: bool = False,
           minutes: float | None = None, stop_after: int | None = None,
           threads: int | None = None, data: str | os.PathLike | None = None,
           warmup: int | None = None, quality: float | None = None, sigma: float | None = None,
-          target: str | None = None, render: int | None = None) -> dict:
+          target: str | None = None, render: int | None = None,
+          hole_weight: float | None = None) -> dict:
     """Trains (or resumes) a run in directory ``out`` exactly as ``meshformer train`` does:
     ``checkpoint.safetensors``, ``metrics.jsonl`` and ``curve.png`` are written there; a
     directory that holds a run is refused unless ``resume`` (continue it exactly; a changed
@@ -50,7 +51,8 @@ def train(out: str | os.PathLike, *, resume: bool = False, force: bool = False,
     "already_complete", "step": int, "checkpoint": str | None}``. ``view`` is the side the
     encoder reads the 28 × 28 view at: 28, or 56 (upsampled); ``render`` the side the loss
     renders at (twice the view unless given). ``warmup``, ``quality`` (λ), ``sigma`` (γ_d)
-    and ``target`` (``"grey"``, ``"binary"``, ``"pixels"`` or ``"centred"``) are the flags
+    ``target`` (``"grey"``, ``"binary"``, ``"pixels"`` or ``"centred"``) and
+    ``hole_weight`` (the extra weight of paper inside the digits' holes, ≥ 0) are the flags
     of the same names."""
     if view is not None and view not in (28, 56):
         raise ValueError(f"view must be None, 28 or 56, not {view!r}")
@@ -64,4 +66,4 @@ def train(out: str | os.PathLike, *, resume: bool = False, force: bool = False,
                        window, None if init_from is None else os.fspath(init_from), eval_every,
                        eval_n, checkpoint_every, minutes, stop_after, threads,
                        None if data is None else os.fspath(data), view, warmup, quality, sigma,
-                       target, render)
+                       target, render, hole_weight)

@@ -74,6 +74,14 @@ pub enum RasterError {
         /// Actual length.
         got: usize,
     },
+    /// A pixel weight of a weighted soft IoU is negative or not finite.
+    #[error("weight {index} is {value}, expected a finite number at least 0")]
+    InvalidWeight {
+        /// Pixel index.
+        index: usize,
+        /// Its value.
+        value: f64,
+    },
     /// `backward` was called before any `forward`.
     #[error("backward called before forward")]
     NoForward,

@@ -4,6 +4,10 @@
 //! `1 − (1/B) Σ_b IoU_b` (the mean of per-image IoUs, not a pooled IoU). With `U` the
 //! smoothed union and `X` the intersection,
 //! `∂IoU/∂P_i = (T_i·U − X·(1 − T_i)) / U²`.
+//!
+//! The weighted form gives pixel `i` the weight `W_i ≥ 0` in both sums,
+//! `IoU_W = Σ W·P·T / (Σ W·(P + T − P·T) + 1e-6)`, and its gradient is the same formula
+//! times `W_i`; all weights 1 is the plain IoU bit for bit.
 
 use crate::error::RasterError;
 
@@ -30,18 +34,61 @@ pub const IOU_EPS: f64 = 1e-6;
 /// ```
 pub fn soft_iou(pred: &[f64], target: &[f64]) -> Result<f64, RasterError> {
     check(pred, target)?;
-    let (x, u) = inter_union(pred, target);
+    let (x, u) = inter_union(pred, target, ones());
     Ok(x / u)
 }
 
-fn inter_union(pred: &[f64], target: &[f64]) -> (f64, f64) {
+/// Soft IoU with a weight per pixel (see the module docs): a pixel of weight `w` counts as
+/// `w` pixels in the intersection and the union.
+///
+/// ```
+/// use soft_raster::{soft_iou, soft_iou_weighted};
+/// let (p, t) = ([1.0, 0.5, 1.0], [1.0, 1.0, 0.0]);
+/// // Covering the third pixel, paper, costs three times as much with weight 3.
+/// let iou = soft_iou_weighted(&p, &t, &[1.0, 1.0, 3.0])?;
+/// assert!((iou - 1.5 / 5.0).abs() < 1e-6);
+/// assert_eq!(soft_iou_weighted(&p, &t, &[1.0; 3])?, soft_iou(&p, &t)?);
+/// assert!(soft_iou_weighted(&p, &t, &[1.0, -1.0, 1.0]).is_err());
+/// # Ok::<(), soft_raster::RasterError>(())
+/// ```
+pub fn soft_iou_weighted(pred: &[f64], target: &[f64], weight: &[f64]) -> Result<f64, RasterError> {
+    check(pred, target)?;
+    check_weights(pred, weight)?;
+    let (x, u) = inter_union(pred, target, weight.iter().copied());
+    Ok(x / u)
+}
+
+/// Weight 1 for every pixel: `1·v` is `v` exactly, so the weighted arithmetic with these
+/// is the plain one.
+fn ones() -> std::iter::Repeat<f64> {
+    std::iter::repeat(1.0)
+}
+
+fn inter_union(pred: &[f64], target: &[f64], weight: impl Iterator<Item = f64>) -> (f64, f64) {
     let mut x = 0.0;
     let mut u = 0.0;
-    for (&p, &t) in pred.iter().zip(target) {
-        x += p * t;
-        u += p + t - p * t;
+    for ((&p, &t), w) in pred.iter().zip(target).zip(weight) {
+        x += w * (p * t);
+        u += w * (p + t - p * t);
     }
     (x, u + IOU_EPS)
+}
+
+fn check_weights(pred: &[f64], weight: &[f64]) -> Result<(), RasterError> {
+    if weight.len() != pred.len() {
+        return Err(RasterError::LengthMismatch {
+            what: "weight",
+            expected: pred.len(),
+            got: weight.len(),
+        });
+    }
+    match weight.iter().position(|w| !(w.is_finite() && *w >= 0.0)) {
+        Some(index) => Err(RasterError::InvalidWeight {
+            index,
+            value: weight[index],
+        }),
+        None => Ok(()),
+    }
 }
 
 fn check(pred: &[f64], target: &[f64]) -> Result<(), RasterError> {
@@ -77,6 +124,42 @@ pub fn soft_iou_backward(
     d_pred: &mut [f64],
 ) -> Result<f64, RasterError> {
     check(pred, target)?;
+    backward(pred, target, ones(), scale, d_pred)
+}
+
+/// [`soft_iou_weighted`] and its gradient: writes `scale · ∂IoU_W/∂pred` into `d_pred` and
+/// returns the weighted IoU.
+///
+/// ```
+/// use soft_raster::{soft_iou_weighted, soft_iou_weighted_backward};
+/// let (p, t, w) = ([0.8, 0.3, 0.1], [1.0, 0.0, 1.0], [1.0, 4.0, 0.5]);
+/// let mut d = [0.0; 3];
+/// let iou = soft_iou_weighted_backward(&p, &t, &w, 1.0, &mut d)?;
+/// assert_eq!(iou, soft_iou_weighted(&p, &t, &w)?);
+/// let e = 1e-7;
+/// let f = |p1: f64| soft_iou_weighted(&[0.8, p1, 0.1], &t, &w).unwrap();
+/// assert!(((f(0.3 + e) - f(0.3 - e)) / (2.0 * e) - d[1]).abs() < 1e-6);
+/// # Ok::<(), soft_raster::RasterError>(())
+/// ```
+pub fn soft_iou_weighted_backward(
+    pred: &[f64],
+    target: &[f64],
+    weight: &[f64],
+    scale: f64,
+    d_pred: &mut [f64],
+) -> Result<f64, RasterError> {
+    check(pred, target)?;
+    check_weights(pred, weight)?;
+    backward(pred, target, weight.iter().copied(), scale, d_pred)
+}
+
+fn backward(
+    pred: &[f64],
+    target: &[f64],
+    weight: impl Iterator<Item = f64> + Clone,
+    scale: f64,
+    d_pred: &mut [f64],
+) -> Result<f64, RasterError> {
     if d_pred.len() != pred.len() {
         return Err(RasterError::LengthMismatch {
             what: "d_pred",
@@ -84,10 +167,10 @@ pub fn soft_iou_backward(
             got: d_pred.len(),
         });
     }
-    let (x, u) = inter_union(pred, target);
+    let (x, u) = inter_union(pred, target, weight.clone());
     let inv_u2 = scale / (u * u);
-    for ((d, &t), _) in d_pred.iter_mut().zip(target).zip(pred) {
-        *d = (t * u - x * (1.0 - t)) * inv_u2;
+    for ((d, &t), w) in d_pred.iter_mut().zip(target).zip(weight) {
+        *d = w * ((t * u - x * (1.0 - t)) * inv_u2);
     }
     Ok(x / u)
 }

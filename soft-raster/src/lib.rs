@@ -59,7 +59,10 @@ mod soft;
 
 pub use error::RasterError;
 pub use hard::{face_coverage, hard_coverage, hard_mask};
-pub use iou::{IOU_EPS, resample_bilinear, resample_bilinear_into, soft_iou, soft_iou_backward};
+pub use iou::{
+    IOU_EPS, resample_bilinear, resample_bilinear_into, soft_iou, soft_iou_backward,
+    soft_iou_weighted, soft_iou_weighted_backward,
+};
 pub use logistic::sigmoid;
 pub use picture::{Rgba, Style, draw_mesh};
 pub use soft::{

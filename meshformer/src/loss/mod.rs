@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 use soft_delaunay::{CandidateSet, FaceScores, ScoreOptions};
 use soft_raster::{
     DistanceMode, SoftOptions, SoftRaster, resample_bilinear_into, soft_iou_backward,
+    soft_iou_weighted_backward,
 };
 
 /// Geometry settings of the loss.
@@ -37,6 +38,15 @@ pub struct LossConfig {
     /// What the render is compared with: the input's grey values or its ink.
     #[serde(default)]
     pub target: LossTarget,
+    /// Extra weight `h` of the paper inside the digit's holes: each render pixel whose
+    /// input pixel is paper not 4-connected to the frame counts `1 + h` times in the soft
+    /// IoU (see [`weight_of`]); 0, the default, is the plain soft IoU.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub hole_weight: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// What the soft render is compared with, at the render size.
@@ -102,11 +112,35 @@ impl Default for LossConfig {
             flips: false,
             quality: 0.0,
             target: LossTarget::Grey,
+            hole_weight: 0.0,
         }
     }
 }
 
 impl LossConfig {
+    /// Refuses, naming it, a weight that is negative or not finite (the quality term's
+    /// λ, the hole weight).
+    ///
+    /// ```
+    /// use meshformer::loss::LossConfig;
+    /// let mut cfg = LossConfig::default();
+    /// assert!(cfg.validate().is_ok());
+    /// cfg.hole_weight = f64::NAN;
+    /// assert!(cfg.validate().unwrap_err().to_string().starts_with("hole_weight is NaN"));
+    /// ```
+    pub fn validate(&self) -> Result<(), Error> {
+        for (what, got) in [("quality", self.quality), ("hole_weight", self.hole_weight)] {
+            if !(got.is_finite() && got >= 0.0) {
+                return Err(Error::InvalidValue {
+                    what,
+                    got,
+                    expected: "a finite number at least 0",
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// The rasterizer options.
     pub fn raster(&self) -> SoftOptions {
         SoftOptions::DEFAULT
@@ -266,12 +300,105 @@ fn target_into(
     Ok(())
 }
 
-/// Loss forward of one sample given the model output (vertices n × 2, S n × n): returns its
-/// stats; the render and scores stay in `ws` for [`loss_backward`].
+/// The soft IoU's pixel weights of an image under `cfg` at the render size: `1 +
+/// cfg.hole_weight` where the render pixel lies in a hole pixel of the input (a pixel below
+/// [`INK_LEVEL`] not 4-connected to the frame through such pixels: paper enclosed by
+/// 8-connected ink, as evaluation counts holes), else 1; empty when `cfg.hole_weight` is 0
+/// (the plain IoU). Covering a hole costs more than covering other paper, so a model that
+/// closes holes pays for it in proportion.
+///
+/// ```
+/// use meshformer::loss::{LossConfig, weight_of};
+/// // A ring: ink on the border of a 5 × 5 square, its middle pixel paper (a hole).
+/// let mut image = vec![0.0f32; 28 * 28];
+/// for r in 10..15 {
+///     for c in 10..15 {
+///         image[r * 28 + c] = if (r, c) == (12, 12) { 0.0 } else { 1.0 };
+///     }
+/// }
+/// let mut cfg = LossConfig::default();
+/// assert!(weight_of(&image, 28, &cfg)?.is_empty());
+/// cfg.hole_weight = 3.0;
+/// let w = weight_of(&image, 28, &cfg)?;
+/// // The hole's pixel covers render pixels 24..26 in both axes at 56.
+/// let heavy: Vec<usize> = (0..56 * 56).filter(|&k| w[k] == 4.0).collect();
+/// assert_eq!(heavy, [24 * 56 + 24, 24 * 56 + 25, 25 * 56 + 24, 25 * 56 + 25]);
+/// assert!(w.iter().all(|&v| v == 1.0 || v == 4.0));
+/// # Ok::<(), meshformer::Error>(())
+/// ```
+pub fn weight_of(image: &[f32], side: usize, cfg: &LossConfig) -> Result<Vec<f64>, Error> {
+    let (mut seen, mut out) = (Vec::new(), Vec::new());
+    weight_into(image, side, cfg, &mut seen, &mut out)?;
+    Ok(out)
+}
+
+/// [`weight_of`] into reused buffers (`seen` marks the paper reached from the frame).
+fn weight_into(
+    image: &[f32],
+    side: usize,
+    cfg: &LossConfig,
+    seen: &mut Vec<u32>,
+    out: &mut Vec<f64>,
+) -> Result<(), Error> {
+    out.clear();
+    if cfg.hole_weight == 0.0 {
+        return Ok(());
+    }
+    cfg.validate()?;
+    if image.len() != side * side {
+        return Err(Error::Length {
+            what: "image pixels",
+            got: image.len(),
+            expected: side * side,
+            of: "the model's view",
+        });
+    }
+    // Flood the paper from the frame, 4-connected; `seen` doubles as the stack (indices
+    // pushed once each, so it never holds more than the image).
+    let paper = |k: usize| (image[k] as f64) < INK_LEVEL;
+    let mut reached = vec![false; side * side];
+    seen.clear();
+    for k in 0..side * side {
+        let (r, c) = (k / side, k % side);
+        let edge = r == 0 || c == 0 || r + 1 == side || c + 1 == side;
+        if edge && paper(k) {
+            reached[k] = true;
+            seen.push(k as u32);
+        }
+    }
+    while let Some(k) = seen.pop() {
+        let (k, r, c) = (k as usize, k as usize / side, k as usize % side);
+        let next = [
+            (r > 0).then(|| k - side),
+            (r + 1 < side).then(|| k + side),
+            (c > 0).then(|| k - 1),
+            (c + 1 < side).then(|| k + 1),
+        ];
+        for m in next.into_iter().flatten() {
+            if !reached[m] && paper(m) {
+                reached[m] = true;
+                seen.push(m as u32);
+            }
+        }
+    }
+    let render = cfg.render;
+    let heavy = 1.0 + cfg.hole_weight;
+    out.extend((0..render * render).map(|k| {
+        let (r, c) = (k / render * side / render, k % render * side / render);
+        let m = r * side + c;
+        if paper(m) && !reached[m] { heavy } else { 1.0 }
+    }));
+    Ok(())
+}
+
+/// Loss forward of one sample given the model output (vertices n × 2, S n × n) against
+/// `target` with the pixel weights `weight` ([`weight_of`]; empty: the plain soft IoU):
+/// returns its stats; the render and scores stay in `ws` for [`loss_backward`].
 pub fn loss_forward<T: Real>(
     vertices: ArrayView2<T>,
     surface: ArrayView2<T>,
     target: &[f64],
+    weight: &[f64],
     cfg: &LossConfig,
     ws: &mut Workspace,
 ) -> Result<SampleStats, Error> {
@@ -279,7 +406,7 @@ pub fn loss_forward<T: Real>(
     ws.surface.clear();
     ws.surface.extend(surface.iter().map(|v| v.f64()));
     ws.scores.compute_surface(&ws.surface, ws.points.len())?;
-    loss_render(target, ws)
+    loss_render(target, weight, ws)
 }
 
 /// The part of [`loss_forward`] that needs only the vertices: triangulation, candidates
@@ -300,12 +427,17 @@ fn loss_geometry<T: Real>(
     Ok(())
 }
 
-/// The rest of [`loss_forward`], after the surface and face scores: render, soft IoU.
-fn loss_render(target: &[f64], ws: &mut Workspace) -> Result<SampleStats, Error> {
+/// The rest of [`loss_forward`], after the surface and face scores: render, soft IoU
+/// (weighted unless `weight` is empty).
+fn loss_render(target: &[f64], weight: &[f64], ws: &mut Workspace) -> Result<SampleStats, Error> {
     let faces = ws.scores.triangulation.faces().len();
     ws.raster
         .forward(&ws.points, &ws.scores.triangles, &ws.scores.s)?;
-    let iou = soft_raster::soft_iou(ws.raster.image(), target)?;
+    let iou = if weight.is_empty() {
+        soft_raster::soft_iou(ws.raster.image(), target)?
+    } else {
+        soft_raster::soft_iou_weighted(ws.raster.image(), target, weight)?
+    };
     let visible = ws.scores.s[..faces].iter().filter(|&&s| s > 0.0).count();
     let shape = ws
         .scores
@@ -329,13 +461,14 @@ fn loss_render(target: &[f64], ws: &mut Workspace) -> Result<SampleStats, Error>
 /// `∂L/∂S` (n × n).
 pub fn loss_backward<T: Real>(
     target: &[f64],
+    weight: &[f64],
     scale: f64,
     cfg: &LossConfig,
     ws: &mut Workspace,
 ) -> Result<(Array2<T>, Array2<T>), Error> {
     let n = ws.points.len();
     let (mut dv, mut ds) = (Array2::zeros((n, 2)), Array2::zeros((n, n)));
-    loss_backward_ws(target, scale, cfg, ws, true)?;
+    loss_backward_ws(target, weight, scale, cfg, ws, true)?;
     write_dv(ws, dv.view_mut());
     for (v, &d) in ds.iter_mut().zip(&ws.d_surface) {
         *v = T::of(d);
@@ -355,6 +488,7 @@ fn write_dv<T: Real>(ws: &Workspace, mut dv: ArrayViewMut2<T>) {
 /// (the gradient of each of its edges' S, after [`FaceScores::compute_surface_edges`]).
 fn loss_backward_ws(
     target: &[f64],
+    weight: &[f64],
     scale: f64,
     cfg: &LossConfig,
     ws: &mut Workspace,
@@ -363,7 +497,11 @@ fn loss_backward_ws(
     let n = ws.points.len();
     let npix = target.len();
     ws.d_image.resize(npix, 0.0);
-    soft_iou_backward(ws.raster.image(), target, scale, &mut ws.d_image)?;
+    if weight.is_empty() {
+        soft_iou_backward(ws.raster.image(), target, scale, &mut ws.d_image)?;
+    } else {
+        soft_iou_weighted_backward(ws.raster.image(), target, weight, scale, &mut ws.d_image)?;
+    }
     ws.d_vr.resize(n, [0.0; 2]);
     ws.d_logits.resize(ws.scores.triangles.len(), 0.0);
     ws.raster
@@ -430,9 +568,11 @@ pub struct StepBuffers<T> {
     edge_sort: Vec<(u32, u32, u32)>,
     d_pairs: Vec<T>,
     d_pair_sums: Vec<f64>,
-    /// The image in f64 and its upsampled target.
+    /// The image in f64, its upsampled target, its pixel weights and the flood's stack.
     src: Vec<f64>,
     target: Vec<f64>,
+    weight: Vec<f64>,
+    flood: Vec<u32>,
 }
 
 impl<T: Real> StepBuffers<T> {
@@ -451,6 +591,8 @@ impl<T: Real> StepBuffers<T> {
             d_pair_sums: Vec::new(),
             src: Vec::new(),
             target: Vec::new(),
+            weight: Vec::new(),
+            flood: Vec::new(),
         })
     }
 }
@@ -496,6 +638,8 @@ pub(crate) fn batch_step_marked<T: Real>(
         d_pair_sums,
         src,
         target,
+        weight,
+        flood,
     } = bufs;
     let cfg = &*cfg;
     model.forward_into(params, images, cache)?;
@@ -503,6 +647,7 @@ pub(crate) fn batch_step_marked<T: Real>(
     ensure(d_vertices, images.len() * n, 2);
     for (smp, img) in images.iter().enumerate() {
         target_into(img, side, cfg, src, target)?;
+        weight_into(img, side, cfg, flood, weight)?;
         loss_geometry(cache.vertices(smp), cfg, ws)?;
         candidate_edges(&ws.scores.triangles, smp as u32, pairs, slots, edge_sort);
         // S on the candidates' edges only: nothing of size n² per sample. For a symmetric
@@ -513,8 +658,8 @@ pub(crate) fn batch_step_marked<T: Real>(
         ws.surface
             .extend(slots.iter().map(|&p| values[p as usize].f64()));
         ws.scores.compute_surface_edges(&ws.surface)?;
-        stats.push(loss_render(target, ws)?);
-        loss_backward_ws(target, scale, cfg, ws, false)?;
+        stats.push(loss_render(target, weight, ws)?);
+        loss_backward_ws(target, weight, scale, cfg, ws, false)?;
         write_dv(ws, d_vertices.slice_mut(s![smp * n..(smp + 1) * n, ..]));
         d_pair_sums.clear();
         d_pair_sums.resize(pairs.len(), 0.0);
@@ -654,6 +799,7 @@ mod tests {
             flips: true,
             quality: 0.0,
             target: LossTarget::Binary,
+            hole_weight: 0.0,
         };
         let r = cfg.raster();
         assert_eq!(
@@ -700,7 +846,7 @@ mod tests {
         // the count is of s > 0) and c = 1 shows every face whose s_triag is positive.
         for c in [0.0, 1.0, -1.0] {
             let s = Array2::from_elem((81, 81), c);
-            let st = loss_forward(v.view(), s.view(), &target, &cfg, &mut ws).unwrap();
+            let st = loss_forward(v.view(), s.view(), &target, &[], &cfg, &mut ws).unwrap();
             let faces = ws.scores().triangulation.faces().len();
             assert_eq!(st.faces, faces);
             assert!(faces > 100, "{faces} faces");
@@ -716,5 +862,100 @@ mod tests {
             assert_eq!(st.iou, iou);
             assert!(st.pairs > 0);
         }
+    }
+
+    proptest::proptest! {
+        /// The heavy pixels of `weight_of` are the image's holes, counted independently:
+        /// their 4-connected pieces are as many as `mesh-metrics` counts holes, and inking
+        /// them leaves an image with no hole. At twice the side
+        /// each input pixel's weight covers its 2 × 2 render pixels.
+        #[test]
+        fn the_weighted_pixels_are_the_images_holes(
+            bits in proptest::collection::vec(proptest::prelude::any::<u8>(), 28 * 28),
+            density in 1u8..5,
+        ) {
+            let image: Vec<f32> = bits.iter().map(|&b| f32::from(b % 8 < density)).collect();
+            let cfg = LossConfig { render: 28, hole_weight: 2.5, ..LossConfig::default() };
+            let w = weight_of(&image, 28, &cfg).unwrap();
+            let ink: Vec<bool> = image.iter().map(|&v| v >= 0.5).collect();
+            let heavy: Vec<bool> = w.iter().map(|&v| v == 3.5).collect();
+            proptest::prop_assert!(w.iter().all(|&v| v == 1.0 || v == 3.5));
+            proptest::prop_assert!(heavy.iter().zip(&ink).all(|(&h, &i)| !(h && i)));
+            let topo = mesh_metrics::binary_image_topology(&ink, 28, 28).unwrap();
+            let filled: Vec<bool> = ink.iter().zip(&heavy).map(|(&i, &h)| i || h).collect();
+            let after = mesh_metrics::binary_image_topology(&filled, 28, 28).unwrap();
+            // (A component inside a hole joins the one round it.)
+            proptest::prop_assert_eq!(after.holes, 0);
+            proptest::prop_assert!(after.components <= topo.components);
+            let mut seen = vec![false; 28 * 28];
+            let mut pieces = 0i64;
+            for k in 0..28 * 28 {
+                if !heavy[k] || seen[k] {
+                    continue;
+                }
+                pieces += 1;
+                let mut stack = vec![k];
+                seen[k] = true;
+                while let Some(m) = stack.pop() {
+                    let (r, c) = (m / 28, m % 28);
+                    for (dr, dc) in [(0i64, 1i64), (0, -1), (1, 0), (-1, 0)] {
+                        let (rr, cc) = (r as i64 + dr, c as i64 + dc);
+                        if (0..28).contains(&rr) && (0..28).contains(&cc) {
+                            let q = (rr * 28 + cc) as usize;
+                            if heavy[q] && !seen[q] {
+                                seen[q] = true;
+                                stack.push(q);
+                            }
+                        }
+                    }
+                }
+            }
+            proptest::prop_assert_eq!(pieces, topo.holes);
+            let at56 = weight_of(&image, 28, &LossConfig { render: 56, ..cfg }).unwrap();
+            for (k, &v) in at56.iter().enumerate() {
+                proptest::prop_assert_eq!(v, w[k / 56 / 2 * 28 + k % 56 / 2]);
+            }
+        }
+    }
+
+    #[test]
+    fn a_weight_that_is_negative_or_not_finite_is_refused_by_name() {
+        let image = vec![0.0f32; 28 * 28];
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            let cfg = LossConfig {
+                hole_weight: bad,
+                ..LossConfig::default()
+            };
+            let e = weight_of(&image, 28, &cfg).unwrap_err();
+            assert!(
+                matches!(
+                    e,
+                    Error::InvalidValue {
+                        what: "hole_weight",
+                        ..
+                    }
+                ),
+                "{e}"
+            );
+            let cfg = LossConfig {
+                quality: bad,
+                ..LossConfig::default()
+            };
+            assert!(matches!(
+                cfg.validate(),
+                Err(Error::InvalidValue {
+                    what: "quality",
+                    ..
+                })
+            ));
+        }
+        let cfg = LossConfig {
+            hole_weight: 1.0,
+            ..LossConfig::default()
+        };
+        assert!(matches!(
+            weight_of(&image[1..], 28, &cfg),
+            Err(Error::Length { .. })
+        ));
     }
 }

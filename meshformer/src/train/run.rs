@@ -103,6 +103,8 @@ pub struct RunDefinition {
     pub quality: Option<f64>,
     /// What the render is compared with.
     pub target: Option<LossTarget>,
+    /// Extra weight of the paper inside the digits' holes in the soft IoU.
+    pub hole_weight: Option<f64>,
     /// Clip of the gradient's global norm (0: off).
     pub clip: Option<f64>,
 }
@@ -257,6 +259,7 @@ impl RunRequest {
             field("flips", d.flips, c.loss.flips),
             field("quality", d.quality, c.loss.quality),
             field("target", d.target.map(|t| t.name()), c.loss.target.name()),
+            field("hole_weight", d.hole_weight, c.loss.hole_weight),
             field("clip", d.clip, c.clip),
             field("surf_bias", d.surf_bias, c.model.surf_bias),
             field(
@@ -351,6 +354,7 @@ impl RunRequest {
         cfg.loss.flips = d.flips.unwrap_or(shipped.loss.flips);
         cfg.loss.quality = d.quality.unwrap_or(shipped.loss.quality);
         cfg.loss.target = d.target.unwrap_or(shipped.loss.target);
+        cfg.loss.hole_weight = d.hole_weight.unwrap_or(shipped.loss.hole_weight);
         cfg.loss.render = d.render.unwrap_or(shipped.loss.render);
         cfg.data = Some(self.data_source());
         cfg.init_from = d.init_from.as_ref().map(|p| p.display().to_string());
@@ -712,6 +716,7 @@ impl Run {
             None => {
                 let cfg = req.config(train.count, &mut notices);
                 checkpoint::validate_config(&cfg.model).map_err(Error::Architecture)?;
+                cfg.loss.validate()?;
                 let t = match &req.definition.init_from {
                     None => Trainer::new(cfg)?,
                     Some(path) => Trainer::warm_start(cfg, &checkpoint::load(path)?, path)?,
