@@ -54,6 +54,7 @@ mod flips;
 mod ink;
 mod mesh;
 mod options;
+mod pixel;
 mod regions;
 mod simplify;
 mod trace;
@@ -65,6 +66,7 @@ pub use flips::{flip_for_quality, flip_within_regions, shape_signed};
 pub use ink::{Threshold, drop_specks, ink_mask, otsu_level};
 pub use mesh::{DroppedRing, ImageMesh, contours, mesh_image};
 pub use options::MeshOptions;
+pub use pixel::Pixel;
 pub use regions::{LabelMesh, RegionTopology, label_topology, mesh_labels};
 
 /// A point `[x, y]` in the pixel frame.

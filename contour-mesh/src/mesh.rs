@@ -4,7 +4,7 @@ use crate::error::{ContourError, validate_image, validate_size};
 use crate::options::MeshOptions;
 use crate::simplify::{mismatched_centres, orient, reduce_to_budget, simplify_exact};
 use crate::trace::{InkGrid, trace_rings};
-use crate::{Face, Point};
+use crate::{Face, Pixel, Point};
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation};
 
 /// A mesh of an image's ink, in the pixel frame (x right, y down, pixel `(r, c)` centred at
@@ -224,7 +224,7 @@ impl ImageMesh {
 /// assert!(rings[0].iter().all(|p| (p[0] - 1.5).abs() < 1.0 && (p[1] - 1.5).abs() < 1.0));
 /// # Ok::<(), contour_mesh::ContourError>(())
 /// ```
-pub fn contours<T: Copy + Into<f64>>(
+pub fn contours<T: Pixel>(
     pixels: &[T],
     width: usize,
     height: usize,
@@ -260,7 +260,7 @@ fn budget_too_small(
 /// The rings of the picture as the options simplify them, its ink grid, the rings the
 /// budget dropped, and whether every centre is on its side by construction (no tolerance
 /// and no budget pass).
-fn simplified<T: Copy + Into<f64>>(
+fn simplified<T: Pixel>(
     pixels: &[T],
     width: usize,
     height: usize,
@@ -322,8 +322,9 @@ pub(crate) fn constrained(
 /// (marching squares, 8-connected ink), simplification that keeps every pixel centre on its
 /// side, constrained Delaunay triangulation of the rings with angle-limited refinement
 /// (spade), outer and hole faces removed. An image without ink gives an empty mesh.
-/// Pixels are of any type that widens to `f64` exactly (`f64`, `f32`, `u8`, `u16`, …; the
-/// threshold is in their units), so an `f32` image is read as it is, not through a copy.
+/// Pixels are of any [`Pixel`] type, a number that widens to `f64` exactly (`f64`, `f32`,
+/// `u8`, `u16`, …; the threshold is in their units), so an `f32` image is read as it is,
+/// not through a copy.
 ///
 /// ```
 /// use contour_mesh::{MeshOptions, mesh_image};
@@ -350,7 +351,7 @@ pub(crate) fn constrained(
 /// assert_eq!(mesh_image(&px32, 7, 7, &MeshOptions::DEFAULT)?.faces, m.faces);
 /// # Ok::<(), contour_mesh::ContourError>(())
 /// ```
-pub fn mesh_image<T: Copy + Into<f64>>(
+pub fn mesh_image<T: Pixel>(
     pixels: &[T],
     width: usize,
     height: usize,

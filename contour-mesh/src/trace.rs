@@ -15,14 +15,11 @@
 //! every case, saddles included, and orients every ring with the ink on its left, so outer
 //! boundaries have positive and hole boundaries negative signed area.
 
-use crate::Point;
+use crate::{Pixel, Point};
 use rustc_hash::FxHashMap;
 
 /// Fraction of a cell edge kept between a crossing and the edge's centres.
 pub(crate) const CLEARANCE: f64 = 0.1;
-
-/// Pixels thresholded per step of [`InkGrid::new`].
-const LANES: usize = 16;
 
 /// Which padded centres are ink. Padded centre `(R, C)` is image pixel `(R − 1, C − 1)`;
 /// in the grid frame (`g = pixel frame + 0.5`) it sits at the integer point `(C, R)`.
@@ -40,7 +37,7 @@ pub(crate) struct InkGrid {
 impl InkGrid {
     /// The grid of a row-major `height × width` image at `threshold`, or `None` when a
     /// pixel is not finite (one pass checks both).
-    pub(crate) fn new<T: Copy + Into<f64>>(
+    pub(crate) fn new<T: Pixel>(
         pixels: &[T],
         width: usize,
         height: usize,
@@ -48,31 +45,14 @@ impl InkGrid {
     ) -> Option<Self> {
         let (wp, hp) = (width + 2, height + 2);
         let mut ink = vec![0u8; wp * hp];
-        // Any NaN or infinity seen: one flag byte per lane, so that the loop vectorises.
-        let mut bad = [0u8; LANES];
-        let one = |o: &mut u8, v: T, bad: &mut u8| {
-            let v: f64 = v.into();
-            *o = u8::from(v >= threshold);
-            *bad |= u8::from(!v.is_finite());
-        };
+        let mut finite = true;
         for (row, px) in ink[wp..]
             .chunks_exact_mut(wp)
             .zip(pixels.chunks_exact(width))
         {
-            let (mut out, mut inp) = (
-                row[1..=width].chunks_exact_mut(LANES),
-                px.chunks_exact(LANES),
-            );
-            for (o, i) in (&mut out).zip(&mut inp) {
-                for k in 0..LANES {
-                    one(&mut o[k], i[k], &mut bad[k]);
-                }
-            }
-            for (o, &v) in out.into_remainder().iter_mut().zip(inp.remainder()) {
-                one(o, v, &mut bad[0]);
-            }
+            finite &= T::ink_row(px, threshold, &mut row[1..=width]);
         }
-        (bad == [0; LANES]).then_some(InkGrid { wp, hp, ink })
+        finite.then_some(InkGrid { wp, hp, ink })
     }
 
     /// Ink at integer grid point `(x, y)` (false outside the padded grid).
@@ -100,7 +80,7 @@ impl InkGrid {
 /// `threshold`) as closed rings in the pixel frame (x right, y down, pixel `(r, c)` centred
 /// at `(c + 0.5, r + 0.5)`), ink on the left of each ring. The image must have been
 /// validated.
-pub(crate) fn trace_rings<T: Copy + Into<f64>>(
+pub(crate) fn trace_rings<T: Pixel>(
     grid: &InkGrid,
     pixels: &[T],
     threshold: f64,
