@@ -7,7 +7,9 @@ many have fewer holes than the input (a hole the mesh closed), more holes, fewer
 components. The mesh's components join faces that share a vertex, its holes are the
 components less its Euler characteristic `V − E + F`; the input's components are its
 8-connected ink (≥ 0.5), its holes the 4-connected paper regions that do not touch the
-frame. An image can count under two kinds.
+frame. An image can count under two kinds. For the images with a hole closed, the area
+(pixels) of the input's smallest hole, binned: whether the holes lost are the ones a few
+pixels wide.
 
     python benches/genus_misses.py [--model fine33] [--images 1000]
 
@@ -50,11 +52,16 @@ def mesh_topology(faces):
 
 
 def image_topology(img):
-    """(components, holes) of an image's ink."""
+    """(components, holes, the smallest hole's area in pixels) of an image's ink."""
     ink = img >= 0.5
     _, components = ndimage.label(ink, structure=np.ones((3, 3)))
-    _, paper = ndimage.label(np.pad(~ink, 1, constant_values=True))
-    return components, paper - 1
+    labels, paper = ndimage.label(np.pad(~ink, 1, constant_values=True))
+    # Label 1 is the paper round the frame (the padding's corner).
+    areas = np.bincount(labels.ravel())[labels[0, 0] + 1:] if paper > 1 else []
+    return components, paper - 1, min(areas, default=0)
+
+
+BINS = (("1", 1, 1), ("2", 2, 2), ("3-5", 3, 5), ("6-10", 6, 10), (">10", 11, 1 << 30))
 
 
 def main():
@@ -64,17 +71,21 @@ def main():
     a = ap.parse_args()
     kinds = {"hole closed": 0, "extra hole": 0, "component missing": 0, "extra component": 0}
     misses = 0
+    closed_area = {name: 0 for name, _, _ in BINS}
     for img in mnist_test(a.images):
         m = mesh_image(img, "model", model=a.model)
         if m["genus_match"]:
             continue
         misses += 1
-        (mc, mh), (ic, ih) = mesh_topology(m["faces"]), image_topology(img)
+        (mc, mh), (ic, ih, smallest) = mesh_topology(m["faces"]), image_topology(img)
         kinds["hole closed"] += mh < ih
+        if mh < ih:
+            closed_area[next(n for n, lo, hi in BINS if lo <= smallest <= hi)] += 1
         kinds["extra hole"] += mh > ih
         kinds["component missing"] += mc < ic
         kinds["extra component"] += mc > ic
-    print(json.dumps({"model": a.model, "images": a.images, "misses": misses, **kinds}))
+    print(json.dumps({"model": a.model, "images": a.images, "misses": misses, **kinds,
+                      "smallest hole of the images with one closed (pixels)": closed_area}))
 
 
 if __name__ == "__main__":
