@@ -919,6 +919,23 @@ mod tests {
     }
 
     #[test]
+    fn a_config_without_hole_weight_is_written_as_before_and_one_with_it_round_trips() {
+        let plain = serde_json::to_string(&LossConfig::default()).unwrap();
+        assert!(!plain.contains("hole_weight"), "{plain}");
+        assert_eq!(
+            serde_json::from_str::<LossConfig>(&plain).unwrap(),
+            LossConfig::default()
+        );
+        let cfg = LossConfig {
+            hole_weight: 2.0,
+            ..LossConfig::default()
+        };
+        let json = serde_json::to_string(&cfg).unwrap();
+        assert!(json.contains("\"hole_weight\":2.0"), "{json}");
+        assert_eq!(serde_json::from_str::<LossConfig>(&json).unwrap(), cfg);
+    }
+
+    #[test]
     fn a_weight_that_is_negative_or_not_finite_is_refused_by_name() {
         let image = vec![0.0f32; 28 * 28];
         for bad in [-1.0, f64::NAN, f64::INFINITY] {
