@@ -972,7 +972,33 @@ mod tests {
         };
         assert!(matches!(
             weight_of(&image[1..], 28, &cfg),
-            Err(Error::Length { .. })
+            Err(Error::Length {
+                got: 783,
+                expected: 784,
+                ..
+            })
         ));
+    }
+
+    #[test]
+    fn a_pixel_at_the_ink_level_is_ink_to_the_hole_weight() {
+        // A one-pixel-thick ring round (12, 12) with one wall pixel of exactly 0.5 (ink, as
+        // evaluation counts it): its middle is still a hole; just below the level, the
+        // wall opens and the middle is paper joined to the frame.
+        let mut image = vec![0.0f32; 28 * 28];
+        for r in 11..14 {
+            for c in 11..14 {
+                image[r * 28 + c] = if (r, c) == (12, 12) { 0.0 } else { 1.0 };
+            }
+        }
+        let cfg = LossConfig {
+            render: 28,
+            hole_weight: 1.0,
+            ..LossConfig::default()
+        };
+        image[11 * 28 + 12] = 0.5;
+        assert_eq!(weight_of(&image, 28, &cfg).unwrap()[12 * 28 + 12], 2.0);
+        image[11 * 28 + 12] = 0.4999;
+        assert_eq!(weight_of(&image, 28, &cfg).unwrap()[12 * 28 + 12], 1.0);
     }
 }
