@@ -274,10 +274,8 @@ fn target_into(
         LossTarget::Grey => {}
         LossTarget::Binary => out.iter_mut().for_each(|v| *v = ink(*v)),
         LossTarget::Pixels => {
-            // Render pixel (r, c) lies in input pixel (r·side/render, c·side/render).
             for (k, v) in out.iter_mut().enumerate() {
-                let (r, c) = (k / render * side / render, k % render * side / render);
-                *v = ink(src[r * side + c]);
+                *v = ink(src[input_pixel(k, side, render)]);
             }
         }
         LossTarget::Centred => {
@@ -327,17 +325,32 @@ fn target_into(
 /// # Ok::<(), meshformer::Error>(())
 /// ```
 pub fn weight_of(image: &[f32], side: usize, cfg: &LossConfig) -> Result<Vec<f64>, Error> {
-    let (mut seen, mut out) = (Vec::new(), Vec::new());
-    weight_into(image, side, cfg, &mut seen, &mut out)?;
+    let (mut flood, mut out) = (Flood::default(), Vec::new());
+    weight_into(image, side, cfg, &mut flood, &mut out)?;
     Ok(out)
 }
 
-/// [`weight_of`] into reused buffers (`seen` marks the paper reached from the frame).
+/// The buffers of [`weight_into`]'s flood from the frame, reused across samples.
+#[derive(Debug, Clone, Default)]
+struct Flood {
+    /// Pixels to visit.
+    stack: Vec<u32>,
+    /// Paper reached from the frame.
+    reached: Vec<bool>,
+}
+
+/// The input pixel (row-major, `side × side`) that render pixel `k` (`render × render`)
+/// lies in.
+fn input_pixel(k: usize, side: usize, render: usize) -> usize {
+    (k / render * side / render) * side + k % render * side / render
+}
+
+/// [`weight_of`] into reused buffers.
 fn weight_into(
     image: &[f32],
     side: usize,
     cfg: &LossConfig,
-    seen: &mut Vec<u32>,
+    flood: &mut Flood,
     out: &mut Vec<f64>,
 ) -> Result<(), Error> {
     out.clear();
@@ -353,10 +366,14 @@ fn weight_into(
             of: "the model's view",
         });
     }
-    // Flood the paper from the frame, 4-connected; `seen` doubles as the stack (indices
-    // pushed once each, so it never holds more than the image).
+    // Flood the paper from the frame, 4-connected (each pixel pushed once).
     let paper = |k: usize| (image[k] as f64) < INK_LEVEL;
-    let mut reached = vec![false; side * side];
+    let Flood {
+        stack: seen,
+        reached,
+    } = flood;
+    reached.clear();
+    reached.resize(side * side, false);
     seen.clear();
     for k in 0..side * side {
         let (r, c) = (k / side, k % side);
@@ -384,8 +401,7 @@ fn weight_into(
     let render = cfg.render;
     let heavy = 1.0 + cfg.hole_weight;
     out.extend((0..render * render).map(|k| {
-        let (r, c) = (k / render * side / render, k % render * side / render);
-        let m = r * side + c;
+        let m = input_pixel(k, side, render);
         if paper(m) && !reached[m] { heavy } else { 1.0 }
     }));
     Ok(())
@@ -572,7 +588,7 @@ pub struct StepBuffers<T> {
     src: Vec<f64>,
     target: Vec<f64>,
     weight: Vec<f64>,
-    flood: Vec<u32>,
+    flood: Flood,
 }
 
 impl<T: Real> StepBuffers<T> {
@@ -592,7 +608,7 @@ impl<T: Real> StepBuffers<T> {
             src: Vec::new(),
             target: Vec::new(),
             weight: Vec::new(),
-            flood: Vec::new(),
+            flood: Flood::default(),
         })
     }
 }
