@@ -23,24 +23,38 @@ pub trait Pixel: Copy + Into<f64> {
     /// Writes into `ink[k]` 1 where `row[k]` is at least `level` (compared in `f64`), else
     /// 0, and returns whether every value of `row` is finite. `ink` is as long as `row`.
     fn ink_row(row: &[Self], level: f64, ink: &mut [u8]) -> bool {
-        // One flag byte per lane for NaN or infinity, so that the loop vectorises.
-        let mut bad = [0u8; LANES];
-        let one = |o: &mut u8, v: Self, bad: &mut u8| {
+        in_lanes::<Self, LANES>(row, ink, |v| {
             let v: f64 = v.into();
-            *o = u8::from(v >= level);
-            *bad |= u8::from(!v.is_finite());
-        };
-        let (mut out, mut inp) = (ink.chunks_exact_mut(LANES), row.chunks_exact(LANES));
-        for (o, i) in (&mut out).zip(&mut inp) {
-            for k in 0..LANES {
-                one(&mut o[k], i[k], &mut bad[k]);
-            }
-        }
-        for (o, &v) in out.into_remainder().iter_mut().zip(inp.remainder()) {
-            one(o, v, &mut bad[0]);
-        }
-        bad == [0; LANES]
+            (v >= level, v.is_finite())
+        })
     }
+}
+
+/// The threshold pass `N` values at a time: `ink[k]` is whether `test(row[k])` says ink,
+/// and the result whether it said finite for every value. One flag byte per lane for NaN
+/// or infinity, so that the loop vectorises.
+#[inline(always)]
+fn in_lanes<T: Copy, const N: usize>(
+    row: &[T],
+    ink: &mut [u8],
+    test: impl Fn(T) -> (bool, bool),
+) -> bool {
+    let mut bad = [0u8; N];
+    let one = |o: &mut u8, v: T, bad: &mut u8| {
+        let (is_ink, finite) = test(v);
+        *o = u8::from(is_ink);
+        *bad |= u8::from(!finite);
+    };
+    let (mut out, mut inp) = (ink.chunks_exact_mut(N), row.chunks_exact(N));
+    for (o, i) in (&mut out).zip(&mut inp) {
+        for k in 0..N {
+            one(&mut o[k], i[k], &mut bad[k]);
+        }
+    }
+    for (o, &v) in out.into_remainder().iter_mut().zip(inp.remainder()) {
+        one(o, v, &mut bad[0]);
+    }
+    bad == [0; N]
 }
 
 impl Pixel for f64 {}
@@ -59,21 +73,7 @@ impl Pixel for f32 {
         if (t as f64) < level {
             t = t.next_up();
         }
-        let mut bad = [0u8; 2 * LANES];
-        let one = |o: &mut u8, v: f32, bad: &mut u8| {
-            *o = u8::from(v >= t);
-            *bad |= u8::from(!v.is_finite());
-        };
-        let (mut out, mut inp) = (ink.chunks_exact_mut(2 * LANES), row.chunks_exact(2 * LANES));
-        for (o, i) in (&mut out).zip(&mut inp) {
-            for k in 0..2 * LANES {
-                one(&mut o[k], i[k], &mut bad[k]);
-            }
-        }
-        for (o, &v) in out.into_remainder().iter_mut().zip(inp.remainder()) {
-            one(o, v, &mut bad[0]);
-        }
-        bad == [0; 2 * LANES]
+        in_lanes::<f32, { 2 * LANES }>(row, ink, |v| (v >= t, v.is_finite()))
     }
 }
 

@@ -16,7 +16,6 @@
 //! boundaries have positive and hole boundaries negative signed area.
 
 use crate::{Pixel, Point};
-use rustc_hash::FxHashMap;
 
 /// Fraction of a cell edge kept between a crossing and the edge's centres.
 pub(crate) const CLEARANCE: f64 = 0.1;
@@ -96,33 +95,48 @@ pub(crate) fn trace_rings<T: Pixel>(
         }
     };
     // Edge ids: horizontal edge (x, y)–(x+1, y) is y·(wp−1) + x; vertical edge
-    // (x, y)–(x, y+1) is n_h + y·wp + x. Only edges the contour crosses get a successor,
-    // so the map follows the contours' length, not the image's area.
+    // (x, y)–(x, y+1) is n_h + y·wp + x. A crossed edge is an exit (the positive walk
+    // round a cell leaves ink there) of exactly one of its two cells, and its successor is
+    // that cell's next entry; the walk finds it from the four corners, so nothing follows
+    // the image's area but one bit per edge (walked or not).
     let n_h = hp * (wp - 1);
-    let mut succ: FxHashMap<u32, u32> = FxHashMap::default();
+    let at = |x: usize, y: usize| ink[y * wp + x] != 0;
+    // Cell (x, y)'s edges in the positive walk: top, right, bottom, left.
+    let cell_edges = |x: usize, y: usize| {
+        [
+            y * (wp - 1) + x,
+            n_h + y * wp + x + 1,
+            (y + 1) * (wp - 1) + x,
+            n_h + y * wp + x,
+        ]
+    };
+    let successor = |e: usize| -> usize {
+        // The cell (x, y) of which `e` is exit k.
+        let (x, y, k) = if e < n_h {
+            let (y, x) = (e / (wp - 1), e % (wp - 1));
+            if at(x, y) { (x, y, 0) } else { (x, y - 1, 2) }
+        } else {
+            let (y, x) = ((e - n_h) / wp, (e - n_h) % wp);
+            if at(x, y) { (x - 1, y, 1) } else { (x, y, 3) }
+        };
+        let inks = [at(x, y), at(x + 1, y), at(x + 1, y + 1), at(x, y + 1)];
+        let edges = cell_edges(x, y);
+        let entry = (1..4)
+            .map(|d| (k + d) % 4)
+            .find(|&m| !inks[m] && inks[(m + 1) % 4])
+            .expect("a cell with an exit has an entry");
+        edges[entry]
+    };
     let mut starts = Vec::new();
     let word = |s: &[u8]| u64::from_le_bytes(s.try_into().expect("eight bytes"));
     for y in 0..hp - 1 {
         let (top, bottom) = (&ink[y * wp..(y + 1) * wp], &ink[(y + 1) * wp..(y + 2) * wp]);
         let mut cell = |x: usize| {
             let inks = [top[x], top[x + 1], bottom[x + 1], bottom[x]].map(|b| b != 0);
-            if inks == [inks[0]; 4] {
-                return;
-            }
-            let edges = [
-                y * (wp - 1) + x,
-                n_h + y * wp + x + 1,
-                (y + 1) * (wp - 1) + x,
-                n_h + y * wp + x,
-            ];
+            let edges = cell_edges(x, y);
             for k in 0..4 {
                 // Edge k runs from corner k to corner k+1 in the positive walk.
                 if inks[k] && !inks[(k + 1) % 4] {
-                    let entry = (1..4)
-                        .map(|d| (k + d) % 4)
-                        .find(|&m| !inks[m] && inks[(m + 1) % 4])
-                        .expect("a cell with an exit has an entry");
-                    succ.insert(edges[k] as u32, edges[entry] as u32);
                     starts.push(edges[k] as u32);
                 }
             }
@@ -172,17 +186,27 @@ pub(crate) fn trace_rings<T: Pixel>(
             a.1 as f64 + t * (b.1 as f64 - a.1 as f64) - 0.5,
         ]
     };
+    let mut walked = vec![0u64; (n_h + hp * wp).div_ceil(64)];
+    let mut take = |e: usize| {
+        let (w, b) = (e / 64, 1u64 << (e % 64));
+        let first = walked[w] & b == 0;
+        walked[w] |= b;
+        first
+    };
     let mut rings = Vec::new();
     for &s in &starts {
-        // Each crossed edge has one successor and the successors form cycles: walking one
-        // from any of its edges (and taking the edges off the map) gives its ring.
-        let Some(mut next) = succ.remove(&s) else {
+        // The successors form cycles: walking one from any of its edges (and marking the
+        // edges walked) gives its ring.
+        let s = s as usize;
+        if !take(s) {
             continue;
-        };
-        let mut ring = vec![position(s as usize)];
+        }
+        let mut ring = vec![position(s)];
+        let mut next = successor(s);
         while next != s {
-            ring.push(position(next as usize));
-            next = succ.remove(&next).expect("the successors form cycles");
+            take(next);
+            ring.push(position(next));
+            next = successor(next);
         }
         rings.push(ring);
     }
