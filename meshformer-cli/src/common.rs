@@ -204,13 +204,13 @@ pub struct MesherArgs {
     /// The `model` method's components and holes that cover fewer than this many pixel
     /// centres of its 28×28 view are removed and filled (1: those no pixel shows, which
     /// leaves its raster as it is; 0: every face with a positive score, as predicted).
-    /// Default: the model file's own (0 for small and fine, 2 for fine33).
+    /// Default: the model file's own (0 for small and fine, 2 for fine33 and fine33-2h).
     #[arg(long)]
     min_feature: Option<usize>,
     /// Steps of boundary smoothing of the `model` method's meshes, after the small
     /// features: each vertex on two boundary edges moves half-way to the midpoint of its
     /// boundary neighbours, where no face turns over (0: the vertices as predicted).
-    /// Default: the model file's own (0 for small and fine, 1 for fine33).
+    /// Default: the model file's own (0 for small and fine, 1 for fine33 and fine33-2h).
     #[arg(long)]
     smooth_boundary: Option<usize>,
     /// Sweeps of the `refined` mesher's optimisation over the vertices (default: its tuned

@@ -21,7 +21,7 @@ pub struct MeshArgs {
     format: Vec<Format>,
     #[command(flatten)]
     mesher: crate::common::MesherArgs,
-    /// Model for `--method model`: `small`, `fine` or `fine33` (built in) or a model file's
+    /// Model for `--method model`: `small`, `fine`, `fine33` or `fine33-2h` (built in) or a model file's
     /// path (default: small).
     #[arg(long)]
     model: Option<PathBuf>,

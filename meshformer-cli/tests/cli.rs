@@ -172,7 +172,12 @@ fn train_then_mesh_and_eval_a_tiny_model() {
 #[test]
 fn built_in_models_are_selected_by_name() {
     let dir = tempfile::tempdir().unwrap();
-    for (name, vertices) in [("small", 81), ("fine", 289), ("fine33", 1089)] {
+    for (name, vertices) in [
+        ("small", 81),
+        ("fine", 289),
+        ("fine33", 1089),
+        ("fine33-2h", 1089),
+    ] {
         let out_dir = dir.path().join(name);
         let out = meshformer(&[
             "mesh",

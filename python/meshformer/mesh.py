@@ -35,16 +35,16 @@ def mesh_image(image, method: str = "refined", *, max_vertices: int | None = Non
     ``vertices_px`` (pixels, origin at the top-left corner, pixel (r, c) centred at
     (c + 0.5, r + 0.5)), ``faces`` (F, 3) and the metrics of the command line's JSON:
     ``pixel_accuracy``, ``iou``, ``genus_match``, ``triangles``. ``model`` is a built-in
-    model (``"small"``, the default, ``"fine"`` or ``"fine33"``) or a model file's path.
+    model (``"small"``, the default, ``"fine"``, ``"fine33"`` or ``"fine33-2h"``) or a model file's path.
     ``tolerance`` (pixels, ≥ 0) lets the contours stray that far for fewer vertices (with
     ``regions``, the boundaries the regions share).
     ``min_feature`` (the model method) removes the predicted mesh's components, and fills
     its holes, that cover fewer than that many pixel centres of its 28 × 28 view (1: those
     no pixel shows; 0: every face as predicted; ``None``: the model's own, 2 for
-    ``"fine33"``, 0 for the others). ``smooth_boundary`` (the model method) is the number of
+    ``"fine33"`` and ``"fine33-2h"``, 0 for the others). ``smooth_boundary`` (the model method) is the number of
     steps of boundary smoothing after that: each vertex on two boundary edges moves half-way
     to the midpoint of its two boundary neighbours where no face turns over (0: the vertices
-    as predicted; ``None``: the model's own, 1 for ``"fine33"``, 0 for the others).
+    as predicted; ``None``: the model's own, 1 for ``"fine33"`` and ``"fine33-2h"``, 0 for the others).
     With ``regions``, every distinct value of the image is a region (a label image; the
     classical and refined methods): the dict holds ``regions`` (each face's, from 1) and
     ``region_values`` (region k's value at k − 1) instead of the metrics. A colour label

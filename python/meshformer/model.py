@@ -23,8 +23,8 @@ def predict(images, model: str | os.PathLike | None = None) -> list:
     model file's ``min_feature`` filter and ``smooth_boundary`` steps are applied by
     ``mesh_image``, not here),
     ``all_faces`` (every Delaunay face) and ``s_surf`` (each Delaunay face's surface
-    score). ``model`` is a built-in model (``"small"``, the default, ``"fine"`` or
-    ``"fine33"``) or a model file's path."""
+    score). ``model`` is a built-in model (``"small"``, the default, ``"fine"``,
+    ``"fine33"`` or ``"fine33-2h"``) or a model file's path."""
     im = _check.floats("images", images, 3)
     if im.shape[1:] != (28, 28) or im.shape[0] < 1:
         raise ValueError(f"images must be (B, 28, 28) with B ≥ 1, not {im.shape}")

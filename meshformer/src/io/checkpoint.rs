@@ -126,7 +126,7 @@ pub const SHIPPED_NAME: &str = "models/meshformer-small.safetensors";
 
 /// The models built into the library (each under 1 MB), so that a program or an installed
 /// command meshes without a path: name, file in the repository's `models/`, bytes.
-const BUILT_IN: [(&str, &str, &[u8]); 3] = [
+const BUILT_IN: [(&str, &str, &[u8]); 4] = [
     (
         "small",
         SHIPPED_NAME,
@@ -142,10 +142,15 @@ const BUILT_IN: [(&str, &str, &[u8]); 3] = [
         "models/meshformer-fine33.safetensors",
         include_bytes!("../../../models/meshformer-fine33.safetensors"),
     ),
+    (
+        "fine33-2h",
+        "models/meshformer-fine33-2h.safetensors",
+        include_bytes!("../../../models/meshformer-fine33-2h.safetensors"),
+    ),
 ];
 
 /// The names of the built-in models, the default first.
-pub const SHIPPED_MODELS: [&str; 3] = [BUILT_IN[0].0, BUILT_IN[1].0, BUILT_IN[2].0];
+pub const SHIPPED_MODELS: [&str; 4] = [BUILT_IN[0].0, BUILT_IN[1].0, BUILT_IN[2].0, BUILT_IN[3].0];
 
 /// The shipped model (the small preset trained on MNIST), built into the library.
 pub fn shipped() -> Result<Checkpoint, Error> {
@@ -153,7 +158,7 @@ pub fn shipped() -> Result<Checkpoint, Error> {
     parse(Path::new(file), bytes)
 }
 
-/// A built-in model by name (`small`, `fine`, `fine33`), or else the model file at that path (a file
+/// A built-in model by name (`small`, `fine`, `fine33`, `fine33-2h`), or else the model file at that path (a file
 /// named like a built-in model is reached as `./small`).
 pub fn named_or_file(spec: &Path) -> Result<Checkpoint, Error> {
     match BUILT_IN.iter().find(|(name, _, _)| spec == Path::new(name)) {
