@@ -20,7 +20,8 @@ pub struct DemoArgs {
     /// Output directory.
     #[arg(long, default_value = "demo")]
     out: PathBuf,
-    /// Model: `small`, `fine`, `fine33` or `fine33-2h` (built in) or a model file's path (default: small).
+    /// Model: `small`, `fine`, `fine33` or `fine33-2h` (built in) or a model file's path
+    /// (default: small).
     #[arg(long)]
     model: Option<PathBuf>,
 }

@@ -15,7 +15,8 @@ pub struct EvalArgs {
     /// IDX label file; its count must match the images'.
     #[arg(long)]
     labels: Option<PathBuf>,
-    /// Model: `small`, `fine`, `fine33` or `fine33-2h` (built in) or a model file's path (default: small).
+    /// Model: `small`, `fine`, `fine33` or `fine33-2h` (built in) or a model file's path
+    /// (default: small).
     #[arg(long)]
     model: Option<PathBuf>,
     /// Only the first N images.

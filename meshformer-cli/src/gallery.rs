@@ -22,7 +22,8 @@ pub struct GalleryArgs {
     /// First image index.
     #[arg(long, default_value_t = 0)]
     start: usize,
-    /// Model: `small`, `fine`, `fine33` or `fine33-2h` (built in) or a model file's path (default: small).
+    /// Model: `small`, `fine`, `fine33` or `fine33-2h` (built in) or a model file's path
+    /// (default: small).
     #[arg(long)]
     model: Option<PathBuf>,
     /// Output PNG.
@@ -44,7 +45,8 @@ pub struct AttentionArgs {
     /// The vertex whose attention is drawn (0..81).
     #[arg(long, default_value_t = 40)]
     vertex: usize,
-    /// Model: `small`, `fine`, `fine33` or `fine33-2h` (built in) or a model file's path (default: small).
+    /// Model: `small`, `fine`, `fine33` or `fine33-2h` (built in) or a model file's path
+    /// (default: small).
     #[arg(long)]
     model: Option<PathBuf>,
     /// Output PNG.

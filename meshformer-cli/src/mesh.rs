@@ -21,8 +21,8 @@ pub struct MeshArgs {
     format: Vec<Format>,
     #[command(flatten)]
     mesher: crate::common::MesherArgs,
-    /// Model for `--method model`: `small`, `fine`, `fine33` or `fine33-2h` (built in) or a model file's
-    /// path (default: small).
+    /// Model for `--method model`: `small`, `fine`, `fine33` or `fine33-2h` (built in) or a
+    /// model file's path (default: small).
     #[arg(long)]
     model: Option<PathBuf>,
     /// How ink is told from paper: a level (values at or above it are ink, after dark ink

@@ -150,7 +150,15 @@ const BUILT_IN: [(&str, &str, &[u8]); 4] = [
 ];
 
 /// The names of the built-in models, the default first.
-pub const SHIPPED_MODELS: [&str; 4] = [BUILT_IN[0].0, BUILT_IN[1].0, BUILT_IN[2].0, BUILT_IN[3].0];
+pub const SHIPPED_MODELS: [&str; BUILT_IN.len()] = {
+    let mut names = [""; BUILT_IN.len()];
+    let mut i = 0;
+    while i < names.len() {
+        names[i] = BUILT_IN[i].0;
+        i += 1;
+    }
+    names
+};
 
 /// The shipped model (the small preset trained on MNIST), built into the library.
 pub fn shipped() -> Result<Checkpoint, Error> {
@@ -158,8 +166,8 @@ pub fn shipped() -> Result<Checkpoint, Error> {
     parse(Path::new(file), bytes)
 }
 
-/// A built-in model by name (`small`, `fine`, `fine33`, `fine33-2h`), or else the model file at that path (a file
-/// named like a built-in model is reached as `./small`).
+/// A built-in model by name (`small`, `fine`, `fine33`, `fine33-2h`), or else the model
+/// file at that path (a file named like a built-in model is reached as `./small`).
 pub fn named_or_file(spec: &Path) -> Result<Checkpoint, Error> {
     match BUILT_IN.iter().find(|(name, _, _)| spec == Path::new(name)) {
         Some((_, file, bytes)) => parse(Path::new(file), bytes),
