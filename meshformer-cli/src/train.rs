@@ -142,6 +142,12 @@ pub struct TrainArgs {
     /// more than spilling onto other paper (0: the plain soft IoU).
     #[arg(long, default_value_t = shipped().loss.hole_weight, value_parser = non_negative, allow_negative_numbers = true)]
     hole_weight: f64,
+    /// Weight of the centre term: at each pixel centre of the view, the cross-entropy of
+    /// the opacity of the Delaunay face it lies in against the pixel's ink, the decision
+    /// evaluation makes there; it sees faces switched off inside a stroke that are too
+    /// small for the soft render (0: off).
+    #[arg(long, default_value_t = shipped().loss.centre_weight, value_parser = non_negative, allow_negative_numbers = true)]
+    centre_weight: f64,
     /// Clip the gradient's global norm (0: off).
     #[arg(long, default_value_t = shipped().clip, value_parser = non_negative, allow_negative_numbers = true)]
     clip: f64,
@@ -233,6 +239,7 @@ fn request(a: &TrainArgs, m: &ArgMatches) -> RunRequest {
     definition.flips = when(given("flips"), a.flips);
     definition.quality = when(given("quality"), a.quality);
     definition.hole_weight = when(given("hole_weight"), a.hole_weight);
+    definition.centre_weight = when(given("centre_weight"), a.centre_weight);
     definition.target = when(given("target"), a.target);
     definition.clip = when(given("clip"), a.clip);
     let mut length = RunLength::default();

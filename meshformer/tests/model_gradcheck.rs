@@ -3,8 +3,8 @@
 //! finite differences in f64.
 
 use meshformer::loss::{
-    LossConfig, LossTarget, StepBuffers, Workspace, batch_step, loss_forward, sample_step,
-    target_of, weight_of,
+    Against, LossConfig, LossTarget, StepBuffers, Workspace, batch_step, centres_of, loss_forward,
+    sample_step, target_of, weight_of,
 };
 use meshformer::{Model, ModelConfig};
 
@@ -29,16 +29,14 @@ fn loss(
 ) -> f64 {
     let (out, _) = model.forward(p, image).unwrap();
     let weight = weight_of(image, 28, cfg).unwrap();
-    let s = loss_forward(
-        out.vertices.view(),
-        out.surface.view(),
+    let centres = centres_of(image, 28, cfg).unwrap();
+    let with = Against {
         target,
-        &weight,
-        cfg,
-        ws,
-    )
-    .unwrap();
-    1.0 - s.iou + cfg.quality * (1.0 - s.shape)
+        weight: &weight,
+        centres: &centres,
+    };
+    let s = loss_forward(out.vertices.view(), out.surface.view(), with, cfg, ws).unwrap();
+    1.0 - s.iou + cfg.quality * (1.0 - s.shape) + cfg.centre_weight * s.centre
 }
 
 #[test]
@@ -50,7 +48,7 @@ fn every_parameter_tensor_matches_finite_differences() {
 /// binary-target runs train: the step thresholds its own target, as the check's does.
 #[test]
 fn every_parameter_tensor_matches_finite_differences_against_the_ink_target() {
-    every_tensor_matches_in(ModelConfig::tiny(), LossTarget::Binary, 5e-3, 56, 0.0);
+    every_tensor_matches_in(ModelConfig::tiny(), LossTarget::Binary, 5e-3, 56, 0.0, 0.0);
 }
 
 /// The same check against the pixels target with the ring's hole weighted (the soft IoU
@@ -64,14 +62,29 @@ fn every_parameter_tensor_matches_finite_differences_with_the_hole_weighted_pixe
     };
     let w = weight_of(&image, 28, &cfg).unwrap();
     assert!(w.contains(&4.0) && w.contains(&1.0), "the ring has a hole");
-    every_tensor_matches_in(ModelConfig::tiny(), LossTarget::Pixels, 5e-3, 56, 3.0);
+    every_tensor_matches_in(ModelConfig::tiny(), LossTarget::Pixels, 5e-3, 56, 3.0, 0.0);
+}
+
+/// The same check against the pixels target with the centre term (each view centre's face
+/// against its pixel), as such runs train; the term is large enough to dominate some
+/// gradients, and the ring's centres lie in faces of both signs, on and off ink.
+#[test]
+fn every_parameter_tensor_matches_finite_differences_with_the_centre_term() {
+    every_tensor_matches_in(ModelConfig::tiny(), LossTarget::Pixels, 5e-3, 56, 0.0, 2.0);
 }
 
 /// The same check against the centred target rendered at 112 × 112 from the 28 view (four
 /// times the view, where each pixel's middle is its own ink), as the centred runs train.
 #[test]
 fn every_parameter_tensor_matches_finite_differences_against_the_centred_target_at_112() {
-    every_tensor_matches_in(ModelConfig::tiny(), LossTarget::Centred, 1e-2, 112, 0.0);
+    every_tensor_matches_in(
+        ModelConfig::tiny(),
+        LossTarget::Centred,
+        1e-2,
+        112,
+        0.0,
+        0.0,
+    );
 }
 
 /// The same check on a 17 × 17 template (289 vertices) with a 5 × 5 attention window in
@@ -101,6 +114,7 @@ fn every_tensor_matches(config: ModelConfig) {
         LossConfig::default().sigma,
         render,
         0.0,
+        0.0,
     );
 }
 
@@ -110,6 +124,7 @@ fn every_tensor_matches_in(
     sigma: f64,
     render: usize,
     hole_weight: f64,
+    centre_weight: f64,
 ) {
     // Start with faces visible so every path carries gradient.
     config.surf_bias = 1.0;
@@ -129,6 +144,7 @@ fn every_tensor_matches_in(
         target,
         sigma,
         hole_weight,
+        centre_weight,
         ..LossConfig::default()
     };
     let target = target_of(&image, 28, &cfg).unwrap();
@@ -223,15 +239,13 @@ fn a_batch_equals_its_samples_one_by_one() {
     // S evaluated only at the candidates' edges gives the loss of the full matrix.
     for ((img, out), st) in views.iter().zip(&outs).zip(&stats) {
         let target = target_of(img, 28, &cfg).unwrap();
-        let full = loss_forward(
-            out.vertices.view(),
-            out.surface.view(),
-            &target,
-            &[],
-            &cfg,
-            &mut ws,
-        )
-        .unwrap();
+        let with = Against {
+            target: &target,
+            weight: &[],
+            centres: &[],
+        };
+        let full =
+            loss_forward(out.vertices.view(), out.surface.view(), with, &cfg, &mut ws).unwrap();
         assert!(
             (full.iou - st.iou).abs() < 1e-12,
             "{} vs {}",

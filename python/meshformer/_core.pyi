@@ -43,4 +43,5 @@ def train(out: str, mode: str, preset: Optional[str] = None, steps: Optional[int
           view: Optional[int] = None, warmup: Optional[int] = None,
           quality: Optional[float] = None, sigma: Optional[float] = None,
           target: Optional[str] = None, render: Optional[int] = None,
-          hole_weight: Optional[float] = None) -> dict: ...
+          hole_weight: Optional[float] = None,
+          centre_weight: Optional[float] = None) -> dict: ...

@@ -41,7 +41,7 @@ def train(out: str | os.PathLike, *, resume: bool = False, force: bool = False,
           threads: int | None = None, data: str | os.PathLike | None = None,
           warmup: int | None = None, quality: float | None = None, sigma: float | None = None,
           target: str | None = None, render: int | None = None,
-          hole_weight: float | None = None) -> dict:
+          hole_weight: float | None = None, centre_weight: float | None = None) -> dict:
     """Trains (or resumes) a run in directory ``out`` exactly as ``meshformer train`` does:
     ``checkpoint.safetensors``, ``metrics.jsonl`` and ``curve.png`` are written there; a
     directory that holds a run is refused unless ``resume`` (continue it exactly; a changed
@@ -52,8 +52,9 @@ def train(out: str | os.PathLike, *, resume: bool = False, force: bool = False,
     encoder reads the 28 × 28 view at: 28, or 56 (upsampled); ``render`` the side the loss
     renders at (twice the view unless given). ``warmup``, ``quality`` (λ), ``sigma`` (γ_d)
     ``target`` (``"grey"``, ``"binary"``, ``"pixels"`` or ``"centred"``) and
-    ``hole_weight`` (the extra weight of paper inside the digits' holes, ≥ 0) are the flags
-    of the same names."""
+    ``hole_weight`` (the extra weight of paper inside the digits' holes, ≥ 0) and
+    ``centre_weight`` (the weight of each view centre's face against its pixel, ≥ 0) are
+    the flags of the same names."""
     if view is not None and view not in (28, 56):
         raise ValueError(f"view must be None, 28 or 56, not {view!r}")
     if render is not None and (isinstance(render, bool) or not isinstance(render, int)
@@ -66,4 +67,4 @@ def train(out: str | os.PathLike, *, resume: bool = False, force: bool = False,
                        window, None if init_from is None else os.fspath(init_from), eval_every,
                        eval_n, checkpoint_every, minutes, stop_after, threads,
                        None if data is None else os.fspath(data), view, warmup, quality, sigma,
-                       target, render, hole_weight)
+                       target, render, hole_weight, centre_weight)

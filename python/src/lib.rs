@@ -762,7 +762,7 @@ impl meshformer::RunHooks for PyHooks<'_> {
 /// refuses a directory that holds one unless `mode` is "restart"; "resume" continues it
 /// exactly and refuses a changed definition by name. Returns how it ended.
 #[pyfunction]
-#[pyo3(signature = (out, mode, preset=None, steps=None, batch=None, train_n=None, lr=None, seed=None, side=None, window=None, init_from=None, eval_every=None, eval_n=None, checkpoint_every=None, minutes=None, stop_after=None, threads=None, data=None, view=None, warmup=None, quality=None, sigma=None, target=None, render=None, hole_weight=None))]
+#[pyo3(signature = (out, mode, preset=None, steps=None, batch=None, train_n=None, lr=None, seed=None, side=None, window=None, init_from=None, eval_every=None, eval_n=None, checkpoint_every=None, minutes=None, stop_after=None, threads=None, data=None, view=None, warmup=None, quality=None, sigma=None, target=None, render=None, hole_weight=None, centre_weight=None))]
 #[allow(clippy::too_many_arguments)]
 fn train<'py>(
     py: Python<'py>,
@@ -791,6 +791,7 @@ fn train<'py>(
     target: Option<&str>,
     render: Option<usize>,
     hole_weight: Option<f64>,
+    centre_weight: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
     use meshformer::{Cadence, RunDefinition, RunEnd, RunLength, RunRequest, StartMode};
     let mode = match mode {
@@ -817,6 +818,7 @@ fn train<'py>(
     d.warmup = warmup;
     d.quality = quality;
     d.hole_weight = hole_weight;
+    d.centre_weight = centre_weight;
     d.sigma = sigma;
     d.target = target.map(str::parse).transpose().map_err(value_error)?;
     let mut length = RunLength::default();

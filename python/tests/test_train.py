@@ -41,8 +41,12 @@ def test_train_resume_and_refusals(tmp_path):
 def test_the_loss_settings_are_the_runs(tmp_path):
     run = tmp_path / "run"
     r = model.train(run, steps=2, warmup=1, quality=0.02, sigma=5e-3, target="pixels",
-                    hole_weight=2.0, **TINY)
+                    hole_weight=2.0, centre_weight=0.5, **TINY)
     assert r["end"] == "finished"
+    with pytest.raises(ValueError, match="--centre-weight 0"):
+        model.train(run, steps=4, resume=True, centre_weight=0.0, **TINY)
+    with pytest.raises(ValueError, match="centre_weight is -1"):
+        model.train(tmp_path / "negative", steps=2, centre_weight=-1.0, **TINY)
     with pytest.raises(ValueError, match="--hole-weight 0"):
         model.train(run, steps=4, resume=True, hole_weight=0.0, **TINY)
     with pytest.raises(ValueError, match="hole_weight is -1"):

@@ -101,18 +101,58 @@ pub fn face_coverage(
     width: usize,
     height: usize,
 ) -> Result<Vec<u32>, RasterError> {
+    let mut count = vec![0u32; faces.len()];
+    each_centre_of_every_face(vertices, faces, width, height, |k, _| count[k] += 1)?;
+    Ok(count)
+}
+
+/// Writes into `owner` (cleared and resized, so a caller reuses it), for each pixel
+/// (row-major, `height × width`), the face whose inside its centre is under
+/// [`hard_coverage`]'s exact test, or `None` where no face covers it; where faces overlap,
+/// the last of them. In a mesh that tiles a region this is the face that decides the
+/// centre: shown, the pixel is covered.
+///
+/// ```
+/// use soft_raster::{centre_faces_into, face_coverage};
+/// // The two halves of the image split along a diagonal, and a face outside it.
+/// let v = [[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0], [3.0, 3.0], [4.0, 3.0]];
+/// let faces = [[0, 1, 2], [0, 2, 3], [2, 4, 5]];
+/// let mut owner = Vec::new();
+/// centre_faces_into(&v, &faces, 6, 6, &mut owner)?;
+/// assert!(owner.len() == 36 && owner.iter().all(|f| f.is_some()));
+/// // Each face owns the centres it covers, as many as `face_coverage` counts.
+/// let count = face_coverage(&v, &faces, 6, 6)?;
+/// for (k, &n) in count.iter().enumerate() {
+///     assert_eq!(owner.iter().filter(|&&f| f == Some(k as u32)).count(), n as usize);
+/// }
+/// # Ok::<(), soft_raster::RasterError>(())
+/// ```
+pub fn centre_faces_into(
+    vertices: &[Point],
+    faces: &[Face],
+    width: usize,
+    height: usize,
+    owner: &mut Vec<Option<u32>>,
+) -> Result<(), RasterError> {
+    owner.clear();
+    owner.resize(width * height, None);
+    each_centre_of_every_face(vertices, faces, width, height, |k, pixel| {
+        owner[pixel] = Some(k as u32)
+    })
+}
+
+/// [`each_covered`] over every face, after validating the mesh and size.
+fn each_centre_of_every_face(
+    vertices: &[Point],
+    faces: &[Face],
+    width: usize,
+    height: usize,
+    hit: impl FnMut(usize, usize),
+) -> Result<(), RasterError> {
     validate_size(width, height)?;
     validate_mesh(vertices, faces)?;
-    let mut count = vec![0u32; faces.len()];
-    each_covered(
-        vertices,
-        faces,
-        width,
-        height,
-        |_| true,
-        |k, _| count[k] += 1,
-    );
-    Ok(count)
+    each_covered(vertices, faces, width, height, |_| true, hit);
+    Ok(())
 }
 
 /// Calls `hit(face, pixel)` for every pixel centre each face where `include` holds covers;

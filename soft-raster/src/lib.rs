@@ -58,7 +58,7 @@ mod picture;
 mod soft;
 
 pub use error::RasterError;
-pub use hard::{face_coverage, hard_coverage, hard_mask};
+pub use hard::{centre_faces_into, face_coverage, hard_coverage, hard_mask};
 pub use iou::{
     IOU_EPS, resample_bilinear, resample_bilinear_into, soft_iou, soft_iou_backward,
     soft_iou_weighted, soft_iou_weighted_backward,

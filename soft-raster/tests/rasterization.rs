@@ -361,4 +361,31 @@ proptest::proptest! {
         proptest::prop_assert_eq!(shown, per_pixel.iter().sum::<u32>());
         proptest::prop_assert!(soft_raster::face_coverage(&v, &faces, 0, 3).is_err());
     }
+
+    /// Each centre's owner is the last face that covers it, and a centre no face covers
+    /// has none.
+    #[test]
+    fn centre_faces_names_the_last_face_covering_each_centre(
+        pts in proptest::collection::vec((-1.2f64..1.2, -1.2f64..1.2), 3..12),
+        side in 1usize..12,
+    ) {
+        let v: Vec<[f64; 2]> = pts.iter().map(|&(x, y)| [x, y]).collect();
+        let n = v.len() as u32;
+        let faces: Vec<[u32; 3]> = (0..n).map(|a| [a, (a + 1) % n, (a + 2) % n]).collect();
+        let (w, h) = (side, side + 1);
+        let mut owner = vec![Some(7)];
+        soft_raster::centre_faces_into(&v, &faces, w, h, &mut owner).unwrap();
+        proptest::prop_assert_eq!(owner.len(), w * h);
+        let alone: Vec<Vec<u32>> = (0..faces.len())
+            .map(|k| {
+                let only: Vec<bool> = (0..faces.len()).map(|j| j == k).collect();
+                hard_coverage(&v, &faces, Some(&only), w, h).unwrap()
+            })
+            .collect();
+        for (pixel, got) in owner.iter().enumerate() {
+            let last = (0..faces.len()).rev().find(|&k| alone[k][pixel] == 1);
+            proptest::prop_assert_eq!(*got, last.map(|k| k as u32), "pixel {}", pixel);
+        }
+        proptest::prop_assert!(soft_raster::centre_faces_into(&v, &faces, 3, 0, &mut owner).is_err());
+    }
 }

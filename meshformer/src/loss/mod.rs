@@ -43,6 +43,16 @@ pub struct LossConfig {
     /// IoU (see [`weight_of`]); 0, the default, is the plain soft IoU.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub hole_weight: f64,
+    /// Weight μ of the centre term `μ·mean_c softplus(−y_c·s_f(c))` over the input's
+    /// pixel centres `c`: `y_c` is 1 where the pixel is ink, −1 where paper, and `f(c)`
+    /// the Delaunay face whose inside `c` is (`soft_raster::centre_faces`; a centre outside
+    /// the triangulation adds nothing), so each term is the binary cross-entropy of that
+    /// face's opacity against the pixel: the hard decision that evaluation makes at the
+    /// centre. The soft render blurs over faces smaller than its σ, so a stroke can hold a
+    /// face switched off, a hole at one centre, that no render pixel sees; this term sees
+    /// it. 0, the default, leaves it out (see [`centres_of`]).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub centre_weight: f64,
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -113,13 +123,14 @@ impl Default for LossConfig {
             quality: 0.0,
             target: LossTarget::Grey,
             hole_weight: 0.0,
+            centre_weight: 0.0,
         }
     }
 }
 
 impl LossConfig {
     /// Refuses, naming it, a weight that is negative or not finite (the quality term's
-    /// λ, the hole weight).
+    /// λ, the hole weight, the centre term's μ).
     ///
     /// ```
     /// use meshformer::loss::LossConfig;
@@ -129,7 +140,11 @@ impl LossConfig {
     /// assert!(cfg.validate().unwrap_err().to_string().starts_with("hole_weight is NaN"));
     /// ```
     pub fn validate(&self) -> Result<(), Error> {
-        for (what, got) in [("quality", self.quality), ("hole_weight", self.hole_weight)] {
+        for (what, got) in [
+            ("quality", self.quality),
+            ("hole_weight", self.hole_weight),
+            ("centre_weight", self.centre_weight),
+        ] {
             if !(got.is_finite() && got >= 0.0) {
                 return Err(Error::InvalidValue {
                     what,
@@ -175,6 +190,8 @@ pub struct Workspace {
     d_vs: Vec<[f64; 2]>,
     d_logits: Vec<f64>,
     d_surface: Vec<f64>,
+    /// The Delaunay face of each input pixel centre (the centre term's).
+    centre_face: Vec<Option<u32>>,
 }
 
 impl Workspace {
@@ -190,6 +207,7 @@ impl Workspace {
             d_vs: Vec::new(),
             d_logits: Vec::new(),
             d_surface: Vec::new(),
+            centre_face: Vec::new(),
         })
     }
 
@@ -216,6 +234,8 @@ pub struct SampleStats {
     pub pairs: usize,
     /// Mean Knupp shape of the Delaunay faces.
     pub shape: f64,
+    /// The centre term's mean cross-entropy (without μ; 0 when the term is off).
+    pub centre: f64,
 }
 
 /// The target of an image under `cfg` at the render size: the input upsampled (bilinear,
@@ -330,6 +350,68 @@ pub fn weight_of(image: &[f32], side: usize, cfg: &LossConfig) -> Result<Vec<f64
     Ok(out)
 }
 
+/// The centre term's labels of an image under `cfg`: per input pixel (row-major, `side ×
+/// side`) 1 where it is ink (at least [`INK_LEVEL`]), −1 where paper; empty when
+/// `cfg.centre_weight` is 0 (the term off).
+///
+/// ```
+/// use meshformer::loss::{LossConfig, centres_of};
+/// let mut image = vec![0.0f32; 28 * 28];
+/// image[5] = 0.5;
+/// let mut cfg = LossConfig::default();
+/// assert!(centres_of(&image, 28, &cfg)?.is_empty());
+/// cfg.centre_weight = 0.1;
+/// let y = centres_of(&image, 28, &cfg)?;
+/// assert_eq!((y.len(), y[5], y[4]), (28 * 28, 1.0, -1.0));
+/// assert!(centres_of(&image[1..], 28, &cfg).is_err());
+/// # Ok::<(), meshformer::Error>(())
+/// ```
+pub fn centres_of(image: &[f32], side: usize, cfg: &LossConfig) -> Result<Vec<f64>, Error> {
+    let mut out = Vec::new();
+    centres_into(image, side, cfg, &mut out)?;
+    Ok(out)
+}
+
+/// [`centres_of`] into a reused buffer.
+fn centres_into(
+    image: &[f32],
+    side: usize,
+    cfg: &LossConfig,
+    out: &mut Vec<f64>,
+) -> Result<(), Error> {
+    if !term_on(cfg.centre_weight, image, side, cfg, out)? {
+        return Ok(());
+    }
+    let label = |v: f32| if v as f64 >= INK_LEVEL { 1.0 } else { -1.0 };
+    out.extend(image.iter().map(|&v| label(v)));
+    Ok(())
+}
+
+/// Clears `out`, the buffer of a term of weight `weight`, and says whether the term is on
+/// (a weight other than 0), after checking the config and that the image is `side × side`.
+fn term_on(
+    weight: f64,
+    image: &[f32],
+    side: usize,
+    cfg: &LossConfig,
+    out: &mut Vec<f64>,
+) -> Result<bool, Error> {
+    out.clear();
+    if weight == 0.0 {
+        return Ok(false);
+    }
+    cfg.validate()?;
+    if image.len() != side * side {
+        return Err(Error::Length {
+            what: "image pixels",
+            got: image.len(),
+            expected: side * side,
+            of: "the model's view",
+        });
+    }
+    Ok(true)
+}
+
 /// The buffers of [`weight_into`]'s flood from the frame, reused across samples.
 #[derive(Debug, Clone, Default)]
 struct Flood {
@@ -353,18 +435,8 @@ fn weight_into(
     flood: &mut Flood,
     out: &mut Vec<f64>,
 ) -> Result<(), Error> {
-    out.clear();
-    if cfg.hole_weight == 0.0 {
+    if !term_on(cfg.hole_weight, image, side, cfg, out)? {
         return Ok(());
-    }
-    cfg.validate()?;
-    if image.len() != side * side {
-        return Err(Error::Length {
-            what: "image pixels",
-            got: image.len(),
-            expected: side * side,
-            of: "the model's view",
-        });
     }
     // Flood the paper from the frame, 4-connected (each pixel pushed once).
     let paper = |k: usize| (image[k] as f64) < INK_LEVEL;
@@ -407,14 +479,25 @@ fn weight_into(
     Ok(())
 }
 
+/// What one sample's loss compares the mesh with: the render's `target` ([`target_of`]),
+/// its pixel weights `weight` ([`weight_of`]; empty: the plain soft IoU) and the centre
+/// term's labels `centres` ([`centres_of`]; empty: the term off).
+#[derive(Debug, Clone, Copy)]
+pub struct Against<'a> {
+    /// The render's target.
+    pub target: &'a [f64],
+    /// The soft IoU's pixel weights.
+    pub weight: &'a [f64],
+    /// The input centres' labels.
+    pub centres: &'a [f64],
+}
+
 /// Loss forward of one sample given the model output (vertices n × 2, S n × n) against
-/// `target` with the pixel weights `weight` ([`weight_of`]; empty: the plain soft IoU):
-/// returns its stats; the render and scores stay in `ws` for [`loss_backward`].
+/// `with`: returns its stats; the render and scores stay in `ws` for [`loss_backward`].
 pub fn loss_forward<T: Real>(
     vertices: ArrayView2<T>,
     surface: ArrayView2<T>,
-    target: &[f64],
-    weight: &[f64],
+    with: Against,
     cfg: &LossConfig,
     ws: &mut Workspace,
 ) -> Result<SampleStats, Error> {
@@ -422,7 +505,7 @@ pub fn loss_forward<T: Real>(
     ws.surface.clear();
     ws.surface.extend(surface.iter().map(|v| v.f64()));
     ws.scores.compute_surface(&ws.surface, ws.points.len())?;
-    loss_render(target, weight, ws)
+    loss_render(with, ws)
 }
 
 /// The part of [`loss_forward`] that needs only the vertices: triangulation, candidates
@@ -444,8 +527,13 @@ fn loss_geometry<T: Real>(
 }
 
 /// The rest of [`loss_forward`], after the surface and face scores: render, soft IoU
-/// (weighted unless `weight` is empty).
-fn loss_render(target: &[f64], weight: &[f64], ws: &mut Workspace) -> Result<SampleStats, Error> {
+/// (weighted unless `weight` is empty), the centre term (unless `centres` is empty).
+fn loss_render(with: Against, ws: &mut Workspace) -> Result<SampleStats, Error> {
+    let Against {
+        target,
+        weight,
+        centres,
+    } = with;
     let faces = ws.scores.triangulation.faces().len();
     ws.raster
         .forward(&ws.points, &ws.scores.triangles, &ws.scores.s)?;
@@ -463,28 +551,61 @@ fn loss_render(target: &[f64], weight: &[f64], ws: &mut Workspace) -> Result<Sam
         .map(|f| mesh_metrics::knupp_shape(f.map(|i| ws.points[i as usize])))
         .sum::<f64>()
         / faces.max(1) as f64;
+    let centre = centre_term(centres, ws)?;
     Ok(SampleStats {
         iou,
         visible,
         faces,
         pairs: ws.raster.pair_count(),
         shape,
+        centre,
     })
 }
 
-/// Backward of the loss `scale · (IoU − λ·mean(1 − f_shape))` (use `scale = −1/B` for the
-/// batch loss `1 − mean IoU + λ·mean quality penalty`): returns `∂L/∂vertices` (n × 2) and
+/// The centre term's mean `softplus(−y_c·s_f(c))` over the input's centres `c` (labels
+/// `centres`, `side × side`), filing each centre's Delaunay face in `ws.centre_face` for
+/// the backward; 0 without labels.
+fn centre_term(centres: &[f64], ws: &mut Workspace) -> Result<f64, Error> {
+    ws.centre_face.clear();
+    if centres.is_empty() {
+        return Ok(0.0);
+    }
+    let side = centres.len().isqrt();
+    if side * side != centres.len() {
+        return Err(Error::Length {
+            what: "centre labels",
+            got: centres.len(),
+            expected: side * side,
+            of: "a square view",
+        });
+    }
+    let faces = ws.scores.triangulation.faces();
+    soft_raster::centre_faces_into(&ws.points, faces, side, side, &mut ws.centre_face)?;
+    let s = &ws.scores.s;
+    let sum: f64 = (ws.centre_face.iter().zip(centres))
+        .filter_map(|(f, &y)| f.map(|f| softplus(-y * s[f as usize])))
+        .sum();
+    Ok(sum / centres.len() as f64)
+}
+
+/// `ln(1 + eˣ)`, without overflow.
+fn softplus(x: f64) -> f64 {
+    x.max(0.0) + (-x.abs()).exp().ln_1p()
+}
+
+/// Backward of the loss `scale · (IoU − λ·mean(1 − f_shape) − μ·centre term)` (use
+/// `scale = −1/B` for the batch loss `1 − mean IoU + λ·mean quality penalty + μ·mean
+/// centre term`) against the `with` of the forward: returns `∂L/∂vertices` (n × 2) and
 /// `∂L/∂S` (n × n).
 pub fn loss_backward<T: Real>(
-    target: &[f64],
-    weight: &[f64],
+    with: Against,
     scale: f64,
     cfg: &LossConfig,
     ws: &mut Workspace,
 ) -> Result<(Array2<T>, Array2<T>), Error> {
     let n = ws.points.len();
     let (mut dv, mut ds) = (Array2::zeros((n, 2)), Array2::zeros((n, n)));
-    loss_backward_ws(target, weight, scale, cfg, ws, true)?;
+    loss_backward_ws(with, scale, cfg, ws, true)?;
     write_dv(ws, dv.view_mut());
     for (v, &d) in ds.iter_mut().zip(&ws.d_surface) {
         *v = T::of(d);
@@ -503,13 +624,17 @@ fn write_dv<T: Real>(ws: &Workspace, mut dv: ArrayViewMut2<T>) {
 /// in `d_surface` `∂L/∂S`, the `n × n` matrix if `dense`, else `∂L/∂s_surf` per candidate
 /// (the gradient of each of its edges' S, after [`FaceScores::compute_surface_edges`]).
 fn loss_backward_ws(
-    target: &[f64],
-    weight: &[f64],
+    with: Against,
     scale: f64,
     cfg: &LossConfig,
     ws: &mut Workspace,
     dense: bool,
 ) -> Result<(), Error> {
+    let Against {
+        target,
+        weight,
+        centres,
+    } = with;
     let n = ws.points.len();
     let npix = target.len();
     ws.d_image.resize(npix, 0.0);
@@ -522,6 +647,17 @@ fn loss_backward_ws(
     ws.d_logits.resize(ws.scores.triangles.len(), 0.0);
     ws.raster
         .backward(&ws.d_image, &mut ws.d_vr, &mut ws.d_logits)?;
+    if !centres.is_empty() {
+        // L_c = μ/P·Σ softplus(−y·s) ⇒ ∂L_c/∂s = −μ/P·y·σ(−y·s), times −scale (the face a
+        // centre lies in is constant between the triangulation's changes).
+        let w = scale * cfg.centre_weight / centres.len() as f64;
+        for (f, &y) in ws.centre_face.iter().zip(centres) {
+            if let Some(f) = *f {
+                let f = f as usize;
+                ws.d_logits[f] += w * y * soft_raster::sigmoid(-y * ws.scores.s[f]);
+            }
+        }
+    }
     ws.d_vs.resize(n, [0.0; 2]);
     if dense {
         ws.d_surface.resize(n * n, 0.0);
@@ -584,10 +720,12 @@ pub struct StepBuffers<T> {
     edge_sort: Vec<(u32, u32, u32)>,
     d_pairs: Vec<T>,
     d_pair_sums: Vec<f64>,
-    /// The image in f64, its upsampled target, its pixel weights and the flood's stack.
+    /// The image in f64, its upsampled target, its pixel weights, its centre labels and
+    /// the flood's buffers.
     src: Vec<f64>,
     target: Vec<f64>,
     weight: Vec<f64>,
+    centres: Vec<f64>,
     flood: Flood,
 }
 
@@ -608,6 +746,7 @@ impl<T: Real> StepBuffers<T> {
             src: Vec::new(),
             target: Vec::new(),
             weight: Vec::new(),
+            centres: Vec::new(),
             flood: Flood::default(),
         })
     }
@@ -655,6 +794,7 @@ pub(crate) fn batch_step_marked<T: Real>(
         src,
         target,
         weight,
+        centres,
         flood,
     } = bufs;
     let cfg = &*cfg;
@@ -664,6 +804,12 @@ pub(crate) fn batch_step_marked<T: Real>(
     for (smp, img) in images.iter().enumerate() {
         target_into(img, side, cfg, src, target)?;
         weight_into(img, side, cfg, flood, weight)?;
+        centres_into(img, side, cfg, centres)?;
+        let with = Against {
+            target,
+            weight,
+            centres,
+        };
         loss_geometry(cache.vertices(smp), cfg, ws)?;
         candidate_edges(&ws.scores.triangles, smp as u32, pairs, slots, edge_sort);
         // S on the candidates' edges only: nothing of size n² per sample. For a symmetric
@@ -674,8 +820,8 @@ pub(crate) fn batch_step_marked<T: Real>(
         ws.surface
             .extend(slots.iter().map(|&p| values[p as usize].f64()));
         ws.scores.compute_surface_edges(&ws.surface)?;
-        stats.push(loss_render(target, weight, ws)?);
-        loss_backward_ws(target, weight, scale, cfg, ws, false)?;
+        stats.push(loss_render(with, ws)?);
+        loss_backward_ws(with, scale, cfg, ws, false)?;
         write_dv(ws, d_vertices.slice_mut(s![smp * n..(smp + 1) * n, ..]));
         d_pair_sums.clear();
         d_pair_sums.resize(pairs.len(), 0.0);
@@ -816,6 +962,7 @@ mod tests {
             quality: 0.0,
             target: LossTarget::Binary,
             hole_weight: 0.0,
+            centre_weight: 0.0,
         };
         let r = cfg.raster();
         assert_eq!(
@@ -862,7 +1009,12 @@ mod tests {
         // the count is of s > 0) and c = 1 shows every face whose s_triag is positive.
         for c in [0.0, 1.0, -1.0] {
             let s = Array2::from_elem((81, 81), c);
-            let st = loss_forward(v.view(), s.view(), &target, &[], &cfg, &mut ws).unwrap();
+            let with = Against {
+                target: &target,
+                weight: &[],
+                centres: &[],
+            };
+            let st = loss_forward(v.view(), s.view(), with, &cfg, &mut ws).unwrap();
             let faces = ws.scores().triangulation.faces().len();
             assert_eq!(st.faces, faces);
             assert!(faces > 100, "{faces} faces");
@@ -880,7 +1032,119 @@ mod tests {
         }
     }
 
+    /// The centre term's check setting at μ = `mu` against a 28 × 28 image: the config,
+    /// the render's target (the image's pixels) and the centres' labels.
+    fn centre_case(image: &[f32], mu: f64) -> (LossConfig, Vec<f64>, Vec<f64>) {
+        let cfg = LossConfig {
+            epsilon: 0.0,
+            target: LossTarget::Pixels,
+            centre_weight: mu,
+            ..LossConfig::default()
+        };
+        let target = target_of(image, 28, &cfg).unwrap();
+        let centres = centres_of(image, 28, &cfg).unwrap();
+        (cfg, target, centres)
+    }
+
+    /// The loss with the centre term at `(v, s)` against a 28 × 28 image `image` (labels
+    /// from it, the render's target its pixels), μ = `mu`.
+    fn centre_loss(v: &Array2<f64>, s: &Array2<f64>, image: &[f32], mu: f64) -> f64 {
+        let (cfg, target, centres) = centre_case(image, mu);
+        let with = Against {
+            target: &target,
+            weight: &[],
+            centres: &centres,
+        };
+        let mut ws = Workspace::new(&cfg).unwrap();
+        let st = loss_forward(v.view(), s.view(), with, &cfg, &mut ws).unwrap();
+        1.0 - st.iou + mu * st.centre
+    }
+
     proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+        /// The centre term's gradient, with the soft IoU's, against central differences in
+        /// f64 in the vertices and in S: a jittered grid with random S (faces of both
+        /// signs), one vertex on a pixel centre (a centre on a face's corner), ink at
+        /// random. A coordinate where the loss is not smooth within the step (a centre
+        /// changing faces, the face score's min switching) is skipped; 90 % are checked. The term is also the
+        /// mean cross-entropy it claims, recomputed from the faces that own the centres.
+        #[test]
+        fn the_centre_terms_gradient_matches_central_differences(
+            jitter in proptest::collection::vec(-0.04f64..0.04, 162),
+            surface in proptest::collection::vec(-3.0f64..3.0, 81 * 81),
+            bits in proptest::collection::vec(proptest::prelude::any::<bool>(), 28 * 28),
+            mu in 0.5f64..4.0,
+        ) {
+            let (mut v, _) = grid_and_disc(56);
+            for (x, d) in v.iter_mut().zip(&jitter) {
+                *x += d;
+            }
+            // Vertex 40 exactly on the centre of pixel (14, 14).
+            v[[40, 0]] = 14.5 / 14.0 - 1.0;
+            v[[40, 1]] = 14.5 / 14.0 - 1.0;
+            let s = Array2::from_shape_fn((81, 81), |(i, j)| {
+                0.5 * (surface[i * 81 + j] + surface[j * 81 + i])
+            });
+            let image: Vec<f32> = bits.iter().map(|&b| if b { 1.0 } else { 0.0 }).collect();
+            let (cfg, target, centres) = centre_case(&image, mu);
+            let with = Against { target: &target, weight: &[], centres: &centres };
+            let mut ws = Workspace::new(&cfg).unwrap();
+            let st = loss_forward(v.view(), s.view(), with, &cfg, &mut ws).unwrap();
+            let mut owner = Vec::new();
+            let faces = ws.scores().triangulation.faces();
+            soft_raster::centre_faces_into(&ws.points, faces, 28, 28, &mut owner).unwrap();
+            let mut bce = 0.0;
+            for (f, &y) in owner.iter().zip(&centres) {
+                if let Some(f) = f {
+                    let p = soft_raster::sigmoid(ws.scores().s[*f as usize]);
+                    bce -= if y > 0.0 { p.ln() } else { (1.0 - p).ln() };
+                }
+            }
+            proptest::prop_assert!((st.centre - bce / 784.0).abs() < 1e-9 * (1.0 + bce));
+            proptest::prop_assert!(st.centre > 0.0);
+            let (dv, ds) = loss_backward::<f64>(with, -1.0, &cfg, &mut ws).unwrap();
+            let h = 1e-6;
+            let (mut checked, mut tried) = (0, 0);
+            // The vertex on a pixel centre moves that centre between faces either way, so
+            // its two coordinates are tried but not counted.
+            let mut check = |analytic: f64, tally: bool, at: &mut dyn FnMut(f64) -> f64| {
+                tried += usize::from(tally);
+                // Smooth within the step where the central differences over h and 2h
+                // agree (they differ by about 3h² times the third derivative there, by
+                // the jump or kink's size across a change of faces).
+                let fd = (at(h) - at(-h)) / (2.0 * h);
+                let fd2 = (at(2.0 * h) - at(-2.0 * h)) / (4.0 * h);
+                if (fd - fd2).abs() > 1e-6 * (1.0 + fd.abs()) {
+                    return Ok(());
+                }
+                checked += usize::from(tally);
+                let tol = 1e-5 * fd.abs().max(analytic.abs()) + 1e-8;
+                proptest::prop_assert!((fd - analytic).abs() <= tol, "analytic {} fd {}", analytic, fd);
+                Ok(())
+            };
+            for i in [0usize, 13, 40, 41, 67, 80] {
+                for c in 0..2 {
+                    let mut at = |d: f64| {
+                        let mut w = v.clone();
+                        w[[i, c]] += d;
+                        centre_loss(&w, &s, &image, mu)
+                    };
+                    check(dv[[i, c]], i != 40, &mut at)?;
+                }
+                for j in [i + 1, i + 9] {
+                    let j = j % 81;
+                    let mut at = |d: f64| {
+                        let mut t = s.clone();
+                        t[[i, j]] += d;
+                        t[[j, i]] += d;
+                        centre_loss(&v, &t, &image, mu)
+                    };
+                    check(ds[[i, j]] + ds[[j, i]], true, &mut at)?;
+                }
+            }
+            proptest::prop_assert!(checked * 10 >= tried * 9, "{} of {} checked", checked, tried);
+        }
+
         /// The heavy pixels of `weight_of` are the image's holes, counted independently:
         /// their 4-connected pieces are as many as `mesh-metrics` counts holes, and inking
         /// them leaves an image with no hole. At twice the side
@@ -935,7 +1199,7 @@ mod tests {
     }
 
     #[test]
-    fn a_config_without_hole_weight_is_written_as_before_and_one_with_it_round_trips() {
+    fn a_config_without_hole_or_centre_weight_is_written_as_before_and_one_with_it_round_trips() {
         let plain = serde_json::to_string(&LossConfig::default()).unwrap();
         assert!(!plain.contains("hole_weight"), "{plain}");
         assert_eq!(
@@ -948,6 +1212,14 @@ mod tests {
         };
         let json = serde_json::to_string(&cfg).unwrap();
         assert!(json.contains("\"hole_weight\":2.0"), "{json}");
+        assert_eq!(serde_json::from_str::<LossConfig>(&json).unwrap(), cfg);
+        assert!(!plain.contains("centre_weight"), "{plain}");
+        let cfg = LossConfig {
+            centre_weight: 0.5,
+            ..LossConfig::default()
+        };
+        let json = serde_json::to_string(&cfg).unwrap();
+        assert!(json.contains("\"centre_weight\":0.5"), "{json}");
         assert_eq!(serde_json::from_str::<LossConfig>(&json).unwrap(), cfg);
     }
 
@@ -978,6 +1250,17 @@ mod tests {
                 cfg.validate(),
                 Err(Error::InvalidValue {
                     what: "quality",
+                    ..
+                })
+            ));
+            let cfg = LossConfig {
+                centre_weight: bad,
+                ..LossConfig::default()
+            };
+            assert!(matches!(
+                centres_of(&image, 28, &cfg),
+                Err(Error::InvalidValue {
+                    what: "centre_weight",
                     ..
                 })
             ));

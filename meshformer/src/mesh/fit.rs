@@ -6,7 +6,9 @@
 //! Backward: `∂L/∂o = ∂L/∂v ⊙ (1 − v²)`, `∂L/∂P = (∂L/∂S + ∂L/∂Sᵀ)/2`.
 
 use crate::error::Error;
-use crate::loss::{LossConfig, Workspace, loss_backward, loss_forward, target_of, weight_of};
+use crate::loss::{
+    Against, LossConfig, Workspace, centres_of, loss_backward, loss_forward, target_of, weight_of,
+};
 use crate::mesh::predict::{PredictedMesh, mesh_from};
 use crate::optim::Adam;
 use ndarray::Array2;
@@ -66,6 +68,12 @@ pub fn fit_mesh(
     }
     let target = target_of(image, crate::io::data::VIEW_SIDE, loss)?;
     let weight = weight_of(image, crate::io::data::VIEW_SIDE, loss)?;
+    let centres = centres_of(image, crate::io::data::VIEW_SIDE, loss)?;
+    let with = Against {
+        target: &target,
+        weight: &weight,
+        centres: &centres,
+    };
     let mut ws = Workspace::new(loss)?;
     let limit = 1.0 - 1e-6;
     let mut o: Vec<f64> = mesh
@@ -79,8 +87,8 @@ pub fn fit_mesh(
     for _ in 0..cfg.steps {
         let v = Array2::from_shape_fn((n, 2), |(i, c)| o[2 * i + c].tanh());
         let s = Array2::from_shape_fn((n, n), |(i, j)| 0.5 * (p[i * n + j] + p[j * n + i]));
-        loss_forward(v.view(), s.view(), &target, &weight, loss, &mut ws)?;
-        let (dv, ds) = loss_backward::<f64>(&target, &weight, -1.0, loss, &mut ws)?;
+        loss_forward(v.view(), s.view(), with, loss, &mut ws)?;
+        let (dv, ds) = loss_backward::<f64>(with, -1.0, loss, &mut ws)?;
         for i in 0..n {
             for c in 0..2 {
                 go[2 * i + c] = dv[[i, c]] * (1.0 - v[[i, c]] * v[[i, c]]);

@@ -105,6 +105,8 @@ pub struct RunDefinition {
     pub target: Option<LossTarget>,
     /// Extra weight of the paper inside the digits' holes in the soft IoU.
     pub hole_weight: Option<f64>,
+    /// Weight of the centre term (each input centre's face against its pixel).
+    pub centre_weight: Option<f64>,
     /// Clip of the gradient's global norm (0: off).
     pub clip: Option<f64>,
 }
@@ -260,6 +262,7 @@ impl RunRequest {
             field("quality", d.quality, c.loss.quality),
             field("target", d.target.map(|t| t.name()), c.loss.target.name()),
             field("hole_weight", d.hole_weight, c.loss.hole_weight),
+            field("centre_weight", d.centre_weight, c.loss.centre_weight),
             field("clip", d.clip, c.clip),
             field("surf_bias", d.surf_bias, c.model.surf_bias),
             field(
@@ -355,6 +358,7 @@ impl RunRequest {
         cfg.loss.quality = d.quality.unwrap_or(shipped.loss.quality);
         cfg.loss.target = d.target.unwrap_or(shipped.loss.target);
         cfg.loss.hole_weight = d.hole_weight.unwrap_or(shipped.loss.hole_weight);
+        cfg.loss.centre_weight = d.centre_weight.unwrap_or(shipped.loss.centre_weight);
         cfg.loss.render = d.render.unwrap_or(shipped.loss.render);
         cfg.data = Some(self.data_source());
         cfg.init_from = d.init_from.as_ref().map(|p| p.display().to_string());
