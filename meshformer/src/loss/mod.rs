@@ -576,7 +576,7 @@ fn centre_term(centres: &[f64], ws: &mut Workspace) -> Result<f64, Error> {
             what: "centre labels",
             got: centres.len(),
             expected: side * side,
-            of: "a square view",
+            of: "a square view (a square number of labels: the nearest below)",
         });
     }
     let faces = ws.scores.triangulation.faces();
@@ -1277,6 +1277,47 @@ mod tests {
                 ..
             })
         ));
+    }
+
+    #[test]
+    fn centre_labels_that_are_not_a_square_view_are_refused() {
+        let cfg = LossConfig {
+            centre_weight: 1.0,
+            ..LossConfig::default()
+        };
+        let mut ws = Workspace::new(&cfg).unwrap();
+        let (v, target) = grid_and_disc(cfg.render);
+        let s = Array2::from_elem((81, 81), 1.0);
+        let centres = vec![1.0; 783];
+        let with = Against {
+            target: &target,
+            weight: &[],
+            centres: &centres,
+        };
+        let e = loss_forward(v.view(), s.view(), with, &cfg, &mut ws).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                Error::Length {
+                    what: "centre labels",
+                    got: 783,
+                    expected: 729,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        let centres = vec![1.0; 784];
+        let with = Against {
+            centres: &centres,
+            ..with
+        };
+        assert!(
+            loss_forward(v.view(), s.view(), with, &cfg, &mut ws)
+                .unwrap()
+                .centre
+                > 0.0
+        );
     }
 
     #[test]
