@@ -125,6 +125,40 @@ pub(crate) fn keeps_orientation(new: &[Point], traced: &[Point]) -> bool {
     new.len() >= 3 && (ring_area(new) > 0.0) == (ring_area(traced) > 0.0)
 }
 
+/// The line through `a → b` in the grid frame (pixel centres at integers) and the
+/// clearance `margin` asks of a corner, as a cross product with the direction: what
+/// criterion 1 computes, one way for both of its tests.
+#[derive(Clone, Copy)]
+struct GridLine {
+    ax: f64,
+    ay: f64,
+    dx: f64,
+    dy: f64,
+    need: f64,
+}
+
+impl GridLine {
+    /// `None` when `a` and `b` coincide.
+    fn new(a: Point, b: Point, margin: f64) -> Option<Self> {
+        let (ax, ay, bx, by) = (a[0] + 0.5, a[1] + 0.5, b[0] + 0.5, b[1] + 0.5);
+        let (dx, dy) = (bx - ax, by - ay);
+        let len = (dx * dx + dy * dy).sqrt();
+        (len != 0.0).then_some(GridLine {
+            ax,
+            ay,
+            dx,
+            dy,
+            need: margin * len,
+        })
+    }
+
+    /// `(b − a) × (p − a)`: positive when the grid point `p` is to the left.
+    #[inline]
+    fn cross(&self, x: f64, y: f64) -> f64 {
+        self.dx * (y - self.ay) - self.dy * (x - self.ax)
+    }
+}
+
 /// The corners of the cells the segment `a → b` crosses, each checked. With `sides`, the
 /// grid point `(x, y)` (grid frame) must be at least `margin` to the left when
 /// `side(x, y)` is `Some(true)`, to the right when `Some(false)`, and `None` fails; without,
@@ -136,15 +170,19 @@ pub(crate) fn corners_ok(
     margin: f64,
     sides: bool,
 ) -> bool {
-    let (ax, ay, bx, by) = (a[0] + 0.5, a[1] + 0.5, b[0] + 0.5, b[1] + 0.5);
-    let (dx, dy) = (bx - ax, by - ay);
-    let len = (dx * dx + dy * dy).sqrt();
-    if len == 0.0 {
+    let Some(line) = GridLine::new(a, b, margin) else {
         return false;
-    }
-    let need = margin * len;
+    };
+    let GridLine {
+        ax,
+        ay,
+        dx,
+        dy,
+        need,
+    } = line;
+    let (bx, by) = (b[0] + 0.5, b[1] + 0.5);
     let side_ok = |x: i64, y: i64| -> bool {
-        let cross = dx * (y as f64 - ay) - dy * (x as f64 - ax);
+        let cross = line.cross(x as f64, y as f64);
         if !sides {
             return cross.abs() > need;
         }
@@ -181,6 +219,80 @@ pub(crate) fn corners_ok(
         }
     }
     true
+}
+
+/// The corners of the cells a traced ring's segments run through, in ring order, each
+/// with the side it lies on: the corners criterion 1 reads for a shortcut of the ring,
+/// found once per ring instead of by walking the grid along every shortcut.
+///
+/// A shortcut `v_a v_j` that separates every corner of `C_a … C_{j−1}` at the margin runs
+/// through exactly those cells (module docs: it enters `C_a` as segment `a` does and leaves
+/// each cell through its one other mixed edge), so these corners are the ones
+/// [`separates`] visits, and the two decide alike at any margin above rounding (a property
+/// test). Segment `k` lies in
+/// `C_k`, whose interior holds the midpoint of its ends (they lie inside two different
+/// edges of it). Each cell's corners shared with the cell before come first, so a chain
+/// reads the first cell's four and then only each later cell's new ones.
+pub(crate) struct ChainCorners {
+    /// `x, y, ±1` per corner (grid frame; +1 for ink, which must lie on the left), four
+    /// per cell.
+    corners: Vec<[f64; 3]>,
+    /// How many of cell `k`'s corners its predecessor shares (the first ones listed).
+    shared: Vec<u8>,
+}
+
+impl ChainCorners {
+    /// The cells of segments `v(k) → v(k + 1)`, `k < n`, of a traced ring.
+    pub(crate) fn new(grid: &InkGrid, v: &impl Fn(usize) -> Point, n: usize) -> Self {
+        let cell = |k: usize| {
+            let (p, q) = (v(k), v(k + 1));
+            let (x, y) = (
+                floor((p[0] + q[0]) * 0.5 + 0.5),
+                floor((p[1] + q[1]) * 0.5 + 0.5),
+            );
+            [(x, y), (x + 1, y), (x + 1, y + 1), (x, y + 1)]
+        };
+        let mut corners = Vec::with_capacity(4 * n);
+        let mut shared = Vec::with_capacity(n);
+        let mut before: Option<[(i64, i64); 4]> = None;
+        for k in 0..n {
+            let now = cell(k);
+            // Shared corners to the front, the others to the back.
+            let mut order = now;
+            let (mut front, mut back) = (0, 4);
+            for c in now {
+                if before.is_some_and(|b| b.contains(&c)) {
+                    order[front] = c;
+                    front += 1;
+                } else {
+                    back -= 1;
+                    order[back] = c;
+                }
+            }
+            shared.push(front as u8);
+            corners.extend(order.iter().map(|&(x, y)| {
+                let side = if grid.at(x, y) { 1.0 } else { -1.0 };
+                [x as f64, y as f64, side]
+            }));
+            before = Some(now);
+        }
+        ChainCorners { corners, shared }
+    }
+
+    /// Criterion 1 for the shortcut `v(a) → v(j)` (`a < j ≤ n`): every corner of cells
+    /// `a … j − 1` at least `margin` on its side of the line, computed as [`corners_ok`]
+    /// computes it, bit for bit.
+    pub(crate) fn separates(&self, pa: Point, pb: Point, a: usize, j: usize, margin: f64) -> bool {
+        let Some(line) = GridLine::new(pa, pb, margin) else {
+            return false;
+        };
+        let clear = |c: &[f64; 3]| c[2] * line.cross(c[0], c[1]) > line.need;
+        self.corners[4 * a..4 * a + 4].iter().all(clear)
+            && (a + 1..j).all(|k| {
+                let first = 4 * k + usize::from(self.shared[k]);
+                self.corners[first..4 * k + 4].iter().all(clear)
+            })
+    }
 }
 
 /// The segments of every ring but `skip`, for crossing tests.
@@ -437,13 +549,6 @@ fn simplify_rings(
     // with the rings.
     let mut shared: Option<Shared> = None;
     for ri in 0..rings.len() {
-        let clear = Clearance {
-            grid,
-            margin,
-            tolerance,
-            own: ri as u32,
-            implied,
-        };
         let ring = &rings[ri];
         let n = ring.len();
         if n <= 3 {
@@ -462,6 +567,15 @@ fn simplify_rings(
         let rotated: Vec<Point> = (0..=n).map(|i| ring[(s + i) % n]).collect();
         let v = |i: usize| rotated[i];
         let mut own: Option<OwnSegments> = None;
+        let cells = (tolerance == 0.0).then(|| ChainCorners::new(grid, &v, n));
+        let clear = Clearance {
+            grid,
+            margin,
+            tolerance,
+            own: ri as u32,
+            implied,
+            cells: cells.as_ref(),
+        };
         let kept = greedy_shortcuts(n, true, |kept, a, j| {
             shortcut_ok(&clear, &v, n, kept, a, j, || {
                 let shared = shared.get_or_insert_with(|| Shared::of(rings, size));
@@ -526,6 +640,9 @@ struct Clearance<'a> {
     /// Whether the exact pass takes a shortcut on criterion 1 alone, which implies 2–3 on
     /// traced rings (module docs); off only to test that claim.
     implied: bool,
+    /// The ring's cells, from which the exact pass reads criterion 1 (without them it
+    /// walks the grid along each shortcut).
+    cells: Option<&'a ChainCorners>,
 }
 
 /// Criteria 1–3 for replacing original vertices `a+1 … j−1` of the ring `v` (indices
@@ -546,10 +663,13 @@ fn shortcut_ok<'s>(
         tolerance,
         own: ring,
         implied,
+        cells,
     } = *clear;
     let (pa, pb) = (v(a), v(j));
     let close = if tolerance > 0.0 {
         within_tolerance(pa, pb, (a + 1..j).map(v), tolerance)
+    } else if let Some(cells) = cells {
+        cells.separates(pa, pb, a, j, margin)
     } else {
         separates(grid, pa, pb, margin)
     };
@@ -819,6 +939,7 @@ mod tests {
             tolerance: 0.0,
             own: ri as u32,
             implied,
+            cells: None,
         };
         move |a, j| {
             let v = |i: usize| rotated[i];
@@ -847,6 +968,35 @@ mod tests {
                     for j in a + 2..=n {
                         if separates(&grid, v(a), v(j), 0.05) {
                             prop_assert!(full(a, j), "ring {ri}, shortcut {a} → {j} of {n}");
+                        }
+                    }
+                }
+            }
+        }
+
+        /// Criterion 1 read from the ring's own cells decides every shortcut of every
+        /// traced ring as the walk along the shortcut's cells does, at any margin above
+        /// rounding (at 0 a shortcut through a centre, up to rounding, leaves the walk's
+        /// cells to rounding; the ring's cells then refuse it).
+        #[test]
+        fn the_chains_cells_decide_criterion_one_as_the_walk_does(
+            w in 3usize..20, h in 3usize..20, blobs in blobs(), noise in noise(),
+            margin in prop_oneof![Just(0.05), Just(1e-9), 1e-9..0.07],
+        ) {
+            let px = picture(w, h, &blobs, noise.as_deref());
+            let (grid, rings) = traced(&px, w, h);
+            for ring in &rings {
+                let n = ring.len();
+                for start in [0, n / 2] {
+                    let v = |i: usize| ring[(start + i) % n];
+                    let cells = ChainCorners::new(&grid, &v, n);
+                    for a in 0..n {
+                        for j in a + 1..=n {
+                            prop_assert_eq!(
+                                cells.separates(v(a), v(j), a, j, margin),
+                                separates(&grid, v(a), v(j), margin),
+                                "shortcut {} → {} of {}, margin {}", a, j, n, margin
+                            );
                         }
                     }
                 }
