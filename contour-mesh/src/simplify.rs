@@ -1018,6 +1018,49 @@ mod tests {
         }
     }
 
+    /// At margin 0 a shortcut through a pixel centre is refused, whatever the side of the
+    /// centre's ink. On binary pictures the traced vertices lie at the middles of cell
+    /// edges, and many shortcuts run exactly through a centre: 200 of them, at random.
+    #[test]
+    fn at_margin_zero_a_shortcut_through_a_centre_is_refused() {
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut bit = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state & 1 == 1
+        };
+        let (w, h) = (9, 7);
+        let mut through = 0;
+        for _ in 0..200 {
+            let px: Vec<f64> = (0..w * h).map(|_| f64::from(u8::from(bit()))).collect();
+            let (grid, rings) = traced(&px, w, h);
+            for ring in &rings {
+                let n = ring.len();
+                let v = |i: usize| ring[i % n];
+                let cells = ChainCorners::new(&grid, &v, n);
+                for a in 0..n {
+                    for j in a + 2..=n {
+                        // The whole ring (a = 0, j = n) closes on itself: no line.
+                        let Some(line) = GridLine::new(v(a), v(j), 0.0) else {
+                            continue;
+                        };
+                        let on_line = (a..j).any(|k| {
+                            cells.corners[4 * k..4 * k + 4]
+                                .iter()
+                                .any(|c| line.cross(c[0], c[1]) == 0.0)
+                        });
+                        if on_line {
+                            through += 1;
+                            assert!(!cells.separates(v(a), v(j), a, j, 0.0), "{a} → {j} of {n}");
+                        }
+                    }
+                }
+            }
+        }
+        assert!(through > 100, "only {through} shortcuts through a centre");
+    }
+
     /// Along a straight side a shortcut separates ink from background forward; backwards
     /// (round the start) it runs the same cells with the ink on its right: criterion 1
     /// alone refuses it, which is why the exact pass needs no more.
