@@ -149,6 +149,11 @@ impl CentreGrid {
     /// `None` unless every centre is a pixel centre (`k + 0.5` on both axes), the list is
     /// in strictly increasing row-major order, and its box is not much larger than the list.
     fn of(centres: &[Point]) -> Option<Self> {
+        Self::reusing(centres, Vec::new())
+    }
+
+    /// [`CentreGrid::of`] in the memory of `at`, every entry of which is `u32::MAX`.
+    fn reusing(centres: &[Point], mut at: Vec<u32>) -> Option<Self> {
         let pixel = |v: f64| {
             let k = v - 0.5;
             (k.abs() < 1e9 && (k as i64) as f64 == k).then_some(k as i64)
@@ -168,7 +173,7 @@ impl CentreGrid {
         if rows * cols > 64 * centres.len() as i64 + 4096 {
             return None;
         }
-        let mut at = vec![u32::MAX; (rows * cols) as usize];
+        at.resize((rows * cols) as usize, u32::MAX);
         for (k, &(r, c)) in cells.iter().enumerate() {
             at[((r - row0) * cols + c - col0) as usize] = k as u32;
         }
@@ -179,6 +184,19 @@ impl CentreGrid {
             rows,
             at,
         })
+    }
+
+    /// The index's memory with every entry `u32::MAX` again, clearing only those of
+    /// `centres` (the list it was built from), not the whole box.
+    fn into_cleared(mut self, centres: &[Point]) -> Vec<u32> {
+        for c in centres {
+            let (r, col) = (
+                (c[1] - 0.5) as i64 - self.row0,
+                (c[0] - 0.5) as i64 - self.col0,
+            );
+            self.at[(r * self.cols + col) as usize] = u32::MAX;
+        }
+        self.at
     }
 
     /// Visits the indices of the centres that may lie within `margin` of the segment `ab`,
@@ -262,6 +280,29 @@ impl Clearance {
             grid: CentreGrid::of(centres),
             margin,
         })
+    }
+
+    /// The same margin with other centres, reusing this index's memory: what an
+    /// optimisation that gathers its centres afresh every sweep needs (a new index of
+    /// centres spread over a large picture costs the picture's area; this one, the centres').
+    ///
+    /// ```
+    /// use contour_mesh::Clearance;
+    /// let mut near = Clearance::new(&[[1.5, 0.5]], 0.4)?;
+    /// near.reindex(&[[0.5, 2.5], [1.5, 2.5]]);
+    /// // The edge (0, 2.4)–(3, 2.4) passes 0.1 from both new centres, none from the old one.
+    /// let p = near.penalty(&[[0.0, 2.4], [3.0, 2.4]], &[[0, 1]], 1.0, None)?;
+    /// assert!((p - 2.0 * 0.5625).abs() < 1e-12);
+    /// # Ok::<(), contour_mesh::ContourError>(())
+    /// ```
+    pub fn reindex(&mut self, centres: &[Point]) {
+        let memory = self
+            .grid
+            .take()
+            .map_or_else(Vec::new, |g| g.into_cleared(&self.centres));
+        self.grid = CentreGrid::reusing(centres, memory);
+        self.centres.clear();
+        self.centres.extend_from_slice(centres);
     }
 
     /// `weight · P` over the boundary `edges` of `vertices`, adding `weight · ∂P/∂vertices`
@@ -387,6 +428,54 @@ mod tests {
         ) {
             let v: Vec<Point> = raw.iter().map(|&(x, y)| [x as f64 / 2.0, y as f64 / 2.0]).collect();
             same_bits_as_the_plain_visit(&v, &cells, margin)?;
+        }
+    }
+
+    proptest! {
+        /// Reindexed through a sequence of centre lists (pixel centres in boxes that grow,
+        /// shrink and move, and lists off the grid), the penalty and its gradient are bit
+        /// for bit those of a fresh index of the same centres: no entry of an earlier list
+        /// is left behind in the reused memory.
+        #[test]
+        fn a_reindexed_clearance_is_a_fresh_one(
+            raw in prop::collection::vec((0.0f64..30.0, 0.0f64..30.0), 3..10),
+            lists in prop::collection::vec(
+                (prop::collection::btree_set((0i64..30, 0i64..30), 0..150), any::<bool>()),
+                1..6,
+            ),
+            margin in 0.05f64..3.0,
+        ) {
+            let v: Vec<Point> = raw.iter().map(|&(x, y)| [x, y]).collect();
+            let edges: Vec<[u32; 2]> = (0..v.len() as u32)
+                .map(|i| [i, (i + 1) % v.len() as u32])
+                .collect();
+            let mut reused = Clearance::new(&[], margin).unwrap();
+            for (cells, off_grid) in &lists {
+                let mut centres: Vec<Point> = cells
+                    .iter()
+                    .map(|&(r, c)| [c as f64 + 0.5, r as f64 + 0.5])
+                    .collect();
+                if *off_grid {
+                    centres.push([7.25, 40.0]);
+                }
+                reused.reindex(&centres);
+                let fresh = Clearance::new(&centres, margin).unwrap();
+                prop_assert_eq!(reused.grid.is_some(), fresh.grid.is_some());
+                let (mut g1, mut g2) = (vec![[0.0; 2]; v.len()], vec![[0.0; 2]; v.len()]);
+                let p1 = reused.penalty(&v, &edges, 1.3, Some(&mut g1)).unwrap();
+                let p2 = fresh.penalty(&v, &edges, 1.3, Some(&mut g2)).unwrap();
+                prop_assert_eq!(p1.to_bits(), p2.to_bits());
+                for (a, b) in g1.iter().zip(&g2) {
+                    prop_assert_eq!(
+                        [a[0].to_bits(), a[1].to_bits()],
+                        [b[0].to_bits(), b[1].to_bits()]
+                    );
+                }
+                if let Some(g) = &reused.grid {
+                    let set = g.at.iter().filter(|&&k| k != u32::MAX).count();
+                    prop_assert_eq!(set, centres.len(), "stale entries in the index");
+                }
+            }
         }
     }
 

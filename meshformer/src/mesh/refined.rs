@@ -128,16 +128,20 @@ fn quality(x: &[[f64; 2]], faces: &[Face]) -> f64 {
 }
 
 /// Pixel centres (pixel frame) within `reach` of a boundary edge's bounding box, in
-/// row-major order. `seen` is scratch of one flag per pixel, all `false`, and left so: the
-/// cost follows the edges' boxes, not the image.
+/// row-major order. `seen` is scratch of one bit per pixel (rows of `width.div_ceil(64)`
+/// words), all clear, and left so: the boxes' pixels are set as bits, then read back row by
+/// row, a word at a time, over the rows and columns the boxes span, so the cost follows
+/// the edges' boxes (and no sort of the centres is needed), not the image.
 fn centres_near(
     x: &[[f64; 2]],
     edges: &[[u32; 2]],
     reach: f64,
     [width, height]: [usize; 2],
-    seen: &mut [bool],
+    seen: &mut [u64],
 ) -> Vec<[f64; 2]> {
-    let mut near: Vec<usize> = Vec::new();
+    let words = width.div_ceil(64);
+    // The span of the boxes, in rows and in words of a row.
+    let (mut rows, mut cols) = ((usize::MAX, 0), (usize::MAX, 0));
     for e in edges {
         let (a, b) = (x[e[0] as usize], x[e[1] as usize]);
         let range = |lo: f64, hi: f64, n: usize| {
@@ -145,23 +149,40 @@ fn centres_near(
             let h = ((hi + reach - 0.5).floor().max(-1.0) + 1.0).min(n as f64) as usize;
             l..h.max(l)
         };
-        for r in range(a[1].min(b[1]), a[1].max(b[1]), height) {
-            for c in range(a[0].min(b[0]), a[0].max(b[0]), width) {
-                let k = r * width + c;
-                if !seen[k] {
-                    seen[k] = true;
-                    near.push(k);
-                }
+        let (rr, cc) = (
+            range(a[1].min(b[1]), a[1].max(b[1]), height),
+            range(a[0].min(b[0]), a[0].max(b[0]), width),
+        );
+        if rr.is_empty() || cc.is_empty() {
+            continue;
+        }
+        let (w0, w1) = (cc.start / 64, (cc.end - 1) / 64);
+        rows = (rows.0.min(rr.start), rows.1.max(rr.end - 1));
+        cols = (cols.0.min(w0), cols.1.max(w1));
+        for r in rr {
+            for w in w0..=w1 {
+                // The bits of columns `cc` within word `w`.
+                let lo = cc.start.max(64 * w) - 64 * w;
+                let hi = cc.end.min(64 * w + 64) - 64 * w;
+                seen[r * words + w] |= (u64::MAX >> (64 - (hi - lo))) << lo;
             }
         }
     }
-    near.sort_unstable();
-    near.iter()
-        .map(|&k| {
-            seen[k] = false;
-            [(k % width) as f64 + 0.5, (k / width) as f64 + 0.5]
-        })
-        .collect()
+    let mut near = Vec::new();
+    if rows.0 > rows.1 {
+        return near;
+    }
+    for r in rows.0..=rows.1 {
+        for w in cols.0..=cols.1 {
+            let mut bits = std::mem::take(&mut seen[r * words + w]);
+            while bits != 0 {
+                let c = 64 * w + bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                near.push([c as f64 + 0.5, r as f64 + 0.5]);
+            }
+        }
+    }
+    near
 }
 
 /// Improves the triangles of a mesh of `mask` (row-major `height × width`, the thresholded
@@ -312,16 +333,20 @@ fn refine_covered(
         None => flip_for_quality(x, faces),
     };
     let mut descent = VertexDescent::new(x.len(), edges, cfg.step);
-    let mut seen = vec![false; width * height];
+    let mut seen = vec![0u64; height * width.div_ceil(64)];
+    let mut near = Clearance::new(&[], cfg.margin)?;
     for _ in 0..cfg.sweeps {
         if cfg.flips {
             stats.flips += flip(&x, &mut faces)?;
         }
         // The centres the clearance can reach within a sweep's moves (2 px at most each).
-        let near = Clearance::new(
-            &centres_near(&x, edges, cfg.margin + 1.5, [width, height], &mut seen),
-            cfg.margin,
-        )?;
+        near.reindex(&centres_near(
+            &x,
+            edges,
+            cfg.margin + 1.5,
+            [width, height],
+            &mut seen,
+        ));
         descent.set_faces(&faces);
         stats.moves += descent.sweep(
             &mut x,
@@ -658,12 +683,15 @@ mod tests {
         fn centres_near_are_those_within_reach_of_an_edge_box(
             pts in proptest::collection::vec((-3.0f64..15.0, -3.0f64..12.0), 2..6),
             reach in 0.0f64..2.5, w in 1usize..12, h in 1usize..10,
+            // Boxes across several words of a row, and rows wider than the boxes.
+            (stretch, extra) in (1.0f64..12.0, 0usize..140),
         ) {
-            let x: Vec<[f64; 2]> = pts.iter().map(|&(a, b)| [a, b]).collect();
+            let x: Vec<[f64; 2]> = pts.iter().map(|&(a, b)| [a * stretch, b]).collect();
+            let w = (w as f64 * stretch) as usize + extra;
             let edges: Vec<[u32; 2]> = (1..x.len() as u32).map(|k| [k - 1, k]).collect();
-            let mut seen = vec![false; w * h];
+            let mut seen = vec![0u64; h * w.div_ceil(64)];
             let got = centres_near(&x, &edges, reach, [w, h], &mut seen);
-            prop_assert!(seen.iter().all(|&s| !s), "the scratch is left clear");
+            prop_assert!(seen.iter().all(|&s| s == 0), "the scratch is left clear");
             let inside = |c: [f64; 2]| edges.iter().any(|e| {
                 let (a, b) = (x[e[0] as usize], x[e[1] as usize]);
                 (0..2).all(|k| c[k] >= a[k].min(b[k]) - reach && c[k] <= a[k].max(b[k]) + reach)
