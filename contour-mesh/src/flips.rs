@@ -118,6 +118,9 @@ fn flip_where(
             vertices[f[2] as usize],
         )
     };
+    // Each face's shape, kept in step with the flips (the test reads both faces' for every
+    // edge it visits, twice a pass).
+    let mut shapes: Vec<f64> = faces.iter().map(|&f| shape(f)).collect();
     let mut flips = 0;
     for _pass in 0..64 {
         let mut changed = false;
@@ -138,7 +141,7 @@ fn flip_where(
                 }
                 let (n1, n2) = ([u, b, a], [b, v, a]);
                 let (q1, q2) = (shape(n1), shape(n2));
-                if q1 <= 0.0 || q2 <= 0.0 || q1.min(q2) <= shape(f1).min(shape(f2)) + 1e-9 {
+                if q1 <= 0.0 || q2 <= 0.0 || q1.min(q2) <= shapes[k].min(shapes[k2]) + 1e-9 {
                     continue;
                 }
                 if owner.contains_key(&(a, b)) || owner.contains_key(&(b, a)) {
@@ -151,6 +154,7 @@ fn flip_where(
                 }
                 faces[k] = n1;
                 faces[k2] = n2;
+                (shapes[k], shapes[k2]) = (q1, q2);
                 for (idx, f) in [(k, n1), (k2, n2)] {
                     for m in 0..3 {
                         owner.insert((f[m], f[(m + 1) % 3]), idx);
