@@ -72,6 +72,14 @@ pub struct CentreCoverage {
     pending: (usize, usize),
 }
 
+/// Up to eight flags as the low bits of a number, the first flag lowest: the flags as the
+/// bytes 0 and 1 of one word, gathered into its top byte by one multiplication (byte `i`
+/// lands on bit `56 + i`, and no two products carry into each other).
+fn pack_bits(flags: &[bool]) -> u64 {
+    let bytes: [u8; 8] = std::array::from_fn(|j| u8::from(flags.get(j) == Some(&true)));
+    u64::from_le_bytes(bytes).wrapping_mul(0x0102_0408_1020_4080) >> 56
+}
+
 /// Whether a centre covered `n` times disagrees with its mask value, and whether it is
 /// covered more than once.
 fn tally(n: i32, ink: bool) -> (usize, usize) {
@@ -102,11 +110,18 @@ impl CentreCoverage {
         let count = scanline_winding(x, &edges, width, height);
         let (mut wrong, mut folds) = (0, 0);
         let mut ink = vec![0u64; mask.len().div_ceil(64)];
-        for (k, (&n, &m)) in count.iter().zip(mask).enumerate() {
-            let (w, f) = tally(n, m);
-            wrong += w;
-            folds += f;
-            ink[k / 64] |= (m as u64) << (k % 64);
+        // A word of the mask at a time, so that the tally vectorises and the mask's bits
+        // are packed eight at a time.
+        for ((n, m), word) in count.chunks(64).zip(mask.chunks(64)).zip(&mut ink) {
+            // `tally`, counted in 32-bit lanes as wide as the counts.
+            let (mut w, mut f) = (0u32, 0u32);
+            for (&n, &m) in n.iter().zip(m) {
+                w += u32::from((n > 0) != m);
+                f += u32::from(n > 1);
+            }
+            wrong += w as usize;
+            folds += f as usize;
+            *word = (m.chunks(8).enumerate()).fold(0, |w, (i, c)| w | pack_bits(c) << (8 * i));
         }
         let mut edges_at = vec![0usize; x.len() + 1];
         for e in &edges {
@@ -420,6 +435,30 @@ mod tests {
                     .filter(|(n, m)| (**n > 0) != **m).count());
                 prop_assert_eq!(cover.folds(), cover.counts().iter().filter(|&&n| n > 1).count());
             }
+        }
+    }
+
+    proptest! {
+        /// On any mask, rows of any width (several words of the mask's bits, and tails of
+        /// words and bytes), the first counts and a step's are those counted centre by
+        /// centre against the mask.
+        #[test]
+        fn the_counts_against_any_mask_are_those_counted_by_hand(
+            (w, h) in (1usize..150, 1usize..12),
+            bits in proptest::collection::vec(any::<bool>(), 150 * 12),
+            scale in 0.5f64..40.0,
+            step in proptest::collection::vec((-2.0f64..2.0, -2.0f64..2.0), 16),
+        ) {
+            let mask = &bits[..w * h];
+            let (x, faces) = grid(4, scale, 0.3);
+            let mut cover = CentreCoverage::new(&x, &faces, mask, w, h).unwrap();
+            let tallied = |counts: &[i32]| {
+                let wrong = counts.iter().zip(mask).filter(|(n, m)| (**n > 0) != **m).count();
+                (wrong, counts.iter().filter(|&&n| n > 1).count())
+            };
+            prop_assert_eq!((cover.wrong(), cover.folds()), tallied(&brute(&x, &faces, w, h)));
+            let to: Vec<Point> = x.iter().zip(&step).map(|(p, d)| [p[0] + d.0, p[1] + d.1]).collect();
+            prop_assert_eq!(cover.propose(&x, &to), tallied(&brute(&to, &faces, w, h)));
         }
     }
 
