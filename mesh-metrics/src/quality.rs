@@ -279,6 +279,9 @@ pub fn shape_and_size(t: Tri, mean_area: f64) -> f64 {
 /// let f = |x: f64| mesh_metrics::knupp_shape([[0.0, 0.0], [1.0, 0.0], [x, 0.5]]);
 /// assert!(((f(0.2 + e) - f(0.2 - e)) / (2.0 * e) - g[2][0]).abs() < 1e-8);
 /// ```
+// Inlined so that a caller that needs only the value (an optimiser's trial steps) drops
+// the gradient's arithmetic.
+#[inline]
 pub fn knupp_shape_grad(t: Tri) -> (f64, [[f64; 2]; 3]) {
     let [a, b, c] = t;
     let s = (a[0] - b[0]).powi(2)
