@@ -229,10 +229,10 @@ pub(crate) fn corners_ok(
 /// through exactly those cells (module docs: it enters `C_a` as segment `a` does and leaves
 /// each cell through its one other mixed edge), so these corners are the ones
 /// [`separates`] visits, and the two decide alike at any margin above rounding (a property
-/// test). Segment `k` lies in
-/// `C_k`, whose interior holds the midpoint of its ends (they lie inside two different
-/// edges of it). Each cell's corners shared with the cell before come first, so a chain
-/// reads the first cell's four and then only each later cell's new ones.
+/// test). Segment `k` lies in `C_k`, whose interior holds the midpoint of its ends (they
+/// lie inside two different edges of it). Each cell's corners shared with the cell before
+/// come first, so a chain reads the first cell's four and then only each later cell's new
+/// ones.
 pub(crate) struct ChainCorners {
     /// `x, y, ±1` per corner (grid frame; +1 for ink, which must lie on the left), four
     /// per cell.
