@@ -230,15 +230,13 @@ pub(crate) fn corners_ok(
 /// each cell through its one other mixed edge), so these corners are the ones
 /// [`separates`] visits, and the two decide alike at any margin above rounding (a property
 /// test). Segment `k` lies in `C_k`, whose interior holds the midpoint of its ends (they
-/// lie inside two different edges of it). Each cell's corners shared with the cell before
-/// come first, so a chain reads the first cell's four and then only each later cell's new
-/// ones.
+/// lie inside two different edges of it). Consecutive cells share the edge that holds the
+/// vertex between their segments; each cell lists those two corners first, so a chain reads
+/// the first cell's four and then only each later cell's other two.
 pub(crate) struct ChainCorners {
     /// `x, y, ±1` per corner (grid frame; +1 for ink, which must lie on the left), four
     /// per cell.
     corners: Vec<[f64; 3]>,
-    /// How many of cell `k`'s corners its predecessor shares (the first ones listed).
-    shared: Vec<u8>,
 }
 
 impl ChainCorners {
@@ -253,7 +251,6 @@ impl ChainCorners {
             [(x, y), (x + 1, y), (x + 1, y + 1), (x, y + 1)]
         };
         let mut corners = Vec::with_capacity(4 * n);
-        let mut shared = Vec::with_capacity(n);
         let mut before: Option<[(i64, i64); 4]> = None;
         for k in 0..n {
             let now = cell(k);
@@ -269,14 +266,18 @@ impl ChainCorners {
                     order[back] = c;
                 }
             }
-            shared.push(front as u8);
+            debug_assert!(
+                k == 0 || front == 2,
+                "cells {} and {k} share an edge",
+                k - 1
+            );
             corners.extend(order.iter().map(|&(x, y)| {
                 let side = if grid.at(x, y) { 1.0 } else { -1.0 };
                 [x as f64, y as f64, side]
             }));
             before = Some(now);
         }
-        ChainCorners { corners, shared }
+        ChainCorners { corners }
     }
 
     /// Criterion 1 for the shortcut `v(a) → v(j)` (`a < j ≤ n`): every corner of cells
@@ -288,10 +289,7 @@ impl ChainCorners {
         };
         let clear = |c: &[f64; 3]| c[2] * line.cross(c[0], c[1]) > line.need;
         self.corners[4 * a..4 * a + 4].iter().all(clear)
-            && (a + 1..j).all(|k| {
-                let first = 4 * k + usize::from(self.shared[k]);
-                self.corners[first..4 * k + 4].iter().all(clear)
-            })
+            && (a + 1..j).all(|k| self.corners[4 * k + 2..4 * k + 4].iter().all(clear))
     }
 }
 
@@ -1023,13 +1021,9 @@ mod tests {
     /// edges, and many shortcuts run exactly through a centre: 200 of them, at random.
     #[test]
     fn at_margin_zero_a_shortcut_through_a_centre_is_refused() {
-        let mut state = 0x2545_f491_4f6c_dd1du64;
-        let mut bit = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            state & 1 == 1
-        };
+        use proptest::test_runner::{RngAlgorithm, TestRng};
+        let mut rng = TestRng::deterministic_rng(RngAlgorithm::ChaCha);
+        let mut bit = || rng.next_u32() & 1 == 1;
         let (w, h) = (9, 7);
         let mut through = 0;
         for _ in 0..200 {
