@@ -289,20 +289,19 @@ impl Clearance {
     /// ```
     /// use contour_mesh::Clearance;
     /// let mut near = Clearance::new(&[[1.5, 0.5]], 0.4)?;
-    /// near.reindex(&[[0.5, 2.5], [1.5, 2.5]]);
+    /// near.reindex(vec![[0.5, 2.5], [1.5, 2.5]]);
     /// // The edge (0, 2.4)–(3, 2.4) passes 0.1 from both new centres, none from the old one.
     /// let p = near.penalty(&[[0.0, 2.4], [3.0, 2.4]], &[[0, 1]], 1.0, None)?;
     /// assert!((p - 2.0 * 0.5625).abs() < 1e-12);
     /// # Ok::<(), contour_mesh::ContourError>(())
     /// ```
-    pub fn reindex(&mut self, centres: &[Point]) {
+    pub fn reindex(&mut self, centres: Vec<Point>) {
         let memory = self
             .grid
             .take()
             .map_or_else(Vec::new, |g| g.into_cleared(&self.centres));
-        self.grid = CentreGrid::reusing(centres, memory);
-        self.centres.clear();
-        self.centres.extend_from_slice(centres);
+        self.grid = CentreGrid::reusing(&centres, memory);
+        self.centres = centres;
     }
 
     /// `weight · P` over the boundary `edges` of `vertices`, adding `weight · ∂P/∂vertices`
@@ -458,8 +457,8 @@ mod tests {
                 if *off_grid {
                     centres.push([7.25, 40.0]);
                 }
-                reused.reindex(&centres);
                 let fresh = Clearance::new(&centres, margin).unwrap();
+                reused.reindex(centres.clone());
                 prop_assert_eq!(reused.grid.is_some(), fresh.grid.is_some());
                 let (mut g1, mut g2) = (vec![[0.0; 2]; v.len()], vec![[0.0; 2]; v.len()]);
                 let p1 = reused.penalty(&v, &edges, 1.3, Some(&mut g1)).unwrap();

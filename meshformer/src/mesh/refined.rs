@@ -340,7 +340,7 @@ fn refine_covered(
             stats.flips += flip(&x, &mut faces)?;
         }
         // The centres the clearance can reach within a sweep's moves (2 px at most each).
-        near.reindex(&centres_near(
+        near.reindex(centres_near(
             &x,
             edges,
             cfg.margin + 1.5,
