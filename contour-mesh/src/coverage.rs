@@ -113,11 +113,12 @@ impl CentreCoverage {
         // A word of the mask at a time, so that the tally vectorises and the mask's bits
         // are packed eight at a time.
         for ((n, m), word) in count.chunks(64).zip(mask.chunks(64)).zip(&mut ink) {
-            // `tally`, counted in 32-bit lanes as wide as the counts.
+            // Counted in 32-bit lanes, as wide as the counts.
             let (mut w, mut f) = (0u32, 0u32);
             for (&n, &m) in n.iter().zip(m) {
-                w += u32::from((n > 0) != m);
-                f += u32::from(n > 1);
+                let (a, b) = tally(n, m);
+                w += a as u32;
+                f += b as u32;
             }
             wrong += w as usize;
             folds += f as usize;
