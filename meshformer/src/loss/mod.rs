@@ -46,11 +46,11 @@ pub struct LossConfig {
     /// Weight μ of the centre term `μ·mean_c softplus(−y_c·s_f(c))` over the input's
     /// pixel centres `c`: `y_c` is 1 where the pixel is ink, −1 where paper, and `f(c)`
     /// the Delaunay face whose inside `c` is (`soft_raster::centre_faces_into`; a centre
-    /// outside the triangulation adds nothing), so each term is the binary cross-entropy of that
-    /// face's opacity against the pixel: the hard decision that evaluation makes at the
-    /// centre. The soft render blurs over faces smaller than its σ, so a stroke can hold a
-    /// face switched off, a hole at one centre, that no render pixel sees; this term sees
-    /// it. 0, the default, leaves it out (see [`centres_of`]).
+    /// outside the triangulation adds nothing), so each term is the binary cross-entropy
+    /// of that face's opacity against the pixel: the hard decision that evaluation makes
+    /// at the centre. The soft render blurs over faces smaller than its σ, so a stroke can
+    /// hold a face switched off, a hole at one centre, that no render pixel sees; this term
+    /// sees it. 0, the default, leaves it out (see [`centres_of`]).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub centre_weight: f64,
 }
